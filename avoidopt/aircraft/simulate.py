@@ -1,0 +1,57 @@
+"""NumPy simulation helpers: discrete propagation and trim."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import fsolve
+
+from avoidopt.aircraft.backend import numpy_backend
+from avoidopt.aircraft.data import AircraftData
+from avoidopt.aircraft.dynamics import f, step
+
+_NP = numpy_backend()
+
+
+def simulate_held(
+    ac: AircraftData,
+    x0: np.ndarray,
+    inputs: np.ndarray,
+    dt_s: float,
+    method: str,
+) -> np.ndarray:
+    """Propagate the discrete dynamics from ``x0`` under the inputs, one row per interval.
+
+    Args:
+        ac: Aircraft.
+        x0: Initial state (6,), SI units.
+        inputs: Inputs (N, 3), each held over one interval of ``dt_s`` seconds.
+        dt_s: Interval length (s).
+        method: Integrator name.
+
+    Returns:
+        States (N + 1, 6).
+    """
+
+    def rhs(x, u):
+        return f(ac, x, u, _NP)
+
+    xs = [np.asarray(x0, dtype=float)]
+    for u in np.asarray(inputs, dtype=float):
+        xs.append(np.array(step(rhs, xs[-1], u, dt_s, method), dtype=float))
+    return np.vstack(xs)
+
+
+def trim_level(ac: AircraftData, z_m: float, V_mps: float) -> tuple[float, float]:
+    """Angle of attack (rad) and throttle for steady wings-level flight at ``z_m``, ``V_mps``.
+
+    Solves gamma_dot = V_dot = 0 with gamma = mu = 0.
+    """
+
+    def residual(v: np.ndarray) -> list[float]:
+        d = f(ac, [0.0, 0.0, z_m, 0.0, 0.0, V_mps], [v[0], 0.0, v[1]], _NP)
+        return [d[3], d[5]]
+
+    sol, _, ier, msg = fsolve(residual, [0.05, 0.3], full_output=True)
+    if ier != 1:
+        raise ValueError(f"trim failed at z={z_m} m, V={V_mps} m/s: {msg}")
+    return float(sol[0]), float(sol[1])

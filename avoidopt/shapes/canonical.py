@@ -1,0 +1,153 @@
+"""The canonical form of a prohibited volume (ARCHITECTURE.md section 2).
+
+A PV is a centre ``c`` (m) and a list of atoms; the set is their intersection
+
+    C = { p : gamma_k(p - c) <= 1 for every atom k },
+
+with ``gamma_k(d) = ||H_k d||_q`` for a norm atom (q in 1, 2, inf or a general p > 1) or
+``gamma_k(d) = max(0, max_r (H_k d)_r)`` for a halfspace block ``H_k d <= 1``. Rows of ``H``
+are in 1/m. The gauge of the intersection is the largest atom gauge; a point lies outside the
+interior of the PV iff its gauge is at least 1.
+
+The polar set is ``C° = { sum_k H_k^T w_k : sum_k t_k <= 1, t_k >= 0, ||w_k||_{q*} <= t_k }``
+(for a halfspace block ``w_k >= 0, 1^T w_k <= t_k``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+NORMS = ("1", "2", "inf", "halfspace")
+"""Named atom norms; any other atom norm is a general p-norm written as its number."""
+
+
+def norm_order(norm: str) -> float:
+    """Return the order p of a norm atom (``inf`` for the infinity norm)."""
+    if norm == "inf":
+        return np.inf
+    if norm == "halfspace":
+        raise ValueError("a halfspace block is not a norm")
+    p = float(norm)
+    if not p >= 1.0:
+        raise ValueError(f"norm order must be >= 1, got {norm!r}")
+    return p
+
+
+def dual_order(p: float) -> float:
+    """Hölder conjugate q of p, with 1/p + 1/q = 1."""
+    if p == 1.0:
+        return np.inf
+    if np.isinf(p):
+        return 1.0
+    return p / (p - 1.0)
+
+
+@dataclass(frozen=True)
+class Atom:
+    """One atom ``gamma(d) <= 1`` of a canonical PV.
+
+    Attributes:
+        norm: ``"1"``, ``"2"``, ``"inf"``, a general order such as ``"4"``, or ``"halfspace"``.
+        H: Shape matrix (rows x 3), in 1/m.
+    """
+
+    norm: str
+    H: np.ndarray
+
+    def __post_init__(self) -> None:
+        H = np.atleast_2d(np.asarray(self.H, dtype=float))
+        if H.ndim != 2 or H.shape[1] != 3 or H.shape[0] < 1:
+            raise ValueError(f"atom H must be (rows x 3), got shape {H.shape}")
+        if not np.all(np.isfinite(H)):
+            raise ValueError("atom H has non-finite entries")
+        if self.norm != "halfspace":
+            norm_order(self.norm)
+        H.setflags(write=False)
+        object.__setattr__(self, "H", H)
+
+    @property
+    def is_halfspace(self) -> bool:
+        """Whether this atom is a polytope block ``H d <= 1``."""
+        return self.norm == "halfspace"
+
+    @property
+    def is_smooth(self) -> bool:
+        """Whether the atom gauge is differentiable away from 0 (the 2-norm and 1 < p < inf)."""
+        if self.is_halfspace:
+            return False
+        p = norm_order(self.norm)
+        return 1.0 < p < np.inf
+
+    def gauge(self, d: np.ndarray) -> np.ndarray:
+        """Atom gauge of offsets ``d`` (..., 3) in metres; dimensionless."""
+        hd = np.asarray(d, dtype=float) @ self.H.T
+        if self.is_halfspace:
+            return np.maximum(hd.max(axis=-1), 0.0)
+        return np.linalg.norm(hd, ord=norm_order(self.norm), axis=-1)
+
+    def to_record(self) -> dict[str, Any]:
+        """JSON form: ``{"norm": ..., "H": [[...], ...]}``."""
+        return {"norm": self.norm, "H": self.H.tolist()}
+
+
+@dataclass(frozen=True)
+class CanonicalPV:
+    """A prohibited volume in canonical form: centre plus intersection of atoms.
+
+    Attributes:
+        name: Unique name within the scenario.
+        kind: The shape it was lowered from (``hemisphere``, ``box``, ...).
+        center: Centre (3,), in m; an interior point of the set.
+        atoms: The atoms whose intersection is the set.
+        velocity: Constant velocity of the centre (3,), in m/s (zero for a fixed PV).
+    """
+
+    name: str
+    kind: str
+    center: np.ndarray
+    atoms: tuple[Atom, ...]
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        for attr in ("center", "velocity"):
+            v = np.asarray(getattr(self, attr), dtype=float).reshape(3)
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"PV {self.name!r}: {attr} has non-finite entries")
+            v.setflags(write=False)
+            object.__setattr__(self, attr, v)
+        if not self.atoms:
+            raise ValueError(f"PV {self.name!r} has no atoms")
+        object.__setattr__(self, "atoms", tuple(self.atoms))
+
+    def gauge(self, p: np.ndarray, t_s: float = 0.0) -> np.ndarray:
+        """Gauge of positions ``p`` (..., 3) in m at time ``t_s`` (s); < 1 means inside."""
+        d = np.asarray(p, dtype=float) - (self.center + t_s * self.velocity)
+        return np.max([a.gauge(d) for a in self.atoms], axis=0)
+
+    def contains(self, p: np.ndarray, t_s: float = 0.0) -> np.ndarray:
+        """Whether positions lie in the interior of the PV."""
+        return self.gauge(p, t_s) < 1.0
+
+    @property
+    def is_single_smooth(self) -> bool:
+        """One differentiable atom: the primal form ``||H d||^2 >= 1`` also applies."""
+        return len(self.atoms) == 1 and self.atoms[0].is_smooth
+
+    def bounding_radius_m(self) -> float:
+        """Radius (m) of a sphere about the centre containing the PV (inf if unbounded)."""
+        from avoidopt.shapes.polar import support
+
+        return float(max(support(self, e) for e in np.vstack([np.eye(3), -np.eye(3)])) * np.sqrt(3))
+
+    def to_record(self) -> dict[str, Any]:
+        """JSON form used in ``result.json``."""
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "center": self.center.tolist(),
+            "velocity": self.velocity.tolist(),
+            "atoms": [a.to_record() for a in self.atoms],
+        }

@@ -1,0 +1,201 @@
+"""PV shapes: one class per kind, each lowering itself to the canonical form.
+
+Lengths are in m, angles in rad. Rotations are yaw (about z), pitch (about y), roll
+(about x), applied in that order, body to world: ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, QhullError
+
+from avoidopt.errors import ShapeError
+from avoidopt.shapes.canonical import Atom, CanonicalPV
+
+
+def rotation(yaw_rad: float = 0.0, pitch_rad: float = 0.0, roll_rad: float = 0.0) -> np.ndarray:
+    """Body-to-world rotation matrix ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    cy, sy = np.cos(yaw_rad), np.sin(yaw_rad)
+    cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
+    cr, sr = np.cos(roll_rad), np.sin(roll_rad)
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return Rz @ Ry @ Rx
+
+
+def _positive(name: str, values: np.ndarray) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(values)) or np.any(values <= 0):
+        raise ShapeError(f"{name} must be finite and > 0, got {values.tolist()}")
+    return values
+
+
+@dataclass(frozen=True)
+class NormBall:
+    """Scaled, rotated p-norm ball ``||diag(1/radii) R^T (p - c)||_p <= 1`` (ellipsoid for p=2).
+
+    Attributes:
+        center_m: Centre (3,), m.
+        radii_m: Semi-axes along the body axes (3,), m.
+        p: Norm order: 1, 2, inf or any p > 1.
+        rotation: Body-to-world rotation (3, 3).
+        kind: Name recorded for the shape.
+    """
+
+    center_m: np.ndarray
+    radii_m: np.ndarray
+    p: float = 2.0
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    kind: str = "norm_ball"
+
+    def canonical(self, name: str) -> CanonicalPV:
+        """Lower to one norm atom."""
+        radii = _positive("radii_m", self.radii_m)
+        if not self.p >= 1:
+            raise ShapeError(f"norm order p must be >= 1, got {self.p}")
+        norm = "inf" if np.isinf(self.p) else ("1" if self.p == 1 else
+                                               "2" if self.p == 2 else repr(float(self.p)))
+        H = np.diag(1.0 / radii) @ np.asarray(self.rotation).T
+        return CanonicalPV(name, self.kind, self.center_m, (Atom(norm, H),))
+
+
+@dataclass(frozen=True)
+class Box:
+    """Rotated box of full edge lengths ``size_m`` about ``center_m`` (an inf-norm atom)."""
+
+    center_m: np.ndarray
+    size_m: np.ndarray
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    def canonical(self, name: str) -> CanonicalPV:
+        """Lower to one inf-norm atom."""
+        half = _positive("size_m", self.size_m) / 2.0
+        H = np.diag(1.0 / half) @ np.asarray(self.rotation).T
+        return CanonicalPV(name, "box", self.center_m, (Atom("inf", H),))
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """Vertical circular cylinder; infinite when ``height_m`` is None.
+
+    Attributes:
+        center_xy_m: Axis position (2,), m.
+        radius_m: Radius, m.
+        base_z_m: Altitude of the bottom face (finite cylinder), m.
+        height_m: Height above the base (m), or None for infinite height.
+    """
+
+    center_xy_m: np.ndarray
+    radius_m: float
+    base_z_m: float = 0.0
+    height_m: float | None = None
+
+    def canonical(self, name: str) -> CanonicalPV:
+        """Lower to a disc atom (2-norm, 2x3) and, if finite, a slab atom (inf-norm on z)."""
+        r = float(_positive("radius_m", np.array([self.radius_m]))[0])
+        disc = Atom("2", np.array([[1.0 / r, 0, 0], [0, 1.0 / r, 0]]))
+        x, y = np.asarray(self.center_xy_m, dtype=float)
+        if self.height_m is None:
+            return CanonicalPV(name, "cylinder", np.array([x, y, self.base_z_m]), (disc,))
+        h = float(_positive("height_m", np.array([self.height_m]))[0])
+        slab = Atom("inf", np.array([[0.0, 0.0, 2.0 / h]]))
+        center = np.array([x, y, self.base_z_m + h / 2.0])
+        return CanonicalPV(name, "finite_cylinder", center, (disc, slab))
+
+
+def chebyshev_center(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and radius (m) of the largest ball inside ``A p <= b`` (radius <= 0: empty interior)."""
+    norms = np.linalg.norm(A, axis=1)
+    c = np.array([0, 0, 0, -1.0])
+    res = linprog(c, A_ub=np.hstack([A, norms[:, None]]), b_ub=b,
+                  bounds=[(None, None)] * 3 + [(0, 1e9)], method="highs")
+    if res.status != 0:
+        raise ShapeError(f"polytope A p <= b has no interior ({res.message})")
+    return res.x[:3], float(res.x[3])
+
+
+@dataclass(frozen=True)
+class Polytope:
+    """Convex polytope ``A p <= b`` (m) with an interior centre; build with the constructors."""
+
+    A: np.ndarray
+    b: np.ndarray
+    center_m: np.ndarray
+    kind: str = "polytope"
+
+    @classmethod
+    def from_halfspaces(cls, A, b, center_m=None, rotation=None) -> Polytope:
+        """Polytope ``A p <= b``, optionally rotated about its centre.
+
+        Args:
+            A: Row normals (rows x 3).
+            b: Offsets (rows,), m.
+            center_m: Interior point; the Chebyshev centre when omitted.
+            rotation: Body-to-world rotation applied about the centre.
+        """
+        A = np.atleast_2d(np.asarray(A, dtype=float))
+        b = np.asarray(b, dtype=float).reshape(-1)
+        if A.shape[1] != 3 or A.shape[0] != b.shape[0] or A.shape[0] < 4:
+            raise ShapeError(f"A must be (rows x 3) with rows >= 4 matching b, got A {A.shape}, "
+                             f"b {b.shape}")
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+            raise ShapeError("A and b must be finite")
+        if np.any(np.linalg.norm(A, axis=1) == 0):
+            raise ShapeError("A has a zero row")
+        if center_m is None:
+            center_m, radius = chebyshev_center(A, b)
+            if radius <= 1e-9 * max(1.0, float(np.abs(b).max())):
+                raise ShapeError("polytope A p <= b has an empty interior")
+        center_m = np.asarray(center_m, dtype=float).reshape(3)
+        slack = b - A @ center_m
+        if np.any(slack <= 0):
+            rows = np.flatnonzero(slack <= 0).tolist()
+            raise ShapeError(f"centre {center_m.tolist()} is not interior (rows {rows} of A p <= b)")
+        if rotation is not None:
+            # p_world = c + R (p_body - c)  =>  A R^T (p - c) <= b - A c
+            A = A @ np.asarray(rotation).T
+            b = slack + A @ center_m
+        return cls(A, b, center_m)
+
+    @classmethod
+    def from_vertices(cls, vertices_m, rotation=None, kind: str = "polytope") -> Polytope:
+        """Convex hull of ``vertices_m`` (n x 3, m); every vertex must be on the hull."""
+        V = np.asarray(vertices_m, dtype=float)
+        if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] < 4:
+            raise ShapeError(f"vertices must be (n >= 4) x 3, got shape {V.shape}")
+        if not np.all(np.isfinite(V)):
+            raise ShapeError("vertices must be finite")
+        try:
+            hull = ConvexHull(V)
+        except QhullError as exc:
+            raise ShapeError("vertices are degenerate (coplanar or collinear): no 3-D hull") from exc
+        inner = sorted(set(range(len(V))) - set(hull.vertices.tolist()))
+        if inner:
+            raise ShapeError(f"vertex set is not convex: vertices {inner} lie inside the hull")
+        center = V[hull.vertices].mean(axis=0)
+        A = hull.equations[:, :3]
+        b = -hull.equations[:, 3]
+        # merge duplicate facet planes (Qhull triangulates faces)
+        keys = np.round(np.hstack([A, b[:, None]]), 9)
+        _, first = np.unique(keys, axis=0, return_index=True)
+        first = np.sort(first)
+        poly = cls.from_halfspaces(A[first], b[first], center, rotation)
+        return cls(poly.A, poly.b, poly.center_m, kind)
+
+    @classmethod
+    def extruded(cls, footprint_xy_m, base_z_m: float, height_m: float) -> Polytope:
+        """Prism of a convex footprint (n x 2, m) between ``base_z_m`` and base + ``height_m``."""
+        F = np.asarray(footprint_xy_m, dtype=float)
+        h = float(_positive("height_m", np.array([height_m]))[0])
+        V = np.vstack([np.column_stack([F, np.full(len(F), base_z_m)]),
+                       np.column_stack([F, np.full(len(F), base_z_m + h)])])
+        return cls.from_vertices(V, kind="prism")
+
+    def canonical(self, name: str) -> CanonicalPV:
+        """Lower to one halfspace block ``H (p - c) <= 1``."""
+        H = self.A / (self.b - self.A @ self.center_m)[:, None]
+        return CanonicalPV(name, self.kind, self.center_m, (Atom("halfspace", H),))
