@@ -2,7 +2,7 @@
 
 from avoidopt.aircraft.data import AircraftData, builtin_aircraft_ids, load_aircraft
 from avoidopt.aircraft.dynamics import INPUT_NAMES, INTEGRATORS, STATE_NAMES, f, step
-from avoidopt.aircraft.simulate import simulate_held, trim_level
+from avoidopt.aircraft.simulate import simulate_held, trim, trim_level
 
 __all__ = [
     "AircraftData",
@@ -14,5 +14,6 @@ __all__ = [
     "load_aircraft",
     "simulate_held",
     "step",
+    "trim",
     "trim_level",
 ]

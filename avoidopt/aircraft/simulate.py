@@ -41,17 +41,25 @@ def simulate_held(
     return np.vstack(xs)
 
 
-def trim_level(ac: AircraftData, z_m: float, V_mps: float) -> tuple[float, float]:
-    """Angle of attack (rad) and throttle for steady wings-level flight at ``z_m``, ``V_mps``.
+def trim(ac: AircraftData, x: np.ndarray, mu_rad: float) -> tuple[float, float]:
+    """Angle of attack (rad) and throttle holding gamma_dot = V_dot = 0 at state ``x`` and bank ``mu_rad``.
 
-    Solves gamma_dot = V_dot = 0 with gamma = mu = 0.
+    Raises:
+        ValueError: When no trim exists (for example the throttle it needs is outside [0, 1]).
     """
+    x = np.asarray(x, dtype=float)
 
     def residual(v: np.ndarray) -> list[float]:
-        d = f(ac, [0.0, 0.0, z_m, 0.0, 0.0, V_mps], [v[0], 0.0, v[1]], _NP)
+        d = f(ac, x, [v[0], mu_rad, v[1]], _NP)
         return [d[3], d[5]]
 
     sol, _, ier, msg = fsolve(residual, [0.05, 0.3], full_output=True)
-    if ier != 1:
-        raise ValueError(f"trim failed at z={z_m} m, V={V_mps} m/s: {msg}")
+    if ier != 1 or not 0.0 <= sol[1] <= 1.0:
+        raise ValueError(f"no trim at z={x[2]:.0f} m, V={x[5]:.1f} m/s, bank "
+                         f"{np.degrees(mu_rad):.1f} deg ({msg.strip()})")
     return float(sol[0]), float(sol[1])
+
+
+def trim_level(ac: AircraftData, z_m: float, V_mps: float) -> tuple[float, float]:
+    """Angle of attack (rad) and throttle for steady wings-level flight at ``z_m``, ``V_mps``."""
+    return trim(ac, np.array([0.0, 0.0, z_m, 0.0, 0.0, V_mps]), 0.0)

@@ -1,0 +1,16 @@
+"""Pyomo -> compiled NLP (exact sparse derivatives via CasADi) and the cyipopt driver."""
+
+from avoidopt.nlp.compile import CompiledNLP, compile_model
+from avoidopt.nlp.ipopt import DEFAULT_OPTIONS, IpoptResult, load_into_model, solve_nlp
+from avoidopt.nlp.status import IPOPT_STATUS, from_ipopt
+
+__all__ = [
+    "DEFAULT_OPTIONS",
+    "IPOPT_STATUS",
+    "CompiledNLP",
+    "IpoptResult",
+    "compile_model",
+    "from_ipopt",
+    "load_into_model",
+    "solve_nlp",
+]

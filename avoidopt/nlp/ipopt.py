@@ -1,0 +1,201 @@
+"""Drive Ipopt (through cyipopt) on a :class:`CompiledNLP` and load the answer into Pyomo."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cyipopt
+import numpy as np
+import pyomo.environ as pyo
+
+from avoidopt.errors import InputError, Problem
+from avoidopt.nlp.compile import CompiledNLP
+from avoidopt.nlp.status import ERROR, from_ipopt
+
+DEFAULT_OPTIONS: dict[str, str | int | float] = {
+    "tol": 1e-6,
+    "max_iter": 500,
+    "print_level": 0,
+    "sb": "yes",
+    "mu_strategy": "adaptive",
+}
+"""avoidopt's Ipopt defaults (scenario ``solver.ipopt`` overrides them)."""
+
+_INF = 1e20
+
+
+@dataclass
+class IpoptResult:
+    """Outcome of one Ipopt run.
+
+    Attributes:
+        status: avoidopt status (``optimal``, ``acceptable``, ``infeasible``, ...).
+        ipopt_status: Ipopt's return code.
+        message: Ipopt's status message.
+        iterations: Ipopt iterations.
+        objective: Final objective value.
+        x: Final primal point.
+        mult_g: Constraint multipliers (Ipopt sign convention, L = f + mult_g^T g).
+        mult_x_L, mult_x_U: Bound multipliers.
+        solve_s: Wall-clock seconds of the Ipopt call.
+        callback_s: Seconds spent inside the evaluation callbacks.
+        callback_calls: Number of callback invocations by kind.
+    """
+
+    status: str
+    ipopt_status: int
+    message: str
+    iterations: int
+    objective: float
+    x: np.ndarray
+    mult_g: np.ndarray
+    mult_x_L: np.ndarray
+    mult_x_U: np.ndarray
+    solve_s: float
+    callback_s: float
+    callback_calls: dict[str, int] = field(default_factory=dict)
+
+
+class _Callbacks:
+    """The cyipopt problem object: numpy in, numpy out, parameters bound per solve."""
+
+    def __init__(self, nlp: CompiledNLP, p: np.ndarray):
+        self.nlp = nlp
+        self.p = p
+        self.iterations = 0
+        self.callback_s = 0.0
+        self.calls = {"f": 0, "grad": 0, "g": 0, "jac": 0, "hess": 0}
+        self._jac_structure = (nlp.jac_rows, nlp.jac_cols)
+        self._hess_structure = (nlp.hess_rows, nlp.hess_cols)
+
+    def _timed(self, kind, fn, *args) -> np.ndarray:
+        t = time.perf_counter()
+        out = fn(*args).full().ravel()
+        self.callback_s += time.perf_counter() - t
+        self.calls[kind] += 1
+        return out
+
+    def objective(self, x):
+        return float(self._timed("f", self.nlp.fn_f, x, self.p)[0])
+
+    def gradient(self, x):
+        return self._timed("grad", self.nlp.fn_grad, x, self.p)
+
+    def constraints(self, x):
+        return self._timed("g", self.nlp.fn_g, x, self.p)
+
+    def jacobian(self, x):
+        return self._timed("jac", self.nlp.fn_jac, x, self.p)
+
+    def jacobianstructure(self):
+        return self._jac_structure
+
+    def hessian(self, x, lagrange, obj_factor):
+        return self._timed("hess", self.nlp.fn_hess, x, self.p, obj_factor, lagrange)
+
+    def hessianstructure(self):
+        return self._hess_structure
+
+    def intermediate(self, alg_mod, iter_count, *args):
+        self.iterations = int(iter_count)
+        return True
+
+
+def solve_nlp(
+    nlp: CompiledNLP,
+    x0: np.ndarray | None = None,
+    options: dict[str, str | int | float] | None = None,
+    mult_g: np.ndarray | None = None,
+    mult_x_L: np.ndarray | None = None,
+    mult_x_U: np.ndarray | None = None,
+    option_source: str = "<options>",
+) -> IpoptResult:
+    """Solve the compiled NLP with the current Pyomo parameter values.
+
+    Args:
+        nlp: The compiled NLP.
+        x0: Initial point (default: the Pyomo variables' current values, 0 where unset).
+        options: Ipopt options on top of :data:`DEFAULT_OPTIONS`.
+        mult_g, mult_x_L, mult_x_U: Initial multipliers (for ``warm_start_init_point``).
+        option_source: File named in errors about bad options.
+
+    Raises:
+        InputError: For an Ipopt option it rejects.
+    """
+    p = nlp.param_values()
+    lbx, ubx = nlp.variable_bounds()
+    lbg, ubg = nlp.constraint_bounds(p)
+    if x0 is None:
+        x0 = np.nan_to_num(nlp.primal_values(), nan=0.0)
+    cb = _Callbacks(nlp, p)
+    problem = cyipopt.Problem(
+        n=nlp.n, m=nlp.m, problem_obj=cb,
+        lb=np.clip(lbx, -_INF, _INF), ub=np.clip(ubx, -_INF, _INF),
+        cl=np.clip(lbg, -_INF, _INF), cu=np.clip(ubg, -_INF, _INF),
+    )
+    merged = {**DEFAULT_OPTIONS, **(options or {})}
+    bad = []
+    for name, value in merged.items():
+        try:
+            problem.add_option(name, value)
+        except TypeError:
+            try:
+                if isinstance(value, int) and not isinstance(value, bool):
+                    problem.add_option(name, float(value))
+                    continue
+            except TypeError:
+                pass
+            bad.append(Problem(option_source, f"solver.ipopt.{name}",
+                               f"Ipopt rejects option {name}={value!r}"))
+    if bad:
+        raise InputError(bad)
+    t = time.perf_counter()
+    try:
+        warm = {k: np.asarray(v, dtype=float) for k, v in
+                (("lagrange", mult_g), ("zl", mult_x_L), ("zu", mult_x_U)) if v is not None}
+        x, info = problem.solve(np.asarray(x0, dtype=float), **warm)
+    except Exception as exc:  # an exception inside a callback or cyipopt itself
+        elapsed = time.perf_counter() - t
+        return IpoptResult(ERROR, -101, f"{type(exc).__name__}: {exc}", cb.iterations, np.nan,
+                           np.asarray(x0, float), np.zeros(nlp.m), np.zeros(nlp.n),
+                           np.zeros(nlp.n), elapsed, cb.callback_s, cb.calls)
+    elapsed = time.perf_counter() - t
+    message = info["status_msg"]
+    if isinstance(message, bytes):
+        message = message.decode()
+    return IpoptResult(
+        status=from_ipopt(info["status"]),
+        ipopt_status=int(info["status"]),
+        message=str(message),
+        iterations=cb.iterations,
+        objective=float(info["obj_val"]) * nlp.sense,
+        x=np.asarray(x, dtype=float),
+        mult_g=np.asarray(info["mult_g"], dtype=float),
+        mult_x_L=np.asarray(info["mult_x_L"], dtype=float),
+        mult_x_U=np.asarray(info["mult_x_U"], dtype=float),
+        solve_s=elapsed,
+        callback_s=cb.callback_s,
+        callback_calls=cb.calls,
+    )
+
+
+def load_into_model(model: pyo.ConcreteModel, nlp: CompiledNLP, result: IpoptResult) -> None:
+    """Write primal values and multipliers back into the Pyomo model.
+
+    Constraint multipliers go to the IMPORT suffix ``model.dual``; bound multipliers to
+    ``model.ipopt_zL_out`` and ``model.ipopt_zU_out``, as after Pyomo's own Ipopt interface.
+    """
+    for v, val in zip(nlp.variables, result.x, strict=True):
+        v.set_value(float(val), skip_validation=True)
+    for name in ("dual", "ipopt_zL_out", "ipopt_zU_out"):
+        if not hasattr(model, name):
+            model.add_component(name, pyo.Suffix(direction=pyo.Suffix.IMPORT))
+    model.dual.clear()
+    model.ipopt_zL_out.clear()
+    model.ipopt_zU_out.clear()
+    for con, lam in zip(nlp.constraints, result.mult_g, strict=True):
+        model.dual[con] = float(lam)
+    for v, zl, zu in zip(nlp.variables, result.mult_x_L, result.mult_x_U, strict=True):
+        model.ipopt_zL_out[v] = float(zl)
+        model.ipopt_zU_out[v] = -float(zu)

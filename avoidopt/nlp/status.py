@@ -1,0 +1,38 @@
+"""Ipopt return codes mapped to avoidopt's statuses."""
+
+from __future__ import annotations
+
+OPTIMAL = "optimal"
+ACCEPTABLE = "acceptable"
+INFEASIBLE = "infeasible"
+ITERATION_LIMIT = "iteration_limit"
+TIME_LIMIT = "time_limit"
+ERROR = "error"
+
+IPOPT_STATUS: dict[int, str] = {
+    0: OPTIMAL,  # Solve_Succeeded
+    1: ACCEPTABLE,  # Solved_To_Acceptable_Level: converged to the looser acceptable_* tolerances
+    2: INFEASIBLE,  # Infeasible_Problem_Detected
+    3: ERROR,  # Search_Direction_Becomes_Too_Small
+    4: ERROR,  # Diverging_Iterates
+    5: ERROR,  # User_Requested_Stop
+    6: ACCEPTABLE,  # Feasible_Point_Found
+    -1: ITERATION_LIMIT,  # Maximum_Iterations_Exceeded
+    -2: INFEASIBLE,  # Restoration_Failed
+    -3: ERROR,  # Error_In_Step_Computation
+    -4: TIME_LIMIT,  # Maximum_CpuTime_Exceeded
+    -5: TIME_LIMIT,  # Maximum_WallTime_Exceeded
+    -10: ERROR,  # Not_Enough_Degrees_Of_Freedom
+    -11: ERROR,  # Invalid_Problem_Definition
+    -12: ERROR,  # Invalid_Option
+    -13: ERROR,  # Invalid_Number_Detected
+    -100: ERROR,  # Unrecoverable_Exception
+    -101: ERROR,  # NonIpopt_Exception_Thrown
+    -102: ERROR,  # Insufficient_Memory
+    -199: ERROR,  # Internal_Error
+}
+
+
+def from_ipopt(code: int) -> str:
+    """Our status for an Ipopt return code (``error`` for codes we do not know)."""
+    return IPOPT_STATUS.get(int(code), ERROR)

@@ -1,0 +1,6 @@
+"""Scenario files: YAML loading (safe loader), pydantic schema, provenance of every problem."""
+
+from avoidopt.scenario.loader import load_scenario, parse_scenario, resolve_path, scenario_hash
+from avoidopt.scenario.schema import Scenario
+
+__all__ = ["Scenario", "load_scenario", "parse_scenario", "resolve_path", "scenario_hash"]

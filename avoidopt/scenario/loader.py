@@ -1,0 +1,182 @@
+"""Load a scenario YAML file (safe loader only), validate it and lower its PVs.
+
+All problems found are gathered and raised at once as a :class:`ScenarioError`, each naming
+the file, the key path and, where the YAML node is known, the line.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from avoidopt._resources import builtin_scenario
+from avoidopt.aircraft.data import AircraftData, load_aircraft
+from avoidopt.errors import AircraftError, Problem, ScenarioError, ShapeError
+from avoidopt.scenario.schema import Scenario
+
+
+def _key_path(loc: tuple[Any, ...], data: Any) -> tuple[tuple[Any, ...], str]:
+    """Map a pydantic error location onto the raw data, skipping union tags."""
+    keys: list[Any] = []
+    node = data
+    for part in loc:
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+            keys.append(part)
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+            keys.append(part)
+        elif isinstance(node, dict | list):
+            if not (isinstance(part, str) and part in _TAG_NAMES):
+                keys.append(part)
+                node = None
+    return tuple(keys), format_path(keys)
+
+
+_TAG_NAMES = {"hemisphere", "ball", "ellipsoid", "box", "polytope", "cylinder", "prism",
+              "function-after", "function-before", "function-plain", "list[float]"}
+
+
+def format_path(keys: list[Any] | tuple[Any, ...]) -> str:
+    """``('a', 2, 'b')`` -> ``a[2].b``."""
+    out = ""
+    for k in keys:
+        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else str(k))
+    return out
+
+
+def _line_index(text: str) -> dict[tuple[Any, ...], int]:
+    """Line (1-based) of every key and list item in a YAML document, by key path."""
+    index: dict[tuple[Any, ...], int] = {}
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return index
+
+    def walk(node: yaml.Node, path: tuple[Any, ...]) -> None:
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                key = k.value
+                index[path + (key,)] = k.start_mark.line + 1
+                walk(v, path + (key,))
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                index[path + (i,)] = v.start_mark.line + 1
+                walk(v, path + (i,))
+
+    if root is not None:
+        walk(root, ())
+    return index
+
+
+def _line_for(index: dict[tuple[Any, ...], int], keys: tuple[Any, ...]) -> int | None:
+    for n in range(len(keys), 0, -1):
+        if keys[:n] in index:
+            return index[keys[:n]]
+    return None
+
+
+def resolve_path(ref: str | Path) -> Path:
+    """A scenario file path, or the built-in scenario of that name."""
+    path = Path(ref)
+    if path.is_file():
+        return path
+    builtin = builtin_scenario(str(ref))
+    return builtin if builtin is not None else path
+
+
+def load_scenario(ref: str | Path) -> Scenario:
+    """Read, validate and lower a scenario.
+
+    Args:
+        ref: Path of a YAML file, or the name of a built-in scenario (``hemisphere``).
+
+    Raises:
+        ScenarioError: With every problem found in the file.
+    """
+    path = resolve_path(ref)
+    file = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError([Problem(file, "", "file not found")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError([Problem(file, "", f"cannot read file: {exc}")]) from None
+    return parse_scenario(text, file, base_dir=path.parent, default_name=path.stem)
+
+
+def parse_scenario(text: str, file: str = "<input>", base_dir: Path | None = None,
+                   default_name: str | None = None) -> Scenario:
+    """Validate scenario YAML text; see :func:`load_scenario`."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        msg = " ".join(str(getattr(exc, "problem", None) or exc).split())
+        raise ScenarioError([Problem(file, "", f"invalid YAML: {msg}", line)]) from None
+    if data is None:
+        raise ScenarioError([Problem(file, "", "file is empty")])
+    if not isinstance(data, dict):
+        raise ScenarioError([Problem(file, "", f"top level must be a mapping, got "
+                                     f"{type(data).__name__}")])
+    lines = _line_index(text)
+    problems: list[Problem] = []
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        for err in exc.errors():
+            keys, where = _key_path(err["loc"], data)
+            msg = err["msg"].removeprefix("Value error, ")
+            problems.append(Problem(file, where, msg, _line_for(lines, keys)))
+        scenario = None
+    aircraft: AircraftData | None = None
+    try:
+        aircraft = load_aircraft(str(data.get("aircraft", "b767-300")), base_dir)
+    except AircraftError as exc:
+        problems += [Problem(file, "aircraft", p.message if not p.path else str(p),
+                             _line_for(lines, ("aircraft",))) for p in exc.problems]
+    if scenario is not None:
+        pvs = []
+        names: dict[str, int] = {}
+        for i, spec in enumerate(scenario.prohibited_volumes):
+            keys = ("prohibited_volumes", i)
+            name = spec.name or f"{spec.kind}-{i}"
+            if name in names:
+                problems.append(Problem(file, format_path(keys) + ".name",
+                                        f"duplicate PV name {name!r} (also item {names[name]})",
+                                        _line_for(lines, keys + ("name",))))
+            names[name] = i
+            try:
+                pv = spec.shape().canonical(name)
+                object.__setattr__(pv, "velocity", _frozen_vec(spec.velocity_mps))
+                pvs.append(pv)
+            except (ShapeError, ValueError) as exc:
+                problems.append(Problem(file, format_path(keys), str(exc), _line_for(lines, keys)))
+    if problems:
+        raise ScenarioError(problems)
+    assert scenario is not None and aircraft is not None
+    scenario._pvs = tuple(pvs)
+    scenario._source = file
+    scenario._aircraft = aircraft
+    scenario._name = scenario.name or default_name or "scenario"
+    return scenario
+
+
+def _frozen_vec(v: list[float]):
+    import numpy as np
+
+    a = np.asarray(v, dtype=float).reshape(3)
+    a.setflags(write=False)
+    return a
+
+
+def scenario_hash(scenario: Scenario) -> str:
+    """SHA-256 of the validated scenario's canonical JSON."""
+    blob = json.dumps(scenario.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()

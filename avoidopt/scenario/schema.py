@@ -1,0 +1,401 @@
+"""The scenario schema: frozen pydantic models, unknown keys forbidden, units in field names."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
+
+from avoidopt.aircraft.data import AircraftData, load_aircraft
+from avoidopt.shapes import Box, CanonicalPV, Cylinder, NormBall, Polytope, rotation
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Vec2 = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class Frozen(BaseModel):
+    """Base of every schema model: frozen, no unknown keys, no NaN or infinity."""
+
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True
+    )
+
+
+class InitialState(Frozen):
+    """Aircraft state x(t0)."""
+
+    xc_m: float = 0.0
+    """East-ish position x_c (m)."""
+    yc_m: float = 0.0
+    """Position y_c (m)."""
+    zc_m: float = Field(ge=0.0)
+    """Altitude z_c above ground (m)."""
+    gamma_deg: float = Field(0.0, ge=-89.0, le=89.0)
+    """Flight-path angle (deg)."""
+    chi_deg: float = 0.0
+    """Heading angle from the x axis towards y (deg)."""
+    V_mps: float = Field(gt=0.0)
+    """True airspeed (m/s)."""
+
+    def as_array(self) -> np.ndarray:
+        """State vector in SI units with angles in rad."""
+        return np.array([self.xc_m, self.yc_m, self.zc_m, np.radians(self.gamma_deg),
+                         np.radians(self.chi_deg), self.V_mps])
+
+
+class InitialInput(Frozen):
+    """Pilot input u(t0), held along the reference trajectory."""
+
+    mu_deg: float = Field(0.0, ge=-89.0, le=89.0)
+    """Bank angle (deg)."""
+    alpha_deg: float | None = None
+    """Angle of attack (deg); omitted: trimmed so that gamma_dot = 0 at x(t0)."""
+    throttle: float | None = Field(None, ge=0.0, le=1.0)
+    """Throttle in [0, 1]; omitted: trimmed so that V_dot = 0 at x(t0)."""
+
+
+class Horizon(Frozen):
+    """Transcription: direct multiple shooting with piecewise-constant inputs."""
+
+    N: int = Field(50, ge=2, le=2000)
+    """Number of shooting intervals."""
+    tf_s: float = Field(20.0, gt=0.0)
+    """Horizon length (s)."""
+    integrator: Literal["rk2", "euler", "rk4"] = "rk2"
+    """Explicit integrator over each interval."""
+
+    @property
+    def dt_s(self) -> float:
+        """Interval length (s)."""
+        return self.tf_s / self.N
+
+
+class Bounds(Frozen):
+    """Input and state bounds, Eq. (2), (3), and the terminal bounds."""
+
+    mu_max_deg: float = Field(20.0, gt=0.0, le=89.0)
+    """Largest absolute bank angle (deg)."""
+    gamma_max_deg: float = Field(20.0, gt=0.0, le=89.0)
+    """Largest absolute flight-path angle (deg)."""
+    alpha_min_deg: float | None = None
+    """Smallest angle of attack (deg); default from the aircraft model."""
+    alpha_max_deg: float | None = None
+    """Largest angle of attack (deg); default from the aircraft model."""
+    throttle_min: float = Field(0.0, ge=0.0, le=1.0)
+    """Smallest throttle."""
+    throttle_max: float = Field(1.0, ge=0.0, le=1.0)
+    """Largest throttle."""
+    z_min_m: float = 0.0
+    """Ground bound on altitude (m)."""
+    z_max_m: float | None = None
+    """Largest altitude (m); default the aircraft ceiling."""
+    V_min_mps: float | None = Field(None, gt=0.0)
+    """Smallest airspeed (m/s); default 1.2 x the stall speed at z(t0)."""
+    V_max_mps: float | None = Field(None, gt=0.0)
+    """Largest airspeed (m/s); default the smaller of VMO and MMO at z(t0)."""
+    terminal_z_min_m: float = 50.0
+    """Smallest final altitude z_N (m)."""
+    terminal_gamma_min_deg: float = 0.0
+    """Smallest final flight-path angle (deg)."""
+    terminal_gamma_max_deg: float = 5.0
+    """Largest final flight-path angle (deg)."""
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Bounds:
+        pairs = [("alpha_min_deg", "alpha_max_deg"), ("throttle_min", "throttle_max"),
+                 ("V_min_mps", "V_max_mps"), ("terminal_gamma_min_deg", "terminal_gamma_max_deg"),
+                 ("z_min_m", "z_max_m")]
+        for lo, hi in pairs:
+            a, b = getattr(self, lo), getattr(self, hi)
+            if a is not None and b is not None and a > b:
+                raise ValueError(f"{lo} ({a}) is greater than {hi} ({b})")
+        return self
+
+
+class Rates(Frozen):
+    """Rate limits, Eq. (8a)-(8c): symmetric bounds on finite differences over one interval."""
+
+    alpha_dps: float = Field(3.0, gt=0.0)
+    """Largest |d alpha / dt| (deg/s)."""
+    mu_dps: float = Field(10.0, gt=0.0)
+    """Largest |d mu / dt| (deg/s)."""
+    throttle_ps: float = Field(0.25, gt=0.0)
+    """Largest |d throttle / dt| (1/s)."""
+    gamma_dps: float = Field(3.0, gt=0.0)
+    """Largest |d gamma / dt| (deg/s)."""
+
+
+class Cost(Frozen):
+    """Cost (11): weighted squared deviations from the reference trajectory."""
+
+    Q: list[Annotated[float, Field(ge=0.0)]] = Field(default=[1.0] * 6, min_length=6, max_length=6)
+    """Stage state weights (diagonal, order xc, yc, zc, gamma, chi, V)."""
+    P: list[Annotated[float, Field(ge=0.0)]] = Field(default=[1.0] * 6, min_length=6, max_length=6)
+    """Terminal state weights (diagonal)."""
+    R: list[Annotated[float, Field(ge=0.0)]] = Field(default=[1.0] * 3, min_length=3, max_length=3)
+    """Stage input weights (diagonal, order alpha, mu, throttle)."""
+    position_unit_m: float = Field(1000.0, gt=0.0)
+    """Length unit of position deviations in the cost (m); the paper uses km."""
+    speed_unit_mps: float = Field(1.0, gt=0.0)
+    """Unit of airspeed deviations in the cost (m/s)."""
+
+
+class Solver(Frozen):
+    """How the NLP is formed and solved."""
+
+    exclusion: Literal["dual", "primal"] = "dual"
+    """Node exclusion through polar duals y (paper P') or, for single smooth atoms only,
+    the primal form ||H (p - c)||^2 >= 1."""
+    ipopt: dict[str, str | int | float] = Field(default_factory=dict)
+    """Ipopt options overriding avoidopt's defaults."""
+
+
+class _PVBase(Frozen):
+    name: str | None = None
+    """Unique name; default ``<kind>-<index>``."""
+    velocity_mps: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Constant velocity of the PV (m/s)."""
+
+
+class _Rotated(Frozen):
+    yaw_deg: float = 0.0
+    """Rotation about z (deg), applied last."""
+    pitch_deg: float = 0.0
+    """Rotation about y (deg)."""
+    roll_deg: float = 0.0
+    """Rotation about x (deg), applied first."""
+
+    def rotation(self) -> np.ndarray:
+        """Body-to-world rotation matrix."""
+        return rotation(*np.radians([self.yaw_deg, self.pitch_deg, self.roll_deg]))
+
+
+class HemisphereSpec(_PVBase):
+    """A ball of ``radius_m`` centred on the ground; the ground bound covers its lower half."""
+
+    kind: Literal["hemisphere"]
+    """Shape kind."""
+    center_m: Vec3
+    """Centre (m), normally with z = 0."""
+    radius_m: float = Field(gt=0.0)
+    """Radius (m)."""
+
+    def shape(self) -> NormBall:
+        """The shape object."""
+        return NormBall(np.array(self.center_m), np.full(3, self.radius_m), 2.0, kind="hemisphere")
+
+
+class BallSpec(_PVBase, _Rotated):
+    """A p-norm ball ``||diag(1/radii) R^T (p - c)||_p <= 1`` (p = 1, 2, inf or any p > 1)."""
+
+    kind: Literal["ball"]
+    """Shape kind."""
+    center_m: Vec3
+    """Centre (m)."""
+    radius_m: float | None = Field(None, gt=0.0)
+    """Radius (m) for a round ball; give this or ``radii_m``."""
+    radii_m: Vec3 | None = None
+    """Semi-axes along the body axes (m)."""
+    p: float | Literal["inf"] = 2.0
+    """Norm order: 1, 2, "inf" or any number > 1."""
+
+    @model_validator(mode="after")
+    def _one_size(self) -> BallSpec:
+        if (self.radius_m is None) == (self.radii_m is None):
+            raise ValueError("give exactly one of radius_m and radii_m")
+        if self.radii_m is not None and min(self.radii_m) <= 0:
+            raise ValueError("radii_m must be > 0")
+        if self.p != "inf" and self.p < 1:
+            raise ValueError("p must be >= 1 or 'inf'")
+        return self
+
+    def shape(self) -> NormBall:
+        """The shape object."""
+        radii = np.full(3, self.radius_m) if self.radii_m is None else np.array(self.radii_m)
+        p = np.inf if self.p == "inf" else float(self.p)
+        return NormBall(np.array(self.center_m), radii, p, self.rotation(), kind="ball")
+
+
+class EllipsoidSpec(_PVBase, _Rotated):
+    """An ellipsoid with semi-axes ``semi_axes_m`` along its rotated body axes."""
+
+    kind: Literal["ellipsoid"]
+    """Shape kind."""
+    center_m: Vec3
+    """Centre (m)."""
+    semi_axes_m: Vec3
+    """Semi-axes (m)."""
+
+    @field_validator("semi_axes_m")
+    @classmethod
+    def _positive(cls, v: list[float]) -> list[float]:
+        if min(v) <= 0:
+            raise ValueError("semi-axes must be > 0")
+        return v
+
+    def shape(self) -> NormBall:
+        """The shape object."""
+        return NormBall(np.array(self.center_m), np.array(self.semi_axes_m), 2.0, self.rotation(),
+                        kind="ellipsoid")
+
+
+class BoxSpec(_PVBase, _Rotated):
+    """A rotated box of full edge lengths ``size_m``."""
+
+    kind: Literal["box"]
+    """Shape kind."""
+    center_m: Vec3
+    """Centre (m)."""
+    size_m: Vec3
+    """Edge lengths along the body axes (m)."""
+
+    @field_validator("size_m")
+    @classmethod
+    def _positive(cls, v: list[float]) -> list[float]:
+        if min(v) <= 0:
+            raise ValueError("edge lengths must be > 0")
+        return v
+
+    def shape(self) -> Box:
+        """The shape object."""
+        return Box(np.array(self.center_m), np.array(self.size_m), self.rotation())
+
+
+class PolytopeSpec(_PVBase, _Rotated):
+    """A convex polytope from halfspaces ``A p <= b`` or from vertices (convex hull)."""
+
+    kind: Literal["polytope"]
+    """Shape kind."""
+    A: list[Vec3] | None = None
+    """Halfspace normals, one row per face."""
+    b: list[float] | None = None
+    """Halfspace offsets (m)."""
+    center_m: Vec3 | None = None
+    """Interior point for ``A``/``b`` (m); default the Chebyshev centre."""
+    vertices_m: list[Vec3] | None = None
+    """Vertices (m); every one must lie on the convex hull."""
+
+    @model_validator(mode="after")
+    def _one_form(self) -> PolytopeSpec:
+        halfspaces = self.A is not None or self.b is not None
+        if halfspaces == (self.vertices_m is not None):
+            raise ValueError("give either A and b, or vertices_m")
+        if halfspaces and (self.A is None or self.b is None):
+            raise ValueError("A and b must be given together")
+        return self
+
+    def shape(self) -> Polytope:
+        """The shape object."""
+        R = self.rotation()
+        if self.vertices_m is not None:
+            c = np.mean(self.vertices_m, axis=0)
+            V = c + (np.array(self.vertices_m) - c) @ R.T
+            return Polytope.from_vertices(V)
+        has_rotation = any((self.yaw_deg, self.pitch_deg, self.roll_deg))
+        return Polytope.from_halfspaces(self.A, self.b, self.center_m, R if has_rotation else None)
+
+
+class CylinderSpec(_PVBase):
+    """A vertical circular cylinder: infinite height when ``height_m`` is omitted."""
+
+    kind: Literal["cylinder"]
+    """Shape kind."""
+    center_xy_m: Vec2
+    """Axis position (m)."""
+    radius_m: float = Field(gt=0.0)
+    """Radius (m)."""
+    base_z_m: float = 0.0
+    """Altitude of the bottom face (m)."""
+    height_m: float | None = Field(None, gt=0.0)
+    """Height (m); omitted for an infinite-height cylinder."""
+
+    def shape(self) -> Cylinder:
+        """The shape object."""
+        return Cylinder(np.array(self.center_xy_m), self.radius_m, self.base_z_m, self.height_m)
+
+
+class PrismSpec(_PVBase):
+    """A building: a convex footprint extruded from ``base_z_m`` to ``base_z_m + height_m``."""
+
+    kind: Literal["prism"]
+    """Shape kind."""
+    footprint_xy_m: list[Vec2] = Field(min_length=3)
+    """Footprint polygon vertices (m), convex."""
+    base_z_m: float = 0.0
+    """Altitude of the base (m)."""
+    height_m: float = Field(gt=0.0)
+    """Height (m)."""
+
+    def shape(self) -> Polytope:
+        """The shape object."""
+        return Polytope.extruded(self.footprint_xy_m, self.base_z_m, self.height_m)
+
+
+PVSpec = Annotated[
+    HemisphereSpec | BallSpec | EllipsoidSpec | BoxSpec | PolytopeSpec | CylinderSpec | PrismSpec,
+    Field(discriminator="kind"),
+]
+
+
+class Scenario(Frozen):
+    """One avoidance problem: aircraft, state, horizon, limits, cost, solver and PVs."""
+
+    name: str | None = None
+    """Scenario name; default the file stem."""
+    description: str = ""
+    """Free text."""
+    aircraft: str = "b767-300"
+    """Built-in aircraft id or path to an aircraft YAML file (relative to the scenario)."""
+    initial_state: InitialState
+    """State x(t0)."""
+    initial_input: InitialInput = Field(default_factory=InitialInput)
+    """Input u(t0)."""
+    horizon: Horizon = Field(default_factory=Horizon)
+    """Transcription."""
+    bounds: Bounds = Field(default_factory=Bounds)
+    """Bounds."""
+    rates: Rates = Field(default_factory=Rates)
+    """Rate limits."""
+    cost: Cost = Field(default_factory=Cost)
+    """Cost weights."""
+    init: str = "reference"
+    """Initial guess: ``reference``, ``zero``, or a path to a previous ``result.json``."""
+    solver: Solver = Field(default_factory=Solver)
+    """NLP form and Ipopt options."""
+    prohibited_volumes: list[PVSpec] = Field(default_factory=list)
+    """The prohibited volumes."""
+
+    _pvs: tuple[CanonicalPV, ...] = PrivateAttr(default=())
+    _source: str = PrivateAttr(default="<input>")
+    _aircraft: AircraftData | None = PrivateAttr(default=None)
+    _name: str = PrivateAttr(default="scenario")
+
+    @property
+    def aircraft_data(self) -> AircraftData:
+        """The resolved aircraft model."""
+        if self._aircraft is None:
+            self._aircraft = load_aircraft(self.aircraft)
+        return self._aircraft
+
+    @property
+    def label(self) -> str:
+        """Scenario name, or the file stem it was loaded from."""
+        return self.name or self._name
+
+    @property
+    def pvs(self) -> tuple[CanonicalPV, ...]:
+        """The PVs in canonical form (lowered at load)."""
+        return self._pvs
+
+    @property
+    def source(self) -> str:
+        """File the scenario came from."""
+        return self._source
+
+    @field_validator("init")
+    @classmethod
+    def _init(cls, v: str) -> str:
+        if v not in ("reference", "zero") and not v.endswith(".json"):
+            raise ValueError("init must be 'reference', 'zero' or a path to a result .json file")
+        return v
