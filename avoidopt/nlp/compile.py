@@ -293,7 +293,7 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
     H = ca.tril(ca.hessian(sigma * f + ca.dot(lam, g), x)[0])
     jr, jc = J.sparsity().get_triplet()
     hr, hc = H.sparsity().get_triplet()
-    opts = {"cse": True}
+    opts: dict[str, Any] = {}
     nlp = CompiledNLP(
         variables=c.vars,
         constraints=cons,

@@ -1,0 +1,183 @@
+"""The ``avoidopt`` command line: parse, call, format errors. No mathematics here."""
+
+from __future__ import annotations
+
+import json
+import sys
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from avoidopt.errors import AvoidoptError, InputError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Aircraft avoidance trajectories by online optimisation.")
+out = Console(soft_wrap=True)
+err = Console(stderr=True, soft_wrap=True)
+
+EXIT_OK, EXIT_NOT_OPTIMAL, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+
+Debug = Annotated[bool, typer.Option("--debug", help="Show tracebacks.")]
+AsJson = Annotated[bool, typer.Option("--json", help="Print a JSON summary on stdout.")]
+ScenarioArg = Annotated[str, typer.Argument(help="Scenario YAML file or built-in name.")]
+
+
+def _run(debug: bool, body: Callable[[], int]) -> None:
+    """Run a command body, mapping errors to one-line messages and exit codes."""
+    try:
+        code = body()
+    except InputError as exc:
+        for problem in exc.problems:
+            err.print(f"error: {problem}", markup=False, highlight=False)
+        if debug:
+            traceback.print_exc()
+        raise typer.Exit(EXIT_INPUT) from None
+    except AvoidoptError as exc:
+        err.print(f"error: {exc}", markup=False, highlight=False)
+        if debug:
+            traceback.print_exc()
+        raise typer.Exit(EXIT_INPUT) from None
+    except KeyboardInterrupt:
+        err.print("interrupted", markup=False)
+        raise typer.Exit(130) from None
+    except Exception as exc:  # a bug: say so briefly, trace under --debug
+        err.print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for a "
+                  "traceback)", markup=False, highlight=False)
+        if debug:
+            traceback.print_exc()
+        raise typer.Exit(EXIT_INTERNAL) from None
+    raise typer.Exit(code)
+
+
+def _summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, Any]:
+    return {
+        "scenario": record["scenario"]["name"],
+        "status": record["status"],
+        "iterations": record["iterations"],
+        "objective": record["objective"],
+        "timings": record["timings"],
+        "sizes": record["sizes"],
+        "min_gauge": {pv["name"]: pv["min_gauge"] for pv in record["prohibited_volumes"]},
+        "certificate_passed": record["certificate"]["passed"],
+        "files": {k: str(v) for k, v in paths.items()},
+    }
+
+
+@app.command()
+def solve(
+    scenario: ScenarioArg,
+    outdir: Annotated[Path | None, typer.Option("-o", "--outdir",
+                                                help="Folder for result.json (default "
+                                                     "results/<scenario>).")] = None,
+    init: Annotated[str | None, typer.Option(help="reference, zero, or a result.json path.")] = None,
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Solve one scenario and write OUTDIR/result.json and OUTDIR/trajectory.parquet."""
+
+    def body() -> int:
+        import avoidopt
+        from avoidopt.records import build_record, write_result
+
+        problem = avoidopt.compile(scenario)
+        sol = problem.solve(init=init)
+        record = build_record(problem, sol)
+        paths = write_result(record, outdir or Path("results") / problem.scenario.label)
+        summary = _summary(record, paths)
+        if as_json:
+            print(json.dumps(summary, indent=1))
+        else:
+            t = Table(title=f"avoidopt solve {problem.scenario.label}", show_header=False)
+            t.add_row("status", record["status"])
+            t.add_row("iterations", str(record["iterations"]))
+            t.add_row("objective", f"{record['objective']:.6g}")
+            t.add_row("variables / constraints",
+                      f"{record['sizes']['variables']} / {record['sizes']['constraints']}")
+            tm = record["timings"]
+            t.add_row("build / compile / solve (s)",
+                      f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}")
+            for name, g in summary["min_gauge"].items():
+                t.add_row(f"min gauge {name}", f"{g:.6f}")
+            t.add_row("certificate", "passed" if summary["certificate_passed"] else "FAILED")
+            t.add_row("result", str(paths["result"]))
+            out.print(t)
+        return EXIT_OK if record["status"] == "optimal" else EXIT_NOT_OPTIMAL
+
+    _run(debug, body)
+
+
+@app.command()
+def validate(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -> None:
+    """Load and check a scenario; report what it holds."""
+
+    def body() -> int:
+        from avoidopt.ocp import resolve
+        from avoidopt.scenario import load_scenario
+
+        sc = load_scenario(scenario)
+        data = resolve(sc)
+        info = {"scenario": sc.label, "file": sc.source, "aircraft": data.aircraft.id,
+                "N": data.N, "tf_s": data.N * data.dt_s, "integrator": data.integrator,
+                "prohibited_volumes": [{"name": pv.name, "kind": pv.kind} for pv in sc.pvs]}
+        if as_json:
+            print(json.dumps(info, indent=1))
+        else:
+            kinds = ", ".join(f"{pv.name} ({pv.kind})" for pv in sc.pvs) or "none"
+            out.print(f"ok: {sc.source}: aircraft {data.aircraft.id}, N={data.N}, "
+                      f"tf={data.N * data.dt_s:g} s, {data.integrator}; PVs: {kinds}",
+                      markup=False, highlight=False)
+        return EXIT_OK
+
+    _run(debug, body)
+
+
+@app.command()
+def show(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -> None:
+    """Build the Pyomo model and summarise it: sizes per block."""
+
+    def body() -> int:
+        import pyomo.environ as pyo
+
+        from avoidopt.ocp import build_model, resolve
+        from avoidopt.scenario import load_scenario
+
+        sc = load_scenario(scenario)
+        m = build_model(resolve(sc), name=sc.label)
+        rows = []
+        for kind in (pyo.Var, pyo.Constraint, pyo.Expression, pyo.Param):
+            for comp in m.component_objects(kind, descend_into=True):
+                rows.append({"component": comp.name, "type": kind.__name__, "size": len(comp),
+                             "doc": (comp.doc or "")})
+        if as_json:
+            print(json.dumps({"scenario": sc.label, "components": rows}, indent=1))
+        else:
+            t = Table(title=f"model {sc.label}")
+            for col in ("component", "type", "size"):
+                t.add_column(col)
+            for r in rows:
+                t.add_row(r["component"], r["type"], str(r["size"]))
+            nv = sum(r["size"] for r in rows if r["type"] == "Var")
+            nc = sum(r["size"] for r in rows if r["type"] == "Constraint")
+            t.add_row("total", "Var / Constraint", f"{nv} / {nc}")
+            out.print(t)
+        return EXIT_OK
+
+    _run(debug, body)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app()
+    except SystemExit:
+        raise
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()

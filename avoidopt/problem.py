@@ -1,0 +1,175 @@
+"""Compile once, solve many: the user-facing problem object.
+
+>>> import avoidopt
+>>> problem = avoidopt.compile("hemisphere")
+>>> solution = problem.solve()
+>>> solution.status
+'optimal'
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyomo.environ as pyo
+
+from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
+from avoidopt.errors import Problem as InputProblem
+from avoidopt.errors import ScenarioError
+from avoidopt.nlp import CompiledNLP, IpoptResult, compile_model, load_into_model, solve_nlp
+from avoidopt.ocp import (
+    OCPData,
+    apply_reference,
+    apply_trajectory,
+    apply_zero,
+    build_model,
+    resolve,
+    set_initial_condition,
+)
+from avoidopt.scenario import Scenario, load_scenario
+
+
+@dataclass
+class Solution:
+    """One solve of the avoidance problem, in SI units.
+
+    Attributes:
+        status: ``optimal``, ``acceptable``, ``infeasible``, ``iteration_limit``, ``time_limit``
+            or ``error``.
+        message: Ipopt's message.
+        iterations: Ipopt iterations.
+        objective: Cost (11) at the solution.
+        t_s: Node times (N + 1,), s.
+        x: States (N + 1, 6): xc, yc, zc (m), gamma, chi (rad), V (m/s).
+        u: Inputs (N, 3): alpha (rad), mu (rad), throttle.
+        u_f: Terminal input (3,).
+        x_ref: Reference trajectory (N + 1, 6).
+        y: Node duals per PV name, (N + 1, 3) in 1/m (absent for PVs in primal form).
+        eta: Terminal-ray dual per PV name, (3,) in 1/m.
+        init: Initialisation used.
+        timings: Seconds: ``build_s``, ``compile_s``, ``solve_s``, ``callback_s``.
+        ipopt: The raw driver result.
+    """
+
+    status: str
+    message: str
+    iterations: int
+    objective: float
+    t_s: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_f: np.ndarray
+    x_ref: np.ndarray
+    y: dict[str, np.ndarray]
+    eta: dict[str, np.ndarray]
+    init: str
+    timings: dict[str, float]
+    ipopt: IpoptResult = field(repr=False)
+
+    @property
+    def is_optimal(self) -> bool:
+        """Whether Ipopt reported an optimal point."""
+        return self.status == "optimal"
+
+
+class AvoidanceProblem:
+    """A scenario compiled once: Pyomo model plus compiled NLP, re-solvable with new data.
+
+    Attributes:
+        scenario: The scenario it was compiled from.
+        data: Its resolved numbers.
+        model: The Pyomo model (``model.x``, ``model.u``, ``model.y``, ``model.eta``, ...).
+        nlp: The compiled NLP.
+        timings: ``build_s`` and ``compile_s``.
+    """
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self.data: OCPData = resolve(scenario)
+        t = time.perf_counter()
+        self.model = build_model(self.data, name=scenario.label)
+        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.data.x0,
+                                                       self.data.u0)
+        apply_reference(self.model)
+        build_s = time.perf_counter() - t
+        self.nlp: CompiledNLP = compile_model(self.model)
+        self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
+
+    def set_state(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None) -> None:
+        """Set x(t0) and u(t0) (SI, rad) and recompute the reference; no rebuild."""
+        x0 = self.data.x0 if x0 is None else np.asarray(x0, float)
+        u0 = self.data.u0 if u0 is None else np.asarray(u0, float)
+        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, x0, u0)
+
+    def initialise(self, init: str | dict[str, Any] = "reference") -> str:
+        """Set the initial guess: ``reference``, ``zero``, or a result record / its path."""
+        m = self.model
+        if isinstance(init, str) and init in ("reference", "zero"):
+            (apply_reference if init == "reference" else apply_zero)(m)
+            return init
+        record = init
+        label = "result"
+        if isinstance(init, str | Path):
+            label = str(init)
+            try:
+                record = json.loads(Path(init).read_text(encoding="utf-8"))
+            except (OSError, ValueError) as exc:
+                raise ScenarioError([InputProblem(label, "init", f"cannot read result: {exc}")]) \
+                    from None
+        try:
+            traj = record["trajectory"]
+            x = np.column_stack([traj[s] for s in STATE_NAMES])
+            u = np.column_stack([traj[c] for c in INPUT_NAMES])[:-1]
+            u_f = np.asarray(record["terminal_input"], float)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ScenarioError([InputProblem(label, "trajectory", f"not a result record: {exc}")]) \
+                from None
+        if x.shape != (self.data.N + 1, 6):
+            raise ScenarioError([InputProblem(label, "trajectory",
+                                              f"has {x.shape[0]} nodes, problem has "
+                                              f"{self.data.N + 1}")])
+        apply_trajectory(m, x, u, u_f)
+        return f"result:{label}"
+
+    def solve(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
+              init: str | dict[str, Any] | None = None,
+              options: dict[str, Any] | None = None) -> Solution:
+        """Solve from x(t0) = ``x0`` with pilot input ``u0`` (defaults: the scenario's).
+
+        Args:
+            x0: Initial state (6,), SI units, angles in rad.
+            u0: Initial input (3,): alpha (rad), mu (rad), throttle.
+            init: Initial guess (default: the scenario's ``init``).
+            options: Ipopt options on top of the scenario's.
+        """
+        if x0 is not None or u0 is not None:
+            self.set_state(x0, u0)
+        used = self.initialise(self.scenario.init if init is None else init)
+        opts = {**self.scenario.solver.ipopt, **(options or {})}
+        res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
+        load_into_model(self.model, self.nlp, res)
+        return self._solution(res, used)
+
+    def _solution(self, res: IpoptResult, init: str) -> Solution:
+        m, d = self.model, self.data
+        x = np.array([[pyo.value(m.x[i, s]) for s in STATE_NAMES] for i in m.I])
+        u = np.array([[pyo.value(m.u[k, c]) for c in INPUT_NAMES] for k in m.K])
+        u_f = np.array([pyo.value(m.u_f[c]) for c in INPUT_NAMES])
+        y = {j: np.array([[pyo.value(m.y[i, j, dd]) for dd in m.D] for i in m.I])
+             for j in m.J_dual}
+        eta = {j: np.array([pyo.value(m.eta[j, dd]) for dd in m.D]) for j in m.J}
+        timings = {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s}
+        return Solution(res.status, res.message, res.iterations, res.objective, d.t_s, x, u,
+                        u_f, self.x_ref.copy(), y, eta, init, timings, res)
+
+
+def compile(scenario: Scenario | str | Path) -> AvoidanceProblem:  # noqa: A001
+    """Build and compile the avoidance problem of a scenario (object, file path or built-in name)."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    return AvoidanceProblem(scenario)

@@ -1,0 +1,91 @@
+"""The ``result.json`` record of one solve, and the trajectory table beside it."""
+
+from __future__ import annotations
+
+import platform
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
+from avoidopt.problem import AvoidanceProblem, Solution
+from avoidopt.records.io import write_json, write_parquet
+from avoidopt.scenario import scenario_hash
+from avoidopt.verify import check_record
+
+SCHEMA_VERSION = 1
+"""Version of the result record layout."""
+
+_PACKAGES = ("avoidopt", "numpy", "scipy", "pyomo", "casadi", "cyipopt-wheels", "pydantic")
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and the packages the result depends on."""
+    out = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "unknown"
+    return out
+
+
+def trajectory_columns(sol: Solution) -> dict[str, list[float]]:
+    """Columns of the trajectory table: N + 1 rows; inputs hold over the interval from
+    each node, the last row carries the terminal input u_f."""
+    cols: dict[str, list[float]] = {"t": sol.t_s.tolist()}
+    for n, s in enumerate(STATE_NAMES):
+        cols[s] = sol.x[:, n].tolist()
+    u_all = np.vstack([sol.u, sol.u_f])
+    for n, c in enumerate(INPUT_NAMES):
+        cols[c] = u_all[:, n].tolist()
+    return cols
+
+
+def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
+    """The self-describing record of a solve (plain JSON types)."""
+    sc = problem.scenario
+    nlp = problem.nlp
+    ref = {"t": sol.t_s.tolist(), **{s: sol.x_ref[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
+    pvs = []
+    p = sol.x[:, :3]
+    for pv in problem.data.pvs:
+        g = np.array([pv.gauge(p[i], t) for i, t in enumerate(sol.t_s)])
+        pvs.append({**pv.to_record(), "min_gauge": float(np.min(g)), "min_gauge_node": int(np.argmin(g))})
+    record: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "scenario": {"name": sc.label, "source": sc.source, "hash": scenario_hash(sc),
+                     "aircraft": problem.data.aircraft.id},
+        "status": sol.status,
+        "solver_message": sol.message,
+        "iterations": sol.iterations,
+        "objective": sol.objective,
+        "init": sol.init,
+        "timings": {k: float(v) for k, v in sol.timings.items()},
+        "sizes": {"variables": nlp.n, "constraints": nlp.m, "parameters": len(nlp.params),
+                  "jacobian_nonzeros": len(nlp.jac_rows), "hessian_nonzeros": len(nlp.hess_rows)},
+        "horizon": {"N": problem.data.N, "dt_s": problem.data.dt_s,
+                    "integrator": problem.data.integrator},
+        "units": {"position": "m", "angle": "rad", "speed": "m/s", "time": "s",
+                  "throttle": "fraction of T_max(z, V)"},
+        "trajectory": trajectory_columns(sol),
+        "terminal_input": sol.u_f.tolist(),
+        "reference": ref,
+        "prohibited_volumes": pvs,
+        "duals": {"y": {j: v.tolist() for j, v in sol.y.items()},
+                  "eta": {j: v.tolist() for j, v in sol.eta.items()}},
+        "versions": package_versions(),
+    }
+    record["certificate"] = check_record(record)
+    return record
+
+
+def write_result(record: dict[str, Any], outdir: Path) -> dict[str, Path]:
+    """Write ``result.json`` and ``trajectory.parquet`` into ``outdir`` (atomically)."""
+    outdir = Path(outdir)
+    paths = {"result": outdir / "result.json", "trajectory": outdir / "trajectory.parquet"}
+    write_parquet(paths["trajectory"], record["trajectory"])
+    write_json(paths["result"], record)
+    return paths

@@ -1,0 +1,75 @@
+"""Independent checks of a result record: uses only the record's numbers, no optimiser code.
+
+The gauges are recomputed from the canonical atoms stored in ``result.json``
+(``{"norm": ..., "H": ...}`` about ``center``), so a record can be checked on its own.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+GAUGE_TOL = 1e-6
+"""Allowed shortfall of a gauge below 1 (Ipopt's constraint tolerance and bound relaxation)."""
+
+
+def atom_gauge(norm: str, H: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Gauge of offsets ``d`` (..., 3) for one atom given by its norm name and matrix."""
+    hd = d @ np.asarray(H, float).T
+    if norm == "halfspace":
+        return np.maximum(hd.max(axis=-1), 0.0)
+    order = np.inf if norm == "inf" else float(norm)
+    return np.linalg.norm(hd, ord=order, axis=-1)
+
+
+def pv_gauge(pv: dict[str, Any], p: np.ndarray, t_s: np.ndarray | float = 0.0) -> np.ndarray:
+    """Gauge of positions ``p`` (..., 3) against a recorded PV at times ``t_s``."""
+    c = np.asarray(pv["center"], float)
+    v = np.asarray(pv.get("velocity", [0.0, 0.0, 0.0]), float)
+    t = np.asarray(t_s, float)[..., None]
+    d = np.asarray(p, float) - (c + t * v)
+    return np.max([atom_gauge(a["norm"], np.asarray(a["H"]), d) for a in pv["atoms"]], axis=0)
+
+
+def ray_min_gauge(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t0_s: float = 0.0,
+                  horizon_s: float = 3600.0) -> float:
+    """Smallest gauge along ``p + s v`` relative to the (possibly moving) PV, s in [0, horizon].
+
+    The gauge along a ray is convex in ``s`` for a fixed PV and for a PV moving at constant
+    velocity (the relative offset is affine in ``s``), so a bounded scalar search finds it.
+    """
+    c = np.asarray(pv["center"], float) + t0_s * np.asarray(pv.get("velocity", [0, 0, 0]), float)
+    w = np.asarray(v, float) - np.asarray(pv.get("velocity", [0, 0, 0]), float)
+    fixed = {**pv, "center": c.tolist(), "velocity": [0.0, 0.0, 0.0]}
+
+    def phi(s: float) -> float:
+        return float(pv_gauge(fixed, np.asarray(p, float) + s * w))
+
+    res = minimize_scalar(phi, bounds=(0.0, horizon_s), method="bounded",
+                          options={"xatol": 1e-9 * horizon_s})
+    return float(min(phi(0.0), res.fun, phi(horizon_s)))
+
+
+def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
+    """Check every node and the terminal ray of a record against every recorded PV.
+
+    Returns:
+        ``{"nodes": {...}, "terminal_ray": {...}, "passed": bool}`` with, per PV, the
+        smallest node gauge and the smallest gauge along the terminal ray.
+    """
+    tr = record["trajectory"]
+    t = np.asarray(tr["t"], float)
+    p = np.column_stack([tr["xc"], tr["yc"], tr["zc"]])
+    gam, chi, V = (float(tr[k][-1]) for k in ("gamma", "chi", "V"))
+    v_N = V * np.array([np.cos(gam) * np.cos(chi), np.cos(gam) * np.sin(chi), np.sin(gam)])
+    nodes, ray = {}, {}
+    for pv in record["prohibited_volumes"]:
+        g = pv_gauge(pv, p, t)
+        nodes[pv["name"]] = {"min_gauge": float(g.min()), "node": int(g.argmin()),
+                             "passed": bool(g.min() >= 1.0 - tol)}
+        r = ray_min_gauge(pv, p[-1], v_N, t0_s=float(t[-1]))
+        ray[pv["name"]] = {"min_gauge": r, "passed": bool(r >= 1.0 - tol)}
+    passed = all(v["passed"] for v in nodes.values()) and all(v["passed"] for v in ray.values())
+    return {"tolerance": tol, "nodes": nodes, "terminal_ray": ray, "passed": passed}
