@@ -74,7 +74,8 @@ def solve(
     outdir: Annotated[Path | None, typer.Option("-o", "--outdir",
                                                 help="Folder for result.json (default "
                                                      "results/<scenario>).")] = None,
-    init: Annotated[str | None, typer.Option(help="reference, zero, or a result.json path.")] = None,
+    init: Annotated[str | None,
+                    typer.Option(help="reference, zero, or a result.json path.")] = None,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:

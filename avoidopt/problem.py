@@ -127,8 +127,8 @@ class AvoidanceProblem:
             u = np.column_stack([traj[c] for c in INPUT_NAMES])[:-1]
             u_f = np.asarray(record["terminal_input"], float)
         except (KeyError, TypeError, ValueError) as exc:
-            raise ScenarioError([InputProblem(label, "trajectory", f"not a result record: {exc}")]) \
-                from None
+            raise ScenarioError(
+                [InputProblem(label, "trajectory", f"not a result record: {exc}")]) from None
         if x.shape != (self.data.N + 1, 6):
             raise ScenarioError([InputProblem(label, "trajectory",
                                               f"has {x.shape[0]} nodes, problem has "
@@ -169,7 +169,7 @@ class AvoidanceProblem:
 
 
 def compile(scenario: Scenario | str | Path) -> AvoidanceProblem:  # noqa: A001
-    """Build and compile the avoidance problem of a scenario (object, file path or built-in name)."""
+    """Build and compile the avoidance problem of a scenario (object, path or built-in name)."""
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     return AvoidanceProblem(scenario)

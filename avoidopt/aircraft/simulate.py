@@ -42,7 +42,7 @@ def simulate_held(
 
 
 def trim(ac: AircraftData, x: np.ndarray, mu_rad: float) -> tuple[float, float]:
-    """Angle of attack (rad) and throttle holding gamma_dot = V_dot = 0 at state ``x`` and bank ``mu_rad``.
+    """Angle of attack (rad) and throttle giving gamma_dot = V_dot = 0 at ``x`` and bank ``mu_rad``.
 
     Raises:
         ValueError: When no trim exists (for example the throttle it needs is outside [0, 1]).

@@ -16,7 +16,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import pyomo.core.expr as EXPR
+import pyomo.core.expr as EXPR  # noqa: N812 (Pyomo's own convention)
 import pyomo.environ as pyo
 from pyomo.core.base.expression import ExpressionData
 from pyomo.core.base.param import ParamData

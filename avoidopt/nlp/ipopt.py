@@ -117,7 +117,9 @@ def solve_nlp(
         nlp: The compiled NLP.
         x0: Initial point (default: the Pyomo variables' current values, 0 where unset).
         options: Ipopt options on top of :data:`DEFAULT_OPTIONS`.
-        mult_g, mult_x_L, mult_x_U: Initial multipliers (for ``warm_start_init_point``).
+        mult_g: Initial constraint multipliers (for ``warm_start_init_point``).
+        mult_x_L: Initial lower-bound multipliers.
+        mult_x_U: Initial upper-bound multipliers.
         option_source: File named in errors about bad options.
 
     Raises:

@@ -96,6 +96,12 @@ def resolve(scenario: Scenario) -> OCPData:
             a_trim, t_trim = trim(ac, x0, mu0)
         except ValueError as exc:
             raise ScenarioError([Problem(scenario.source, "initial_input", str(exc))]) from None
+        lo, hi = ac.limits.alpha_min_deg, ac.limits.alpha_max_deg
+        if ui.alpha_deg is None and not lo <= np.degrees(a_trim) <= hi:
+            raise ScenarioError([Problem(
+                scenario.source, "initial_input",
+                f"no trim within the alpha limits: trimmed alpha {np.degrees(a_trim):.1f} deg is "
+                f"outside [{lo:g}, {hi:g}] deg; give alpha_deg and throttle explicitly")])
         alpha0 = a_trim if alpha0 is None else alpha0
         throttle0 = t_trim if throttle0 is None else throttle0
     u0 = np.array([alpha0, mu0, throttle0])

@@ -66,8 +66,8 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
 
     # ---- parameters (mutable: re-solve without rebuilding) ----
     m.dt_s = pyo.Param(initialize=dt)
-    m.x_init = pyo.Param(m.S, mutable=True, initialize=dict(zip(STATE_NAMES, data.x0)))
-    m.u_init = pyo.Param(m.C, mutable=True, initialize=dict(zip(INPUT_NAMES, data.u0)))
+    m.x_init = pyo.Param(m.S, mutable=True, initialize=dict(zip(STATE_NAMES, data.x0, strict=True)))
+    m.u_init = pyo.Param(m.C, mutable=True, initialize=dict(zip(INPUT_NAMES, data.u0, strict=True)))
     m.x_ref = pyo.Param(m.I, m.S, mutable=True, initialize=0.0)
     m.u_ref = pyo.Param(m.K, m.C, mutable=True, initialize=0.0)
     m.pv_center = pyo.Param(m.J, m.D, mutable=True, initialize=0.0)
@@ -183,7 +183,9 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
                 sum(w(j, a) ** 2 for a in idx) <= 1.0
         if b.kind in ("l1", "simplex"):
             return sum(w(j, a) for a in idx) <= scale
-        return sum(w(j, a) ** b.q for a in idx) <= scale ** b.q  # lq
+        # lq: |w|^q written as (w^2)^(q/2), defined for the tiny negative values that Ipopt's
+        # bound relaxation allows on the (nonnegative) split coordinates
+        return sum((w(j, a) ** 2) ** (b.q / 2) for a in idx) <= scale ** b.q
 
     def atom_of(j, a):
         return block_of[(j, a)].atom
@@ -224,10 +226,10 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
         _STEADY, rule=lambda _, s: f_N[STATE_NAMES.index(s)] == 0.0)
 
     # ---- cost, Eq. (11) ----
-    unit = dict(zip(STATE_NAMES, data.x_unit))
-    Q = dict(zip(STATE_NAMES, data.Q))
-    P = dict(zip(STATE_NAMES, data.P))
-    R = dict(zip(INPUT_NAMES, data.R))
+    unit = dict(zip(STATE_NAMES, data.x_unit, strict=True))
+    Q = dict(zip(STATE_NAMES, data.Q, strict=True))
+    P = dict(zip(STATE_NAMES, data.P, strict=True))
+    R = dict(zip(INPUT_NAMES, data.R, strict=True))
 
     def dx2(i, s):
         return ((m.x[i, s] - m.x_ref[i, s]) / unit[s]) ** 2

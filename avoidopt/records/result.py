@@ -33,8 +33,11 @@ def package_versions() -> dict[str, str]:
 
 
 def trajectory_columns(sol: Solution) -> dict[str, list[float]]:
-    """Columns of the trajectory table: N + 1 rows; inputs hold over the interval from
-    each node, the last row carries the terminal input u_f."""
+    """Columns of the trajectory table, N + 1 rows.
+
+    Inputs hold over the interval that starts at their node; the last row carries the
+    terminal input u_f.
+    """
     cols: dict[str, list[float]] = {"t": sol.t_s.tolist()}
     for n, s in enumerate(STATE_NAMES):
         cols[s] = sol.x[:, n].tolist()
@@ -48,12 +51,14 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
     """The self-describing record of a solve (plain JSON types)."""
     sc = problem.scenario
     nlp = problem.nlp
-    ref = {"t": sol.t_s.tolist(), **{s: sol.x_ref[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
+    ref = {"t": sol.t_s.tolist(),
+           **{s: sol.x_ref[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
     pvs = []
     p = sol.x[:, :3]
     for pv in problem.data.pvs:
         g = np.array([pv.gauge(p[i], t) for i, t in enumerate(sol.t_s)])
-        pvs.append({**pv.to_record(), "min_gauge": float(np.min(g)), "min_gauge_node": int(np.argmin(g))})
+        pvs.append({**pv.to_record(), "min_gauge": float(np.min(g)),
+                    "min_gauge_node": int(np.argmin(g))})
     record: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "scenario": {"name": sc.label, "source": sc.source, "hash": scenario_hash(sc),

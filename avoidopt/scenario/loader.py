@@ -25,16 +25,14 @@ def _key_path(loc: tuple[Any, ...], data: Any) -> tuple[tuple[Any, ...], str]:
     keys: list[Any] = []
     node = data
     for part in loc:
-        if isinstance(node, dict) and part in node:
+        in_dict = isinstance(node, dict) and part in node
+        in_list = isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node)
+        if in_dict or in_list:
             node = node[part]
             keys.append(part)
-        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
-            node = node[part]
+        elif isinstance(node, dict | list) and not (isinstance(part, str) and part in _TAG_NAMES):
             keys.append(part)
-        elif isinstance(node, dict | list):
-            if not (isinstance(part, str) and part in _TAG_NAMES):
-                keys.append(part)
-                node = None
+            node = None
     return tuple(keys), format_path(keys)
 
 
@@ -122,10 +120,33 @@ def parse_scenario(text: str, file: str = "<input>", base_dir: Path | None = Non
         raise ScenarioError([Problem(file, "", f"invalid YAML: {msg}", line)]) from None
     if data is None:
         raise ScenarioError([Problem(file, "", "file is empty")])
+    return validate_scenario(data, file, base_dir, default_name, _line_index(text))
+
+
+def _merge(base: Any, changes: Any) -> Any:
+    if isinstance(base, dict) and isinstance(changes, dict):
+        return {**base, **{k: _merge(base.get(k), v) for k, v in changes.items()}}
+    return changes
+
+
+def scenario_with(scenario: Scenario, changes: dict[str, Any]) -> Scenario:
+    """A validated copy of ``scenario`` with nested ``changes`` merged in.
+
+    Example: ``scenario_with(sc, {"horizon": {"integrator": "rk4"}})``.
+    """
+    data = _merge(scenario.model_dump(mode="json", exclude_none=True), changes)
+    base = Path(scenario.source).parent if scenario.source != "<input>" else None
+    return validate_scenario(data, scenario.source, base, scenario.label)
+
+
+def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = None,
+                      default_name: str | None = None,
+                      lines: dict[tuple[Any, ...], int] | None = None) -> Scenario:
+    """Validate already-parsed scenario data and lower its PVs; see :func:`load_scenario`."""
+    lines = lines or {}
     if not isinstance(data, dict):
         raise ScenarioError([Problem(file, "", f"top level must be a mapping, got "
                                      f"{type(data).__name__}")])
-    lines = _line_index(text)
     problems: list[Problem] = []
     try:
         scenario = Scenario.model_validate(data)

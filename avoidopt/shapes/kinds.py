@@ -108,7 +108,7 @@ class Cylinder:
 
 
 def chebyshev_center(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
-    """Centre and radius (m) of the largest ball inside ``A p <= b`` (radius <= 0: empty interior)."""
+    """Centre and radius (m) of the largest ball in ``A p <= b`` (radius <= 0: no interior)."""
     norms = np.linalg.norm(A, axis=1)
     c = np.array([0, 0, 0, -1.0])
     res = linprog(c, A_ub=np.hstack([A, norms[:, None]]), b_ub=b,
@@ -154,7 +154,8 @@ class Polytope:
         slack = b - A @ center_m
         if np.any(slack <= 0):
             rows = np.flatnonzero(slack <= 0).tolist()
-            raise ShapeError(f"centre {center_m.tolist()} is not interior (rows {rows} of A p <= b)")
+            raise ShapeError(f"centre {center_m.tolist()} is not interior "
+                             f"(rows {rows} of A p <= b)")
         if rotation is not None:
             # p_world = c + R (p_body - c)  =>  A R^T (p - c) <= b - A c
             A = A @ np.asarray(rotation).T
@@ -172,7 +173,8 @@ class Polytope:
         try:
             hull = ConvexHull(V)
         except QhullError as exc:
-            raise ShapeError("vertices are degenerate (coplanar or collinear): no 3-D hull") from exc
+            raise ShapeError("vertices are degenerate (coplanar or collinear): no 3-D hull") \
+                from exc
         inner = sorted(set(range(len(V))) - set(hull.vertices.tolist()))
         if inner:
             raise ShapeError(f"vertex set is not convex: vertices {inner} lie inside the hull")

@@ -22,7 +22,7 @@ def _is_polyhedral(atoms: tuple[Atom, ...]) -> bool:
 
 
 def support(pv: CanonicalPV, y: np.ndarray) -> float:
-    """Support function of the PV about its centre, ``sup { y^T d : d in C }`` (inf if unbounded)."""
+    """Support function of the PV about its centre, ``sup { y^T d : d in C }`` (inf: unbounded)."""
     y = np.asarray(y, dtype=float).reshape(3)
     atoms = pv.atoms
     if len(atoms) == 1 and not atoms[0].is_halfspace and atoms[0].H.shape[0] == 3:
@@ -79,7 +79,8 @@ def support(pv: CanonicalPV, y: np.ndarray) -> float:
     return float("inf") if best > 0.1 * _BIG_M * np.linalg.norm(y) else float(best)
 
 
-def polar_max(pv: CanonicalPV, d: np.ndarray, v: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+def polar_max(pv: CanonicalPV, d: np.ndarray,
+              v: np.ndarray | None = None) -> tuple[float, np.ndarray]:
     """Maximise ``d^T y`` over ``y`` in the polar set (and ``v^T y >= 0`` when ``v`` is given).
 
     The polar set is parameterised as in ARCHITECTURE.md section 2, ``y = sum_k H_k^T w_k``

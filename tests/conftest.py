@@ -1,0 +1,29 @@
+"""Shared fixtures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
+PAPER_SCENARIOS = ["hemisphere", "hemisphere-cylinder", "polyhedron", "urban"]
+
+
+@pytest.fixture(scope="session")
+def solved():
+    """Solve each paper scenario once per session: name -> (problem, solution, record)."""
+    import avoidopt
+    from avoidopt.records import build_record
+
+    cache = {}
+
+    def get(name: str):
+        if name not in cache:
+            problem = avoidopt.compile(ROOT / "scenarios" / f"{name}.yaml")
+            sol = problem.solve()
+            cache[name] = (problem, sol, build_record(problem, sol))
+        return cache[name]
+
+    return get

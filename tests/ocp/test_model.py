@@ -1,0 +1,105 @@
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+
+import avoidopt
+from avoidopt.aircraft import INPUT_NAMES, STATE_NAMES
+from avoidopt.ocp import apply_reference, build_model, resolve, set_initial_condition
+from avoidopt.scenario import load_scenario, scenario_with
+
+
+def _count(m, kind):
+    return sum(1 for _ in m.component_data_objects(kind, active=True))
+
+
+def test_components_are_named_for_the_mathematics():
+    m = build_model(resolve(load_scenario("urban")))
+    for name in ("x", "u", "u_f", "y", "eta", "y_w", "eta_w", "x_init", "u_init", "x_ref",
+                 "u_ref", "pv_center", "pv_G", "initial_state", "continuity", "input_rate",
+                 "gamma_rate", "node_exclusion", "node_polar", "terminal_ray_offset",
+                 "terminal_ray_direction", "terminal_polar", "terminal_steady", "cost"):
+        assert hasattr(m, name), name
+    # the finite cylinder has two atoms, so it gets atom scales t and a total
+    assert len(m.node_polar_total) == 51 and len(m.terminal_polar_total) == 1
+
+
+def test_hemisphere_sizes():
+    # 51 x 6 states, 50 x 3 inputs, 3 terminal inputs, 51 x 3 node duals, 3 terminal duals
+    m = build_model(resolve(load_scenario("hemisphere")))
+    assert _count(m, pyo.Var) == 306 + 150 + 3 + 153 + 3
+    # 6 initial, 300 continuity, 51 x 3 input rates, 50 gamma rates, 51 exclusions,
+    # 51 polar, terminal: offset, direction, polar, 3 steady
+    assert _count(m, pyo.Constraint) == 6 + 300 + 153 + 50 + 51 + 51 + 1 + 1 + 1 + 3
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk2", "rk4"])
+def test_reference_satisfies_continuity(integrator):
+    sc = scenario_with(load_scenario("hemisphere"), {"horizon": {"integrator": integrator}})
+    data = resolve(sc)
+    m = build_model(data)
+    set_initial_condition(m, data, data.x0, data.u0)
+    apply_reference(m)
+    defects = [abs(pyo.value(c.body) - pyo.value(c.upper)) for c in m.continuity.values()]
+    assert max(defects) < 1e-8
+    initial = [abs(pyo.value(c.body) - pyo.value(c.upper)) for c in m.initial_state.values()]
+    assert max(initial) < 1e-12
+
+
+def test_terminal_bounds_and_rates_from_the_paper():
+    m = build_model(resolve(load_scenario("hemisphere")))
+    N = m.I.last()
+    assert m.x[N, "zc"].lb == 50.0
+    assert np.degrees([m.x[N, "gamma"].lb, m.x[N, "gamma"].ub]) == pytest.approx([0.0, 5.0])
+    assert np.degrees(m.u[0, "mu"].ub) == pytest.approx(20.0)
+    assert np.degrees(m.x[3, "gamma"].ub) == pytest.approx(20.0)
+
+
+def test_resolve_without_rebuild_moves_with_new_state():
+    problem = avoidopt.compile("hemisphere")
+    nlp_id = id(problem.nlp)
+    a = problem.solve()
+    x0 = problem.data.x0.copy()
+    x0[1] -= 60.0  # start 60 m to the right
+    b = problem.solve(x0=x0)
+    assert id(problem.nlp) == nlp_id
+    assert a.status == b.status == "optimal"
+    assert b.x[0, 1] == pytest.approx(-60.0)
+    assert not np.allclose(a.x, b.x)
+    # the reference follows the new state
+    assert b.x_ref[0, 1] == pytest.approx(-60.0)
+
+
+def test_solution_in_pyomo_after_solve():
+    problem = avoidopt.compile("hemisphere")
+    sol = problem.solve()
+    m = problem.model
+    N = m.I.last()
+    assert pyo.value(m.x[N, "V"]) == pytest.approx(sol.x[-1, 5])
+    assert pyo.value(m.u_f["mu"]) == pytest.approx(0.0, abs=1e-6)  # wings level at the end
+    # the node dual is a certificate: (p - c)^T y >= 1 and y in the polar set
+    pv = problem.data.pvs[0]
+    for i in m.I:
+        y = sol.y[pv.name][i]
+        d = sol.x[i, :3] - pv.center
+        assert d @ y >= 1 - 1e-6
+        assert np.linalg.norm(np.linalg.solve(pv.atoms[0].H.T, y)) <= 1 + 1e-6
+    assert set(STATE_NAMES) == set(m.S) and set(INPUT_NAMES) == set(m.C)
+
+
+def test_primal_exclusion_form_agrees():
+    sc = load_scenario("hemisphere")
+    dual = avoidopt.compile(sc).solve()
+    sc2 = scenario_with(sc, {"solver": {"exclusion": "primal"}})
+    problem = avoidopt.compile(sc2)
+    assert len(problem.model.y_w) == 0
+    primal = problem.solve()
+    assert primal.status == "optimal"
+    assert primal.objective == pytest.approx(dual.objective, rel=1e-4)
+
+
+def test_zero_initialisation_reaches_the_same_solution():
+    problem = avoidopt.compile("hemisphere")
+    ref = problem.solve(init="reference")
+    zero = problem.solve(init="zero")
+    assert zero.status == "optimal"
+    assert zero.objective == pytest.approx(ref.objective, rel=1e-4)

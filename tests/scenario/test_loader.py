@@ -1,0 +1,150 @@
+import textwrap
+
+import numpy as np
+import pytest
+
+from avoidopt.errors import ScenarioError
+from avoidopt.ocp import resolve
+from avoidopt.scenario import load_scenario, parse_scenario, scenario_hash
+from tests.conftest import SCENARIOS
+
+GOOD = textwrap.dedent("""\
+    initial_state:
+      zc_m: 150.0
+      V_mps: 130.0
+    prohibited_volumes:
+      - kind: hemisphere
+        center_m: [1500.0, 0.0, 0.0]
+        radius_m: 250.0
+""")
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_every_shipped_scenario_loads_and_its_reference_penetrates(path):
+    sc = load_scenario(path)
+    data = resolve(sc)
+    x_ref, _ = data.reference()
+    gauges = [pv.gauge(x_ref[:, :3]).min() for pv in sc.pvs]
+    assert min(gauges) < 1.0, "the reference trajectory must enter a PV"
+
+
+def test_builtin_names_resolve():
+    assert load_scenario("hemisphere").label == "hemisphere"
+
+
+def test_defaults_follow_the_paper():
+    sc = parse_scenario(GOOD)
+    d = resolve(sc)
+    assert d.N == 50 and d.dt_s == pytest.approx(0.4) and d.integrator == "rk2"
+    assert np.degrees(d.u_ub[1]) == pytest.approx(20.0)
+    assert np.degrees(d.x_ub[3]) == pytest.approx(20.0)
+    assert d.xN_lb[2] == 50.0
+    assert np.degrees([d.xN_lb[3], d.xN_ub[3]]) == pytest.approx([0.0, 5.0])
+    assert list(d.Q) == [1.0] * 6 and list(d.R) == [1.0] * 3
+    assert d.x_unit[0] == 1000.0  # positions in km in the cost
+
+
+def test_scenario_is_frozen_and_hash_is_stable():
+    a, b = parse_scenario(GOOD), parse_scenario(GOOD)
+    assert scenario_hash(a) == scenario_hash(b)
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError):
+        a.horizon = None
+
+
+def _problems(text, tmp_path, name="s.yaml"):
+    f = tmp_path / name
+    f.write_text(text)
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(f)
+    return exc.value.problems
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match="file not found"):
+        load_scenario(tmp_path / "nope.yaml")
+
+
+def test_empty_file(tmp_path):
+    (p,) = _problems("", tmp_path)
+    assert "empty" in p.message
+
+
+def test_invalid_yaml_names_line(tmp_path):
+    (p,) = _problems("initial_state: {zc_m: 1\nfoo: [", tmp_path)
+    assert "invalid YAML" in p.message and p.line is not None
+
+
+def test_python_tag_is_refused(tmp_path):
+    (p,) = _problems("initial_state: !!python/object/apply:os.system ['echo hi']\n", tmp_path)
+    assert "invalid YAML" in p.message
+
+
+def test_all_problems_at_once_with_paths_and_lines(tmp_path):
+    text = textwrap.dedent("""\
+        initial_state:
+          zc_m: 150.0
+          V_mps: -3
+          colour: red
+        horizon:
+          N: many
+        prohibited_volumes:
+          - kind: hemisphere
+            center_m: [0.0, 0.0, 0.0]
+            radius_m: -5
+          - kind: cylinder
+            center_xy_m: [.nan, 0.0]
+            radius_m: 10
+    """)
+    probs = _problems(text, tmp_path)
+    by_path = {p.path: p for p in probs}
+    assert by_path["initial_state.V_mps"].line == 3
+    assert by_path["initial_state.colour"].line == 4
+    assert "horizon.N" in by_path
+    assert by_path["prohibited_volumes[0].radius_m"].line == 10
+    assert any(p.startswith("prohibited_volumes[1].center_xy_m") for p in by_path)
+    assert all(p.file.endswith("s.yaml") for p in probs)
+
+
+def test_missing_required_field(tmp_path):
+    probs = _problems("initial_state:\n  zc_m: 100\n", tmp_path)
+    assert [p.path for p in probs] == ["initial_state.V_mps"]
+
+
+def test_unknown_aircraft(tmp_path):
+    (p,) = _problems("aircraft: a380-9000\n" + GOOD, tmp_path)
+    assert p.path == "aircraft" and "unknown aircraft" in p.message and p.line == 1
+
+
+def test_unknown_pv_kind(tmp_path):
+    probs = _problems(GOOD.replace("hemisphere", "torus"), tmp_path)
+    assert probs[0].path.startswith("prohibited_volumes[0]")
+
+
+def test_non_convex_vertices_and_center_not_interior(tmp_path):
+    text = GOOD + (
+        "  - kind: polytope\n"
+        "    vertices_m: [[0,0,0],[10,0,0],[0,10,0],[0,0,10],[1,1,1]]\n"
+        "  - kind: polytope\n"
+        "    A: [[1,0,0],[-1,0,0],[0,1,0],[0,-1,0],[0,0,1],[0,0,-1]]\n"
+        "    b: [1,1,1,1,1,1]\n"
+        "    center_m: [5, 0, 0]\n"
+    )
+    probs = _problems(text, tmp_path)
+    assert {p.path for p in probs} == {"prohibited_volumes[1]", "prohibited_volumes[2]"}
+    assert any("not convex" in p.message for p in probs)
+    assert any("not interior" in p.message for p in probs)
+
+
+def test_duplicate_names(tmp_path):
+    text = GOOD.replace("  - kind", "  - name: a\n    kind") * 1
+    text += "  - name: a\n    kind: cylinder\n    center_xy_m: [0, 500]\n    radius_m: 20\n"
+    probs = _problems(text, tmp_path)
+    assert probs[0].path == "prohibited_volumes[1].name"
+
+
+def test_untrimmable_initial_input():
+    sc = parse_scenario(GOOD.replace("V_mps: 130.0", "V_mps: 40.0"))
+    with pytest.raises(ScenarioError, match="no trim"):
+        resolve(sc)

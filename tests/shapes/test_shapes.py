@@ -1,0 +1,148 @@
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from avoidopt.errors import ShapeError
+from avoidopt.shapes import (
+    Box,
+    Cylinder,
+    NormBall,
+    Polytope,
+    polar_max,
+    ray_min_gauge,
+    rotation,
+    support,
+)
+
+angles = st.floats(-np.pi, np.pi)
+sizes = st.floats(20.0, 400.0)
+coords = st.floats(-800.0, 800.0)
+vec3 = st.tuples(coords, coords, coords).map(np.array)
+
+
+@st.composite
+def shapes(draw):
+    kind = draw(st.sampled_from(["ball2", "ball1", "ballinf", "ballp", "box", "cyl", "fcyl",
+                                 "poly"]))
+    c = np.array(draw(st.tuples(coords, coords, st.floats(0, 300))))
+    R = rotation(draw(angles), draw(angles), draw(angles))
+    radii = np.array(draw(st.tuples(sizes, sizes, sizes)))
+    if kind.startswith("ball"):
+        p = {"ball2": 2.0, "ball1": 1.0, "ballinf": np.inf,
+             "ballp": draw(st.floats(1.2, 6.0))}[kind]
+        return NormBall(c, radii, p, R).canonical(kind)
+    if kind == "box":
+        return Box(c, radii, R).canonical(kind)
+    if kind == "cyl":
+        return Cylinder(c[:2], radii[0]).canonical(kind)
+    if kind == "fcyl":
+        return Cylinder(c[:2], radii[0], c[2], radii[1]).canonical(kind)
+    n = draw(st.integers(5, 12))
+    pts = np.array(draw(st.lists(st.tuples(coords, coords, coords), min_size=n, max_size=n)))
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(pts)
+    except QhullError:
+        return Box(c, radii, R).canonical("box")
+    if hull.volume < 1e4:
+        return Box(c, radii, R).canonical("box")
+    return Polytope.from_vertices(pts[hull.vertices]).canonical(kind)
+
+
+SETTINGS = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@SETTINGS
+@given(pv=shapes(), p=vec3)
+def test_gauge_equals_polar_support(pv, p):
+    """Lemma 2: gauge_C(d) = max { d^T y : y in C° }; so gauge >= 1 iff a certificate y exists."""
+    d = p - pv.center
+    g = float(pv.gauge(p))
+    val, y = polar_max(pv, d)
+    assert val == pytest.approx(g, rel=1e-4, abs=1e-6)
+    if g >= 1.0 + 1e-3:
+        assert d @ y >= 1.0  # the certificate of Eq. (10)
+    if g <= 1.0 - 1e-3:
+        assert val < 1.0  # no certificate exists inside
+
+
+@SETTINGS
+@given(pv=shapes(), p=vec3, v=vec3)
+def test_ray_condition_matches_primal(pv, p, v):
+    """Proposition 1: min_beta gauge(d + beta v) = max { d^T y : y in C°, v^T y >= 0 }."""
+    v = v / max(np.linalg.norm(v), 1e-9)
+    d = p - pv.center
+    primal = ray_min_gauge(pv, d, v, horizon=1e5)
+    dual, y = polar_max(pv, d, v)
+    assert dual == pytest.approx(primal, rel=1e-3, abs=1e-4)
+    if primal >= 1.0 + 1e-3:
+        assert d @ y >= 1.0 and v @ y >= -1e-7
+
+
+def test_hemisphere_gauge_and_support():
+    pv = NormBall(np.array([0.0, 0.0, 0.0]), np.full(3, 250.0), kind="hemisphere").canonical("h")
+    assert pv.gauge(np.array([250.0, 0, 0])) == pytest.approx(1.0)
+    assert pv.gauge(np.array([0.0, 125.0, 0])) == pytest.approx(0.5)
+    assert support(pv, np.array([0.0, 0.0, 2.0])) == pytest.approx(500.0)
+
+
+def test_rotated_box_corners_on_boundary():
+    R = rotation(np.radians(30), np.radians(10), np.radians(-5))
+    size = np.array([120.0, 80.0, 300.0])
+    c = np.array([100.0, 50.0, 150.0])
+    pv = Box(c, size, R).canonical("b")
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            corner = c + R @ (np.array([sx, sy, 1]) * size / 2)
+            assert pv.gauge(corner) == pytest.approx(1.0)
+    assert pv.gauge(c + R @ np.array([0, 0, 151.0])) > 1.0
+
+
+def test_polytope_from_vertices_and_halfspaces_agree():
+    V = np.array([[x, y, z] for x in (0, 100) for y in (0, 50) for z in (0, 200)], float)
+    a = Polytope.from_vertices(V).canonical("a")
+    A = np.vstack([np.eye(3), -np.eye(3)])
+    b = np.array([100, 50, 200, 0, 0, 0], float)
+    h = Polytope.from_halfspaces(A, b).canonical("h")
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-50, 250, (200, 3))
+    assert np.array_equal(a.contains(pts), h.contains(pts))
+    assert np.all(np.isclose(a.gauge(V), 1.0))
+
+
+def test_finite_cylinder_is_disc_and_slab():
+    pv = Cylinder(np.array([0.0, 0.0]), 100.0, 20.0, 300.0).canonical("c")
+    assert [at.norm for at in pv.atoms] == ["2", "inf"]
+    assert pv.center[2] == pytest.approx(170.0)
+    assert pv.contains(np.array([50.0, 0, 100]))
+    assert not pv.contains(np.array([50.0, 0, 330]))
+    assert not pv.contains(np.array([50.0, 0, 10]))
+    assert not pv.contains(np.array([101.0, 0, 100]))
+
+
+def test_infinite_cylinder_is_unbounded_upwards():
+    pv = Cylinder(np.array([0.0, 0.0]), 100.0).canonical("c")
+    assert pv.contains(np.array([0.0, 0.0, 1e6]))
+    assert support(pv, np.array([0.0, 0.0, 1.0])) == float("inf")
+
+
+@pytest.mark.parametrize(
+    "build, match",
+    [
+        (lambda: Polytope.from_vertices(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.0]])),
+         "degenerate"),
+        (lambda: Polytope.from_vertices(np.array(
+            [[0, 0, 0], [10, 0, 0], [0, 10, 0], [0, 0, 10], [1, 1, 1.0]])), "not convex"),
+        (lambda: Polytope.from_halfspaces(np.vstack([np.eye(3), -np.eye(3)]),
+                                          np.ones(6), center_m=[5, 0, 0]), "not interior"),
+        (lambda: Polytope.from_halfspaces(np.vstack([np.eye(3), -np.eye(3)]),
+                                          np.array([1, 1, 1, -2, 0, 0.0])), "interior"),
+        (lambda: NormBall(np.zeros(3), np.array([1.0, -1.0, 1.0])).canonical("x"), "> 0"),
+        (lambda: Cylinder(np.zeros(2), 0.0).canonical("x"), "> 0"),
+    ],
+)
+def test_bad_shapes_are_rejected(build, match):
+    with pytest.raises(ShapeError, match=match):
+        build()

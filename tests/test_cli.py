@@ -1,0 +1,145 @@
+"""The command line: exit codes, records, error format. Also the end-to-end paper scenarios."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+from typer.testing import CliRunner
+
+from avoidopt.cli import app
+from tests.conftest import PAPER_SCENARIOS, ROOT
+
+runner = CliRunner()
+
+
+# ---- an independent check of result.json: numpy and scipy only, nothing from avoidopt ----
+def _gauge(pv, p):
+    d = np.atleast_2d(p) - np.asarray(pv["center"])
+    out = []
+    for atom in pv["atoms"]:
+        hd = d @ np.asarray(atom["H"]).T
+        if atom["norm"] == "halfspace":
+            out.append(np.maximum(hd.max(axis=1), 0.0))
+        else:
+            q = np.inf if atom["norm"] == "inf" else float(atom["norm"])
+            out.append(np.linalg.norm(hd, ord=q, axis=1))
+    return np.max(out, axis=0)
+
+
+def _check_record_independently(rec, tol=1e-6):
+    tr = rec["trajectory"]
+    n = len(tr["t"])
+    assert rec["horizon"]["N"] + 1 == n
+    for key in ("t", "xc", "yc", "zc", "gamma", "chi", "V", "alpha", "mu", "throttle"):
+        assert len(tr[key]) == n
+    p = np.column_stack([tr["xc"], tr["yc"], tr["zc"]])
+    g, c, V = tr["gamma"][-1], tr["chi"][-1], tr["V"][-1]
+    v = V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
+    for pv in rec["prohibited_volumes"]:
+        assert not any(pv["velocity"])
+        nodes = _gauge(pv, p)
+        assert nodes.min() >= 1 - tol, f"node {nodes.argmin()} inside {pv['name']}"
+        assert pv["min_gauge"] == pytest.approx(nodes.min(), abs=1e-9)
+        # the gauge along the ray is convex in s: sample, then refine around the best sample
+        s = np.linspace(0.0, 600.0, 6001)  # ten minutes of straight flight
+        along = _gauge(pv, p[-1] + s[:, None] * v)
+        k = int(along.argmin())
+        lo, hi = s[max(k - 1, 0)], s[min(k + 1, len(s) - 1)]
+        best = minimize_scalar(lambda t, pv=pv: float(_gauge(pv, p[-1] + t * v)[0]),
+                               bounds=(lo, hi), method="bounded").fun
+        assert min(along.min(), best) >= 1 - tol, f"terminal ray enters {pv['name']}"
+    # z and terminal bounds of the paper
+    assert min(tr["zc"]) >= -tol and tr["zc"][-1] >= 50 - tol
+    assert -tol <= tr["gamma"][-1] <= np.radians(5) + tol
+    assert max(abs(m) for m in tr["mu"]) <= np.radians(20) + tol
+
+
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
+def test_solve_paper_scenarios_end_to_end(name, tmp_path):
+    res = runner.invoke(app, ["solve", str(ROOT / "scenarios" / f"{name}.yaml"), "-o",
+                              str(tmp_path), "--json"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["status"] == "optimal"
+    rec = json.loads((tmp_path / "result.json").read_text())
+    for key in ("status", "solver_message", "iterations", "objective", "timings", "trajectory",
+                "prohibited_volumes", "versions", "certificate"):
+        assert key in rec
+    assert set(rec["timings"]) >= {"build_s", "compile_s", "solve_s"}
+    assert len(rec["scenario"]["hash"]) == 64
+    assert rec["certificate"]["passed"]
+    _check_record_independently(rec)
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(tmp_path / "trajectory.parquet")
+    assert table.num_rows == len(rec["trajectory"]["t"])
+    assert table.column("zc").to_pylist() == rec["trajectory"]["zc"]
+
+
+def test_the_cylinder_sits_on_the_hemisphere_solutions_ray(tmp_path):
+    """Fig. 8's cylinder matters: the hemisphere-only solution's terminal ray enters it."""
+    runner.invoke(app, ["solve", "hemisphere", "-o", str(tmp_path)])
+    rec = json.loads((tmp_path / "result.json").read_text())
+    import yaml
+
+    mast = yaml.safe_load((ROOT / "scenarios" / "hemisphere-cylinder.yaml").read_text())
+    mast = mast["prohibited_volumes"][1]
+    tr = rec["trajectory"]
+    p = np.array([tr["xc"][-1], tr["yc"][-1]])
+    d = np.array([np.cos(tr["chi"][-1]), np.sin(tr["chi"][-1])])
+    to_axis = np.asarray(mast["center_xy_m"]) - p
+    miss = abs(d[0] * to_axis[1] - d[1] * to_axis[0])
+    assert to_axis @ d > 0 and miss < mast["radius_m"]
+
+
+def test_not_optimal_exits_1_and_records(tmp_path):
+    sc = tmp_path / "short.yaml"
+    text = (ROOT / "scenarios" / "hemisphere.yaml").read_text()
+    sc.write_text(text + "solver:\n  ipopt:\n    max_iter: 2\n")
+    res = runner.invoke(app, ["solve", str(sc), "-o", str(tmp_path / "out")])
+    assert res.exit_code == 1
+    rec = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert rec["status"] == "iteration_limit"
+
+
+def test_validate_and_show():
+    res = runner.invoke(app, ["validate", "urban"])
+    assert res.exit_code == 0 and "office-tower (box)" in res.stdout
+    res = runner.invoke(app, ["show", "hemisphere", "--json"])
+    assert res.exit_code == 0
+    rows = {r["component"]: r["size"] for r in json.loads(res.stdout)["components"]}
+    assert rows["x"] == 306 and rows["node_exclusion"] == 51
+
+
+@pytest.mark.parametrize(
+    "content, expect",
+    [
+        (None, "file not found"),
+        ("", "file is empty"),
+        ("a: [1, 2\n", "invalid YAML"),
+        ("!!python/object/apply:os.system ['true']\n", "invalid YAML"),
+        ("initial_state: {zc_m: 100, V_mps: .inf}\n", "initial_state.V_mps"),
+        ("initial_state: {zc_m: 100, V_mps: 120}\nbogus: 1\n", "bogus"),
+    ],
+)
+def test_bad_input_exit_2_one_line_no_traceback(tmp_path, content, expect):
+    path = tmp_path / "bad.yaml"
+    if content is not None:
+        path.write_text(content)
+    proc = subprocess.run([sys.executable, "-m", "avoidopt", "solve", str(path), "-o",
+                           str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert all(ln.startswith("error: ") and "bad.yaml" in ln for ln in lines)
+    assert expect in proc.stderr
+    assert not (tmp_path / "o" / "result.json").exists()
+
+
+def test_debug_shows_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "avoidopt", "validate", str(tmp_path / "x.yaml"),
+                           "--debug"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" in proc.stderr

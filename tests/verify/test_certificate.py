@@ -1,0 +1,38 @@
+import copy
+
+import numpy as np
+
+from avoidopt.verify import check_record, ray_min_gauge
+
+
+def test_certificate_catches_a_node_inside(solved):
+    _, _, rec = solved("hemisphere")
+    assert rec["certificate"]["passed"]
+    bad = copy.deepcopy(rec)
+    pv = bad["prohibited_volumes"][0]
+    bad["trajectory"]["xc"][10], bad["trajectory"]["yc"][10] = pv["center"][0], pv["center"][1]
+    bad["trajectory"]["zc"][10] = 10.0
+    cert = check_record(bad)
+    assert not cert["passed"] and cert["nodes"][pv["name"]]["node"] == 10
+
+
+def test_certificate_catches_a_ray_into_a_pv(solved):
+    _, _, rec = solved("hemisphere")
+    bad = copy.deepcopy(rec)
+    tr = bad["trajectory"]
+    pv = bad["prohibited_volumes"][0]
+    # point the final heading at the dome's centre, level
+    dx, dy = pv["center"][0] - tr["xc"][-1], pv["center"][1] - tr["yc"][-1]
+    tr["chi"][-1] = float(np.arctan2(dy, dx))
+    tr["gamma"][-1] = float(np.arctan2(-tr["zc"][-1] + 100.0, np.hypot(dx, dy)))
+    assert not check_record(bad)["terminal_ray"][pv["name"]]["passed"]
+
+
+def test_ray_min_gauge_moving_pv():
+    pv = {"center": [1000.0, 0.0, 0.0], "velocity": [-50.0, 0.0, 0.0],
+          "atoms": [{"norm": "2", "H": (np.eye(3) / 100).tolist()}]}
+    # flying at it head-on: the relative speed closes the gap
+    assert ray_min_gauge(pv, np.zeros(3), np.array([100.0, 0, 0])) < 1e-6
+    # the PV runs away faster than we follow
+    pv["velocity"] = [200.0, 0.0, 0.0]
+    assert ray_min_gauge(pv, np.zeros(3), np.array([100.0, 0, 0])) == np.float64(10.0)
