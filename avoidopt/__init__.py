@@ -3,11 +3,31 @@
 Direct multiple shooting over a 3-DOF point-mass model, prohibited volumes handled through
 dual variables in their polar sets, a terminal ray condition for infinite-horizon safety,
 Ipopt through cyipopt.
+
+The heavy parts (Pyomo, CasADi, cyipopt) are imported on first use, so that the command
+line answers bad input at once.
 """
 
-from avoidopt.problem import AvoidanceProblem, Solution, compile
-from avoidopt.scenario import Scenario, load_scenario
+from __future__ import annotations
+
+from typing import Any
 
 __version__ = "0.1.0"
 
+_LAZY = {
+    "AvoidanceProblem": "avoidopt.problem",
+    "Solution": "avoidopt.problem",
+    "compile": "avoidopt.problem",
+    "Scenario": "avoidopt.scenario",
+    "load_scenario": "avoidopt.scenario",
+}
+
 __all__ = ["AvoidanceProblem", "Scenario", "Solution", "__version__", "compile", "load_scenario"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'avoidopt' has no attribute {name!r}")

@@ -84,7 +84,8 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
     """Maximise ``d^T y`` over ``y`` in the polar set (and ``v^T y >= 0`` when ``v`` is given).
 
     The polar set is parameterised as in ARCHITECTURE.md section 2, ``y = sum_k H_k^T w_k``
-    with ``sum_k t_k <= 1`` and ``||w_k||_{q*} <= t_k``.
+    with ``sum_k t_k <= 1`` and ``||w_k||_{q*} <= t_k``. With polyhedral atoms only this is
+    a linear program (solved exactly); otherwise SLSQP with exact constraint gradients.
 
     Args:
         pv: The canonical PV.
@@ -99,60 +100,119 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
     atoms = pv.atoms
     sizes = [a.H.shape[0] for a in atoms]
     K = len(atoms)
-    # variables: per atom w_k (size r_k), then t (K)
-    offs = np.concatenate([[0], np.cumsum(sizes)])
+    offs = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
     nw = int(offs[-1])
     n = nw + K
     G = np.hstack([a.H.T for a in atoms])  # y = G w
-
-    def y_of(z: np.ndarray) -> np.ndarray:
-        return G @ z[:nw]
-
-    cons = [{"type": "ineq", "fun": lambda z: 1.0 - z[nw:].sum(),
-             "jac": lambda z: np.concatenate([np.zeros(nw), -np.ones(K)])}]
+    # linear inequalities A_ub z <= b_ub over z = (w, t)
+    rows: list[np.ndarray] = []
+    rhs: list[float] = []
+    total = np.zeros(n)
+    total[nw:] = 1.0
+    rows.append(total)
+    rhs.append(1.0)
+    smooth: list[tuple[slice, int, float]] = []  # (w block, atom, dual order q) for SLSQP
     bounds = [(None, None)] * nw + [(0.0, 1.0)] * K
     for k, a in enumerate(atoms):
-        sl = slice(int(offs[k]), int(offs[k + 1]))
-        if a.is_halfspace:
+        sl = slice(offs[k], offs[k + 1])
+        if a.is_halfspace:  # z >= 0, 1^T z <= t
             for i in range(sl.start, sl.stop):
                 bounds[i] = (0.0, None)
-            cons.append({"type": "ineq", "fun": lambda z, sl=sl, k=k: z[nw + k] - z[sl].sum()})
+            row = np.zeros(n)
+            row[sl] = 1.0
+            row[nw + k] = -1.0
+            rows.append(row)
+            rhs.append(0.0)
+        elif a.norm == "1":  # dual inf-norm: -t <= w_r <= t
+            for i in range(sl.start, sl.stop):
+                for sign in (1.0, -1.0):
+                    row = np.zeros(n)
+                    row[i] = sign
+                    row[nw + k] = -1.0
+                    rows.append(row)
+                    rhs.append(0.0)
+        elif a.norm == "inf":  # dual 1-norm: s^T w <= t for every sign vector s
+            r = sl.stop - sl.start
+            for signs in np.array(np.meshgrid(*[[-1.0, 1.0]] * r)).reshape(r, -1).T:
+                row = np.zeros(n)
+                row[sl] = signs
+                row[nw + k] = -1.0
+                rows.append(row)
+                rhs.append(0.0)
         else:
-            q_of = {"1": np.inf, "inf": 1.0, "2": 2.0}
             p = norm_order(a.norm)
-            q = q_of.get(a.norm, p / (p - 1.0) if np.isfinite(p) and p > 1 else 1.0)
-            if q == 2.0:
-                cons.append({"type": "ineq",
-                             "fun": lambda z, sl=sl, k=k: z[nw + k] ** 2 - z[sl] @ z[sl]})
-            elif np.isinf(q):
-                cons.append({"type": "ineq", "fun": lambda z, sl=sl, k=k: z[nw + k] - z[sl]})
-                cons.append({"type": "ineq", "fun": lambda z, sl=sl, k=k: z[nw + k] + z[sl]})
-            else:
-                cons.append({"type": "ineq", "fun": lambda z, sl=sl, k=k, q=q:
-                             z[nw + k] - np.linalg.norm(z[sl], ord=q)})
+            smooth.append((sl, k, p / (p - 1.0)))
+    A_ub = np.vstack(rows)
+    b_ub = np.array(rhs)
     if v is not None:
         v = np.asarray(v, dtype=float).reshape(3)
-        cons.append({"type": "ineq", "fun": lambda z: v @ y_of(z),
-                     "jac": lambda z: np.concatenate([G.T @ v, np.zeros(K)])})
-    obj_grad = np.concatenate([-(G.T @ d), np.zeros(K)])
-    best_val, best_y = -np.inf, np.zeros(3)
+        A_ub = np.vstack([A_ub, np.concatenate([-(G.T @ v), np.zeros(K)])])
+        b_ub = np.append(b_ub, 0.0)
+    c = np.concatenate([-(G.T @ d), np.zeros(K)])
+    if not smooth:
+        res = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+        if res.status != 0:
+            raise RuntimeError(f"polar LP failed: {res.message}")
+        return float(-res.fun), G @ res.x[:nw]
+
+    def qnorm_con(z, sl, k, q):
+        return z[nw + k] - np.linalg.norm(z[sl], ord=q)
+
+    def qnorm_jac(z, sl, k, q):
+        w = z[sl]
+        nrm = np.linalg.norm(w, ord=q)
+        jac = np.zeros(n)
+        if nrm > 0:
+            jac[sl] = -np.sign(w) * np.abs(w) ** (q - 1) / nrm ** (q - 1)
+        jac[nw + k] = 1.0
+        return jac
+
+    cons = [{"type": "ineq", "fun": lambda z: b_ub - A_ub @ z, "jac": lambda z: -A_ub}]
+    cons += [{"type": "ineq", "fun": qnorm_con, "jac": qnorm_jac, "args": blk} for blk in smooth]
+    best_val, best_y = 0.0, np.zeros(3)  # y = 0 is always in the polar set
     rng = np.random.default_rng(0)
-    for trial in range(4):
-        z0 = np.zeros(n) if trial == 0 else rng.uniform(0, 1.0 / (n + 1), n)
-        res = minimize(lambda z: obj_grad @ z, z0, jac=lambda z: obj_grad, bounds=bounds,
-                       constraints=cons, method="SLSQP", options={"ftol": 1e-12, "maxiter": 1000})
-        z = res.x
-        feasible = all(np.all(np.asarray(c["fun"](z)) >= -1e-7) for c in cons)
-        if feasible and -res.fun > best_val:
-            best_val, best_y = float(-res.fun), y_of(z)
+    for trial in range(3):
+        z0 = np.zeros(n)
+        z0[nw:] = 0.5 / K
+        if trial:
+            z0[:nw] = rng.normal(scale=1e-3, size=nw)
+            z0[nw:] = rng.uniform(0.1, 0.9) / K
+        res = minimize(lambda z: c @ z, z0, jac=lambda z: c, bounds=bounds, constraints=cons,
+                       method="SLSQP", options={"ftol": 1e-12, "maxiter": 1000})
+        y = G @ _repair(res.x[:nw], atoms, offs)
+        if v is not None and v @ y < -1e-9 * np.linalg.norm(v) * np.linalg.norm(y):
+            continue
+        if d @ y > best_val:
+            best_val, best_y = float(d @ y), y
     return best_val, best_y
+
+
+def _repair(w: np.ndarray, atoms: tuple[Atom, ...], offs: np.ndarray) -> np.ndarray:
+    """Project a nearly feasible polar point onto the polar set.
+
+    Each atom's scale t_k is reset to the exact dual norm of its block (clipping halfspace
+    weights at zero), then all blocks shrink together until sum_k t_k <= 1. Every condition
+    but the total is homogeneous, so the result is feasible.
+    """
+    w = w.copy()
+    t = np.zeros(len(atoms))
+    for k, a in enumerate(atoms):
+        blk = w[offs[k]:offs[k + 1]]
+        if a.is_halfspace:
+            blk[:] = np.maximum(blk, 0.0)
+            t[k] = blk.sum()
+        else:
+            p = norm_order(a.norm)
+            q = np.inf if p == 1.0 else (1.0 if np.isinf(p) else p / (p - 1.0))
+            t[k] = np.linalg.norm(blk, ord=q)
+    return w / max(1.0, t.sum())
 
 
 def ray_min_gauge(pv: CanonicalPV, d: np.ndarray, v: np.ndarray, horizon: float = 1e6) -> float:
     """Smallest gauge along the ray ``d + beta v`` for ``beta`` in [0, horizon] (primal side).
 
-    The gauge along a ray is convex in ``beta``, so a bracketed scalar search is exact up to
-    its tolerance.
+    The gauge along a ray is convex in ``beta``: a geometric grid brackets the minimum,
+    a bounded scalar search refines it.
     """
     from scipy.optimize import minimize_scalar
 
@@ -162,6 +222,10 @@ def ray_min_gauge(pv: CanonicalPV, d: np.ndarray, v: np.ndarray, horizon: float 
     def phi(b: float) -> float:
         return float(pv.gauge(pv.center + d + b * v))
 
-    res = minimize_scalar(phi, bounds=(0.0, horizon), method="bounded",
-                          options={"xatol": 1e-10 * horizon})
-    return float(min(phi(0.0), res.fun, phi(horizon)))
+    grid = np.concatenate([[0.0], np.geomspace(1e-6 * max(horizon, 1.0), horizon, 400)])
+    vals = pv.gauge(pv.center + d + grid[:, None] * v)
+    k = int(np.argmin(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    res = minimize_scalar(phi, bounds=(lo, hi), method="bounded",
+                          options={"xatol": 1e-12 * max(hi, 1.0)})
+    return float(min(vals[k], res.fun))

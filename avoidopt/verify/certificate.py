@@ -38,7 +38,8 @@ def ray_min_gauge(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t0_s: float 
     """Smallest gauge along ``p + s v`` relative to the (possibly moving) PV, s in [0, horizon].
 
     The gauge along a ray is convex in ``s`` for a fixed PV and for a PV moving at constant
-    velocity (the relative offset is affine in ``s``), so a bounded scalar search finds it.
+    velocity (the relative offset is affine in ``s``): a geometric grid brackets the
+    minimum and a bounded scalar search refines it.
     """
     c = np.asarray(pv["center"], float) + t0_s * np.asarray(pv.get("velocity", [0, 0, 0]), float)
     w = np.asarray(v, float) - np.asarray(pv.get("velocity", [0, 0, 0]), float)
@@ -47,9 +48,13 @@ def ray_min_gauge(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t0_s: float 
     def phi(s: float) -> float:
         return float(pv_gauge(fixed, np.asarray(p, float) + s * w))
 
-    res = minimize_scalar(phi, bounds=(0.0, horizon_s), method="bounded",
-                          options={"xatol": 1e-9 * horizon_s})
-    return float(min(phi(0.0), res.fun, phi(horizon_s)))
+    grid = np.concatenate([[0.0], np.geomspace(1e-6 * horizon_s, horizon_s, 400)])
+    vals = pv_gauge(fixed, np.asarray(p, float) + grid[:, None] * w)
+    k = int(np.argmin(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    res = minimize_scalar(phi, bounds=(lo, hi), method="bounded",
+                          options={"xatol": 1e-12 * max(hi, 1.0)})
+    return float(min(vals[k], res.fun))
 
 
 def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:

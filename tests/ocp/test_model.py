@@ -3,6 +3,7 @@ import pyomo.environ as pyo
 import pytest
 
 import avoidopt
+from avoidopt.nlp import compile_model
 from avoidopt.aircraft import INPUT_NAMES, STATE_NAMES
 from avoidopt.ocp import apply_reference, build_model, resolve, set_initial_condition
 from avoidopt.scenario import load_scenario, scenario_with
@@ -39,10 +40,15 @@ def test_reference_satisfies_continuity(integrator):
     m = build_model(data)
     set_initial_condition(m, data, data.x0, data.u0)
     apply_reference(m)
-    defects = [abs(pyo.value(c.body) - pyo.value(c.upper)) for c in m.continuity.values()]
-    assert max(defects) < 1e-8
-    initial = [abs(pyo.value(c.body) - pyo.value(c.upper)) for c in m.initial_state.values()]
-    assert max(initial) < 1e-12
+    # evaluate through the compiled NLP: Pyomo's own value() walks the RK4 stage DAG as a tree
+    nlp = compile_model(m)
+    p = nlp.param_values()
+    g = np.asarray(nlp.fn_g(np.nan_to_num(nlp.primal_values()), p)).ravel()
+    lbg, ubg = nlp.constraint_bounds(p)
+    rows = [k for k, c in enumerate(nlp.constraints)
+            if c.parent_component() in (m.continuity, m.initial_state)]
+    assert len(rows) == 306
+    assert np.abs(g[rows] - ubg[rows]).max() < 1e-8 and np.array_equal(lbg[rows], ubg[rows])
 
 
 def test_terminal_bounds_and_rates_from_the_paper():

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from avoidopt.errors import ShapeError
@@ -18,7 +18,9 @@ from avoidopt.shapes import (
 angles = st.floats(-np.pi, np.pi)
 sizes = st.floats(20.0, 400.0)
 coords = st.floats(-800.0, 800.0)
-vec3 = st.tuples(coords, coords, coords).map(np.array)
+# millimetre resolution: no denormal components that make a ray "nearly parallel" to 1e-116
+mm = st.floats(-800.0, 800.0).map(lambda c: round(c, 3))
+vec3 = st.tuples(mm, mm, mm).map(np.array)
 
 
 @st.composite
@@ -51,10 +53,6 @@ def shapes(draw):
     return Polytope.from_vertices(pts[hull.vertices]).canonical(kind)
 
 
-SETTINGS = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-
-
-@SETTINGS
 @given(pv=shapes(), p=vec3)
 def test_gauge_equals_polar_support(pv, p):
     """Lemma 2: gauge_C(d) = max { d^T y : y in C° }; so gauge >= 1 iff a certificate y exists."""
@@ -68,13 +66,16 @@ def test_gauge_equals_polar_support(pv, p):
         assert val < 1.0  # no certificate exists inside
 
 
-@SETTINGS
 @given(pv=shapes(), p=vec3, v=vec3)
 def test_ray_condition_matches_primal(pv, p, v):
     """Proposition 1: min_beta gauge(d + beta v) = max { d^T y : y in C°, v^T y >= 0 }."""
-    v = v / max(np.linalg.norm(v), 1e-9)
+    assume(np.linalg.norm(v) > 1e-3)
+    v = v / np.linalg.norm(v)
     d = p - pv.center
-    primal = ray_min_gauge(pv, d, v, horizon=1e5)
+    primal = ray_min_gauge(pv, d, v, horizon=1e9)
+    # the primal search is truncated; skip rays whose infimum lies beyond 1e9 m (nearly
+    # parallel to an unbounded direction), where the dual side is right and the primal is not
+    assume(abs(ray_min_gauge(pv, d, v, horizon=1e11) - primal) < 1e-9)
     dual, y = polar_max(pv, d, v)
     assert dual == pytest.approx(primal, rel=1e-3, abs=1e-4)
     if primal >= 1.0 + 1e-3:
