@@ -3,8 +3,8 @@ import pyomo.environ as pyo
 import pytest
 
 import avoidopt
-from avoidopt.nlp import compile_model
 from avoidopt.aircraft import INPUT_NAMES, STATE_NAMES
+from avoidopt.nlp import compile_model
 from avoidopt.ocp import apply_reference, build_model, resolve, set_initial_condition
 from avoidopt.scenario import load_scenario, scenario_with
 
