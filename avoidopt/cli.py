@@ -171,6 +171,39 @@ def show(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -
     _run(debug, body)
 
 
+@app.command()
+def bench(
+    scenarios: Annotated[list[str], typer.Argument(help="Scenario files or built-in names.")],
+    repeat: Annotated[int, typer.Option("--repeat", "-k", min=1,
+                                        help="Re-solves per scenario (median reported).")] = 5,
+    baseline: Annotated[bool, typer.Option(help="Also solve through CasADi's nlpsol.")] = True,
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Compile each scenario once, re-solve it K times, compare with CasADi's nlpsol."""
+
+    def body() -> int:
+        from avoidopt.bench import bench_scenario
+
+        rows = [bench_scenario(s, repeat, baseline) for s in scenarios]
+        if as_json:
+            print(json.dumps({"results": rows}, indent=1))
+            return EXIT_OK
+        t = Table(title=f"avoidopt bench (median of {repeat})")
+        cols = ["scenario", "variables", "constraints", "iterations", "compile_s", "solve_s",
+                "solve_min_s", "solve_max_s", "ipopt_share"]
+        if baseline:
+            cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
+        for c in cols:
+            t.add_column(c)
+        for r in rows:
+            t.add_row(*[f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in cols])
+        Console(width=None if out.is_terminal else 200).print(t)
+        return EXIT_OK
+
+    _run(debug, body)
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

@@ -143,3 +143,16 @@ def test_debug_shows_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "avoidopt", "validate", str(tmp_path / "x.yaml"),
                            "--debug"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "Traceback" in proc.stderr
+
+
+def test_bench_json_same_nlp_as_casadi():
+    res = runner.invoke(app, ["bench", "hemisphere", "--repeat", "1", "--json"])
+    assert res.exit_code == 0, res.output
+    (row,) = json.loads(res.stdout)["results"]
+    assert row["scenario"] == "hemisphere" and row["status"] == "optimal"
+    for key in ("iterations", "compile_s", "solve_s", "solve_min_s", "solve_max_s",
+                "ipopt_share", "baseline_solve_s", "ratio_to_baseline"):
+        assert key in row
+    # the baseline solves the very same compiled NLP: Ipopt takes the same path
+    assert row["baseline_iterations"] == row["iterations"]
+    assert 0.0 < row["ipopt_share"] <= 1.0

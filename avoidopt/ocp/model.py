@@ -183,9 +183,9 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
                 sum(w(j, a) ** 2 for a in idx) <= 1.0
         if b.kind in ("l1", "simplex"):
             return sum(w(j, a) for a in idx) <= scale
-        # lq: |w|^q written as (w^2)^(q/2), defined for the tiny negative values that Ipopt's
-        # bound relaxation allows on the (nonnegative) split coordinates
-        return sum((w(j, a) ** 2) ** (b.q / 2) for a in idx) <= scale ** b.q
+        # lq on the nonnegative split coordinates, written |w|^q: defined (and with a zero
+        # first derivative at 0) also for the tiny negative values of Ipopt's bound relaxation
+        return sum(abs(w(j, a)) ** b.q for a in idx) <= scale ** b.q
 
     def atom_of(j, a):
         return block_of[(j, a)].atom
