@@ -57,42 +57,66 @@ class IpoptResult:
     callback_calls: dict[str, int] = field(default_factory=dict)
 
 
+class _Evaluator:
+    """One compiled function bound to fixed numpy input and output buffers (no per-call
+    conversion): write the inputs in place, call, read ``out``."""
+
+    def __init__(self, fn, inputs: list[np.ndarray]):
+        self.out = np.zeros(fn.nnz_out(0))
+        self.inputs = inputs  # keep the buffers alive
+        self.buf, self.trigger = fn.buffer()
+        for k, a in enumerate(inputs):
+            self.buf.set_arg(k, memoryview(a))
+        self.buf.set_res(0, memoryview(self.out))
+
+
 class _Callbacks:
-    """The cyipopt problem object: numpy in, numpy out, parameters bound per solve."""
+    """The cyipopt problem object: Ipopt's x is copied into one buffer, the compiled
+    functions write their results into preallocated arrays."""
 
     def __init__(self, nlp: CompiledNLP, p: np.ndarray):
-        self.nlp = nlp
-        self.p = p
         self.iterations = 0
         self.callback_s = 0.0
         self.calls = {"f": 0, "grad": 0, "g": 0, "jac": 0, "hess": 0}
+        self.x = np.zeros(nlp.n)
+        self.p = np.ascontiguousarray(p, dtype=float)
+        self.sigma = np.zeros(1)
+        self.lam = np.zeros(nlp.m)
+        xp = [self.x, self.p]
+        self.ev = {"f": _Evaluator(nlp.fn_f, xp), "grad": _Evaluator(nlp.fn_grad, xp),
+                   "g": _Evaluator(nlp.fn_g, xp), "jac": _Evaluator(nlp.fn_jac, xp),
+                   "hess": _Evaluator(nlp.fn_hess, [self.x, self.p, self.sigma, self.lam])}
         self._jac_structure = (nlp.jac_rows, nlp.jac_cols)
         self._hess_structure = (nlp.hess_rows, nlp.hess_cols)
 
-    def _timed(self, kind, fn, *args) -> np.ndarray:
+    def _eval(self, kind: str, x: np.ndarray) -> np.ndarray:
         t = time.perf_counter()
-        out = fn(*args).full().ravel()
+        self.x[:] = x
+        ev = self.ev[kind]
+        ev.trigger()
         self.callback_s += time.perf_counter() - t
         self.calls[kind] += 1
-        return out
+        return ev.out
 
     def objective(self, x):
-        return float(self._timed("f", self.nlp.fn_f, x, self.p)[0])
+        return float(self._eval("f", x)[0])
 
     def gradient(self, x):
-        return self._timed("grad", self.nlp.fn_grad, x, self.p)
+        return self._eval("grad", x)
 
     def constraints(self, x):
-        return self._timed("g", self.nlp.fn_g, x, self.p)
+        return self._eval("g", x)
 
     def jacobian(self, x):
-        return self._timed("jac", self.nlp.fn_jac, x, self.p)
+        return self._eval("jac", x)
 
     def jacobianstructure(self):
         return self._jac_structure
 
     def hessian(self, x, lagrange, obj_factor):
-        return self._timed("hess", self.nlp.fn_hess, x, self.p, obj_factor, lagrange)
+        self.sigma[0] = obj_factor
+        self.lam[:] = lagrange
+        return self._eval("hess", x)
 
     def hessianstructure(self):
         return self._hess_structure
