@@ -18,7 +18,12 @@ DEFAULT_OPTIONS: dict[str, str | int | float] = {
     "max_iter": 500,
     "print_level": 0,
     "sb": "yes",
+    # adaptive: 34/27/27/28/35 iterations on the five shipped scenarios against
+    # 17/19/20/49/303 for Ipopt's default monotone strategy (avoidopt bench, 2026-12-13)
     "mu_strategy": "adaptive",
+    # MUMPS without its own scaling: same iterations, 20-23 % less solve time on all five
+    # shipped scenarios (Ipopt's gradient-based NLP scaling stays on)
+    "mumps_scaling": 0,
 }
 """avoidopt's Ipopt defaults (scenario ``solver.ipopt`` overrides them)."""
 
