@@ -24,7 +24,7 @@ def casadi_baseline(problem: AvoidanceProblem, options: dict[str, Any],
     import casadi as ca
 
     nlp = problem.nlp
-    sym = nlp.symbols
+    sym = nlp.expressions()
     opts = {k: v for k, v in options.items() if k != "sb"}
     solver = ca.nlpsol("baseline", "ipopt", {"x": sym["x"], "p": sym["p"], "f": sym["f"],
                                             "g": sym["g"]},

@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import time
 from dataclasses import dataclass, field
@@ -22,6 +24,7 @@ from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
 from avoidopt.nlp import CompiledNLP, IpoptResult, compile_model, load_into_model, solve_nlp
+from avoidopt.nlp import cache as nlp_cache
 from avoidopt.ocp import (
     OCPData,
     apply_reference,
@@ -97,7 +100,7 @@ class AvoidanceProblem:
                                                        self.data.u0)
         apply_reference(self.model)
         build_s = time.perf_counter() - t
-        self.nlp: CompiledNLP = compile_model(self.model)
+        self.nlp: CompiledNLP = compile_cached(self.model, structure_key(scenario))
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
     def set_state(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None) -> None:
@@ -166,6 +169,50 @@ class AvoidanceProblem:
         timings = {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s}
         return Solution(res.status, res.message, res.iterations, res.objective, d.t_s, x, u,
                         u_f, self.x_ref.copy(), y, eta, init, timings, res)
+
+
+_DYNAMIC_FIELDS = {"name", "description", "initial_state", "initial_input", "init"}
+"""Scenario fields that only set NLP parameters, variable bounds or the initial guess."""
+
+
+def _code_fingerprint() -> str:
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def structure_key(scenario: Scenario) -> str:
+    """Hash of everything that shapes the compiled NLP.
+
+    That is the scenario without its initial state, input, guess and Ipopt options, plus
+    the aircraft data and avoidopt's own code.
+    """
+    import casadi
+
+    dump = scenario.model_dump(mode="json", exclude=_DYNAMIC_FIELDS)
+    dump["solver"].pop("ipopt", None)
+    blob = json.dumps({"scenario": dump, "aircraft": scenario.aircraft_data.model_dump(),
+                       "code": _code_fingerprint(), "casadi": casadi.__version__},
+                      sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def compile_cached(model: pyo.ConcreteModel, key: str) -> CompiledNLP:
+    """Load the compiled NLP from the on-disk cache, or compile and store it."""
+    folder = nlp_cache.default_cache_dir()
+    if folder is not None:
+        hit = nlp_cache.load(model, key, folder)
+        if hit is not None:
+            return hit
+    nlp = compile_model(model)
+    if folder is not None:
+        # a read-only or full cache folder costs speed, not correctness
+        with contextlib.suppress(OSError):
+            nlp_cache.store(nlp, key, folder)
+    return nlp
 
 
 def compile(scenario: Scenario | str | Path) -> AvoidanceProblem:  # noqa: A001

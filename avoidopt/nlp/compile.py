@@ -209,7 +209,8 @@ class CompiledNLP:
         sense: +1 to minimise, -1 when the Pyomo objective maximises.
         jac_rows, jac_cols: Constraint-Jacobian sparsity (nonzero order).
         hess_rows, hess_cols: Lower-triangular Lagrangian-Hessian sparsity.
-        compile_s: Seconds spent walking Pyomo and building derivatives.
+        compile_s: Seconds spent walking Pyomo and building derivatives (or loading them).
+        cached: Whether the functions came from the on-disk cache.
     """
 
     variables: list[VarData]
@@ -229,6 +230,18 @@ class CompiledNLP:
     hess_cols: np.ndarray
     compile_s: float
     symbols: dict[str, Any] = field(default_factory=dict, repr=False)
+    cached: bool = False
+
+    def expressions(self) -> dict[str, Any]:
+        """SX expressions ``x``, ``p``, ``f``, ``g`` of the NLP.
+
+        Rebuilt from the functions when the NLP came from the cache.
+        """
+        if not self.symbols:
+            x = ca.SX.sym("x", self.n)
+            p = ca.SX.sym("p", len(self.params))
+            self.symbols = {"x": x, "p": p, "f": self.fn_f(x, p), "g": self.fn_g(x, p)}
+        return self.symbols
 
     @property
     def n(self) -> int:

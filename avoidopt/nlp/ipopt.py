@@ -63,8 +63,10 @@ class IpoptResult:
 
 
 class _Evaluator:
-    """One compiled function bound to fixed numpy input and output buffers (no per-call
-    conversion): write the inputs in place, call, read ``out``."""
+    """One compiled function bound to fixed numpy input and output buffers.
+
+    No per-call conversion: write the inputs in place, trigger, read ``out``.
+    """
 
     def __init__(self, fn, inputs: list[np.ndarray]):
         self.out = np.zeros(fn.nnz_out(0))
@@ -76,8 +78,11 @@ class _Evaluator:
 
 
 class _Callbacks:
-    """The cyipopt problem object: Ipopt's x is copied into one buffer, the compiled
-    functions write their results into preallocated arrays."""
+    """The cyipopt problem object.
+
+    Ipopt's x is copied into one buffer; the compiled functions write their results into
+    preallocated arrays.
+    """
 
     def __init__(self, nlp: CompiledNLP, p: np.ndarray):
         self.iterations = 0

@@ -1,0 +1,44 @@
+import numpy as np
+import pytest
+
+import avoidopt
+from avoidopt.nlp import cache
+
+
+@pytest.fixture
+def cache_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("AVOIDOPT_CACHE_DIR", str(tmp_path / "c"))
+    return tmp_path / "c"
+
+
+def test_second_compile_loads_the_same_nlp(cache_dir):
+    a = avoidopt.compile("hemisphere")
+    assert not a.nlp.cached and len(list(cache_dir.iterdir())) == 1
+    b = avoidopt.compile("hemisphere")
+    assert b.nlp.cached
+    assert [v.name for v in b.nlp.variables] == [v.name for v in a.nlp.variables]
+    sa, sb = a.solve(), b.solve()
+    assert sb.iterations == sa.iterations
+    assert np.allclose(sb.x, sa.x, rtol=1e-10, atol=1e-8)
+    # the loaded NLP is bound to b's own model
+    assert all(v.model() is b.model for v in b.nlp.variables)
+
+
+def test_different_structure_different_entry(cache_dir):
+    avoidopt.compile("hemisphere")
+    avoidopt.compile("polyhedron")
+    assert len(list(cache_dir.iterdir())) == 2
+
+
+def test_corrupt_entry_is_a_miss(cache_dir):
+    avoidopt.compile("hemisphere")
+    (entry,) = cache_dir.iterdir()
+    (entry / "meta.json").write_text("{not json")
+    again = avoidopt.compile("hemisphere")
+    assert not again.nlp.cached and again.solve().status == "optimal"
+
+
+def test_cache_off(monkeypatch, tmp_path):
+    monkeypatch.setenv("AVOIDOPT_CACHE_DIR", "off")
+    assert cache.default_cache_dir() is None
+    assert not avoidopt.compile("hemisphere").nlp.cached
