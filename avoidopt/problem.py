@@ -13,7 +13,7 @@ import contextlib
 import hashlib
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ from avoidopt.ocp import (
     resolve,
     set_initial_condition,
 )
+from avoidopt.ocp.culling import Culling, cull, ray_hits, reach_radius_m
 from avoidopt.scenario import Scenario, load_scenario
 
 
@@ -57,6 +58,7 @@ class Solution:
         init: Initialisation used.
         timings: Seconds: ``build_s``, ``compile_s``, ``solve_s``, ``callback_s``.
         ipopt: The raw driver result.
+        culling: Which PVs were in the model and which were left out.
     """
 
     status: str
@@ -73,6 +75,7 @@ class Solution:
     init: str
     timings: dict[str, float]
     ipopt: IpoptResult = field(repr=False)
+    culling: Culling | None = None
 
     @property
     def is_optimal(self) -> bool:
@@ -93,21 +96,51 @@ class AvoidanceProblem:
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self.data: OCPData = resolve(scenario)
+        self.scene: OCPData = resolve(scenario)  # every PV of the scene
+        self.x0, self.u0 = self.scene.x0, self.scene.u0
+        self.reach_m = reach_radius_m(float(self.scene.x_ub[5]), self.scene.N * self.scene.dt_s,
+                                      scenario.culling.margin_m)
+        self.culling = self._cull(self.x0, frozenset())
+        self._build(self.culling.kept)
+
+    def _cull(self, x0: np.ndarray, always: frozenset[str]) -> Culling:
+        if not self.scenario.culling.enabled:
+            return Culling(float("inf"), self.scene.pvs, ())
+        return cull(self.scene.pvs, x0[:3], self.reach_m, self.scene.N * self.scene.dt_s, always)
+
+    def _build(self, pvs: tuple) -> None:
+        """Build and compile the model holding ``pvs`` (a structure change)."""
+        self.data: OCPData = replace(self.scene, pvs=tuple(pvs))
         t = time.perf_counter()
-        self.model = build_model(self.data, name=scenario.label)
-        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.data.x0,
-                                                       self.data.u0)
+        self.model = build_model(self.data, name=self.scenario.label)
+        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0)
         apply_reference(self.model)
         build_s = time.perf_counter() - t
-        self.nlp: CompiledNLP = compile_cached(self.model, structure_key(scenario))
+        key = structure_key(self.scenario, [pv.name for pv in pvs])
+        self.nlp: CompiledNLP = compile_cached(self.model, key)
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
+    @property
+    def model_pv_names(self) -> frozenset[str]:
+        """Names of the PVs in the current model."""
+        return frozenset(pv.name for pv in self.data.pvs)
+
     def set_state(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None) -> None:
-        """Set x(t0) and u(t0) (SI, rad) and recompute the reference; no rebuild."""
-        x0 = self.data.x0 if x0 is None else np.asarray(x0, float)
-        u0 = self.data.u0 if u0 is None else np.asarray(u0, float)
-        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, x0, u0)
+        """Set x(t0) and u(t0) (SI, rad) and recompute the reference.
+
+        No rebuild, unless the new position brings a left-out PV within reach.
+        """
+        self.x0 = self.x0 if x0 is None else np.asarray(x0, float)
+        self.u0 = self.u0 if u0 is None else np.asarray(u0, float)
+        culling = self._cull(self.x0, self.model_pv_names)
+        if {pv.name for pv in culling.kept} - self.model_pv_names:
+            self.culling = culling
+            self._build(culling.kept)
+        else:
+            self.culling = replace(culling, kept=self.data.pvs,
+                                   dropped=tuple((pv, d) for pv, d in culling.dropped
+                                                 if pv.name not in self.model_pv_names))
+        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0)
 
     def initialise(self, init: str | dict[str, Any] = "reference") -> str:
         """Set the initial guess: ``reference``, ``zero``, or a result record / its path."""
@@ -152,11 +185,26 @@ class AvoidanceProblem:
         """
         if x0 is not None or u0 is not None:
             self.set_state(x0, u0)
-        used = self.initialise(self.scenario.init if init is None else init)
+        init = self.scenario.init if init is None else init
         opts = {**self.scenario.solver.ipopt, **(options or {})}
-        res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
-        load_into_model(self.model, self.nlp, res)
-        return self._solution(res, used)
+        added: list[str] = list(self.culling.ray_added)
+        for _ in range(4):
+            used = self.initialise(init)
+            res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
+            load_into_model(self.model, self.nlp, res)
+            sol = self._solution(res, used)
+            hits = ray_hits(self.culling.dropped, sol.x[-1, :3], _velocity(sol.x[-1]),
+                            float(sol.t_s[-1]))
+            if not hits:
+                break
+            # the terminal ray enters a left-out PV: put it in the model and solve again
+            added += hits
+            always = self.model_pv_names | set(hits)
+            self.culling = replace(self._cull(self.x0, frozenset(always)),
+                                   ray_added=tuple(added))
+            self._build(self.culling.kept)
+        sol.culling = self.culling
+        return sol
 
     def _solution(self, res: IpoptResult, init: str) -> Solution:
         m, d = self.model, self.data
@@ -184,7 +232,7 @@ def _code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def structure_key(scenario: Scenario) -> str:
+def structure_key(scenario: Scenario, pv_names: list[str] | None = None) -> str:
     """Hash of everything that shapes the compiled NLP.
 
     That is the scenario without its initial state, input, guess and Ipopt options, plus
@@ -194,7 +242,8 @@ def structure_key(scenario: Scenario) -> str:
 
     dump = scenario.model_dump(mode="json", exclude=_DYNAMIC_FIELDS)
     dump["solver"].pop("ipopt", None)
-    blob = json.dumps({"scenario": dump, "aircraft": scenario.aircraft_data.model_dump(),
+    blob = json.dumps({"scenario": dump, "pvs": pv_names,
+                       "aircraft": scenario.aircraft_data.model_dump(),
                        "code": _code_fingerprint(), "casadi": casadi.__version__},
                       sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
@@ -213,6 +262,12 @@ def compile_cached(model: pyo.ConcreteModel, key: str) -> CompiledNLP:
         with contextlib.suppress(OSError):
             nlp_cache.store(nlp, key, folder)
     return nlp
+
+
+def _velocity(x: np.ndarray) -> np.ndarray:
+    """Inertial velocity (m/s) of state ``x``."""
+    g, c, V = x[3], x[4], x[5]
+    return V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
 
 
 def compile(scenario: Scenario | str | Path) -> AvoidanceProblem:  # noqa: A001

@@ -79,6 +79,7 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
         "terminal_input": sol.u_f.tolist(),
         "reference": ref,
         "prohibited_volumes": pvs,
+        "culling": sol.culling.to_record() if sol.culling is not None else None,
         "duals": {"y": {j: v.tolist() for j, v in sol.y.items()},
                   "eta": {j: v.tolist() for j, v in sol.eta.items()}},
         "versions": package_versions(),

@@ -151,6 +151,16 @@ class Solver(Frozen):
     """Ipopt options overriding avoidopt's defaults."""
 
 
+class CullingOptions(Frozen):
+    """Which PVs enter the model (ARCHITECTURE.md: culling by reach)."""
+
+    enabled: bool = True
+    """Leave out PVs that no node can reach within the horizon; the terminal ray is
+    checked against them after the solve and any PV it enters is put back."""
+    margin_m: float = Field(0.0, ge=0.0)
+    """Extra radius (m) added to the reachable ball 1.05 V_max t_f."""
+
+
 class _PVBase(Frozen):
     name: str | None = None
     """Unique name; default ``<kind>-<index>``."""
@@ -363,6 +373,8 @@ class Scenario(Frozen):
     """Initial guess: ``reference``, ``zero``, or a path to a previous ``result.json``."""
     solver: Solver = Field(default_factory=Solver)
     """NLP form and Ipopt options."""
+    culling: CullingOptions = Field(default_factory=CullingOptions)
+    """Culling of unreachable PVs."""
     prohibited_volumes: list[PVSpec] = Field(default_factory=list)
     """The prohibited volumes."""
 

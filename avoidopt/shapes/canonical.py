@@ -103,6 +103,8 @@ class CanonicalPV:
         center: Centre (3,), in m; an interior point of the set.
         atoms: The atoms whose intersection is the set.
         velocity: Constant velocity of the centre (3,), in m/s (zero for a fixed PV).
+        radius_m: Radius (m) of a ball about the centre that contains the PV (inf when
+            the PV is unbounded or no bound is known).
     """
 
     name: str
@@ -110,6 +112,7 @@ class CanonicalPV:
     center: np.ndarray
     atoms: tuple[Atom, ...]
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    radius_m: float = float("inf")
 
     def __post_init__(self) -> None:
         for attr in ("center", "velocity"):
@@ -136,11 +139,30 @@ class CanonicalPV:
         """One differentiable atom: the primal form ``||H d||^2 >= 1`` also applies."""
         return len(self.atoms) == 1 and self.atoms[0].is_smooth
 
-    def bounding_radius_m(self) -> float:
-        """Radius (m) of a sphere about the centre containing the PV (inf if unbounded)."""
-        from avoidopt.shapes.polar import support
+    @property
+    def lipschitz(self) -> float:
+        """A Lipschitz constant (1/m) of the gauge: |gauge(p) - gauge(q)| <= L ||p - q||."""
+        out = 0.0
+        for a in self.atoms:
+            rows = np.linalg.norm(a.H, axis=1)
+            if a.norm in ("inf", "halfspace"):
+                out = max(out, float(rows.max()))
+            elif a.norm == "2":
+                out = max(out, float(np.linalg.norm(a.H, 2)))
+            else:  # ||H d||_p <= ||H d||_1 <= sum_r ||h_r|| ||d||
+                out = max(out, float(rows.sum()))
+        return out
 
-        return float(max(support(self, e) for e in np.vstack([np.eye(3), -np.eye(3)])) * np.sqrt(3))
+    def distance_lower_bound_m(self, p: np.ndarray, t_s: float = 0.0) -> np.ndarray:
+        """A lower bound (m) on the distance from positions ``p`` (..., 3) to the PV.
+
+        The larger of the bounding-ball bound ``|p - c| - radius`` and the gauge bound
+        ``(gauge(p) - 1) / L``; zero or less means the point may be inside.
+        """
+        c = self.center + t_s * self.velocity
+        ball = np.linalg.norm(np.asarray(p, float) - c, axis=-1) - self.radius_m
+        gauge = (self.gauge(p, t_s) - 1.0) / self.lipschitz
+        return np.maximum(ball, gauge)
 
     def to_record(self) -> dict[str, Any]:
         """JSON form used in ``result.json``."""

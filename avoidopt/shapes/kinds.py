@@ -60,7 +60,9 @@ class NormBall:
         norm = "inf" if np.isinf(self.p) else ("1" if self.p == 1 else
                                                "2" if self.p == 2 else repr(float(self.p)))
         H = np.diag(1.0 / radii) @ np.asarray(self.rotation).T
-        return CanonicalPV(name, self.kind, self.center_m, (Atom(norm, H),))
+        # the unit p-ball lies in the unit 2-ball for p <= 2 and in the unit box otherwise
+        radius = float(radii.max() if self.p <= 2 else np.linalg.norm(radii))
+        return CanonicalPV(name, self.kind, self.center_m, (Atom(norm, H),), radius_m=radius)
 
 
 @dataclass(frozen=True)
@@ -75,7 +77,8 @@ class Box:
         """Lower to one inf-norm atom."""
         half = _positive("size_m", self.size_m) / 2.0
         H = np.diag(1.0 / half) @ np.asarray(self.rotation).T
-        return CanonicalPV(name, "box", self.center_m, (Atom("inf", H),))
+        return CanonicalPV(name, "box", self.center_m, (Atom("inf", H),),
+                           radius_m=float(np.linalg.norm(half)))
 
 
 @dataclass(frozen=True)
@@ -104,7 +107,8 @@ class Cylinder:
         h = float(_positive("height_m", np.array([self.height_m]))[0])
         slab = Atom("inf", np.array([[0.0, 0.0, 2.0 / h]]))
         center = np.array([x, y, self.base_z_m + h / 2.0])
-        return CanonicalPV(name, "finite_cylinder", center, (disc, slab))
+        return CanonicalPV(name, "finite_cylinder", center, (disc, slab),
+                           radius_m=float(np.hypot(r, h / 2.0)))
 
 
 def chebyshev_center(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
@@ -126,6 +130,7 @@ class Polytope:
     b: np.ndarray
     center_m: np.ndarray
     kind: str = "polytope"
+    radius_m: float | None = None
 
     @classmethod
     def from_halfspaces(cls, A, b, center_m=None, rotation=None) -> Polytope:
@@ -186,7 +191,8 @@ class Polytope:
         _, first = np.unique(keys, axis=0, return_index=True)
         first = np.sort(first)
         poly = cls.from_halfspaces(A[first], b[first], center, rotation)
-        return cls(poly.A, poly.b, poly.center_m, kind)
+        radius = float(np.linalg.norm(V - center, axis=1).max())
+        return cls(poly.A, poly.b, poly.center_m, kind, radius)
 
     @classmethod
     def extruded(cls, footprint_xy_m, base_z_m: float, height_m: float) -> Polytope:
@@ -200,4 +206,12 @@ class Polytope:
     def canonical(self, name: str) -> CanonicalPV:
         """Lower to one halfspace block ``H (p - c) <= 1``."""
         H = self.A / (self.b - self.A @ self.center_m)[:, None]
-        return CanonicalPV(name, self.kind, self.center_m, (Atom("halfspace", H),))
+        pv = CanonicalPV(name, self.kind, self.center_m, (Atom("halfspace", H),))
+        radius = self.radius_m
+        if radius is None:  # half-diagonal of the bounding box from six support values
+            from avoidopt.shapes.polar import support
+
+            ext = [max(support(pv, e), support(pv, -e)) for e in np.eye(3)]
+            radius = float(np.linalg.norm(ext))
+        object.__setattr__(pv, "radius_m", radius)
+        return pv
