@@ -15,7 +15,8 @@ def city_grid(nx: int, ny: int, spacing_m: float = 150.0,
     """A grid of ``nx * ny`` box buildings with seeded random heights and yaw.
 
     Args:
-        nx, ny: Buildings along x and y.
+        nx: Buildings along x.
+        ny: Buildings along y.
         spacing_m: Distance between neighbouring building centres (m).
         origin_m: Centre of the first building (m).
         size_m: Footprint edge lengths (m).

@@ -31,8 +31,7 @@ def test_cull_is_conservative():
         truly_reachable = np.linalg.norm(pv.center) - 200.0 <= 3000.0
         if pv.kind == "norm_ball" and truly_reachable:
             assert pv.name in kept
-    for pv, bound in c.dropped:
-        assert bound > 3000.0
+    assert all(bound > 3000.0 for _, bound in c.dropped)
 
 
 def test_reach_radius():
