@@ -78,3 +78,60 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> d
                     "baseline_status": base["status"],
                     "ratio_to_baseline": row["solve_s"] / base["solve_s"]})
     return row
+
+
+def _hemisphere_base() -> dict[str, Any]:
+    import yaml
+
+    from avoidopt._resources import builtin_scenario
+
+    return yaml.safe_load(builtin_scenario("hemisphere").read_text(encoding="utf-8"))
+
+
+def _timed_case(data: dict[str, Any], label: str, repeat: int) -> dict[str, Any]:
+    from avoidopt.scenario import validate_scenario
+
+    t = time.perf_counter()
+    scenario = validate_scenario(data, f"<{label}>")
+    load_s = time.perf_counter() - t
+    t = time.perf_counter()
+    problem = AvoidanceProblem(scenario)
+    compile_s = time.perf_counter() - t
+    times, sol = [], None
+    for _ in range(repeat):
+        sol = problem.solve()
+        times.append(sol.timings["solve_s"])
+    assert sol is not None
+    return {"case": label, "pvs_total": len(scenario.pvs), "pvs_in_model": len(problem.data.pvs),
+            "variables": problem.nlp.n, "constraints": problem.nlp.m, "status": sol.status,
+            "iterations": sol.iterations, "load_s": load_s, "compile_s": compile_s,
+            "solve_s": statistics.median(times)}
+
+
+def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
+    """The three scaling tables of issue 3, on generated variants of ``hemisphere``.
+
+    * reachable PVs 1, 2, 5, 10, 20: the dome plus boxes of a city grid placed within reach
+      beside the path;
+    * horizon N 25, 50, 100 at t_f = 20 s;
+    * total PVs 10, 1,000, 10,000: the dome plus a city grid beyond reach, against the dome
+      alone.
+    """
+    from avoidopt.scenario.generate import city_grid
+
+    base = _hemisphere_base()
+    dome = base["prohibited_volumes"]
+    out: dict[str, list[dict[str, Any]]] = {"reachable": [], "horizon": [], "total": []}
+    for k in (1, 2, 5, 10, 20):
+        extra = city_grid(k - 1, 1, spacing_m=150.0, origin_m=(300.0, -900.0), seed=k)
+        out["reachable"].append(_timed_case({**base, "prohibited_volumes": dome + extra},
+                                            f"reachable-{k}", repeat))
+    for n in (25, 50, 100):
+        out["horizon"].append(_timed_case({**base, "horizon": {"N": n, "tf_s": 20.0}},
+                                          f"N-{n}", repeat))
+    out["total"].append(_timed_case(base, "dome-only", repeat))
+    for total, (nx, ny) in ((10, (3, 3)), (1000, (37, 27)), (10000, (111, 90))):
+        far = city_grid(nx, ny, spacing_m=200.0, origin_m=(-12000.0, 6000.0), seed=total)
+        out["total"].append(_timed_case({**base, "prohibited_volumes": dome + far},
+                                        f"total-{total}", repeat))
+    return out

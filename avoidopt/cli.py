@@ -14,6 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from avoidopt.errors import AvoidoptError, InputError
+from avoidopt.errors import Problem as InputProblem
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Aircraft avoidance trajectories by online optimisation.")
@@ -173,18 +174,41 @@ def show(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -
 
 @app.command()
 def bench(
-    scenarios: Annotated[list[str], typer.Argument(help="Scenario files or built-in names.")],
+    scenarios: Annotated[list[str] | None,
+                         typer.Argument(help="Scenario files or built-in names.")] = None,
     repeat: Annotated[int, typer.Option("--repeat", "-k", min=1,
                                         help="Re-solves per scenario (median reported).")] = 5,
     baseline: Annotated[bool, typer.Option(help="Also solve through CasADi's nlpsol.")] = True,
+    scaling: Annotated[bool, typer.Option("--scaling",
+                                          help="Run the scaling tables (reachable PVs, N, "
+                                               "total PVs) instead.")] = False,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
     """Compile each scenario once, re-solve it K times, compare with CasADi's nlpsol."""
 
     def body() -> int:
-        from avoidopt.bench import bench_scenario
+        from avoidopt.bench import bench_scenario, scaling_report
 
+        if scaling:
+            tables = scaling_report(repeat)
+            if as_json:
+                print(json.dumps(tables, indent=1))
+                return EXIT_OK
+            wide = Console(width=None if out.is_terminal else 200)
+            for name, rows in tables.items():
+                t = Table(title=f"scaling: {name} (median of {repeat})")
+                cols = list(rows[0])
+                for c in cols:
+                    t.add_column(c)
+                for r in rows:
+                    t.add_row(*[f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c])
+                                for c in cols])
+                wide.print(t)
+            return EXIT_OK
+        if not scenarios:
+            raise InputError([InputProblem("<command line>", "SCENARIOS",
+                                           "give at least one scenario, or --scaling")])
         rows = [bench_scenario(s, repeat, baseline) for s in scenarios]
         if as_json:
             print(json.dumps({"results": rows}, indent=1))

@@ -116,7 +116,7 @@ class AvoidanceProblem:
         self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0)
         apply_reference(self.model)
         build_s = time.perf_counter() - t
-        key = structure_key(self.scenario, [pv.name for pv in pvs])
+        key = structure_key(self.scenario, tuple(pvs))
         self.nlp: CompiledNLP = compile_cached(self.model, key)
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
@@ -232,17 +232,21 @@ def _code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def structure_key(scenario: Scenario, pv_names: list[str] | None = None) -> str:
+def structure_key(scenario: Scenario, pvs: tuple | None = None) -> str:
     """Hash of everything that shapes the compiled NLP.
 
-    That is the scenario without its initial state, input, guess and Ipopt options, plus
-    the aircraft data and avoidopt's own code.
+    That is the scenario without its initial state, input, guess, Ipopt options and PV
+    list, plus the canonical form of the PVs in the model (``pvs``, default all), the
+    aircraft data and avoidopt's own code. Scenes that differ only in PVs left out by
+    culling share a key.
     """
     import casadi
 
-    dump = scenario.model_dump(mode="json", exclude=_DYNAMIC_FIELDS)
+    dump = scenario.model_dump(mode="json",
+                               exclude=_DYNAMIC_FIELDS | {"prohibited_volumes", "culling"})
     dump["solver"].pop("ipopt", None)
-    blob = json.dumps({"scenario": dump, "pvs": pv_names,
+    pvs = scenario.pvs if pvs is None else pvs
+    blob = json.dumps({"scenario": dump, "pvs": [pv.to_record() for pv in pvs],
                        "aircraft": scenario.aircraft_data.model_dump(),
                        "code": _code_fingerprint(), "casadi": casadi.__version__},
                       sort_keys=True)
