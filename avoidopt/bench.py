@@ -24,16 +24,26 @@ def casadi_baseline(problem: AvoidanceProblem, options: dict[str, Any],
     import casadi as ca
 
     nlp = problem.nlp
-    sym = nlp.expressions()
     opts = {k: v for k, v in options.items() if k != "sb"}
-    solver = ca.nlpsol("baseline", "ipopt", {"x": sym["x"], "p": sym["p"], "f": sym["f"],
-                                            "g": sym["g"]},
+    sx = np.ones(nlp.n) if nlp.x_scaling is None else nlp.x_scaling
+    sg = np.ones(nlp.m) if nlp.g_scaling is None else nlp.g_scaling
+    so = nlp.obj_scaling
+    if nlp.x_scaling is not None:
+        # CasADi's Ipopt takes no user scaling: hand it the NLP already scaled the way
+        # Ipopt's user-scaling scales ours (x~ = s_x x, g~ = s_g g, f~ = s_f f)
+        opts["nlp_scaling_method"] = "none"
+    xs = ca.SX.sym("xs", nlp.n)
+    ps = ca.SX.sym("p", len(nlp.params))
+    x = xs / ca.DM(sx)
+    f = so * nlp.fn_f(x, ps)
+    g = ca.DM(sg) * nlp.fn_g(x, ps)
+    solver = ca.nlpsol("baseline", "ipopt", {"x": xs, "p": ps, "f": f, "g": g},
                        {"ipopt": {**opts, "sb": "yes"}, "print_time": False})
     problem.initialise(problem.scenario.init)
-    x0 = np.nan_to_num(nlp.primal_values())
+    x0 = np.nan_to_num(nlp.primal_values()) * sx
     p = nlp.param_values()
-    lbx, ubx = nlp.variable_bounds()
-    lbg, ubg = nlp.constraint_bounds(p)
+    lbx, ubx = (b * sx for b in nlp.variable_bounds())
+    lbg, ubg = (b * sg for b in nlp.constraint_bounds(p))
     times, stats = [], {}
     for _ in range(repeat):
         t = time.perf_counter()

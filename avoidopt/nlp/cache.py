@@ -104,6 +104,7 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path) -> CompiledNLP | None
                       objective=objective, sense=float(meta["sense"]), **fns,
                       jac_rows=sp["jac_rows"], jac_cols=sp["jac_cols"],
                       hess_rows=sp["hess_rows"], hess_cols=sp["hess_cols"], compile_s=0.0)
+    nlp.read_scaling(model)
     nlp.compile_s = time.perf_counter() - t0
     nlp.cached = True
     os.utime(entry)  # mark as recently used

@@ -231,6 +231,20 @@ class CompiledNLP:
     compile_s: float
     symbols: dict[str, Any] = field(default_factory=dict, repr=False)
     cached: bool = False
+    x_scaling: np.ndarray | None = None
+    g_scaling: np.ndarray | None = None
+    obj_scaling: float = 1.0
+
+    def read_scaling(self, model: pyo.ConcreteModel) -> None:
+        """Take user scaling from the model's ``scaling_factor`` suffix, if it has one."""
+        suffix = getattr(model, "scaling_factor", None)
+        if suffix is None or not len(suffix):
+            self.x_scaling = self.g_scaling = None
+            self.obj_scaling = 1.0
+            return
+        self.x_scaling = np.array([float(suffix.get(v, 1.0)) for v in self.variables])
+        self.g_scaling = np.array([float(suffix.get(c, 1.0)) for c in self.constraints])
+        self.obj_scaling = float(suffix.get(self.objective, 1.0))
 
     def expressions(self) -> dict[str, Any]:
         """SX expressions ``x``, ``p``, ``f``, ``g`` of the NLP.
@@ -326,5 +340,6 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
         compile_s=0.0,
         symbols={"x": x, "p": p, "f": f, "g": g},
     )
+    nlp.read_scaling(model)
     nlp.compile_s = time.perf_counter() - t0
     return nlp

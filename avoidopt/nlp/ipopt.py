@@ -171,6 +171,11 @@ def solve_nlp(
         cl=np.clip(lbg, -_INF, _INF), cu=np.clip(ubg, -_INF, _INF),
     )
     merged = {**DEFAULT_OPTIONS, **(options or {})}
+    if nlp.x_scaling is not None and "nlp_scaling_method" not in (options or {}):
+        # the model's scaling_factor suffix, as Pyomo's own Ipopt interface would pass it
+        problem.set_problem_scaling(obj_scaling=nlp.obj_scaling, x_scaling=nlp.x_scaling,
+                                    g_scaling=nlp.g_scaling)
+        merged["nlp_scaling_method"] = "user-scaling"
     bad = []
     for name, value in merged.items():
         try:

@@ -225,6 +225,19 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
     m.terminal_steady = pyo.Constraint(
         _STEADY, rule=lambda _, s: f_N[STATE_NAMES.index(s)] == 0.0)
 
+    # ---- scaling (Pyomo's scaling_factor suffix, read by the NLP layer) ----
+    # positions in km and airspeed in hm/s inside Ipopt: the paper's units for positions;
+    # 34 -> 13 iterations on hemisphere (avoidopt bench, 2026-12-13)
+    m.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
+    state_scale = {"xc": 1e-3, "yc": 1e-3, "zc": 1e-3, "V": 1e-2}
+    for i in m.I:
+        for s, factor in state_scale.items():
+            m.scaling_factor[m.x[i, s]] = factor
+    for s, factor in state_scale.items():
+        m.scaling_factor[m.initial_state[s]] = factor
+        for k in m.K:
+            m.scaling_factor[m.continuity[k, s]] = factor
+
     # ---- cost, Eq. (11) ----
     unit = dict(zip(STATE_NAMES, data.x_unit, strict=True))
     Q = dict(zip(STATE_NAMES, data.Q, strict=True))

@@ -134,3 +134,17 @@ def test_bad_ipopt_option_is_input_error():
     problem = avoidopt.compile("hemisphere")
     with pytest.raises(InputError, match="solver.ipopt.no_such_option"):
         problem.solve(options={"no_such_option": 1})
+
+
+def test_scaling_suffix_reaches_ipopt():
+    problem = avoidopt.compile("hemisphere")
+    nlp = problem.nlp
+    names = [v.name for v in nlp.variables]
+    assert nlp.x_scaling[names.index("x[7,zc]")] == 1e-3
+    assert nlp.x_scaling[names.index("x[7,V]")] == 1e-2
+    assert nlp.x_scaling[names.index("x[7,gamma]")] == 1.0
+    scaled = problem.solve()
+    unscaled = problem.solve(options={"nlp_scaling_method": "gradient-based"})
+    assert scaled.status == unscaled.status == "optimal"
+    assert scaled.objective == pytest.approx(unscaled.objective, rel=1e-6)
+    assert scaled.iterations < unscaled.iterations  # 13 against 34 on this machine
