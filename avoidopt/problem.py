@@ -76,6 +76,7 @@ class Solution:
     timings: dict[str, float]
     ipopt: IpoptResult = field(repr=False)
     culling: Culling | None = None
+    nlp_id: int = 0
 
     @property
     def is_optimal(self) -> bool:
@@ -142,9 +143,16 @@ class AvoidanceProblem:
                                                  if pv.name not in self.model_pv_names))
         self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0)
 
-    def initialise(self, init: str | dict[str, Any] = "reference") -> str:
-        """Set the initial guess: ``reference``, ``zero``, or a result record / its path."""
+    def initialise(self, init: str | dict[str, Any] | Solution = "reference") -> str:
+        """Set the initial guess: ``reference``, ``zero``, a result record or its path.
+
+        A :class:`Solution` of this compiled problem sets its primal point here, and
+        :meth:`solve` also starts Ipopt from its multipliers (``WARM_START_OPTIONS``).
+        """
         m = self.model
+        if isinstance(init, Solution):
+            return "solution" if self._warm_point(init) is not None else self.initialise(
+                "reference")
         if isinstance(init, str) and init in ("reference", "zero"):
             (apply_reference if init == "reference" else apply_zero)(m)
             return init
@@ -186,11 +194,21 @@ class AvoidanceProblem:
         if x0 is not None or u0 is not None:
             self.set_state(x0, u0)
         init = self.scenario.init if init is None else init
-        opts = {**self.scenario.solver.ipopt, **(options or {})}
+        opts = dict(self.scenario.solver.ipopt)
+        if self.scenario.solver.max_wall_time_s is not None:
+            opts["max_wall_time"] = float(self.scenario.solver.max_wall_time_s)
+        opts.update(options or {})
         added: list[str] = list(self.culling.ray_added)
         for _ in range(4):
             used = self.initialise(init)
-            res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
+            warm = self._warm_point(init) if isinstance(init, Solution) else None
+            if warm is None:
+                res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
+            else:  # primal-dual warm start from a solution of the same compiled NLP
+                x0, mult_g, zl, zu = warm
+                res = solve_nlp(self.nlp, x0=x0, options={**WARM_START_OPTIONS, **opts},
+                                mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
+                                option_source=self.scenario.source)
             load_into_model(self.model, self.nlp, res)
             sol = self._solution(res, used)
             hits = ray_hits(self.culling.dropped, sol.x[-1, :3], _velocity(sol.x[-1]),
@@ -206,6 +224,13 @@ class AvoidanceProblem:
         sol.culling = self.culling
         return sol
 
+    def _warm_point(self, sol: Solution):
+        """``(x, mult_g, mult_x_L, mult_x_U)`` of ``sol`` if it solved this very NLP."""
+        r = sol.ipopt
+        if sol.nlp_id != id(self.nlp) or r.x.shape != (self.nlp.n,):
+            return None
+        return r.x, r.mult_g, r.mult_x_L, r.mult_x_U
+
     def _solution(self, res: IpoptResult, init: str) -> Solution:
         m, d = self.model, self.data
         x = np.array([[pyo.value(m.x[i, s]) for s in STATE_NAMES] for i in m.I])
@@ -216,8 +241,20 @@ class AvoidanceProblem:
         eta = {j: np.array([pyo.value(m.eta[j, dd]) for dd in m.D]) for j in m.J}
         timings = {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s}
         return Solution(res.status, res.message, res.iterations, res.objective, d.t_s, x, u,
-                        u_f, self.x_ref.copy(), y, eta, init, timings, res)
+                        u_f, self.x_ref.copy(), y, eta, init, timings, res,
+                        nlp_id=id(self.nlp))
 
+
+WARM_START_OPTIONS: dict[str, str | float] = {
+    "warm_start_init_point": "yes",
+    "warm_start_bound_push": 1e-6,
+    "warm_start_bound_frac": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+    "warm_start_slack_bound_frac": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+    "mu_init": 1e-4,
+}
+"""Ipopt options for a primal-dual warm start from a previous solution."""
 
 _DYNAMIC_FIELDS = {"name", "description", "initial_state", "initial_input", "init"}
 """Scenario fields that only set NLP parameters, variable bounds or the initial guess."""
@@ -245,6 +282,7 @@ def structure_key(scenario: Scenario, pvs: tuple | None = None) -> str:
     dump = scenario.model_dump(mode="json",
                                exclude=_DYNAMIC_FIELDS | {"prohibited_volumes", "culling"})
     dump["solver"].pop("ipopt", None)
+    dump["solver"].pop("max_wall_time_s", None)
     pvs = scenario.pvs if pvs is None else pvs
     blob = json.dumps({"scenario": dump, "pvs": [pv.to_record() for pv in pvs],
                        "aircraft": scenario.aircraft_data.model_dump(),

@@ -25,3 +25,19 @@ def test_initialise_from_a_bad_record(tmp_path):
     (tmp_path / "r.json").write_text(json.dumps({"trajectory": {}}))
     with pytest.raises(ScenarioError, match="not a result record"):
         problem.solve(init=str(tmp_path / "r.json"))
+
+
+def test_primal_dual_warm_start_from_own_solution():
+    problem = avoidopt.compile("hemisphere")
+    first = problem.solve()
+    again = problem.solve(init=first)
+    assert again.init == "solution" and again.status == "optimal"
+    assert again.iterations <= 3
+    assert again.objective == pytest.approx(first.objective, rel=1e-6)
+
+
+def test_solution_of_another_structure_falls_back_to_reference():
+    other = avoidopt.compile("polyhedron").solve()
+    problem = avoidopt.compile("hemisphere")
+    sol = problem.solve(init=other)
+    assert sol.init == "reference" and sol.status == "optimal"

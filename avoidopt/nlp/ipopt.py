@@ -18,8 +18,9 @@ DEFAULT_OPTIONS: dict[str, str | int | float] = {
     "max_iter": 500,
     "print_level": 0,
     "sb": "yes",
-    # adaptive: 34/27/27/28/35 iterations on the five shipped scenarios against
-    # 17/19/20/49/303 for Ipopt's default monotone strategy (avoidopt bench, 2026-12-13)
+    # adaptive (quality-function oracle): 13/12/15/17/25 iterations on the five shipped
+    # scenarios against 15/18/19/21/42 for Ipopt's default monotone strategy and
+    # 16/16/20/20/30 for the loqo oracle (2026-12-13, with the model's user scaling)
     "mu_strategy": "adaptive",
     # MUMPS without its own scaling: same iterations, 20-23 % less solve time on all five
     # shipped scenarios (Ipopt's gradient-based NLP scaling stays on)

@@ -149,6 +149,8 @@ class Solver(Frozen):
     the primal form ||H (p - c)||^2 >= 1."""
     ipopt: dict[str, str | int | float] = Field(default_factory=dict)
     """Ipopt options overriding avoidopt's defaults."""
+    max_wall_time_s: float | None = Field(None, gt=0.0)
+    """Real-time limit per solve (s); a solve that hits it ends with status ``time_limit``."""
 
 
 class CullingOptions(Frozen):

@@ -148,3 +148,11 @@ def test_scaling_suffix_reaches_ipopt():
     assert scaled.status == unscaled.status == "optimal"
     assert scaled.objective == pytest.approx(unscaled.objective, rel=1e-6)
     assert scaled.iterations < unscaled.iterations  # 13 against 34 on this machine
+
+
+def test_wall_time_limit_is_a_status(tmp_path):
+    from avoidopt.scenario import load_scenario, scenario_with
+
+    sc = scenario_with(load_scenario("urban"), {"solver": {"max_wall_time_s": 0.01}})
+    sol = avoidopt.compile(sc).solve()
+    assert sol.status == "time_limit"
