@@ -37,6 +37,20 @@ from avoidopt.ocp import (
 from avoidopt.ocp.culling import Culling, cull, ray_hits, reach_radius_m
 from avoidopt.scenario import Scenario, load_scenario
 
+WARM_START_OPTIONS: dict[str, str | float] = {
+    "warm_start_init_point": "yes",
+    "warm_start_bound_push": 1e-6,
+    "warm_start_bound_frac": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+    "warm_start_slack_bound_frac": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+    "mu_init": 1e-4,
+}
+"""Ipopt options for a primal-dual warm start from a previous solution."""
+
+_DYNAMIC_FIELDS = {"name", "description", "initial_state", "initial_input", "init"}
+"""Scenario fields that only set NLP parameters, variable bounds or the initial guess."""
+
 
 @dataclass
 class Solution:
@@ -151,8 +165,12 @@ class AvoidanceProblem:
         """
         m = self.model
         if isinstance(init, Solution):
-            return "solution" if self._warm_point(init) is not None else self.initialise(
-                "reference")
+            warm = self._warm_point(init)
+            if warm is None:  # a solution of another structure: no use as a start
+                return self.initialise("reference")
+            for v, val in zip(self.nlp.variables, warm[0], strict=True):
+                v.set_value(float(val), skip_validation=True)
+            return "solution"
         if isinstance(init, str) and init in ("reference", "zero"):
             (apply_reference if init == "reference" else apply_zero)(m)
             return init
@@ -201,12 +219,12 @@ class AvoidanceProblem:
         added: list[str] = list(self.culling.ray_added)
         for _ in range(4):
             used = self.initialise(init)
-            warm = self._warm_point(init) if isinstance(init, Solution) else None
+            warm = self._warm_point(init) if used == "solution" else None
             if warm is None:
                 res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
             else:  # primal-dual warm start from a solution of the same compiled NLP
-                x0, mult_g, zl, zu = warm
-                res = solve_nlp(self.nlp, x0=x0, options={**WARM_START_OPTIONS, **opts},
+                _, mult_g, zl, zu = warm
+                res = solve_nlp(self.nlp, options={**WARM_START_OPTIONS, **opts},
                                 mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
                                 option_source=self.scenario.source)
             load_into_model(self.model, self.nlp, res)
@@ -243,21 +261,6 @@ class AvoidanceProblem:
         return Solution(res.status, res.message, res.iterations, res.objective, d.t_s, x, u,
                         u_f, self.x_ref.copy(), y, eta, init, timings, res,
                         nlp_id=id(self.nlp))
-
-
-WARM_START_OPTIONS: dict[str, str | float] = {
-    "warm_start_init_point": "yes",
-    "warm_start_bound_push": 1e-6,
-    "warm_start_bound_frac": 1e-6,
-    "warm_start_slack_bound_push": 1e-6,
-    "warm_start_slack_bound_frac": 1e-6,
-    "warm_start_mult_bound_push": 1e-6,
-    "mu_init": 1e-4,
-}
-"""Ipopt options for a primal-dual warm start from a previous solution."""
-
-_DYNAMIC_FIELDS = {"name", "description", "initial_state", "initial_input", "init"}
-"""Scenario fields that only set NLP parameters, variable bounds or the initial guess."""
 
 
 def _code_fingerprint() -> str:

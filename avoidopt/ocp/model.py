@@ -155,6 +155,7 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
 
     # ---- node exclusion, Eq. (10) / problem P' ----
     t_node = {i: i * dt for i in m.I}
+    pvs_by_name = {pv.name: pv for pv in pvs}
 
     def offset(i, j, d):
         return m.x[i, "xc" if d == "x" else "yc" if d == "y" else "zc"] - (
@@ -167,7 +168,6 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
             return sum(h * h for h in hd) >= 1.0
         return sum(offset(i, j, d) * m.y[i, j, d] for d in _AXES) >= 1.0
 
-    pvs_by_name = {pv.name: pv for pv in pvs}
     m.node_exclusion = pyo.Constraint(m.I, m.J, rule=node_exclusion)
 
     polar_atoms = [(j, b.atom) for j in m.J for b in coords[j] if b.kind != "linf"]
@@ -179,8 +179,7 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
         scale = 1.0 if single[j] else t(j, k)
         idx = range(b.start, b.start + b.size)
         if b.kind == "l2":
-            return sum(w(j, a) ** 2 for a in idx) <= scale ** 2 if not single[j] else \
-                sum(w(j, a) ** 2 for a in idx) <= 1.0
+            return sum(w(j, a) ** 2 for a in idx) <= (1.0 if single[j] else scale ** 2)
         if b.kind in ("l1", "simplex"):
             return sum(w(j, a) for a in idx) <= scale
         # lq on the nonnegative split coordinates, written |w|^q: defined (and with a zero
