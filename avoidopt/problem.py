@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -25,6 +26,7 @@ from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
 from avoidopt.nlp import CompiledNLP, IpoptResult, compile_model, load_into_model, solve_nlp
 from avoidopt.nlp import cache as nlp_cache
+from avoidopt.nlp import codegen as codegen_mod
 from avoidopt.ocp import (
     OCPData,
     apply_reference,
@@ -132,7 +134,7 @@ class AvoidanceProblem:
         apply_reference(self.model)
         build_s = time.perf_counter() - t
         key = structure_key(self.scenario, tuple(pvs))
-        self.nlp: CompiledNLP = compile_cached(self.model, key)
+        self.nlp: CompiledNLP = compile_cached(self.model, key, self.scenario.solver.codegen)
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
     @property
@@ -286,6 +288,7 @@ def structure_key(scenario: Scenario, pvs: tuple | None = None) -> str:
                                exclude=_DYNAMIC_FIELDS | {"prohibited_volumes", "culling"})
     dump["solver"].pop("ipopt", None)
     dump["solver"].pop("max_wall_time_s", None)
+    dump["solver"].pop("codegen", None)  # same NLP; the C library joins the same entry
     pvs = scenario.pvs if pvs is None else pvs
     blob = json.dumps({"scenario": dump, "pvs": [pv.to_record() for pv in pvs],
                        "aircraft": scenario.aircraft_data.model_dump(),
@@ -294,18 +297,31 @@ def structure_key(scenario: Scenario, pvs: tuple | None = None) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
-def compile_cached(model: pyo.ConcreteModel, key: str) -> CompiledNLP:
-    """Load the compiled NLP from the on-disk cache, or compile and store it."""
+def compile_cached(model: pyo.ConcreteModel, key: str, codegen: bool = False) -> CompiledNLP:
+    """Load the compiled NLP from the on-disk cache, or compile and store it.
+
+    With ``codegen`` the NLP is evaluated through a generated C library, built once per
+    structure and kept in the cache entry (the SX virtual machine when no compiler exists).
+    """
     folder = nlp_cache.default_cache_dir()
+    nlp = None
     if folder is not None:
-        hit = nlp_cache.load(model, key, folder)
-        if hit is not None:
-            return hit
-    nlp = compile_model(model)
-    if folder is not None:
-        # a read-only or full cache folder costs speed, not correctness
-        with contextlib.suppress(OSError):
-            nlp_cache.store(nlp, key, folder)
+        nlp = nlp_cache.load(model, key, folder, lazy=codegen)
+    if nlp is None:
+        nlp = compile_model(model)
+        if folder is not None:
+            # a read-only or full cache folder costs speed, not correctness
+            with contextlib.suppress(OSError):
+                nlp_cache.store(nlp, key, folder)
+    if codegen:
+        entry = (folder / key) if folder is not None and (folder / key).is_dir() else None
+        library = entry / codegen_mod.LIBRARY if entry is not None else None
+        if library is None or not library.is_file():
+            with contextlib.suppress(OSError):
+                library = codegen_mod.build_library(
+                    nlp, library or Path(tempfile.mkdtemp(prefix="avoidopt-")) / "nlp.so")
+        if library is not None and library.is_file():
+            codegen_mod.attach_library(nlp, library)
     return nlp
 
 

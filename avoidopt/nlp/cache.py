@@ -25,6 +25,11 @@ import pyomo.environ as pyo
 from avoidopt.nlp.compile import CompiledNLP
 
 _FUNCTIONS = ("fn_f", "fn_grad", "fn_g", "fn_jac", "fn_hess", "fn_bounds")
+FUNCTION_NAMES = {"fn_f": "f", "fn_grad": "grad_f", "fn_g": "g", "fn_jac": "jac_g",
+                  "fn_hess": "hess_l", "fn_bounds": "bounds"}
+"""CasADi names of the compiled functions (also their symbols in the C library)."""
+LIBRARY = "nlp.so"
+"""File name of the generated C library inside an entry."""
 _FORMAT = 1
 MAX_ENTRIES = 16
 """Entries kept; the least recently used go first (an entry is 5-30 MB)."""
@@ -74,8 +79,13 @@ def _prune(folder: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def load(model: pyo.ConcreteModel, key: str, folder: Path) -> CompiledNLP | None:
-    """The cached NLP for ``model``, or None on a miss (absent, stale or unreadable)."""
+def load(model: pyo.ConcreteModel, key: str, folder: Path,
+         lazy: bool = False) -> CompiledNLP | None:
+    """The cached NLP for ``model``, or None on a miss (absent, stale or unreadable).
+
+    With ``lazy`` and a compiled library in the entry, the functions come from the library
+    and the serialized SX functions are read only if their expressions are asked for.
+    """
     entry = folder / key
     if not (entry / "meta.json").is_file():
         return None
@@ -94,7 +104,11 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path) -> CompiledNLP | None
         params = [par_by_name[n] if n in par_by_name else var_by_name[n] for n in meta["params"]]
         constraints = [con_by_name[n] for n in meta["constraints"]]
         objective = model.find_component(meta["objective"])
-        fns = {name: ca.Function.load(str(entry / f"{name}.casadi")) for name in _FUNCTIONS}
+        library = entry / LIBRARY
+        if lazy and library.is_file():
+            fns = {name: ca.external(FUNCTION_NAMES[name], str(library)) for name in _FUNCTIONS}
+        else:
+            fns = {name: ca.Function.load(str(entry / f"{name}.casadi")) for name in _FUNCTIONS}
         sp = np.load(entry / "sparsity.npz")
     except (KeyError, OSError, ValueError, RuntimeError):
         return None
@@ -105,6 +119,9 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path) -> CompiledNLP | None
                       jac_rows=sp["jac_rows"], jac_cols=sp["jac_cols"],
                       hess_rows=sp["hess_rows"], hess_cols=sp["hess_cols"], compile_s=0.0)
     nlp.read_scaling(model)
+    nlp.cache_entry = entry
+    if lazy and library.is_file():
+        nlp.backend = "c"
     nlp.compile_s = time.perf_counter() - t0
     nlp.cached = True
     os.utime(entry)  # mark as recently used

@@ -211,6 +211,7 @@ class CompiledNLP:
         hess_rows, hess_cols: Lower-triangular Lagrangian-Hessian sparsity.
         compile_s: Seconds spent walking Pyomo and building derivatives (or loading them).
         cached: Whether the functions came from the on-disk cache.
+        backend: ``sx`` (CasADi's SX virtual machine) or ``c`` (generated C library).
     """
 
     variables: list[VarData]
@@ -234,6 +235,9 @@ class CompiledNLP:
     x_scaling: np.ndarray | None = None
     g_scaling: np.ndarray | None = None
     obj_scaling: float = 1.0
+    backend: str = "sx"
+    sx_functions: dict[str, ca.Function] = field(default_factory=dict, repr=False)
+    cache_entry: Any = None
 
     def read_scaling(self, model: pyo.ConcreteModel) -> None:
         """Take user scaling from the model's ``scaling_factor`` suffix, if it has one."""
@@ -254,7 +258,13 @@ class CompiledNLP:
         if not self.symbols:
             x = ca.SX.sym("x", self.n)
             p = ca.SX.sym("p", len(self.params))
-            self.symbols = {"x": x, "p": p, "f": self.fn_f(x, p), "g": self.fn_g(x, p)}
+            if self.backend == "c" and "fn_f" not in self.sx_functions:
+                for name in ("fn_f", "fn_g"):  # from the cache entry's serialized SX
+                    self.sx_functions[name] = ca.Function.load(
+                        str(self.cache_entry / f"{name}.casadi"))
+            fn_f = self.sx_functions.get("fn_f", self.fn_f)
+            fn_g = self.sx_functions.get("fn_g", self.fn_g)
+            self.symbols = {"x": x, "p": p, "f": fn_f(x, p), "g": fn_g(x, p)}
         return self.symbols
 
     @property

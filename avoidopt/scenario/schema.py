@@ -149,6 +149,9 @@ class Solver(Frozen):
     the primal form ||H (p - c)||^2 >= 1."""
     ipopt: dict[str, str | int | float] = Field(default_factory=dict)
     """Ipopt options overriding avoidopt's defaults."""
+    codegen: bool = False
+    """Evaluate the NLP through generated C compiled with the machine's gcc (built once per
+    problem structure and cached; about 14 s for hemisphere, 2.4x faster Hessians)."""
     max_wall_time_s: float | None = Field(None, gt=0.0)
     """Real-time limit per solve (s); a solve that hits it ends with status ``time_limit``."""
 
