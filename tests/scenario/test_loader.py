@@ -148,3 +148,14 @@ def test_untrimmable_initial_input():
     sc = parse_scenario(GOOD.replace("V_mps: 130.0", "V_mps: 40.0"))
     with pytest.raises(ScenarioError, match="no trim"):
         resolve(sc)
+
+
+def test_readme_example_scenario_is_valid():
+    from tests.conftest import ROOT
+
+    text = (ROOT / "README.md").read_text()
+    block = text.split("```yaml\n", 1)[1].split("```", 1)[0]
+    sc = parse_scenario(block, "README.md")
+    assert len(sc.pvs) == 9
+    assert {pv.kind for pv in sc.pvs} >= {"hemisphere", "box", "cylinder", "finite_cylinder",
+                                           "ball", "ellipsoid", "polytope", "prism"}
