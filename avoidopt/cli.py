@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -230,11 +229,7 @@ def bench(
 
 def main() -> None:
     """Console-script entry point."""
-    try:
-        app()
-    except SystemExit:
-        raise
-    sys.exit(0)
+    app()
 
 
 if __name__ == "__main__":

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from pydantic import ValidationError
 
@@ -174,8 +176,7 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
                                         _line_for(lines, keys + ("name",))))
             names[name] = i
             try:
-                pv = spec.shape().canonical(name)
-                object.__setattr__(pv, "velocity", _frozen_vec(spec.velocity_mps))
+                pv = replace(spec.shape().canonical(name), velocity=np.asarray(spec.velocity_mps))
                 pvs.append(pv)
             except (ShapeError, ValueError) as exc:
                 problems.append(Problem(file, format_path(keys), str(exc), _line_for(lines, keys)))
@@ -187,14 +188,6 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
     scenario._aircraft = aircraft
     scenario._name = scenario.name or default_name or "scenario"
     return scenario
-
-
-def _frozen_vec(v: list[float]):
-    import numpy as np
-
-    a = np.asarray(v, dtype=float).reshape(3)
-    a.setflags(write=False)
-    return a
 
 
 def scenario_hash(scenario: Scenario) -> str:

@@ -6,7 +6,7 @@ Lengths are in m, angles in rad. Rotations are yaw (about z), pitch (about y), r
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import linprog
@@ -207,11 +207,10 @@ class Polytope:
         """Lower to one halfspace block ``H (p - c) <= 1``."""
         H = self.A / (self.b - self.A @ self.center_m)[:, None]
         pv = CanonicalPV(name, self.kind, self.center_m, (Atom("halfspace", H),))
-        radius = self.radius_m
-        if radius is None:  # half-diagonal of the bounding box from six support values
-            from avoidopt.shapes.polar import support
+        if self.radius_m is not None:
+            return replace(pv, radius_m=self.radius_m)
+        # half-diagonal of the bounding box from six support values
+        from avoidopt.shapes.polar import support
 
-            ext = [max(support(pv, e), support(pv, -e)) for e in np.eye(3)]
-            radius = float(np.linalg.norm(ext))
-        object.__setattr__(pv, "radius_m", radius)
-        return pv
+        ext = [max(support(pv, e), support(pv, -e)) for e in np.eye(3)]
+        return replace(pv, radius_m=float(np.linalg.norm(ext)))
