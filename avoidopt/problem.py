@@ -219,7 +219,7 @@ class AvoidanceProblem:
             opts["max_wall_time"] = float(self.scenario.solver.max_wall_time_s)
         opts.update(options or {})
         added: list[str] = list(self.culling.ray_added)
-        for _ in range(4):
+        while True:  # ends: every round moves at least one culled PV into the model
             used = self.initialise(init)
             warm = self._warm_point(init) if used == "solution" else None
             if warm is None:
