@@ -86,7 +86,8 @@ def solve(
         from avoidopt.records import build_record, write_result
 
         problem = avoidopt.compile(scenario)
-        sol = problem.solve(init=init)
+        start = init if init in (None, "reference", "zero") else str(Path(init).resolve())
+        sol = problem.solve(init=start)
         record = build_record(problem, sol)
         paths = write_result(record, outdir or Path("results") / problem.scenario.label)
         summary = _summary(record, paths)

@@ -179,9 +179,13 @@ class AvoidanceProblem:
         record = init
         label = "result"
         if isinstance(init, str | Path):
-            label = str(init)
+            path = Path(init)
+            source = Path(self.scenario.source)
+            if not path.is_absolute() and source.is_file():
+                path = source.parent / path  # a scenario's init is relative to its file
+            label = str(path)
             try:
-                record = json.loads(Path(init).read_text(encoding="utf-8"))
+                record = json.loads(path.read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
                 raise ScenarioError([InputProblem(label, "init", f"cannot read result: {exc}")]) \
                     from None

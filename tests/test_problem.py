@@ -41,3 +41,14 @@ def test_solution_of_another_structure_falls_back_to_reference():
     problem = avoidopt.compile("hemisphere")
     sol = problem.solve(init=other)
     assert sol.init == "reference" and sol.status == "optimal"
+
+
+def test_scenario_init_path_is_relative_to_the_scenario(tmp_path):
+    from tests.conftest import ROOT
+
+    problem = avoidopt.compile("hemisphere")
+    write_result(build_record(problem, problem.solve()), tmp_path / "prev")
+    text = (ROOT / "scenarios" / "hemisphere.yaml").read_text()
+    (tmp_path / "again.yaml").write_text(text + "init: prev/result.json\n")
+    sol = avoidopt.compile(tmp_path / "again.yaml").solve()
+    assert sol.status == "optimal" and sol.init.endswith("prev/result.json")
