@@ -30,6 +30,7 @@ from avoidopt.nlp import codegen as codegen_mod
 from avoidopt.ocp import (
     OCPData,
     apply_reference,
+    apply_shift,
     apply_trajectory,
     apply_zero,
     build_model,
@@ -52,6 +53,19 @@ WARM_START_OPTIONS: dict[str, str | float] = {
 
 _DYNAMIC_FIELDS = {"name", "description", "initial_state", "initial_input", "init"}
 """Scenario fields that only set NLP parameters, variable bounds or the initial guess."""
+
+
+@dataclass(frozen=True)
+class Shift:
+    """Initial guess: a previous :class:`Solution` shifted forward by ``elapsed_s`` seconds.
+
+    Attributes:
+        solution: A solution of the same compiled problem.
+        elapsed_s: Time since that solution's t0 (s); rounded to whole intervals.
+    """
+
+    solution: Solution
+    elapsed_s: float
 
 
 @dataclass
@@ -159,13 +173,21 @@ class AvoidanceProblem:
                                                  if pv.name not in self.model_pv_names))
         self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0)
 
-    def initialise(self, init: str | dict[str, Any] | Solution = "reference") -> str:
+    def initialise(self, init: str | dict[str, Any] | Solution | Shift = "reference") -> str:
         """Set the initial guess: ``reference``, ``zero``, a result record or its path.
 
         A :class:`Solution` of this compiled problem sets its primal point here, and
         :meth:`solve` also starts Ipopt from its multipliers (``WARM_START_OPTIONS``).
         """
         m = self.model
+        if isinstance(init, Shift):
+            warm = self._warm_point(init.solution)
+            steps = round(init.elapsed_s / self.data.dt_s)
+            if warm is None or not 0 < steps <= self.data.N:
+                return self.initialise("reference")
+            by_var = dict(zip(map(id, self.nlp.variables), warm[0], strict=True))
+            apply_shift(m, self.data, lambda v: float(by_var.get(id(v), 0.0)), steps)
+            return f"shift:{steps}"
         if isinstance(init, Solution):
             warm = self._warm_point(init)
             if warm is None:  # a solution of another structure: no use as a start
@@ -205,7 +227,7 @@ class AvoidanceProblem:
         return f"result:{label}"
 
     def solve(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
-              init: str | dict[str, Any] | None = None,
+              init: str | dict[str, Any] | Solution | Shift | None = None,
               options: dict[str, Any] | None = None) -> Solution:
         """Solve from x(t0) = ``x0`` with pilot input ``u0`` (defaults: the scenario's).
 

@@ -52,3 +52,26 @@ def test_scenario_init_path_is_relative_to_the_scenario(tmp_path):
     (tmp_path / "again.yaml").write_text(text + "init: prev/result.json\n")
     sol = avoidopt.compile(tmp_path / "again.yaml").solve()
     assert sol.status == "optimal" and sol.init.endswith("prev/result.json")
+
+
+def test_shifted_solution_is_feasible_for_the_next_problem():
+    """Section III.B: with perfect tracking, the shifted plan (tail flown along the terminal
+    ray under u_f, end duals from eta) satisfies every constraint of the problem 1.2 s on."""
+    import numpy as np
+
+    from avoidopt.problem import Shift
+
+    problem = avoidopt.compile("hemisphere")
+    first = problem.solve()
+    problem.set_state(first.x[3], first.u[3])
+    assert problem.initialise(Shift(first, 1.2)) == "shift:3"
+    nlp = problem.nlp
+    p = nlp.param_values()
+    x = nlp.primal_values()
+    g = np.asarray(nlp.fn_g(x, p)).ravel()
+    lbg, ubg = nlp.constraint_bounds(p)
+    lbx, ubx = nlp.variable_bounds()
+    violation = max(np.max(lbg - g), np.max(g - ubg), np.max(lbx - x), np.max(x - ubx))
+    assert violation < 1e-5
+    sol = problem.solve(init=Shift(first, 1.2))
+    assert sol.status == "optimal" and sol.init == "shift:3"

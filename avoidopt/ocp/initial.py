@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 import pyomo.environ as pyo
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
+from avoidopt.aircraft.simulate import simulate_held
+from avoidopt.ocp.data import OCPData
 
 
 def _zero_duals(m: pyo.ConcreteModel) -> None:
@@ -49,3 +54,45 @@ def apply_trajectory(m: pyo.ConcreteModel, x: np.ndarray, u: np.ndarray,
     for n, c in enumerate(INPUT_NAMES):
         m.u_f[c].set_value(float(uf[n]), skip_validation=True)
     _zero_duals(m)
+
+
+def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], float],
+                steps: int) -> None:
+    """Shift initialisation (paper Section III.B) from a previous solution of this model.
+
+    Drop the first ``steps`` nodes of the previous solution and move everything forward:
+    states, inputs and node duals. The freed end is filled by forward simulation holding
+    the terminal input u_f, which under the terminal conditions is steady straight flight
+    along the terminal ray, so the previous terminal-ray dual eta certifies the new end
+    nodes and initialises their duals.
+
+    Args:
+        m: The model (its parameters already hold the new x(t0), u(t0)).
+        data: The problem's numbers (aircraft, dt, integrator).
+        value: Value of a variable of the previous solution.
+        steps: Nodes to shift by (the elapsed time over dt).
+    """
+    N = m.I.last()
+    k = int(steps)
+    if not 0 < k <= N:
+        raise ValueError(f"shift must be between 1 and N={N} nodes, got {k}")
+    u_f = np.array([value(m.u_f[c]) for c in INPUT_NAMES])
+    x_prev = np.array([[value(m.x[i, s]) for s in STATE_NAMES] for i in m.I])
+    u_prev = np.array([[value(m.u[i, c]) for c in INPUT_NAMES] for i in m.K])
+    tail = simulate_held(data.aircraft, x_prev[-1], np.tile(u_f, (k, 1)), data.dt_s,
+                         data.integrator)[1:]
+    x_new = np.vstack([x_prev[k:], tail])
+    u_new = np.vstack([u_prev[k:], np.tile(u_f, (k, 1))])
+    y_w = {idx: value(v) for idx, v in m.y_w.items()}
+    y_t = {idx: value(v) for idx, v in m.y_t.items()}
+    eta_w = {idx: value(v) for idx, v in m.eta_w.items()}
+    eta_t = {idx: value(v) for idx, v in m.eta_t.items()}
+    apply_trajectory(m, x_new, u_new, u_f)  # sets duals to zero, refilled below
+    for (i, j, a), v in m.y_w.items():
+        v.set_value(y_w[i + k, j, a] if i + k <= N else eta_w[j, a], skip_validation=True)
+    for (i, j, kk), v in m.y_t.items():
+        v.set_value(y_t[i + k, j, kk] if i + k <= N else eta_t[j, kk], skip_validation=True)
+    for idx, v in m.eta_w.items():
+        v.set_value(eta_w[idx], skip_validation=True)
+    for idx, v in m.eta_t.items():
+        v.set_value(eta_t[idx], skip_validation=True)
