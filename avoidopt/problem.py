@@ -66,6 +66,8 @@ class Shift:
 
     solution: Solution
     elapsed_s: float
+    duals: bool = False
+    """Also start Ipopt from the solution's multipliers, shifted the same way."""
 
 
 @dataclass
@@ -248,6 +250,8 @@ class AvoidanceProblem:
         while True:  # ends: every round moves at least one culled PV into the model
             used = self.initialise(init)
             warm = self._warm_point(init) if used == "solution" else None
+            if used.startswith("shift:") and init.duals:
+                warm = self._shifted_multipliers(init.solution, int(used.split(":")[1]))
             if warm is None:
                 res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
             else:  # primal-dual warm start from a solution of the same compiled NLP
@@ -269,6 +273,42 @@ class AvoidanceProblem:
             self._build(self.culling.kept)
         sol.culling = self.culling
         return sol
+
+    # components whose first index is a node or an interval: their entries move with a shift
+    _NODE_INDEXED = ("x", "u", "y_w", "y_t", "continuity", "input_rate", "gamma_rate",
+                     "node_exclusion", "node_polar", "node_polar_box", "node_polar_total")
+
+    def _shifted_multipliers(self, sol: Solution, steps: int):
+        """Multipliers of ``sol`` moved forward by ``steps`` nodes.
+
+        Returns ``(None, mult_g, mult_x_L, mult_x_U)``; entries shifted past the end are
+        zero, entries of components without a node index keep their values.
+        """
+        warm = self._warm_point(sol)
+        if warm is None:
+            return None
+        _, mult_g, zl, zu = warm
+
+        def shifted(items, values):
+            where = {}
+            for n, item in enumerate(items):
+                comp = item.parent_component()
+                where[(comp.local_name, item.index())] = n
+            out = np.zeros_like(values)
+            for n, item in enumerate(items):
+                comp = item.parent_component()
+                idx = item.index()
+                if comp.local_name in self._NODE_INDEXED:
+                    idx = (idx[0] + steps, *idx[1:]) if isinstance(idx, tuple) else idx + steps
+                    src = where.get((comp.local_name, idx))
+                    out[n] = values[src] if src is not None else 0.0
+                else:
+                    out[n] = values[n]
+            return out
+
+        variables = self.nlp.variables
+        return (None, shifted(self.nlp.constraints, mult_g), shifted(variables, zl),
+                shifted(variables, zu))
 
     def _warm_point(self, sol: Solution):
         """``(x, mult_g, mult_x_L, mult_x_U)`` of ``sol`` if it solved this very NLP."""

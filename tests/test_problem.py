@@ -75,3 +75,16 @@ def test_shifted_solution_is_feasible_for_the_next_problem():
     assert violation < 1e-5
     sol = problem.solve(init=Shift(first, 1.2))
     assert sol.status == "optimal" and sol.init == "shift:3"
+
+
+def test_shift_with_multipliers_reaches_the_same_optimum():
+    from avoidopt.problem import Shift
+
+    problem = avoidopt.compile("hemisphere")
+    first = problem.solve()
+    ref = problem.solve(x0=first.x[3], u0=first.u[3], init="reference")
+    problem.set_state(problem.scene.x0, problem.scene.u0)
+    first = problem.solve()
+    dual = problem.solve(x0=first.x[3], u0=first.u[3], init=Shift(first, 1.2, duals=True))
+    assert dual.status == "optimal" and dual.init == "shift:3"
+    assert dual.objective == pytest.approx(ref.objective, rel=1e-6)
