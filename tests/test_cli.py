@@ -156,3 +156,29 @@ def test_bench_json_same_nlp_as_casadi():
     # the baseline solves the very same compiled NLP: Ipopt takes the same path
     assert row["baseline_iterations"] == row["iterations"]
     assert 0.0 < row["ipopt_share"] <= 1.0
+
+
+def test_moving_intruder_avoided_at_every_node_time(tmp_path):
+    res = runner.invoke(app, ["solve", "intruder", "-o", str(tmp_path), "--json"])
+    assert res.exit_code == 0, res.output
+    rec = json.loads((tmp_path / "result.json").read_text())
+    (pv,) = rec["prohibited_volumes"]
+    assert pv["velocity"] == [-120.0, 0.0, 0.0]
+    tr = rec["trajectory"]
+    t = np.asarray(tr["t"])
+    p = np.column_stack([tr["xc"], tr["yc"], tr["zc"]])
+    # independent: move the recorded centre to each node's time, then the ellipsoid gauge
+    centres = np.asarray(pv["center"]) + t[:, None] * np.asarray(pv["velocity"])
+    H = np.asarray(pv["atoms"][0]["H"])
+    gauges = np.linalg.norm((p - centres) @ H.T, axis=1)
+    assert gauges.min() >= 1 - 1e-6
+    # frozen at t0 the intruder would be missed anyway; at its real positions it is not
+    frozen = np.linalg.norm((p - np.asarray(pv["center"])) @ H.T, axis=1)
+    assert frozen.min() > gauges.min() + 0.5
+    # the terminal ray, relative to the intruder, separates
+    g, c, V = tr["gamma"][-1], tr["chi"][-1], tr["V"][-1]
+    v_rel = V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)]) - np.asarray(
+        pv["velocity"])
+    s = np.linspace(0.0, 3600.0, 36001)
+    along = np.linalg.norm((p[-1] - centres[-1] + s[:, None] * v_rel) @ H.T, axis=1)
+    assert along.min() >= 1 - 1e-6

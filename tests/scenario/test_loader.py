@@ -24,7 +24,7 @@ def test_every_shipped_scenario_loads_and_its_reference_penetrates(path):
     sc = load_scenario(path)
     data = resolve(sc)
     x_ref, _ = data.reference()
-    gauges = [pv.gauge(x_ref[:, :3]).min() for pv in sc.pvs]
+    gauges = [min(pv.gauge(x_ref[i, :3], t) for i, t in enumerate(data.t_s)) for pv in sc.pvs]
     assert min(gauges) < 1.0, "the reference trajectory must enter a PV"
 
 
