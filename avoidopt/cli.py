@@ -64,6 +64,8 @@ def _summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, Any]:
         "sizes": record["sizes"],
         "min_gauge": {pv["name"]: pv["min_gauge"] for pv in record["prohibited_volumes"]},
         "certificate_passed": record["certificate"]["passed"],
+        "between_nodes_min_gauge": {k: v["min_gauge"] for k, v in
+                                    record["certificate"]["between_nodes"]["pvs"].items()},
         "files": {k: str(v) for k, v in paths.items()},
     }
 
@@ -105,7 +107,15 @@ def solve(
                       f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}")
             for name, g in summary["min_gauge"].items():
                 t.add_row(f"min gauge {name}", f"{g:.6f}")
-            t.add_row("certificate", "passed" if summary["certificate_passed"] else "FAILED")
+            t.add_row("certificate (nodes, terminal ray)",
+                      "passed" if summary["certificate_passed"] else "FAILED")
+            bn = record["certificate"]["between_nodes"]
+            worst = min(bn["pvs"].items(), key=lambda kv: kv[1]["min_gauge"], default=None)
+            if worst is not None:
+                name, w = worst
+                t.add_row("between nodes (not enforced)",
+                          f"min gauge {w['min_gauge']:.4f} ({name}, t = {w['t_s']:.2f} s)"
+                          + ("" if bn["passed"] else " - ENTERS"))
             t.add_row("result", str(paths["result"]))
             out.print(t)
         return EXIT_OK if record["status"] == "optimal" else EXIT_NOT_OPTIMAL

@@ -13,7 +13,7 @@ from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.problem import AvoidanceProblem, Solution
 from avoidopt.records.io import write_json, write_parquet
 from avoidopt.scenario import scenario_hash
-from avoidopt.verify import check_record
+from avoidopt.verify import between_nodes, check_record
 
 SCHEMA_VERSION = 1
 """Version of the result record layout."""
@@ -85,6 +85,8 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
         "versions": package_versions(),
     }
     record["certificate"] = check_record(record)
+    # informative until safety between nodes is enforced (issue 5): not part of "passed"
+    record["certificate"]["between_nodes"] = between_nodes(record)
     return record
 
 

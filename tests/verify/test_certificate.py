@@ -36,3 +36,22 @@ def test_ray_min_gauge_moving_pv():
     # the PV runs away faster than we follow
     pv["velocity"] = [200.0, 0.0, 0.0]
     assert ray_min_gauge(pv, np.zeros(3), np.array([100.0, 0, 0])) == np.float64(10.0)
+
+
+def test_between_nodes_sees_what_the_nodes_miss(solved):
+    from avoidopt.verify import between_nodes
+
+    _, _, rec = solved("hemisphere")
+    bad = copy.deepcopy(rec)
+    tr = bad["trajectory"]
+    k = 10
+    mid = [(tr[a][k] + tr[a][k + 1]) / 2 for a in ("xc", "yc", "zc")]
+    # a 10 m cube centred on the path halfway between nodes 10 and 11 (52 m apart)
+    bad["prohibited_volumes"].append({
+        "name": "pole", "kind": "box", "center": mid, "velocity": [0.0, 0.0, 0.0],
+        "atoms": [{"norm": "inf", "H": (np.eye(3) / 5.0).tolist()}]})
+    assert check_record(bad)["nodes"]["pole"]["passed"]
+    bn = between_nodes(bad)
+    assert not bn["pvs"]["pole"]["passed"] and bn["pvs"]["pole"]["interval"] == k
+    assert bn["pvs"]["pole"]["min_gauge"] < 0.2
+    assert bn["max_node_defect_m"] < 0.1  # RK2 at 0.4 s against a tight integration
