@@ -24,7 +24,6 @@ import pyomo.environ as pyo
 
 from avoidopt.nlp.compile import CompiledNLP
 
-_FUNCTIONS = ("fn_f", "fn_grad", "fn_g", "fn_jac", "fn_hess", "fn_bounds")
 FUNCTION_NAMES = {"fn_f": "f", "fn_grad": "grad_f", "fn_g": "g", "fn_jac": "jac_g",
                   "fn_hess": "hess_l", "fn_bounds": "bounds"}
 """CasADi names of the compiled functions (also their symbols in the C library)."""
@@ -52,7 +51,7 @@ def store(nlp: CompiledNLP, key: str, folder: Path) -> None:
         return
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=folder))
     try:
-        for name in _FUNCTIONS:
+        for name in FUNCTION_NAMES:
             getattr(nlp, name).save(str(tmp / f"{name}.casadi"))
         np.savez(tmp / "sparsity.npz", jac_rows=nlp.jac_rows, jac_cols=nlp.jac_cols,
                  hess_rows=nlp.hess_rows, hess_cols=nlp.hess_cols)
@@ -106,9 +105,9 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
         objective = model.find_component(meta["objective"])
         library = entry / LIBRARY
         if lazy and library.is_file():
-            fns = {name: ca.external(FUNCTION_NAMES[name], str(library)) for name in _FUNCTIONS}
+            fns = {name: ca.external(FUNCTION_NAMES[name], str(library)) for name in FUNCTION_NAMES}
         else:
-            fns = {name: ca.Function.load(str(entry / f"{name}.casadi")) for name in _FUNCTIONS}
+            fns = {name: ca.Function.load(str(entry / f"{name}.casadi")) for name in FUNCTION_NAMES}
         sp = np.load(entry / "sparsity.npz")
     except (KeyError, OSError, ValueError, RuntimeError):
         return None

@@ -18,10 +18,8 @@ from pathlib import Path
 
 import casadi as ca
 
-from avoidopt.nlp.cache import LIBRARY
-from avoidopt.nlp.compile import CompiledNLP  # noqa: I001
-
-_FUNCTIONS = ("fn_f", "fn_grad", "fn_g", "fn_jac", "fn_hess", "fn_bounds")
+from avoidopt.nlp.cache import FUNCTION_NAMES, LIBRARY
+from avoidopt.nlp.compile import CompiledNLP
 
 
 def compiler() -> str | None:
@@ -41,7 +39,7 @@ def build_library(nlp: CompiledNLP, target: Path) -> Path | None:
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         gen = ca.CodeGenerator("avoidopt_nlp.c", {"with_header": False})
-        for name in _FUNCTIONS:
+        for name in FUNCTION_NAMES:
             gen.add(getattr(nlp, name))
         gen.generate(tmp + os.sep)
         out = Path(tmp) / LIBRARY
@@ -57,7 +55,7 @@ def attach_library(nlp: CompiledNLP, library: Path) -> None:
     """Evaluate the NLP through the compiled library from now on."""
     if nlp.backend == "c":
         return
-    for name in _FUNCTIONS:
+    for name in FUNCTION_NAMES:
         fn = getattr(nlp, name)
         nlp.sx_functions.setdefault(name, fn)
         setattr(nlp, name, ca.external(fn.name(), str(library)))

@@ -142,6 +142,16 @@ class _ToCasadi(EXPR.StreamBasedExpressionVisitor):
         return out
 
 
+def _intern(node, index: dict[int, int], items: list, syms: list, prefix: str) -> ca.SX:
+    """The SX symbol of ``node``, created on first sight (NLP order = order of discovery)."""
+    k = index.get(id(node))
+    if k is None:
+        k = index[id(node)] = len(items)
+        items.append(node)
+        syms.append(ca.SX.sym(f"{prefix}{k}"))
+    return syms[k]
+
+
 class PyomoCompiler:
     """Holds the symbol tables of one compilation."""
 
@@ -161,13 +171,7 @@ class PyomoCompiler:
         if isinstance(node, VarData):
             if node.fixed:
                 return self._param(node)
-            k = self.var_index.get(id(node))
-            if k is None:
-                k = len(self.vars)
-                self.var_index[id(node)] = k
-                self.vars.append(node)
-                self.x_syms.append(ca.SX.sym(f"x{k}"))
-            return self.x_syms[k]
+            return _intern(node, self.var_index, self.vars, self.x_syms, "x")
         if isinstance(node, ParamData) and node.parent_component().mutable:
             return self._param(node)
         if node.is_constant() or isinstance(node, ParamData):
@@ -175,13 +179,7 @@ class PyomoCompiler:
         raise CompileError(f"unsupported leaf {node!r} of type {type(node).__name__}")
 
     def _param(self, node) -> ca.SX:
-        k = self.param_index.get(id(node))
-        if k is None:
-            k = len(self.params)
-            self.param_index[id(node)] = k
-            self.params.append(node)
-            self.p_syms.append(ca.SX.sym(f"p{k}"))
-        return self.p_syms[k]
+        return _intern(node, self.param_index, self.params, self.p_syms, "p")
 
     def to_sx(self, expr) -> Any:
         """Translate one Pyomo expression (or number)."""

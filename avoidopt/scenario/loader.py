@@ -10,7 +10,7 @@ import hashlib
 import json
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 import yaml
@@ -19,7 +19,7 @@ from pydantic import ValidationError
 from avoidopt._resources import builtin_scenario
 from avoidopt.aircraft.data import AircraftData, load_aircraft
 from avoidopt.errors import AircraftError, Problem, ScenarioError, ShapeError
-from avoidopt.scenario.schema import Scenario
+from avoidopt.scenario.schema import PVSpec, Scenario
 
 
 def _key_path(loc: tuple[Any, ...], data: Any) -> tuple[tuple[Any, ...], str]:
@@ -38,8 +38,10 @@ def _key_path(loc: tuple[Any, ...], data: Any) -> tuple[tuple[Any, ...], str]:
     return tuple(keys), format_path(keys)
 
 
-_TAG_NAMES = {"hemisphere", "ball", "ellipsoid", "box", "polytope", "cylinder", "prism",
-              "function-after", "function-before", "function-plain", "list[float]"}
+# pydantic puts the union tag (the PV kind) and validator names into error locations
+_TAG_NAMES = {get_args(spec.model_fields["kind"].annotation)[0]
+              for spec in get_args(get_args(PVSpec)[0])} | {
+    "function-after", "function-before", "function-plain", "list[float]"}
 
 
 def format_path(keys: list[Any] | tuple[Any, ...]) -> str:

@@ -12,6 +12,7 @@ from avoidopt.shapes import Box, CanonicalPV, Cylinder, NormBall, Polytope, rota
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec2 = Annotated[list[float], Field(min_length=2, max_length=2)]
+PositiveVec3 = Annotated[list[Annotated[float, Field(gt=0.0)]], Field(min_length=3, max_length=3)]
 
 
 class Frozen(BaseModel):
@@ -210,7 +211,7 @@ class BallSpec(_PVBase, _Rotated):
     """Centre (m)."""
     radius_m: float | None = Field(None, gt=0.0)
     """Radius (m) for a round ball; give this or ``radii_m``."""
-    radii_m: Vec3 | None = None
+    radii_m: PositiveVec3 | None = None
     """Semi-axes along the body axes (m)."""
     p: float | Literal["inf"] = 2.0
     """Norm order: 1, 2, "inf" or any number > 1."""
@@ -219,8 +220,6 @@ class BallSpec(_PVBase, _Rotated):
     def _one_size(self) -> BallSpec:
         if (self.radius_m is None) == (self.radii_m is None):
             raise ValueError("give exactly one of radius_m and radii_m")
-        if self.radii_m is not None and min(self.radii_m) <= 0:
-            raise ValueError("radii_m must be > 0")
         if self.p != "inf" and self.p < 1:
             raise ValueError("p must be >= 1 or 'inf'")
         return self
@@ -239,15 +238,8 @@ class EllipsoidSpec(_PVBase, _Rotated):
     """Shape kind."""
     center_m: Vec3
     """Centre (m)."""
-    semi_axes_m: Vec3
+    semi_axes_m: PositiveVec3
     """Semi-axes (m)."""
-
-    @field_validator("semi_axes_m")
-    @classmethod
-    def _positive(cls, v: list[float]) -> list[float]:
-        if min(v) <= 0:
-            raise ValueError("semi-axes must be > 0")
-        return v
 
     def shape(self) -> NormBall:
         """The shape object."""
@@ -262,15 +254,8 @@ class BoxSpec(_PVBase, _Rotated):
     """Shape kind."""
     center_m: Vec3
     """Centre (m)."""
-    size_m: Vec3
+    size_m: PositiveVec3
     """Edge lengths along the body axes (m)."""
-
-    @field_validator("size_m")
-    @classmethod
-    def _positive(cls, v: list[float]) -> list[float]:
-        if min(v) <= 0:
-            raise ValueError("edge lengths must be > 0")
-        return v
 
     def shape(self) -> Box:
         """The shape object."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog, minimize
 
-from avoidopt.shapes.canonical import Atom, CanonicalPV, norm_order
+from avoidopt.shapes.canonical import Atom, CanonicalPV, dual_order, norm_order
 
 _BIG_M = 1e7  # box (m) that keeps the lifted support problems bounded
 
@@ -28,8 +28,6 @@ def support(pv: CanonicalPV, y: np.ndarray) -> float:
     if len(atoms) == 1 and not atoms[0].is_halfspace and atoms[0].H.shape[0] == 3:
         H = atoms[0].H
         if abs(np.linalg.det(H)) > 1e-12 * np.linalg.norm(H) ** 3:
-            from avoidopt.shapes.canonical import dual_order
-
             q = dual_order(norm_order(atoms[0].norm))
             return float(np.linalg.norm(np.linalg.solve(H.T, y), ord=q))
     if _is_polyhedral(atoms):
@@ -141,7 +139,7 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
                 rhs.append(0.0)
         else:
             p = norm_order(a.norm)
-            smooth.append((sl, k, p / (p - 1.0)))
+            smooth.append((sl, k, dual_order(p)))
     A_ub = np.vstack(rows)
     b_ub = np.array(rhs)
     if v is not None:
@@ -202,9 +200,7 @@ def _repair(w: np.ndarray, atoms: tuple[Atom, ...], offs: np.ndarray) -> np.ndar
             blk[:] = np.maximum(blk, 0.0)
             t[k] = blk.sum()
         else:
-            p = norm_order(a.norm)
-            q = np.inf if p == 1.0 else (1.0 if np.isinf(p) else p / (p - 1.0))
-            t[k] = np.linalg.norm(blk, ord=q)
+            t[k] = np.linalg.norm(blk, ord=dual_order(norm_order(a.norm)))
     return w / max(1.0, t.sum())
 
 
