@@ -9,9 +9,11 @@ Components (``m`` is the model):
   PVs of several atoms);
 * expressions ``m.y[i, j, d]`` (the node duals y_ij in C_j°) and ``m.eta[j, d]``;
 * mutable parameters ``m.x_init``, ``m.u_init``, ``m.x_ref``, ``m.u_ref``, ``m.pv_center``,
-  ``m.pv_velocity``, ``m.pv_G`` (polar map) and ``m.pv_H`` (atom rows);
+  ``m.pv_velocity``, ``m.pv_G`` (polar map), ``m.pv_H`` (atom rows), ``m.pv_lipschitz``
+  (gauge Lipschitz constant, 1/m), ``m.node_clearance_m`` and ``m.ray_clearance_m``;
 * constraints ``m.initial_state``, ``m.continuity``, ``m.input_rate``, ``m.gamma_rate``,
-  ``m.node_exclusion``, ``m.node_polar``, ``m.node_polar_box``, ``m.node_polar_total``,
+  ``m.node_exclusion``, ``m.segment_exclusion`` (between nodes), ``m.node_polar``,
+  ``m.node_polar_box``, ``m.node_polar_total``,
   ``m.terminal_ray_offset``, ``m.terminal_ray_direction``, ``m.terminal_polar``,
   ``m.terminal_polar_box``, ``m.terminal_polar_total``, ``m.terminal_steady``;
 * objective ``m.cost`` (Eq. 11).
@@ -52,8 +54,10 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
     G: dict[str, np.ndarray] = {}
     for pv in pvs:
         coords[pv.name], G[pv.name] = atom_coordinates(pv)
+    # the primal form has no hyperplane to carry to the next node: dual when between nodes
     primal = {pv.name for pv in pvs
-              if data.exclusion == "primal" and len(pv.atoms) == 1 and pv.atoms[0].norm == "2"}
+              if data.exclusion == "primal" and not data.between_nodes
+              and len(pv.atoms) == 1 and pv.atoms[0].norm == "2"}
     m.J_dual = pyo.Set(initialize=[pv.name for pv in pvs if pv.name not in primal], ordered=True)
     m.J_primal = pyo.Set(initialize=[pv.name for pv in pvs if pv.name in primal], ordered=True)
     m.W = pyo.Set(dimen=2, ordered=True,
@@ -74,6 +78,10 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
     m.pv_velocity = pyo.Param(m.J, m.D, mutable=True, initialize=0.0)
     m.pv_G = pyo.Param(m.W, m.D, mutable=True, initialize=0.0)
     m.pv_H = pyo.Param(m.HR, m.D, mutable=True, initialize=0.0)
+    m.pv_lipschitz = pyo.Param(m.J, mutable=True, initialize=0.0)
+    m.node_clearance_m = pyo.Param(
+        mutable=True, initialize=data.margin_m + (data.sagitta_m if data.between_nodes else 0.0))
+    m.ray_clearance_m = pyo.Param(mutable=True, initialize=data.margin_m)
     for pv in pvs:
         set_pv(m, pv)
 
@@ -161,14 +169,25 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
         return m.x[i, "xc" if d == "x" else "yc" if d == "y" else "zc"] - (
             m.pv_center[j, d] + t_node[i] * m.pv_velocity[j, d])
 
+    def margin(j, clearance):
+        # gauge units: y in the polar set has |y| <= L, so this keeps `clearance` metres
+        return m.pv_lipschitz[j] * clearance
+
     def node_exclusion(_, i, j):
         if j in m.J_primal:
             hd = [sum(m.pv_H[j, 0, r, d] * offset(i, j, d) for d in _AXES)
                   for r in range(len(pvs_by_name[j].atoms[0].H))]
-            return sum(h * h for h in hd) >= 1.0
-        return sum(offset(i, j, d) * m.y[i, j, d] for d in _AXES) >= 1.0
+            return sum(h * h for h in hd) - (1.0 + margin(j, m.node_clearance_m)) ** 2 >= 0.0
+        return (sum(offset(i, j, d) * m.y[i, j, d] for d in _AXES)
+                - margin(j, m.node_clearance_m) >= 1.0)
 
     m.node_exclusion = pyo.Constraint(m.I, m.J, rule=node_exclusion)
+    # between nodes: y_k also separates node k + 1, so the chord of interval k is outside;
+    # the path strays from its chord by at most the sagitta bound inside the clearance
+    m.segment_exclusion = pyo.Constraint(
+        m.K if data.between_nodes else [], m.J_dual,
+        rule=lambda _, k, j: sum(offset(k + 1, j, d) * m.y[k, j, d] for d in _AXES)
+        - margin(j, m.node_clearance_m) >= 1.0)
 
     polar_atoms = [(j, b.atom) for j in m.J for b in coords[j] if b.kind != "linf"]
     box_coords = [(j, a) for j in m.J for b in coords[j] if b.kind == "linf" and not single[j]
@@ -204,7 +223,8 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
 
     # ---- terminal invariance: ray condition (Prop. 1) and steady flight (Eq. 21) ----
     m.terminal_ray_offset = pyo.Constraint(
-        m.J, rule=lambda _, j: sum(offset(N, j, d) * m.eta[j, d] for d in _AXES) >= 1.0)
+        m.J, rule=lambda _, j: sum(offset(N, j, d) * m.eta[j, d] for d in _AXES)
+        - margin(j, m.ray_clearance_m) >= 1.0)
     gam, chi, V = m.x[N, "gamma"], m.x[N, "chi"], m.x[N, "V"]
     v_N = {"x": V * pyo.cos(gam) * pyo.cos(chi), "y": V * pyo.cos(gam) * pyo.sin(chi),
            "z": V * pyo.sin(gam)}
@@ -269,6 +289,7 @@ def set_pv(m: pyo.ConcreteModel, pv) -> None:
         for k, atom in enumerate(pv.atoms):
             for r in range(atom.H.shape[0]):
                 m.pv_H[pv.name, k, r, d] = float(atom.H[r, n])
+    m.pv_lipschitz[pv.name] = float(pv.lipschitz)
 
 
 def set_initial_condition(m: pyo.ConcreteModel, data: OCPData, x0: np.ndarray,

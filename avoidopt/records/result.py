@@ -13,7 +13,7 @@ from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.problem import AvoidanceProblem, Solution
 from avoidopt.records.io import write_json, write_parquet
 from avoidopt.scenario import scenario_hash
-from avoidopt.verify import between_nodes, check_record
+from avoidopt.verify import certify
 
 SCHEMA_VERSION = 1
 """Version of the result record layout."""
@@ -73,6 +73,10 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
                   "jacobian_nonzeros": len(nlp.jac_rows), "hessian_nonzeros": len(nlp.hess_rows)},
         "horizon": {"N": problem.data.N, "dt_s": problem.data.dt_s,
                     "integrator": problem.data.integrator},
+        "t0_s": sol.t0_s,
+        "safety": {"between_nodes": problem.data.between_nodes,
+                   "margin_m": problem.data.margin_m,
+                   "sagitta_m": problem.data.sagitta_m},
         "units": {"position": "m", "angle": "rad", "speed": "m/s", "time": "s",
                   "throttle": "fraction of T_max(z, V)"},
         "trajectory": trajectory_columns(sol),
@@ -84,9 +88,7 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
                   "eta": {j: v.tolist() for j, v in sol.eta.items()}},
         "versions": package_versions(),
     }
-    record["certificate"] = check_record(record)
-    # informative until safety between nodes is enforced (issue 5): not part of "passed"
-    record["certificate"]["between_nodes"] = between_nodes(record)
+    record["certificate"] = certify(record)
     return record
 
 

@@ -19,7 +19,7 @@ from pydantic import ValidationError
 from avoidopt._resources import builtin_scenario
 from avoidopt.aircraft.data import AircraftData, load_aircraft
 from avoidopt.errors import AircraftError, Problem, ScenarioError, ShapeError
-from avoidopt.scenario.schema import PVSpec, Scenario
+from avoidopt.scenario.schema import PilotSpec, PVSpec, Scenario
 
 
 def _key_path(loc: tuple[Any, ...], data: Any) -> tuple[tuple[Any, ...], str]:
@@ -38,9 +38,9 @@ def _key_path(loc: tuple[Any, ...], data: Any) -> tuple[tuple[Any, ...], str]:
     return tuple(keys), format_path(keys)
 
 
-# pydantic puts the union tag (the PV kind) and validator names into error locations
+# pydantic puts union tags (PV and pilot kinds) and validator names into error locations
 _TAG_NAMES = {get_args(spec.model_fields["kind"].annotation)[0]
-              for spec in get_args(get_args(PVSpec)[0])} | {
+              for union in (PVSpec, PilotSpec) for spec in get_args(get_args(union)[0])} | {
     "function-after", "function-before", "function-plain", "list[float]"}
 
 
@@ -182,6 +182,7 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
                 pvs.append(pv)
             except (ShapeError, ValueError) as exc:
                 problems.append(Problem(file, format_path(keys), str(exc), _line_for(lines, keys)))
+    problems += _target_problems(data, file, lines)
     if problems:
         raise ScenarioError(problems)
     assert scenario is not None and aircraft is not None
@@ -190,6 +191,25 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
     scenario._aircraft = aircraft
     scenario._name = scenario.name or default_name or "scenario"
     return scenario
+
+
+def _target_problems(data: dict, file: str, lines: dict) -> list[Problem]:
+    """A pursuit pilot's target must name a PV.
+
+    Checked on the raw data, so that it is reported beside any other problem.
+    """
+    sim = data.get("simulation")
+    pilot = sim.get("pilot") if isinstance(sim, dict) else None
+    if not isinstance(pilot, dict) or pilot.get("kind") != "pursuit":
+        return []
+    target = pilot.get("target")
+    raw = data.get("prohibited_volumes") or []
+    names = {(pv.get("name") or f"{pv.get('kind')}-{i}") for i, pv in enumerate(raw)
+             if isinstance(pv, dict)} if isinstance(raw, list) else set()
+    if not isinstance(target, str) or target in names:
+        return []
+    keys = ("simulation", "pilot", "target")
+    return [Problem(file, format_path(keys), f"no PV named {target!r}", _line_for(lines, keys))]
 
 
 def scenario_hash(scenario: Scenario) -> str:

@@ -167,6 +167,18 @@ class CullingOptions(Frozen):
     """Extra radius (m) added to the reachable ball 1.05 V_max t_f."""
 
 
+class Safety(Frozen):
+    """Clearance guarantees beyond the nodes."""
+
+    between_nodes: bool = True
+    """Keep the whole flown path out of every PV, not only the nodes: each interval's
+    chord is separated from the PV by the node's dual hyperplane, with a margin for the
+    path's deviation from its chord (``ocp.data.sagitta_bound_m``)."""
+    margin_m: float = Field(0.0, ge=0.0)
+    """Extra clearance (m) kept from every PV by the nodes, the path between them and the
+    terminal ray."""
+
+
 class _PVBase(Frozen):
     name: str | None = None
     """Unique name; default ``<kind>-<index>``."""
@@ -338,6 +350,109 @@ PVSpec = Annotated[
 ]
 
 
+class ConstantPilotSpec(Frozen):
+    """A pilot who holds the scenario's initial input for the whole episode."""
+
+    kind: Literal["constant"] = "constant"
+
+
+class ScheduleEntry(Frozen):
+    """From ``t_s`` on, the pilot commands these inputs (omitted ones keep their value)."""
+
+    t_s: float = Field(ge=0.0)
+    """Time (s) from the start of the episode."""
+    mu_deg: float | None = Field(None, ge=-89.0, le=89.0)
+    """Bank angle (deg)."""
+    alpha_deg: float | None = None
+    """Angle of attack (deg)."""
+    throttle: float | None = Field(None, ge=0.0, le=1.0)
+    """Throttle in [0, 1]."""
+
+
+class SchedulePilotSpec(Frozen):
+    """A pilot who follows a time schedule of inputs, piecewise constant."""
+
+    kind: Literal["schedule"]
+    inputs: list[ScheduleEntry] = Field(min_length=1)
+    """Entries in increasing ``t_s``."""
+
+    @field_validator("inputs")
+    @classmethod
+    def _sorted(cls, v: list[ScheduleEntry]) -> list[ScheduleEntry]:
+        times = [e.t_s for e in v]
+        if times != sorted(times):
+            raise ValueError("schedule entries must be in increasing t_s")
+        return v
+
+
+class PursuitPilotSpec(Frozen):
+    """A hostile pilot who steers at a PV (pursuit guidance).
+
+    Bank from the heading error, pitch from the flight-path error towards an aim point,
+    within the bounds.
+    """
+
+    kind: Literal["pursuit"]
+    target: str
+    """Name of the PV aimed at."""
+    aim_offset_m: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Aim point relative to the target's centre (m)."""
+    bank_per_heading_error: float = Field(2.0, gt=0.0)
+    """Commanded bank angle per unit heading error (rad/rad)."""
+    alpha_per_path_error: float = Field(0.5, gt=0.0)
+    """Angle-of-attack increment over trim per unit flight-path error (rad/rad)."""
+
+
+PilotSpec = Annotated[ConstantPilotSpec | SchedulePilotSpec | PursuitPilotSpec,
+                      Field(discriminator="kind")]
+
+
+class Trigger(Frozen):
+    """When the override takes control from the pilot."""
+
+    mode: Literal["last_chance", "time_to_entry"] = "last_chance"
+    """``last_chance``: when the solve from the state one cycle further ahead fails, i.e.
+    at the last cycle from which an avoidance plan is known to exist; ``time_to_entry``:
+    when the reference enters a PV within ``time_to_entry_s``."""
+    time_to_entry_s: float = Field(8.0, gt=0.0)
+    """Threshold (s) on the time to PV entry along the reference (``time_to_entry``)."""
+
+
+class Simulation(Frozen):
+    """The receding-horizon episode of ``avoidopt simulate`` (paper Sections II.D, III.B)."""
+
+    duration_s: float = Field(40.0, gt=0.0, le=3600.0)
+    """Length of the simulated episode (s)."""
+    cycle_s: float = Field(1.2, gt=0.0)
+    """Period of the outer loop (s): one solve per cycle."""
+    delay_s: float | None = Field(None, gt=0.0)
+    """Trigger delay t_d (s): each solve starts from the state predicted t_d ahead, the
+    time it has to finish; default the cycle. At most the cycle."""
+    init: Literal["shift", "shift-duals", "reference", "zero"] = "shift"
+    """Initial guess of each solve after the first: a previous solution shifted (with its
+    multipliers for ``shift-duals``), the reference, or zero."""
+    pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
+    """Who flies before the override and after it ends."""
+    trigger: Trigger = Field(default_factory=Trigger)
+    """When the override fires."""
+    replan: bool = False
+    """After the trigger, switch to each newer feasible plan (receding horizon) instead of
+    flying the triggering plan to its end, as the paper does."""
+    sample_s: float = Field(0.05, gt=0.0, le=1.0)
+    """Spacing (s) of the recorded flown path."""
+
+    @model_validator(mode="after")
+    def _delay(self) -> Simulation:
+        if self.delay_s is not None and self.delay_s > self.cycle_s:
+            raise ValueError("delay_s must not exceed cycle_s")
+        return self
+
+    @property
+    def t_d_s(self) -> float:
+        """The trigger delay (s)."""
+        return self.cycle_s if self.delay_s is None else self.delay_s
+
+
 class Scenario(Frozen):
     """One avoidance problem: aircraft, state, horizon, limits, cost, solver and PVs."""
 
@@ -365,8 +480,12 @@ class Scenario(Frozen):
     """NLP form and Ipopt options."""
     culling: CullingOptions = Field(default_factory=CullingOptions)
     """Culling of unreachable PVs."""
+    safety: Safety = Field(default_factory=Safety)
+    """Clearance between nodes and a safety margin."""
     prohibited_volumes: list[PVSpec] = Field(default_factory=list)
     """The prohibited volumes."""
+    simulation: Simulation = Field(default_factory=Simulation)
+    """Receding-horizon episode settings (``avoidopt simulate``)."""
 
     _pvs: tuple[CanonicalPV, ...] = PrivateAttr(default=())
     _source: str = PrivateAttr(default="<input>")

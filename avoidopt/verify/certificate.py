@@ -78,3 +78,19 @@ def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, An
         ray[pv["name"]] = {"min_gauge": r, "passed": bool(r >= 1.0 - tol)}
     passed = all(v["passed"] for v in nodes.values()) and all(v["passed"] for v in ray.values())
     return {"tolerance": tol, "nodes": nodes, "terminal_ray": ray, "passed": passed}
+
+
+def certify(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
+    """The full certificate of a record: nodes, terminal ray and the path between nodes.
+
+    ``passed`` covers the path between nodes when the record says it was enforced
+    (``safety.between_nodes``); otherwise that figure is reported for information.
+    """
+    from avoidopt.verify.continuous import between_nodes
+
+    cert = check_record(record, tol)
+    cert["between_nodes"] = between_nodes(record, tol)
+    enforced = bool(record.get("safety", {}).get("between_nodes", False))
+    cert["between_nodes"]["enforced"] = enforced
+    cert["passed"] = bool(cert["passed"] and (cert["between_nodes"]["passed"] or not enforced))
+    return cert

@@ -29,7 +29,11 @@ def test_hemisphere_sizes():
     m = build_model(resolve(load_scenario("hemisphere")))
     assert _count(m, pyo.Var) == 306 + 150 + 3 + 153 + 3
     # 6 initial, 300 continuity, 51 x 3 input rates, 50 gamma rates, 51 exclusions,
-    # 51 polar, terminal: offset, direction, polar, 3 steady
+    # 50 between nodes, 51 polar, terminal: offset, direction, polar, 3 steady
+    assert _count(m, pyo.Constraint) == 6 + 300 + 153 + 50 + 51 + 50 + 51 + 1 + 1 + 1 + 3
+    # nodes only, as in the paper: no chord constraints
+    sc = scenario_with(load_scenario("hemisphere"), {"safety": {"between_nodes": False}})
+    m = build_model(resolve(sc))
     assert _count(m, pyo.Constraint) == 6 + 300 + 153 + 50 + 51 + 51 + 1 + 1 + 1 + 3
 
 
@@ -93,11 +97,14 @@ def test_solution_in_pyomo_after_solve():
 
 
 def test_primal_exclusion_form_agrees():
-    sc = load_scenario("hemisphere")
+    # the primal form has no hyperplane for the chord: it applies with nodes-only safety
+    sc = scenario_with(load_scenario("hemisphere"), {"safety": {"between_nodes": False}})
     dual = avoidopt.compile(sc).solve()
     sc2 = scenario_with(sc, {"solver": {"exclusion": "primal"}})
     problem = avoidopt.compile(sc2)
     assert len(problem.model.y_w) == 0
+    between = scenario_with(sc2, {"safety": {"between_nodes": True}})
+    assert len(avoidopt.compile(between).model.y_w) == 153  # back to the dual form
     primal = problem.solve()
     assert primal.status == "optimal"
     assert primal.objective == pytest.approx(dual.objective, rel=1e-4)

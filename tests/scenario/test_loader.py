@@ -25,6 +25,9 @@ def test_every_shipped_scenario_loads_and_its_reference_penetrates(path):
     data = resolve(sc)
     x_ref, _ = data.reference()
     gauges = [min(pv.gauge(x_ref[i, :3], t) for i, t in enumerate(data.t_s)) for pv in sc.pvs]
+    if sc.simulation.pilot.kind == "pursuit":  # the threat comes later, once the pilot turns
+        assert min(gauges) > 1.0
+        return
     assert min(gauges) < 1.0, "the reference trajectory must enter a PV"
 
 

@@ -1,6 +1,7 @@
 import copy
 
 import numpy as np
+import pytest
 
 from avoidopt.verify import check_record, ray_min_gauge
 
@@ -55,3 +56,37 @@ def test_between_nodes_sees_what_the_nodes_miss(solved):
     assert not bn["pvs"]["pole"]["passed"] and bn["pvs"]["pole"]["interval"] == k
     assert bn["pvs"]["pole"]["min_gauge"] < 0.2
     assert bn["max_node_defect_m"] < 0.1  # RK2 at 0.4 s against a tight integration
+
+
+@pytest.mark.parametrize("between_nodes", [True, False])
+def test_between_nodes_safety_keeps_the_polyhedron_corner_out(between_nodes):
+    """The chord constraints are what keeps the flown path out between the nodes."""
+    import avoidopt
+    from avoidopt.records import build_record
+    from avoidopt.scenario import load_scenario, scenario_with
+
+    sc = scenario_with(load_scenario("polyhedron"), {"safety": {"between_nodes": between_nodes}})
+    problem = avoidopt.compile(sc)
+    rec = build_record(problem, problem.solve())
+    assert rec["status"] == "optimal" and rec["certificate"]["nodes"]["tower"]["passed"]
+    bn = rec["certificate"]["between_nodes"]
+    assert bn["enforced"] is between_nodes
+    if between_nodes:
+        assert bn["passed"] and rec["certificate"]["passed"]
+        assert bn["pvs"]["tower"]["min_gauge"] >= 1.0
+    else:  # the paper's node-only form cuts the tower's corner (0.934 when measured)
+        assert bn["pvs"]["tower"]["min_gauge"] < 0.99 and not bn["passed"]
+
+
+def test_margin_keeps_its_distance():
+    """A user margin of 30 m: every node at least 30 m from the dome's surface."""
+    import avoidopt
+    from avoidopt.scenario import load_scenario, scenario_with
+
+    sc = scenario_with(load_scenario("hemisphere"), {"safety": {"margin_m": 30.0}})
+    sol = avoidopt.compile(sc).solve()
+    assert sol.status == "optimal"
+    center, radius = np.array([1500.0, 150.0, 0.0]), 250.0
+    dist = np.linalg.norm(sol.x[:, :3] - center, axis=1) - radius
+    above = sol.x[:, 2] >= 0.0
+    assert dist[above].min() >= 30.0 - 1e-3
