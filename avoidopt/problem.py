@@ -36,6 +36,7 @@ from avoidopt.ocp import (
     build_model,
     resolve,
     set_initial_condition,
+    set_pv,
 )
 from avoidopt.ocp.culling import Culling, cull, ray_hits, reach_radius_m
 from avoidopt.scenario import Scenario, load_scenario
@@ -51,7 +52,7 @@ WARM_START_OPTIONS: dict[str, str | float] = {
 }
 """Ipopt options for a primal-dual warm start from a previous solution."""
 
-_DYNAMIC_FIELDS = {"name", "description", "initial_state", "initial_input", "init"}
+_DYNAMIC_FIELDS = {"name", "description", "initial_state", "initial_input", "init", "simulation"}
 """Scenario fields that only set NLP parameters, variable bounds or the initial guess."""
 
 
@@ -109,6 +110,8 @@ class Solution:
     ipopt: IpoptResult = field(repr=False)
     culling: Culling | None = None
     nlp_id: int = 0
+    t0_s: float = 0.0
+    """Time of node 0 on the scene's clock (s); node times are ``t0_s + t_s``."""
 
     @property
     def is_optimal(self) -> bool:
@@ -131,15 +134,18 @@ class AvoidanceProblem:
         self.scenario = scenario
         self.scene: OCPData = resolve(scenario)  # every PV of the scene
         self.x0, self.u0 = self.scene.x0, self.scene.u0
+        self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
+        self._moving = any(pv.is_moving for pv in self.scene.pvs)
         self.reach_m = reach_radius_m(float(self.scene.x_ub[5]), self.scene.N * self.scene.dt_s,
                                       scenario.culling.margin_m)
         self.culling = self._cull(self.x0, frozenset())
         self._build(self.culling.kept)
 
     def _cull(self, x0: np.ndarray, always: frozenset[str]) -> Culling:
+        pvs = self.scene_pvs
         if not self.scenario.culling.enabled:
-            return Culling(float("inf"), self.scene.pvs, ())
-        return cull(self.scene.pvs, x0[:3], self.reach_m, self.scene.N * self.scene.dt_s, always)
+            return Culling(float("inf"), pvs, ())
+        return cull(pvs, x0[:3], self.reach_m, self.scene.N * self.scene.dt_s, always)
 
     def _build(self, pvs: tuple) -> None:
         """Build and compile the model holding ``pvs`` (a structure change)."""
@@ -154,17 +160,35 @@ class AvoidanceProblem:
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
     @property
+    def scene_pvs(self) -> tuple:
+        """Every PV of the scene, moving ones where they are at ``t0_s``."""
+        if not self._moving:
+            return self.scene.pvs
+        return tuple(pv.at(self.t0_s) for pv in self.scene.pvs)
+
+    @property
     def model_pv_names(self) -> frozenset[str]:
         """Names of the PVs in the current model."""
         return frozenset(pv.name for pv in self.data.pvs)
 
-    def set_state(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None) -> None:
-        """Set x(t0) and u(t0) (SI, rad) and recompute the reference.
+    def set_state(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
+                  t0_s: float | None = None) -> None:
+        """Set x(t0) and u(t0) (SI, rad), the time t0 (s), and recompute the reference.
 
+        ``t0_s`` places moving PVs (centre + velocity * t0) and is kept until set again.
         No rebuild, unless the new position brings a left-out PV within reach.
         """
         self.x0 = self.x0 if x0 is None else np.asarray(x0, float)
         self.u0 = self.u0 if u0 is None else np.asarray(u0, float)
+        if t0_s is not None and float(t0_s) != self.t0_s:
+            self.t0_s = float(t0_s)
+            if self._moving:
+                by_name = {pv.name: pv for pv in self.scene.pvs}
+                moved = tuple(by_name[pv.name].at(self.t0_s) for pv in self.data.pvs)
+                for pv in moved:
+                    if pv.is_moving:
+                        set_pv(self.model, pv)
+                self.data = replace(self.data, pvs=moved)
         culling = self._cull(self.x0, self.model_pv_names)
         if {pv.name for pv in culling.kept} - self.model_pv_names:
             self.culling = culling
@@ -230,7 +254,7 @@ class AvoidanceProblem:
 
     def solve(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
               init: str | dict[str, Any] | Solution | Shift | None = None,
-              options: dict[str, Any] | None = None) -> Solution:
+              options: dict[str, Any] | None = None, t0_s: float | None = None) -> Solution:
         """Solve from x(t0) = ``x0`` with pilot input ``u0`` (defaults: the scenario's).
 
         Args:
@@ -238,9 +262,10 @@ class AvoidanceProblem:
             u0: Initial input (3,): alpha (rad), mu (rad), throttle.
             init: Initial guess (default: the scenario's ``init``).
             options: Ipopt options on top of the scenario's.
+            t0_s: Time of ``x0`` on the scene's clock (s), for moving PVs (default: as before).
         """
-        if x0 is not None or u0 is not None:
-            self.set_state(x0, u0)
+        if x0 is not None or u0 is not None or t0_s is not None:
+            self.set_state(x0, u0, t0_s)
         init = self.scenario.init if init is None else init
         opts = dict(self.scenario.solver.ipopt)
         if self.scenario.solver.max_wall_time_s is not None:
@@ -276,7 +301,8 @@ class AvoidanceProblem:
 
     # components whose first index is a node or an interval: their entries move with a shift
     _NODE_INDEXED = ("x", "u", "y_w", "y_t", "continuity", "input_rate", "gamma_rate",
-                     "node_exclusion", "node_polar", "node_polar_box", "node_polar_total")
+                     "node_exclusion", "segment_exclusion", "node_polar", "node_polar_box",
+                     "node_polar_total")
 
     def _shifted_multipliers(self, sol: Solution, steps: int):
         """Multipliers of ``sol`` moved forward by ``steps`` nodes.
@@ -328,7 +354,7 @@ class AvoidanceProblem:
         timings = {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s}
         return Solution(res.status, res.message, res.iterations, res.objective, d.t_s, x, u,
                         u_f, self.x_ref.copy(), y, eta, init, timings, res,
-                        nlp_id=id(self.nlp))
+                        nlp_id=id(self.nlp), t0_s=self.t0_s)
 
 
 def _code_fingerprint() -> str:

@@ -63,3 +63,33 @@ def trim(ac: AircraftData, x: np.ndarray, mu_rad: float) -> tuple[float, float]:
 def trim_level(ac: AircraftData, z_m: float, V_mps: float) -> tuple[float, float]:
     """Angle of attack (rad) and throttle for steady wings-level flight at ``z_m``, ``V_mps``."""
     return trim(ac, np.array([0.0, 0.0, z_m, 0.0, 0.0, V_mps]), 0.0)
+
+
+def fly(ac: AircraftData, x0: np.ndarray, u: np.ndarray, duration_s: float,
+        t_eval: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Fly the continuous equations of motion from ``x0`` with input ``u`` held.
+
+    Integrated with SciPy's ``solve_ivp`` (RK45, rtol 1e-10): this is the "true" aircraft
+    of the simulations, not the optimiser's discretisation.
+
+    Args:
+        ac: Aircraft.
+        x0: Initial state (6,), SI units.
+        u: Input (3,) held throughout.
+        duration_s: Flight time (s), >= 0.
+        t_eval: Times in [0, duration_s] (s) at which to report the state; default the end.
+
+    Returns:
+        ``(t, X)``: the times (s) and states (len(t), 6); the last row is the state at
+        ``duration_s`` when ``t_eval`` is omitted.
+    """
+    from scipy.integrate import solve_ivp
+
+    x0 = np.asarray(x0, float)
+    u = np.asarray(u, float)
+    t_eval = np.array([duration_s]) if t_eval is None else np.asarray(t_eval, float)
+    if duration_s <= 0.0:
+        return np.zeros(1), x0[None, :].copy()
+    sol = solve_ivp(lambda _, x: f(ac, x, u, _NP), (0.0, duration_s), x0, rtol=1e-10,
+                    atol=1e-8, dense_output=True)
+    return t_eval, sol.sol(t_eval).T

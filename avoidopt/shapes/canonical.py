@@ -15,7 +15,7 @@ The polar set is ``C° = { sum_k H_k^T w_k : sum_k t_k <= 1, t_k >= 0, ||w_k||_{
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -124,6 +124,17 @@ class CanonicalPV:
         if not self.atoms:
             raise ValueError(f"PV {self.name!r} has no atoms")
         object.__setattr__(self, "atoms", tuple(self.atoms))
+
+    @property
+    def is_moving(self) -> bool:
+        """Whether the PV has a non-zero velocity."""
+        return bool(np.any(self.velocity != 0.0))
+
+    def at(self, t_s: float) -> CanonicalPV:
+        """The same PV with its centre where it is at time ``t_s`` (s)."""
+        if not self.is_moving or t_s == 0.0:
+            return self
+        return replace(self, center=self.center + t_s * self.velocity)
 
     def gauge(self, p: np.ndarray, t_s: float = 0.0) -> np.ndarray:
         """Gauge of positions ``p`` (..., 3) in m at time ``t_s`` (s); < 1 means inside."""
