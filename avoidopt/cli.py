@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -107,13 +108,14 @@ def solve(
                       f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}")
             for name, g in summary["min_gauge"].items():
                 t.add_row(f"min gauge {name}", f"{g:.6f}")
-            t.add_row("certificate (nodes, terminal ray)",
-                      "passed" if summary["certificate_passed"] else "FAILED")
             bn = record["certificate"]["between_nodes"]
+            t.add_row("certificate (nodes, terminal ray" +
+                      (", between nodes)" if bn["enforced"] else ")"),
+                      "passed" if summary["certificate_passed"] else "FAILED")
             worst = min(bn["pvs"].items(), key=lambda kv: kv[1]["min_gauge"], default=None)
             if worst is not None:
                 name, w = worst
-                t.add_row("between nodes (not enforced)",
+                t.add_row("between nodes" + ("" if bn["enforced"] else " (not enforced)"),
                           f"min gauge {w['min_gauge']:.4f} ({name}, t = {w['t_s']:.2f} s)"
                           + ("" if bn["passed"] else " - ENTERS"))
             t.add_row("result", str(paths["result"]))
@@ -234,6 +236,124 @@ def bench(
             t.add_row(*[f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in cols])
         Console(width=None if out.is_terminal else 200).print(t)
         return EXIT_OK
+
+    _run(debug, body)
+
+
+@app.command()
+def reproduce(
+    what: Annotated[str, typer.Argument(help="table1 (warm starts, hemisphere) or fig12 "
+                                             "(the four-cylinder trap).")],
+    repeat: Annotated[int, typer.Option("--repeat", "-k", min=1,
+                                        help="Solves per Table 1 row (median time).")] = 5,
+    cycle: Annotated[float, typer.Option(help="Fig. 12: spacing (s) of the approach "
+                                              "states.")] = 1.2,
+    until: Annotated[float, typer.Option(help="Fig. 12: last approach state (s).")] = 6.0,
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Reproduce the paper's Table 1 or Fig. 12, our figures beside the paper's."""
+
+    def body() -> int:
+        from avoidopt.control.reproduce import fig12, table1
+
+        if what not in ("table1", "fig12"):
+            raise InputError([InputProblem("<command line>", "WHAT",
+                                           f"must be table1 or fig12, got {what!r}")])
+        rows = table1(repeat=repeat) if what == "table1" else fig12(cycle_s=cycle,
+                                                                    t_max_s=until)
+        if as_json:
+            print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
+            return EXIT_OK
+        title = ("Table 1: forward problem 1.2 s later (hemisphere); paper: C++ on a 2.4 GHz "
+                 "iMac, times only (iterations estimated at its 18.5 ms per iteration)"
+                 if what == "table1" else
+                 "Fig. 12: four-cylinder trap, states along the approach; paper: reference "
+                 "fails (500 iterations), the shift chain solves")
+        t = Table(title=title)
+        cols = list(rows[0])
+        for c in cols:
+            t.add_column(c)
+        for r in rows:
+            t.add_row(*["-" if r[c] is None else f"{r[c]:.3f}" if isinstance(r[c], float)
+                        else str(r[c]) for c in cols])
+        Console(width=None if out.is_terminal else 220).print(t)
+        return EXIT_OK
+
+    _run(debug, body)
+
+
+_SIM_INITS = ("shift", "shift-duals", "reference", "zero")
+
+
+@app.command()
+def simulate(
+    scenario: ScenarioArg,
+    init: Annotated[str | None, typer.Option(help="Initial guess of each solve: shift, "
+                                                  "shift-duals, reference or zero (default: "
+                                                  "the scenario's simulation.init).")] = None,
+    outdir: Annotated[Path | None, typer.Option("-o", "--outdir",
+                                                help="Folder for episode.json (default "
+                                                     "results/<scenario>).")] = None,
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Fly a receding-horizon episode: solve every cycle, trigger, override; write episode.json."""
+
+    def body() -> int:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        import avoidopt
+        from avoidopt.control import simulate as run_episode
+        from avoidopt.records.episode import build_episode_record, write_episode
+
+        if init is not None and init not in _SIM_INITS:
+            raise InputError([InputProblem("<command line>", "--init",
+                                           f"must be one of {', '.join(_SIM_INITS)}, "
+                                           f"got {init!r}")])
+        problem = avoidopt.compile(scenario)
+        duration = problem.scenario.simulation.duration_s
+        with Progress(TextColumn("simulating {task.description}"), BarColumn(),
+                      TextColumn("{task.completed:.1f} / {task.total:.1f} s simulated"),
+                      TimeElapsedColumn(), console=err, transient=True,
+                      disable=as_json) as bar:
+            task = bar.add_task(problem.scenario.label, total=duration)
+            episode = run_episode(problem, init=init,
+                                  progress=lambda t: bar.update(task, completed=t))
+        record = build_episode_record(episode)
+        path = write_episode(record, outdir or Path("results") / problem.scenario.label)
+        iters = [c["iterations"] for c in record["cycles"]]
+        times = [c["solve_s"] for c in record["cycles"]]
+        summary = {
+            "scenario": problem.scenario.label, "init": record["init"],
+            "trigger_time_s": record["trigger_time_s"],
+            "triggers": len(record["triggers"]), "solves": record["solves"],
+            "median_iterations": float(np.median(iters)) if iters else None,
+            "median_solve_s": float(np.median(times)) if times else None,
+            "max_solve_s": max(times, default=None),
+            "min_gauge": record["min_gauge"], "safe": record["safe"],
+            "episode": str(path),
+        }
+        if as_json:
+            print(json.dumps(summary, indent=1))
+        else:
+            t = Table(title=f"avoidopt simulate {problem.scenario.label}", show_header=False)
+            t.add_row("initialisation", record["init"])
+            trig = record["trigger_time_s"]
+            t.add_row("trigger", "none" if trig is None else
+                      f"at {trig:.1f} s ({record['triggers'][0]['mode']}); "
+                      f"{len(record['triggers'])} in all")
+            statuses = ", ".join(f"{k} {v}" for k, v in record["solves"]["statuses"].items())
+            t.add_row("solves", f"{record['solves']['count']} ({statuses})")
+            if iters:
+                t.add_row("iterations median / max", f"{np.median(iters):.0f} / {max(iters)}")
+                t.add_row("solve s median / max", f"{np.median(times):.3f} / {max(times):.3f}")
+            for name, g in record["min_gauge_per_pv"].items():
+                t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
+            t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")
+            t.add_row("episode", str(path))
+            out.print(t)
+        return EXIT_OK if record["safe"] else EXIT_NOT_OPTIMAL
 
     _run(debug, body)
 

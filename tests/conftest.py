@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
@@ -16,6 +17,26 @@ settings.load_profile("default")
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 PAPER_SCENARIOS = ["hemisphere", "hemisphere-cylinder", "polyhedron", "urban"]
+
+
+def independent_gauge(pv: dict, p, t_s=0.0):
+    """Gauge of positions ``p`` (n, 3) for a recorded PV at times ``t_s`` (s).
+
+    Written from the record's canonical atoms with numpy only, nothing from avoidopt, so
+    that tests check records independently of the code that wrote them.
+    """
+    t = np.broadcast_to(np.asarray(t_s, float), (np.atleast_2d(p).shape[0],))
+    center = np.asarray(pv["center"]) + t[:, None] * np.asarray(pv.get("velocity", [0, 0, 0]))
+    d = np.atleast_2d(p) - center
+    out = []
+    for atom in pv["atoms"]:
+        hd = d @ np.asarray(atom["H"]).T
+        if atom["norm"] == "halfspace":
+            out.append(np.maximum(hd.max(axis=1), 0.0))
+        else:
+            q = np.inf if atom["norm"] == "inf" else float(atom["norm"])
+            out.append(np.linalg.norm(hd, ord=q, axis=1))
+    return np.max(out, axis=0)
 
 
 @pytest.fixture(scope="session")

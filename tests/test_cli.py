@@ -11,23 +11,12 @@ from typer.testing import CliRunner
 
 from avoidopt.cli import app
 from tests.conftest import PAPER_SCENARIOS, ROOT
+from tests.conftest import independent_gauge as _gauge
 
 runner = CliRunner()
 
 
 # ---- an independent check of result.json: numpy and scipy only, nothing from avoidopt ----
-def _gauge(pv, p):
-    d = np.atleast_2d(p) - np.asarray(pv["center"])
-    out = []
-    for atom in pv["atoms"]:
-        hd = d @ np.asarray(atom["H"]).T
-        if atom["norm"] == "halfspace":
-            out.append(np.maximum(hd.max(axis=1), 0.0))
-        else:
-            q = np.inf if atom["norm"] == "inf" else float(atom["norm"])
-            out.append(np.linalg.norm(hd, ord=q, axis=1))
-    return np.max(out, axis=0)
-
 
 def _check_record_independently(rec, tol=1e-6):
     tr = rec["trajectory"]

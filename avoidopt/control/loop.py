@@ -1,0 +1,350 @@
+"""The outer loop: solve every cycle while the pilot flies, trigger, fly the plan.
+
+The loop follows the paper's Sections II.D and III.B. At each cycle start ``t`` the pilot
+sets an input, held until the next cycle; the solve of that cycle starts from the state
+predicted ``t_d`` ahead (``s = t + t_d``) so that its plan is ready when it is needed.
+The threat test flies the reference (the pilot's input held) from that state for one
+horizon. The trigger fires at ``s`` when there is a threat and either the reference
+enters a PV within a threshold (``time_to_entry``) or the solve from the state one cycle
+further on fails (``last_chance``: the last moment an avoidance plan is known to exist).
+After the trigger the aircraft flies the plan (perfect tracking of its nodes; between
+nodes the true equations of motion under the plan's inputs) to its end, then the pilot
+has control again. Solves carry on every cycle after the trigger; a failed one never
+replaces the plan being flown.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from avoidopt.aircraft.simulate import fly
+from avoidopt.control.pilot import make_pilot
+from avoidopt.problem import AvoidanceProblem, Shift, Solution
+from avoidopt.scenario.schema import Simulation
+from avoidopt.shapes import CanonicalPV
+
+FEASIBLE = ("optimal", "acceptable")
+"""Statuses whose point satisfies the constraints to Ipopt's tolerance."""
+
+_EPS_S = 1e-9
+
+
+def is_feasible(sol: Solution | None) -> bool:
+    """Whether a solve produced a plan that can be flown."""
+    return sol is not None and sol.status in FEASIBLE
+
+
+@dataclass
+class Plan:
+    """An avoidance plan on the scene's clock.
+
+    Attributes:
+        sol: The solve it comes from.
+        nodes: Node states (N + 1, 6) flown: the solution's nodes when it is feasible
+            (perfect tracking), else its inputs replayed on the true dynamics from its
+            initial state.
+    """
+
+    sol: Solution
+    nodes: np.ndarray
+
+    @property
+    def start_s(self) -> float:
+        """Time of node 0 (s)."""
+        return self.sol.t0_s
+
+    @property
+    def end_s(self) -> float:
+        """Time of node N (s)."""
+        return self.sol.t0_s + float(self.sol.t_s[-1])
+
+    def node_before(self, t_s: float) -> int:
+        """Index of the interval that holds ``t_s``."""
+        dt = float(self.sol.t_s[1] - self.sol.t_s[0])
+        return int(np.clip(np.floor((t_s - self.start_s) / dt + 1e-9), 0, len(self.sol.u) - 1))
+
+    def input_at(self, t_s: float) -> np.ndarray:
+        """Input (3,) flown at ``t_s``; the terminal input after the end."""
+        if t_s >= self.end_s - _EPS_S:
+            return self.sol.u_f.copy()
+        return self.sol.u[self.node_before(t_s)].copy()
+
+
+def make_plan(sol: Solution, ac) -> Plan:
+    """The plan flown from a solve (see :class:`Plan`)."""
+    if is_feasible(sol):
+        return Plan(sol, sol.x.copy())
+    nodes = [sol.x[0]]
+    for k, u in enumerate(sol.u):
+        dt = float(sol.t_s[k + 1] - sol.t_s[k])
+        nodes.append(fly(ac, nodes[-1], u, dt)[1][-1])
+    return Plan(sol, np.array(nodes))
+
+
+@dataclass
+class Flown:
+    """The path actually flown, sampled: times (s), states (., 6), inputs (., 3), mode."""
+
+    t: list[float] = field(default_factory=list)
+    x: list[np.ndarray] = field(default_factory=list)
+    u: list[np.ndarray] = field(default_factory=list)
+    mode: list[str] = field(default_factory=list)
+
+    def add(self, t: np.ndarray, x: np.ndarray, u: np.ndarray, mode: str) -> None:
+        """Append samples, skipping a first one equal in time to the last recorded."""
+        for ti, xi in zip(t, x, strict=True):
+            if self.t and ti <= self.t[-1] + _EPS_S:
+                continue
+            self.t.append(float(ti))
+            self.x.append(np.asarray(xi, float))
+            self.u.append(np.asarray(u, float))
+            self.mode.append(mode)
+
+
+@dataclass
+class Cycle:
+    """One solve of the loop (times in s on the scene's clock)."""
+
+    t: float
+    plan_t0_s: float
+    phase: str
+    status: str
+    iterations: int
+    solve_s: float
+    init: str
+    time_to_entry_s: float | None = None
+    threat_pv: str | None = None
+    probe: dict[str, Any] | None = None
+    action: str = ""
+    message: str = ""
+    """Ipopt's message when the solve did not give a feasible plan."""
+
+    def to_record(self) -> dict[str, Any]:
+        """JSON form."""
+        return dict(self.__dict__)
+
+
+@dataclass
+class Episode:
+    """A simulated episode: what was flown, every solve, the triggers."""
+
+    problem: AvoidanceProblem
+    settings: Simulation
+    init: str
+    flown: Flown
+    cycles: list[Cycle]
+    triggers: list[dict[str, Any]]
+    plans: list[Plan]
+    wall_s: float
+
+    @property
+    def trigger_time_s(self) -> float | None:
+        """Time of the first trigger (s), or None."""
+        return self.triggers[0]["t_s"] if self.triggers else None
+
+
+def _samples(t0: float, t1: float, step: float) -> np.ndarray:
+    """Times from ``t0`` to ``t1`` inclusive, ``step`` apart (the last one may be closer)."""
+    n = max(1, int(np.ceil((t1 - t0) / step - 1e-9)))
+    return np.minimum(t0 + step * np.arange(n + 1), t1)
+
+
+def _reachable(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float,
+               horizon_s: float) -> list[CanonicalPV]:
+    """PVs whose bounding ball comes within ``reach_m`` of ``p0`` during the horizon."""
+    return [pv for pv in pvs
+            if np.linalg.norm(pv.center - p0) - pv.radius_m
+            - np.linalg.norm(pv.velocity) * horizon_s <= reach_m]
+
+
+class Simulator:
+    """Runs the outer loop on a compiled problem; see the module docstring.
+
+    Args:
+        problem: The compiled problem (its scenario gives the initial state and PVs).
+        settings: Episode settings (default: the scenario's ``simulation``).
+        init: Initial guess of each solve (default: the settings' ``init``).
+        progress: Called with the simulated time (s) after each cycle.
+    """
+
+    def __init__(self, problem: AvoidanceProblem, settings: Simulation | None = None,
+                 init: str | None = None, progress: Callable[[float], None] | None = None):
+        self.problem = problem
+        self.settings = settings or problem.scenario.simulation
+        self.init = init or self.settings.init
+        self.progress = progress
+        self.data = problem.scene
+        self.ac = self.data.aircraft
+        self.tf_s = self.data.N * self.data.dt_s
+        self.pilot = make_pilot(self.settings.pilot, self.data, self.data.pvs)
+        self.latest: Solution | None = None  # newest feasible solve, for shift starts
+
+    # --- pieces -------------------------------------------------------------------
+
+    def time_to_entry(self, x: np.ndarray, u: np.ndarray,
+                      t0_s: float) -> tuple[float, str] | None:
+        """Time (s) until the reference from ``x`` (input ``u`` held) enters a PV, and its name.
+
+        None when it stays outside every PV for one horizon.
+        """
+        t_rel = _samples(0.0, self.tf_s, min(self.settings.sample_s, 0.1))
+        _, path = fly(self.ac, x, u, self.tf_s, t_rel)
+        reach = float(np.max(np.linalg.norm(path[:, :3] - x[:3], axis=1)))
+        first = None
+        scene = tuple(pv.at(t0_s) for pv in self.data.pvs)
+        for pv in _reachable(scene, x[:3], reach, self.tf_s):
+            g = np.array([pv.gauge(p, t) for p, t in zip(path[:, :3], t_rel, strict=True)])
+            inside = np.nonzero(g < 1.0)[0]
+            if inside.size == 0:
+                continue
+            k = int(inside[0])
+            if k == 0:
+                t_in = 0.0
+            else:  # linear in the gauge between the samples either side of the entry
+                a = (g[k - 1] - 1.0) / (g[k - 1] - g[k])
+                t_in = float(t_rel[k - 1] + a * (t_rel[k] - t_rel[k - 1]))
+            if first is None or t_in < first[0]:
+                first = (t_in, pv.name)
+        return first
+
+    def solve(self, x: np.ndarray, u: np.ndarray, t0_s: float, keep: bool = True) -> Solution:
+        """One solve from ``x``, ``u`` at ``t0_s``, initialised as configured.
+
+        A feasible solution becomes the start of the next shift unless ``keep`` is false.
+        """
+        guess: Any = self.init
+        if self.init in ("shift", "shift-duals"):
+            prev = self.latest
+            guess = "reference"
+            if prev is not None and 0.0 < t0_s - prev.t0_s <= self.tf_s:
+                guess = Shift(prev, t0_s - prev.t0_s, duals=self.init == "shift-duals")
+        sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s)
+        if keep and is_feasible(sol):
+            self.latest = sol
+        return sol
+
+    def _limit(self, u: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The pilot's command within the input bounds and the rate limits over a cycle."""
+        step = self.data.u_rate * self.settings.cycle_s
+        u = np.clip(u, u_prev - step, u_prev + step)
+        return np.clip(u, self.data.u_lb, self.data.u_ub)
+
+    def _fly_pilot(self, x: np.ndarray, u: np.ndarray, t0: float, t1: float) -> np.ndarray:
+        t = _samples(t0, t1, self.settings.sample_s)
+        _, xs = fly(self.ac, x, u, t1 - t0, t - t0)
+        self.flown.add(t, xs, u, "pilot")
+        return xs[-1]
+
+    def _fly_plan(self, plan: Plan, t0: float, t1: float) -> np.ndarray:
+        """Fly ``plan`` over [t0, t1]: from each node, the true dynamics under its input."""
+        dt = float(plan.sol.t_s[1] - plan.sol.t_s[0])
+        t = t0
+        while t < t1 - _EPS_S:
+            k = plan.node_before(t)
+            tk = plan.start_s + k * dt
+            seg_end = min(t1, tk + dt)
+            ts = _samples(t, seg_end, self.settings.sample_s)
+            _, xs = fly(self.ac, plan.nodes[k], plan.sol.u[k], seg_end - tk, ts - tk)
+            self.flown.add(ts, xs, plan.sol.u[k], "override")
+            t = seg_end
+        return self.state_on(plan, t1)
+
+    def state_on(self, plan: Plan, t_s: float) -> np.ndarray:
+        """The state at ``t_s`` of an aircraft flying ``plan``."""
+        if t_s >= plan.end_s - _EPS_S:
+            return plan.nodes[-1].copy()
+        k = plan.node_before(t_s)
+        tk = plan.start_s + k * float(plan.sol.t_s[1] - plan.sol.t_s[0])
+        return fly(self.ac, plan.nodes[k], plan.sol.u[k], t_s - tk)[1][-1]
+
+    # --- the loop -------------------------------------------------------------------
+
+    def run(self) -> Episode:
+        """Simulate ``settings.duration_s`` seconds."""
+        st = self.settings
+        wall = time.perf_counter()
+        self.flown = Flown()
+        cycles: list[Cycle] = []
+        triggers: list[dict[str, Any]] = []
+        plans: list[Plan] = []
+        t, x, u_prev = 0.0, self.data.x0.copy(), self.data.u0.copy()
+        plan: Plan | None = None
+        t_d = st.t_d_s
+        while t < st.duration_s - _EPS_S:
+            s = t + t_d
+            if plan is None:  # the pilot flies
+                u = self._limit(self.pilot.command(t, x, u_prev), u_prev)
+                x_s = fly(self.ac, x, u, t_d)[1][-1]
+                threat = self.time_to_entry(x_s, u, s)
+                tte = None if threat is None else threat[0]
+                sol = self.solve(x_s, u, s)
+                cyc = Cycle(t, s, "pilot", sol.status, sol.iterations, sol.timings["solve_s"],
+                            sol.init, tte, None if threat is None else threat[1])
+                fire = False
+                if tte is not None:
+                    if st.trigger.mode == "time_to_entry":
+                        fire = tte <= st.trigger.time_to_entry_s
+                    else:
+                        x_p = fly(self.ac, x_s, u, st.cycle_s)[1][-1]
+                        probe = self.solve(x_p, u, s + st.cycle_s, keep=False)
+                        cyc.probe = {"t0_s": s + st.cycle_s, "status": probe.status,
+                                     "iterations": probe.iterations,
+                                     "solve_s": probe.timings["solve_s"], "init": probe.init}
+                        fire = not is_feasible(probe)
+                cyc.message = "" if is_feasible(sol) else sol.message
+                cycles.append(cyc)
+                if fire and s < st.duration_s - _EPS_S:
+                    x = self._fly_pilot(x, u, t, s)
+                    plan = make_plan(sol, self.ac)
+                    plans.append(plan)
+                    triggers.append({"t_s": s, "plan_status": sol.status,
+                                     "time_to_entry_s": tte, "threat_pv": cyc.threat_pv,
+                                     "mode": st.trigger.mode})
+                    cyc.action = "trigger" if is_feasible(sol) else "trigger without a plan"
+                    t = s
+                else:
+                    t1 = min(t + st.cycle_s, st.duration_s)
+                    x = self._fly_pilot(x, u, t, t1)
+                    t = t1
+                u_prev = u
+            else:  # the override flies the plan
+                t1 = min(t + st.cycle_s, plan.end_s, st.duration_s)
+                if s < plan.end_s - _EPS_S:
+                    sol = self.solve(self.state_on(plan, s), plan.input_at(s), s)
+                    cyc = Cycle(t, s, "override", sol.status, sol.iterations,
+                                sol.timings["solve_s"], sol.init)
+                    if not is_feasible(sol):
+                        cyc.action = "failed: kept the plan flown"
+                        cyc.message = sol.message
+                    elif st.replan and s < t1 - _EPS_S:
+                        self._fly_plan(plan, t, s)
+                        t = s
+                        plan = make_plan(sol, self.ac)
+                        plans.append(plan)
+                        cyc.action = "adopted"
+                        t1 = min(t1, plan.end_s)
+                    cycles.append(cyc)
+                x = self._fly_plan(plan, t, t1)
+                t = t1
+                if t >= plan.end_s - _EPS_S:
+                    u_prev = plan.sol.u_f.copy()
+                    plan = None
+                    if cycles:
+                        cycles[-1].action = (cycles[-1].action + "; " if cycles[-1].action
+                                             else "") + "override ends"
+            if self.progress is not None:
+                self.progress(min(t, st.duration_s))
+        return Episode(self.problem, st, self.init, self.flown, cycles, triggers, plans,
+                       time.perf_counter() - wall)
+
+
+def simulate(problem: AvoidanceProblem, settings: Simulation | None = None,
+             init: str | None = None,
+             progress: Callable[[float], None] | None = None) -> Episode:
+    """Run one receding-horizon episode (see :class:`Simulator`)."""
+    return Simulator(problem, settings, init, progress).run()

@@ -1,0 +1,80 @@
+"""The ``episode.json`` record of a receding-horizon simulation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
+from avoidopt.control.loop import Episode
+from avoidopt.records.io import write_json
+from avoidopt.records.result import SCHEMA_VERSION, package_versions
+from avoidopt.scenario import scenario_hash
+
+
+def flown_gauges(episode: Episode) -> dict[str, dict[str, float]]:
+    """Smallest gauge of every PV along the flown samples: ``{name: {min_gauge, t_s}}``."""
+    t = np.asarray(episode.flown.t)
+    p = np.array(episode.flown.x)[:, :3]
+    out = {}
+    for pv in episode.problem.scene.pvs:
+        c = pv.center[None, :] + t[:, None] * pv.velocity[None, :]
+        d = p - c
+        g = np.max([a.gauge(d) for a in pv.atoms], axis=0)
+        k = int(np.argmin(g))
+        out[pv.name] = {"min_gauge": float(g[k]), "t_s": float(t[k])}
+    return out
+
+
+def build_episode_record(episode: Episode) -> dict[str, Any]:
+    """The self-describing record of an episode (plain JSON types, SI units, rad)."""
+    problem = episode.problem
+    sc = problem.scenario
+    x = np.array(episode.flown.x)
+    u = np.array(episode.flown.u)
+    flown: dict[str, Any] = {"t": list(episode.flown.t)}
+    for n, s in enumerate(STATE_NAMES):
+        flown[s] = x[:, n].tolist()
+    for n, c in enumerate(INPUT_NAMES):
+        flown[c] = u[:, n].tolist()
+    flown["mode"] = list(episode.flown.mode)
+    gauges = flown_gauges(episode)
+    smallest = min(gauges.items(), key=lambda kv: kv[1]["min_gauge"], default=None)
+    statuses: dict[str, int] = {}
+    for c in episode.cycles:
+        statuses[c.status] = statuses.get(c.status, 0) + 1
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "kind": "episode",
+        "scenario": {"name": sc.label, "source": sc.source, "hash": scenario_hash(sc),
+                     "aircraft": problem.scene.aircraft.id},
+        "simulation": episode.settings.model_dump(mode="json"),
+        "init": episode.init,
+        "units": {"position": "m", "angle": "rad", "speed": "m/s", "time": "s",
+                  "throttle": "fraction of T_max(z, V)"},
+        "horizon": {"N": problem.scene.N, "dt_s": problem.scene.dt_s,
+                    "integrator": problem.scene.integrator},
+        "trigger_time_s": episode.trigger_time_s,
+        "triggers": episode.triggers,
+        "flown": flown,
+        "min_gauge": None if smallest is None else {"pv": smallest[0], **smallest[1]},
+        "min_gauge_per_pv": gauges,
+        "safe": all(g["min_gauge"] >= 1.0 - 1e-6 for g in gauges.values()),
+        "cycles": [c.to_record() for c in episode.cycles],
+        "solves": {"count": len(episode.cycles), "statuses": statuses},
+        "plans": [{"t0_s": pl.start_s, "status": pl.sol.status,
+                   "nodes": {s: pl.nodes[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
+                  for pl in episode.plans],
+        "prohibited_volumes": [pv.to_record() for pv in problem.scene.pvs],
+        "wall_s": episode.wall_s,
+        "versions": package_versions(),
+    }
+
+
+def write_episode(record: dict[str, Any], outdir: Path) -> Path:
+    """Write ``episode.json`` into ``outdir`` atomically; returns its path."""
+    path = Path(outdir) / "episode.json"
+    write_json(path, record)
+    return path

@@ -1,0 +1,37 @@
+"""The reproduction commands run and put the paper's figures beside ours."""
+
+import json
+
+from typer.testing import CliRunner
+
+from avoidopt.cli import app
+
+runner = CliRunner()
+
+
+def test_table1_rows():
+    res = runner.invoke(app, ["reproduce", "table1", "-k", "1", "--json"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.output)["rows"]
+    seen = {(r["initialisation"], r["starting_point"]) for r in rows}
+    for phase in ("pretrigger", "posttrigger"):
+        for init in ("zero", "reference", "shift", "shift + multipliers"):
+            assert (init, phase) in seen
+    paper = [r for r in rows if r["paper_solve_s"] is not None]
+    assert len(paper) == 6 and all(r["status"] == "optimal" and r["iterations"] > 0
+                                   for r in paper)
+
+
+def test_fig12_chain_shifts_from_the_previous_link():
+    res = runner.invoke(app, ["reproduce", "fig12", "--cycle", "1.2", "--until", "1.2",
+                              "--json"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.output)["rows"]
+    assert [r["t0_s"] for r in rows] == [0.0, 1.2]
+    assert rows[1]["shift_init"] == "shift:3"
+    assert rows[1]["clearance_m"] < rows[0]["clearance_m"]
+
+
+def test_reproduce_rejects_an_unknown_target():
+    res = runner.invoke(app, ["reproduce", "table2"])
+    assert res.exit_code == 2 and "table1 or fig12" in res.output

@@ -1,0 +1,88 @@
+"""The receding-horizon loop end to end: episodes checked from episode.json alone."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from avoidopt.cli import app
+from tests.conftest import ROOT, independent_gauge
+
+runner = CliRunner()
+
+
+def _scenario_file(tmp_path, name, **simulation):
+    data = yaml.safe_load((ROOT / "scenarios" / f"{name}.yaml").read_text())
+    data.setdefault("simulation", {}).update(simulation)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _simulate(tmp_path, scenario, *args):
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["simulate", str(scenario), "-o", str(out), "--json", *args])
+    assert res.exit_code in (0, 1), res.output
+    return res, json.loads((out / "episode.json").read_text())
+
+
+def _check_flown_outside(ep, tol=1e-6):
+    """Every flown sample outside every PV, and the samples a continuous flight."""
+    f = ep["flown"]
+    t = np.asarray(f["t"])
+    p = np.column_stack([f["xc"], f["yc"], f["zc"]])
+    assert np.all(np.diff(t) > 0)
+    assert np.diff(t).max() <= ep["simulation"]["sample_s"] + 1e-9
+    # no jumps: consecutive samples no further apart than the speed allows
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    assert np.all(step <= np.asarray(f["V"][1:]) * np.diff(t) * 1.05 + 1e-6)
+    for pv in ep["prohibited_volumes"]:
+        g = independent_gauge(pv, p, t)
+        assert g.min() >= 1 - tol, f"flown path inside {pv['name']} at t = {t[g.argmin()]:.2f} s"
+        assert ep["min_gauge_per_pv"][pv["name"]]["min_gauge"] == pytest.approx(g.min())
+    return t, p
+
+
+def test_trap_with_shift_flies_outside_every_pv(tmp_path):
+    scenario = _scenario_file(tmp_path, "four-cylinders-trap", duration_s=24.0)
+    res, ep = _simulate(tmp_path, scenario, "--init", "shift")
+    assert res.exit_code == 0
+    t, p = _check_flown_outside(ep)
+    assert t[-1] == pytest.approx(24.0)
+    # the pilot flies straight at the cylinder "ahead": the override must have fired
+    assert ep["trigger_time_s"] is not None
+    assert ep["triggers"][0]["threat_pv"] == "ahead"
+    assert {c["init"] for c in ep["cycles"][1:]} >= {"shift:3"}
+    modes = ep["flown"]["mode"]
+    assert "override" in modes and modes[0] == "pilot"
+    # the straight line it was on would have entered "ahead" (independent of the loop)
+    ahead = next(pv for pv in ep["prohibited_volumes"] if pv["name"] == "ahead")
+    line = p[0] + np.outer(np.linspace(0, 3000, 3001), [1.0, 0.0, 0.0])
+    assert independent_gauge(ahead, line).min() < 1.0
+    for key in ("t", "status", "iterations", "solve_s", "init"):
+        assert all(key in c for c in ep["cycles"])
+
+
+def test_hostile_pilot_triggers_and_misses_the_tower(tmp_path):
+    scenario = _scenario_file(tmp_path, "hostile-pilot", duration_s=32.0)
+    res, ep = _simulate(tmp_path, scenario)
+    assert res.exit_code == 0
+    _check_flown_outside(ep)
+    trig = ep["triggers"][0]
+    assert trig["threat_pv"] == "tower" and trig["plan_status"] == "optimal"
+    # before the trigger the pilot closed in on the tower
+    f = ep["flown"]
+    tower = next(pv for pv in ep["prohibited_volumes"] if pv["name"] == "tower")
+    p = np.column_stack([f["xc"], f["yc"], f["zc"]])
+    d0 = np.linalg.norm(p[0] - tower["center"])
+    k = int(np.searchsorted(f["t"], trig["t_s"]))
+    assert np.linalg.norm(p[k] - tower["center"]) < 0.25 * d0
+    assert f["mode"][k - 1] == "pilot" and f["mode"][k + 1] == "override"
+
+
+def test_simulate_rejects_an_unknown_init(tmp_path):
+    res = runner.invoke(app, ["simulate", "hemisphere", "--init", "sideways"])
+    assert res.exit_code == 2
+    assert "--init" in res.output and "Traceback" not in res.output
