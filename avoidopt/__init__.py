@@ -20,9 +20,11 @@ _LAZY = {
     "compile": "avoidopt.problem",
     "Scenario": "avoidopt.scenario",
     "load_scenario": "avoidopt.scenario",
+    "simulate": "avoidopt.control",
 }
 
-__all__ = ["AvoidanceProblem", "Scenario", "Solution", "__version__", "compile", "load_scenario"]
+__all__ = ["AvoidanceProblem", "Scenario", "Solution", "__version__", "compile", "load_scenario",
+           "simulate"]
 
 
 def __getattr__(name: str) -> Any:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.optimize import fsolve
 
@@ -65,9 +67,12 @@ def trim_level(ac: AircraftData, z_m: float, V_mps: float) -> tuple[float, float
     return trim(ac, np.array([0.0, 0.0, z_m, 0.0, 0.0, V_mps]), 0.0)
 
 
-def fly(ac: AircraftData, x0: np.ndarray, u: np.ndarray, duration_s: float,
-        t_eval: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Fly the continuous equations of motion from ``x0`` with input ``u`` held.
+def fly(ac: AircraftData, x0: np.ndarray, u: np.ndarray | Callable[[float, np.ndarray],
+                                                                 np.ndarray],
+        duration_s: float, t_eval: np.ndarray | None = None,
+        wind_mps: np.ndarray | None = None,
+        thrust_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Fly the continuous equations of motion from ``x0``.
 
     Integrated with SciPy's ``solve_ivp`` (RK45, rtol 1e-10): this is the "true" aircraft
     of the simulations, not the optimiser's discretisation.
@@ -75,21 +80,41 @@ def fly(ac: AircraftData, x0: np.ndarray, u: np.ndarray, duration_s: float,
     Args:
         ac: Aircraft.
         x0: Initial state (6,), SI units.
-        u: Input (3,) held throughout.
+        u: Input (3,) held throughout, or a feedback law ``u(t, x)`` (t from 0, s).
         duration_s: Flight time (s), >= 0.
         t_eval: Times in [0, duration_s] (s) at which to report the state; default the end.
+        wind_mps: Constant wind (3,) added to the position rates (m/s); default none.
+        thrust_factor: True thrust over the modelled thrust (a model mismatch).
 
     Returns:
         ``(t, X)``: the times (s) and states (len(t), 6); the last row is the state at
         ``duration_s`` when ``t_eval`` is omitted.
     """
-    from scipy.integrate import solve_ivp
-
     x0 = np.asarray(x0, float)
-    u = np.asarray(u, float)
     t_eval = np.array([duration_s]) if t_eval is None else np.asarray(t_eval, float)
     if duration_s <= 0.0:
         return np.zeros(1), x0[None, :].copy()
-    sol = solve_ivp(lambda _, x: f(ac, x, u, _NP), (0.0, duration_s), x0, rtol=1e-10,
+    path = flight_path(ac, x0, u, duration_s, wind_mps, thrust_factor)
+    return t_eval, path(t_eval).T
+
+
+def flight_path(ac: AircraftData, x0: np.ndarray,
+                u: np.ndarray | Callable[[float, np.ndarray], np.ndarray], duration_s: float,
+                wind_mps: np.ndarray | None = None,
+                thrust_factor: float = 1.0) -> Callable[[np.ndarray], np.ndarray]:
+    """The continuous path of :func:`fly` as a function: times (s) -> states (6, len(t))."""
+    from scipy.integrate import solve_ivp
+
+    held = None if callable(u) else np.asarray(u, float)
+    wind = np.zeros(3) if wind_mps is None else np.asarray(wind_mps, float)
+    gain = np.array([1.0, 1.0, thrust_factor])
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        ut = held if held is not None else np.asarray(u(t, x), float)
+        d = np.asarray(f(ac, x, ut * gain, _NP), float)
+        d[:3] += wind
+        return d
+
+    sol = solve_ivp(rhs, (0.0, max(duration_s, 1e-12)), np.asarray(x0, float), rtol=1e-10,
                     atol=1e-8, dense_output=True)
-    return t_eval, sol.sol(t_eval).T
+    return sol.sol

@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from avoidopt.aircraft.simulate import fly
+from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.pilot import make_pilot
+from avoidopt.control.tracking import FeedbackTracker
 from avoidopt.problem import AvoidanceProblem, Shift, Solution
 from avoidopt.scenario.schema import Simulation
 from avoidopt.shapes import CanonicalPV
@@ -88,22 +89,35 @@ def make_plan(sol: Solution, ac) -> Plan:
 
 @dataclass
 class Flown:
-    """The path actually flown, sampled: times (s), states (., 6), inputs (., 3), mode."""
+    """The path actually flown, sampled.
+
+    Times (s), states (., 6), inputs (., 3), mode (``pilot`` or ``override``) and the
+    distance (m) to the plan's path while the override flies (0 under perfect tracking,
+    NaN while the pilot flies).
+    """
 
     t: list[float] = field(default_factory=list)
     x: list[np.ndarray] = field(default_factory=list)
     u: list[np.ndarray] = field(default_factory=list)
     mode: list[str] = field(default_factory=list)
+    tracking_error_m: list[float] = field(default_factory=list)
 
-    def add(self, t: np.ndarray, x: np.ndarray, u: np.ndarray, mode: str) -> None:
-        """Append samples, skipping a first one equal in time to the last recorded."""
-        for ti, xi in zip(t, x, strict=True):
+    def add(self, t: np.ndarray, x: np.ndarray, u: np.ndarray, mode: str,
+            error_m: np.ndarray | None = None) -> None:
+        """Append samples (``u``: one input, or one per sample).
+
+        A first sample at the time of the last one recorded is skipped.
+        """
+        u = np.broadcast_to(np.asarray(u, float), (len(t), 3))
+        err = np.full(len(t), np.nan) if error_m is None else np.asarray(error_m, float)
+        for ti, xi, ui, ei in zip(t, x, u, err, strict=True):
             if self.t and ti <= self.t[-1] + _EPS_S:
                 continue
             self.t.append(float(ti))
             self.x.append(np.asarray(xi, float))
-            self.u.append(np.asarray(u, float))
+            self.u.append(np.array(ui))
             self.mode.append(mode)
+            self.tracking_error_m.append(float(ei))
 
 
 @dataclass
@@ -182,6 +196,9 @@ class Simulator:
         self.ac = self.data.aircraft
         self.tf_s = self.data.N * self.data.dt_s
         self.pilot = make_pilot(self.settings.pilot, self.data, self.data.pvs)
+        self.track = self.settings.tracking
+        self.tracker = (FeedbackTracker(self.track, self.data)
+                        if self.track.mode == "feedback" else None)
         self.latest: Solution | None = None  # newest feasible solve, for shift starts
 
     # --- pieces -------------------------------------------------------------------
@@ -234,14 +251,24 @@ class Simulator:
         u = np.clip(u, u_prev - step, u_prev + step)
         return np.clip(u, self.data.u_lb, self.data.u_ub)
 
+    def _truth(self, x: np.ndarray, u, duration_s: float, t_eval: np.ndarray):
+        """The true aircraft (with the tracking settings' wind and thrust mismatch)."""
+        return fly(self.ac, x, u, duration_s, t_eval, self.track.wind_mps,
+                   self.track.thrust_factor)[1]
+
     def _fly_pilot(self, x: np.ndarray, u: np.ndarray, t0: float, t1: float) -> np.ndarray:
         t = _samples(t0, t1, self.settings.sample_s)
-        _, xs = fly(self.ac, x, u, t1 - t0, t - t0)
+        xs = self._truth(x, u, t1 - t0, t - t0)
         self.flown.add(t, xs, u, "pilot")
         return xs[-1]
 
-    def _fly_plan(self, plan: Plan, t0: float, t1: float) -> np.ndarray:
-        """Fly ``plan`` over [t0, t1]: from each node, the true dynamics under its input."""
+    def _fly_plan(self, plan: Plan, t0: float, t1: float, x: np.ndarray) -> np.ndarray:
+        """Fly ``plan`` over [t0, t1] from the true state ``x``; returns the state at t1.
+
+        Perfect tracking: from each node the model's dynamics under its input (``x`` is
+        then on the plan). Feedback: the true aircraft under the tracker, against the
+        plan's continuous path.
+        """
         dt = float(plan.sol.t_s[1] - plan.sol.t_s[0])
         t = t0
         while t < t1 - _EPS_S:
@@ -249,10 +276,26 @@ class Simulator:
             tk = plan.start_s + k * dt
             seg_end = min(t1, tk + dt)
             ts = _samples(t, seg_end, self.settings.sample_s)
-            _, xs = fly(self.ac, plan.nodes[k], plan.sol.u[k], seg_end - tk, ts - tk)
-            self.flown.add(ts, xs, plan.sol.u[k], "override")
+            u_k = plan.sol.u[k]
+            if self.tracker is None:
+                xs = fly(self.ac, plan.nodes[k], u_k, seg_end - tk, ts - tk)[1]
+                self.flown.add(ts, xs, u_k, "override", np.zeros(len(ts)))
+            else:
+                ref = flight_path(self.ac, plan.nodes[k], u_k, dt)
+                off = t - tk
+                self.tracker.accumulate(ref(off), x, seg_end - t)
+
+                def law(tau, xx, ref=ref, off=off, u_k=u_k):
+                    return self.tracker.input(ref(off + tau), u_k, xx, self.track.wind_mps)
+
+                xs = self._truth(x, law, seg_end - t, ts - t)
+                xr = ref(ts - tk).T
+                us = [law(tau, xx) for tau, xx in zip(ts - t, xs, strict=True)]
+                self.flown.add(ts, xs, us, "override",
+                               np.linalg.norm(xs[:, :3] - xr[:, :3], axis=1))
+            x = xs[-1]
             t = seg_end
-        return self.state_on(plan, t1)
+        return x
 
     def state_on(self, plan: Plan, t_s: float) -> np.ndarray:
         """The state at ``t_s`` of an aircraft flying ``plan``."""
@@ -302,6 +345,8 @@ class Simulator:
                     x = self._fly_pilot(x, u, t, s)
                     plan = make_plan(sol, self.ac)
                     plans.append(plan)
+                    if self.tracker is not None:
+                        self.tracker.reset()
                     triggers.append({"t_s": s, "plan_status": sol.status,
                                      "time_to_entry_s": tte, "threat_pv": cyc.threat_pv,
                                      "mode": st.trigger.mode})
@@ -322,14 +367,14 @@ class Simulator:
                         cyc.action = "failed: kept the plan flown"
                         cyc.message = sol.message
                     elif st.replan and s < t1 - _EPS_S:
-                        self._fly_plan(plan, t, s)
+                        x = self._fly_plan(plan, t, s, x)
                         t = s
                         plan = make_plan(sol, self.ac)
                         plans.append(plan)
                         cyc.action = "adopted"
                         t1 = min(t1, plan.end_s)
                     cycles.append(cyc)
-                x = self._fly_plan(plan, t, t1)
+                x = self._fly_plan(plan, t, t1, x)
                 t = t1
                 if t >= plan.end_s - _EPS_S:
                     u_prev = plan.sol.u_f.copy()

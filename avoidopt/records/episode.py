@@ -40,6 +40,9 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
     for n, c in enumerate(INPUT_NAMES):
         flown[c] = u[:, n].tolist()
     flown["mode"] = list(episode.flown.mode)
+    flown["tracking_error_m"] = list(episode.flown.tracking_error_m)
+    err = np.asarray(episode.flown.tracking_error_m, float)
+    err = err[np.isfinite(err)]
     gauges = flown_gauges(episode)
     smallest = min(gauges.items(), key=lambda kv: kv[1]["min_gauge"], default=None)
     statuses: dict[str, int] = {}
@@ -62,6 +65,9 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "min_gauge": None if smallest is None else {"pv": smallest[0], **smallest[1]},
         "min_gauge_per_pv": gauges,
         "safe": all(g["min_gauge"] >= 1.0 - 1e-6 for g in gauges.values()),
+        "tracking": {"mode": episode.settings.tracking.mode,
+                     "max_error_m": float(err.max()) if err.size else None,
+                     "rms_error_m": float(np.sqrt(np.mean(err**2))) if err.size else None},
         "cycles": [c.to_record() for c in episode.cycles],
         "solves": {"count": len(episode.cycles), "statuses": statuses},
         "plans": [{"t0_s": pl.start_s, "status": pl.sol.status,

@@ -418,6 +418,28 @@ class Trigger(Frozen):
     """Threshold (s) on the time to PV entry along the reference (``time_to_entry``)."""
 
 
+class Tracking(Frozen):
+    """How the plan is flown after the trigger, and how the true aircraft differs."""
+
+    mode: Literal["perfect", "feedback"] = "perfect"
+    """``perfect``: the plan's nodes are flown exactly (the paper's assumption);
+    ``feedback``: an inner loop on the ground velocity's climb angle and course and on
+    airspeed (with height, cross-track and along-track corrections) tracks the plan on
+    the true aircraft."""
+    wind_mps: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Constant wind (m/s) on the true aircraft, unknown to the planner."""
+    thrust_factor: float = Field(1.0, gt=0.0)
+    """True thrust over modelled thrust: a model mismatch unknown to the planner."""
+    angle_gain: float = Field(2.0, gt=0.0)
+    """Inner loop: angle of attack per climb-angle error (rad/rad)."""
+    bank_gain: float = Field(5.0, gt=0.0)
+    """Inner loop: bank angle per course error (rad/rad)."""
+    speed_gain_per_mps: float = Field(0.1, gt=0.0)
+    """Inner loop: throttle per airspeed error (1/(m/s))."""
+    path_gain_per_s: float = Field(0.3, gt=0.0)
+    """Outer corrections: commanded angle (rad) per position error over airspeed (1/s)."""
+
+
 class Simulation(Frozen):
     """The receding-horizon episode of ``avoidopt simulate`` (paper Sections II.D, III.B)."""
 
@@ -440,6 +462,8 @@ class Simulation(Frozen):
     flying the triggering plan to its end, as the paper does."""
     sample_s: float = Field(0.05, gt=0.0, le=1.0)
     """Spacing (s) of the recorded flown path."""
+    tracking: Tracking = Field(default_factory=Tracking)
+    """Inner loop and disturbances of the true aircraft."""
 
     @model_validator(mode="after")
     def _delay(self) -> Simulation:

@@ -86,3 +86,25 @@ def test_simulate_rejects_an_unknown_init(tmp_path):
     res = runner.invoke(app, ["simulate", "hemisphere", "--init", "sideways"])
     assert res.exit_code == 2
     assert "--init" in res.output and "Traceback" not in res.output
+
+
+def test_feedback_tracking_in_wind_stays_within_a_margin():
+    """Crosswind and a thrust shortfall the planner does not know: the inner loop keeps
+    the aircraft within tens of metres of the plan, and a 40 m margin covers that."""
+    import avoidopt
+    from avoidopt.records.episode import build_episode_record
+    from avoidopt.scenario import load_scenario, scenario_with
+
+    sc = scenario_with(load_scenario("hemisphere"), {
+        "safety": {"margin_m": 40.0},
+        "simulation": {"duration_s": 22.0,
+                       "trigger": {"mode": "time_to_entry", "time_to_entry_s": 9.0},
+                       "tracking": {"mode": "feedback", "wind_mps": [0.0, -10.0, 0.0],
+                                    "thrust_factor": 0.9}}})
+    ep = build_episode_record(avoidopt.simulate(avoidopt.compile(sc)))
+    assert ep["trigger_time_s"] is not None
+    err = np.array(ep["flown"]["tracking_error_m"], dtype=float)  # NaN while the pilot flies
+    err = err[np.isfinite(err)]
+    # the wind alone would carry it 200 m off the plan in 20 s
+    assert 1.0 < err.max() < 40.0
+    _check_flown_outside(ep)
