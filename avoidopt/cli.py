@@ -99,6 +99,8 @@ def solve(
         else:
             t = Table(title=f"avoidopt solve {problem.scenario.label}", show_header=False)
             t.add_row("status", record["status"])
+            if record["status"] != "optimal":
+                t.add_row("message", record["solver_message"])
             t.add_row("iterations", str(record["iterations"]))
             t.add_row("objective", f"{record['objective']:.6g}")
             t.add_row("variables / constraints",
@@ -106,8 +108,10 @@ def solve(
             tm = record["timings"]
             t.add_row("build / compile / solve (s)",
                       f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}")
-            for name, g in summary["min_gauge"].items():
-                t.add_row(f"min gauge {name}", f"{g:.6f}")
+            for pv in record["prohibited_volumes"]:
+                deep = pv["penetration_m_lower_bound"]
+                t.add_row(f"min gauge {pv['name']}", f"{pv['min_gauge']:.6f}" +
+                          (f" (inside by at least {deep:.1f} m)" if deep > 0 else ""))
             bn = record["certificate"]["between_nodes"]
             t.add_row("certificate (nodes, terminal ray" +
                       (", between nodes)" if bn["enforced"] else ")"),
@@ -236,6 +240,68 @@ def bench(
             t.add_row(*[f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in cols])
         Console(width=None if out.is_terminal else 200).print(t)
         return EXIT_OK
+
+    _run(debug, body)
+
+
+@app.command()
+def verify(
+    record_file: Annotated[Path, typer.Argument(help="A result.json or episode.json.")],
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Re-check a record on its own: nodes, terminal ray, between nodes, dynamics, bounds."""
+
+    def body() -> int:
+        from avoidopt.verify import certify, check_episode
+
+        label = str(record_file)
+        try:
+            record = json.loads(record_file.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise InputError([InputProblem(label, "", f"cannot read: {exc.strerror}")]) \
+                from None
+        except ValueError as exc:
+            raise InputError([InputProblem(label, "", f"not JSON: {exc}")]) from None
+        if not isinstance(record, dict):
+            raise InputError([InputProblem(label, "", "not a result or episode record")])
+        episode = record.get("kind") == "episode"
+        try:
+            cert = check_episode(record) if episode else certify(record)
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise InputError([InputProblem(label, "", f"not a complete "
+                                           f"{'episode' if episode else 'result'} record "
+                                           f"({type(exc).__name__}: {exc})")]) from None
+        if as_json:
+            print(json.dumps({"file": label, "passed": cert["passed"], "certificate": cert},
+                             indent=1))
+        else:
+            t = Table(title=f"avoidopt verify {label}")
+            for c in ("check", "figure", "result"):
+                t.add_column(c)
+            if episode:
+                for name, v in cert["flown"].items():
+                    t.add_row(f"flown {name}", f"min gauge {v['min_gauge']:.6f}",
+                              "pass" if v["passed"] else "FAIL")
+            else:
+                for part in ("nodes", "terminal_ray"):
+                    for name, v in cert[part].items():
+                        t.add_row(f"{part} {name}", f"min gauge {v['min_gauge']:.6f}",
+                                  "pass" if v["passed"] else "FAIL")
+                bn = cert["between_nodes"]
+                for name, v in bn["pvs"].items():
+                    t.add_row(f"between nodes {name}" + ("" if bn["enforced"] else
+                                                         " (not enforced)"),
+                              f"min gauge {v['min_gauge']:.6f}",
+                              "pass" if v["passed"] else "FAIL")
+                for name, v in cert.get("limits", {}).items():
+                    if isinstance(v, dict):
+                        t.add_row(name.replace("_", " "),
+                                  f"max violation {v['max_violation']:.2e} {v['where']}",
+                                  "pass" if v["passed"] else "FAIL")
+            t.add_row("all", "", "PASSED" if cert["passed"] else "FAILED")
+            out.print(t)
+        return EXIT_OK if cert["passed"] else EXIT_NOT_OPTIMAL
 
     _run(debug, body)
 

@@ -22,6 +22,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
+from avoidopt.aircraft.simulate import simulate_held
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
 from avoidopt.nlp import CompiledNLP, IpoptResult, compile_model, load_into_model, solve_nlp
@@ -51,6 +52,9 @@ WARM_START_OPTIONS: dict[str, str | float] = {
     "mu_init": 1e-4,
 }
 """Ipopt options for a primal-dual warm start from a previous solution."""
+
+SLACK_TOL = 1e-6
+"""Largest exclusion slack (gauge units) a soft solution may have and still count as safe."""
 
 _DYNAMIC_FIELDS = {"name", "description", "initial_state", "initial_input", "init", "simulation"}
 """Scenario fields that only set NLP parameters, variable bounds or the initial guess."""
@@ -112,6 +116,16 @@ class Solution:
     nlp_id: int = 0
     t0_s: float = 0.0
     """Time of node 0 on the scene's clock (s); node times are ``t0_s + t_s``."""
+    x0: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """x(t0) of the solve (SI, rad)."""
+    u0: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    """u(t0) of the solve."""
+    inside: tuple[str, ...] = ()
+    """PVs that hold x(t0): no safe plan can exist."""
+    slack: dict[str, float] | None = None
+    """Largest exclusion slack per PV (gauge units) when the soft problem was solved."""
+    problem: AvoidanceProblem | None = field(default=None, repr=False)
+    """The compiled problem this solution belongs to (the soft one after a fallback)."""
 
     @property
     def is_optimal(self) -> bool:
@@ -130,8 +144,10 @@ class AvoidanceProblem:
         timings: ``build_s`` and ``compile_s``.
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, soft: bool = False):
         self.scenario = scenario
+        self.soft = soft  # exclusions with slack and an exact penalty
+        self._soft: AvoidanceProblem | None = None
         self.scene: OCPData = resolve(scenario)  # every PV of the scene
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
@@ -149,13 +165,14 @@ class AvoidanceProblem:
 
     def _build(self, pvs: tuple) -> None:
         """Build and compile the model holding ``pvs`` (a structure change)."""
-        self.data: OCPData = replace(self.scene, pvs=tuple(pvs))
+        penalty = self.scenario.solver.soft_penalty if self.soft else None
+        self.data: OCPData = replace(self.scene, pvs=tuple(pvs), soft_penalty=penalty)
         t = time.perf_counter()
         self.model = build_model(self.data, name=self.scenario.label)
         self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0)
         apply_reference(self.model)
         build_s = time.perf_counter() - t
-        key = structure_key(self.scenario, tuple(pvs))
+        key = structure_key(self.scenario, tuple(pvs)) + ("-soft" if self.soft else "")
         self.nlp: CompiledNLP = compile_cached(self.model, key, self.scenario.solver.codegen)
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
@@ -224,6 +241,9 @@ class AvoidanceProblem:
         if isinstance(init, str) and init in ("reference", "zero"):
             (apply_reference if init == "reference" else apply_zero)(m)
             return init
+        if isinstance(init, str) and init in ("turn:1", "turn:-1"):
+            apply_trajectory(m, *self._turn(float(init.split(":")[1])))
+            return init
         record = init
         label = "result"
         if isinstance(init, str | Path):
@@ -254,7 +274,8 @@ class AvoidanceProblem:
 
     def solve(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
               init: str | dict[str, Any] | Solution | Shift | None = None,
-              options: dict[str, Any] | None = None, t0_s: float | None = None) -> Solution:
+              options: dict[str, Any] | None = None, t0_s: float | None = None,
+              soft_fallback: bool | None = None) -> Solution:
         """Solve from x(t0) = ``x0`` with pilot input ``u0`` (defaults: the scenario's).
 
         Args:
@@ -263,9 +284,54 @@ class AvoidanceProblem:
             init: Initial guess (default: the scenario's ``init``).
             options: Ipopt options on top of the scenario's.
             t0_s: Time of ``x0`` on the scene's clock (s), for moving PVs (default: as before).
+            soft_fallback: When no safe plan is found, or x(t0) lies inside a PV, solve the
+                soft problem instead (default: the scenario's ``solver.soft_fallback``).
         """
         if x0 is not None or u0 is not None or t0_s is not None:
             self.set_state(x0, u0, t0_s)
+        if soft_fallback is None:
+            soft_fallback = self.scenario.solver.soft_fallback and not self.soft
+        inside = tuple(pv.name for pv in self.data.pvs if pv.gauge(self.x0[:3]) < 1.0)
+        if inside and soft_fallback:  # detected before solving: no safe plan exists
+            return self._solve_soft(init, options, inside)
+        sol = self._solve_hard(init, options)
+        sol.inside = inside
+        if soft_fallback and sol.status not in ("optimal", "acceptable"):
+            return self._solve_soft(init, options, inside, hard=sol)
+        return sol
+
+    def _solve_soft(self, init: Any, options: dict[str, Any] | None, inside: tuple[str, ...],
+                    hard: Solution | None = None) -> Solution:
+        """The soft problem from the same state: the least-bad manoeuvre."""
+        if self._soft is None:
+            self._soft = AvoidanceProblem(self.scenario, soft=True)
+        sub = self._soft
+        sub.set_state(self.x0, self.u0, self.t0_s)
+        # from zero first: from the reference (deep inside) the penalised problem stalls
+        # (measured: 72 iterations from zero, 500+ from the reference, 500 m from a tower);
+        # head-on at a symmetric PV both stall on the saddle: then from turns either way
+        sol = sub.solve(init="zero", options=options, soft_fallback=False)
+        for guess in ("reference", "turn:1", "turn:-1"):
+            if sol.status in ("optimal", "acceptable"):
+                break
+            sol = sub.solve(init=guess, options=options, soft_fallback=False)
+        sol.inside = inside
+        worst = max(sol.slack.values(), default=0.0) if sol.slack else 0.0
+        why = (f"x(t0) inside {', '.join(inside)}" if inside else
+               f"hard solve ended {hard.status}" if hard is not None else "")
+        if sol.status in ("optimal", "acceptable") and worst > SLACK_TOL:
+            sol.status = "infeasible"
+            sol.message = (f"no safe plan ({why}): least penetration found by the soft "
+                           f"problem, largest slack {worst:.3g}; Ipopt: {sol.message}")
+        else:
+            sol.message = f"soft problem ({why}): {sol.message}"
+        if hard is not None:
+            sol.timings["hard_solve_s"] = hard.timings["solve_s"]
+            sol.timings["hard_iterations"] = float(hard.iterations)
+        return sol
+
+    def _solve_hard(self, init: Any, options: dict[str, Any] | None) -> Solution:
+        """Solve this problem, re-adding culled PVs that the terminal ray enters."""
         init = self.scenario.init if init is None else init
         opts = dict(self.scenario.solver.ipopt)
         if self.scenario.solver.max_wall_time_s is not None:
@@ -298,6 +364,22 @@ class AvoidanceProblem:
             self._build(self.culling.kept)
         sol.culling = self.culling
         return sol
+
+    def _turn(self, side: float) -> tuple[np.ndarray, np.ndarray]:
+        """The reference with the bank rolled to ``side`` * mu_max at the rate limit.
+
+        A guess that breaks a symmetric head-on approach.
+        """
+        d = self.data
+        u = np.tile(self.u0, (d.N, 1))
+        step = d.u_rate[1] * d.dt_s
+        target = side * d.u_ub[1]
+        mu = float(self.u0[1])
+        for k in range(d.N):
+            mu = float(np.clip(target, mu - step, mu + step))
+            u[k, 1] = mu
+        x = simulate_held(d.aircraft, self.x0, u, d.dt_s, d.integrator)
+        return x, u
 
     # components whose first index is a node or an interval: their entries move with a shift
     _NODE_INDEXED = ("x", "u", "y_w", "y_t", "continuity", "input_rate", "gamma_rate",
@@ -352,9 +434,14 @@ class AvoidanceProblem:
              for j in m.J_dual}
         eta = {j: np.array([pyo.value(m.eta[j, dd]) for dd in m.D]) for j in m.J}
         timings = {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s}
+        slack = None
+        if self.soft:
+            slack = {j: max([pyo.value(m.s_node[i, j]) for i in m.I] + [pyo.value(m.s_ray[j])])
+                     for j in m.J}
         return Solution(res.status, res.message, res.iterations, res.objective, d.t_s, x, u,
                         u_f, self.x_ref.copy(), y, eta, init, timings, res,
-                        nlp_id=id(self.nlp), t0_s=self.t0_s)
+                        nlp_id=id(self.nlp), t0_s=self.t0_s, x0=self.x0.copy(),
+                        u0=self.u0.copy(), slack=slack, problem=self)
 
 
 def _code_fingerprint() -> str:

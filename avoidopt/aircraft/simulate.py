@@ -56,9 +56,12 @@ def trim(ac: AircraftData, x: np.ndarray, mu_rad: float) -> tuple[float, float]:
         return [d[3], d[5]]
 
     sol, _, ier, msg = fsolve(residual, [0.05, 0.3], full_output=True)
-    if ier != 1 or not 0.0 <= sol[1] <= 1.0:
-        raise ValueError(f"no trim at z={x[2]:.0f} m, V={x[5]:.1f} m/s, bank "
-                         f"{np.degrees(mu_rad):.1f} deg ({msg.strip()})")
+    where = (f"no trim at z={x[2]:.0f} m, V={x[5]:.1f} m/s, gamma {np.degrees(x[3]):.1f} deg, "
+             f"bank {np.degrees(mu_rad):.1f} deg")
+    if ier != 1:
+        raise ValueError(f"{where} ({msg.strip()})")
+    if not 0.0 <= sol[1] <= 1.0:
+        raise ValueError(f"{where}: it needs throttle {sol[1]:.2f}, outside [0, 1]")
     return float(sol[0]), float(sol[1])
 
 

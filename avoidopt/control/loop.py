@@ -240,7 +240,8 @@ class Simulator:
             guess = "reference"
             if prev is not None and 0.0 < t0_s - prev.t0_s <= self.tf_s:
                 guess = Shift(prev, t0_s - prev.t0_s, duals=self.init == "shift-duals")
-        sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s)
+        # a failed solve is the trigger's signal: no soft fallback inside the loop
+        sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s, soft_fallback=False)
         if keep and is_feasible(sol):
             self.latest = sol
         return sol

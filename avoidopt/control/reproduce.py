@@ -28,7 +28,7 @@ def _timed(problem: AvoidanceProblem, repeat: int, **kwargs: Any) -> tuple[Solut
     """Solve ``repeat`` times with the same arguments; the last solution, median seconds."""
     times, sol = [], None
     for _ in range(repeat):
-        sol = problem.solve(**kwargs)
+        sol = problem.solve(soft_fallback=False, **kwargs)
         times.append(sol.timings["solve_s"])
     assert sol is not None
     return sol, statistics.median(times)
@@ -45,8 +45,8 @@ def table1(scenario: str = "hemisphere", elapsed_s: float = 1.2,
     """
     problem = compile_problem(scenario)
     x0, u0 = problem.scene.x0, problem.scene.u0
-    first = problem.solve(x0=x0, u0=u0, init="reference", t0_s=0.0)
-    loose = problem.solve(x0=x0, u0=u0, init="reference", t0_s=0.0,
+    first = problem.solve(x0=x0, u0=u0, init="reference", t0_s=0.0, soft_fallback=False)
+    loose = problem.solve(x0=x0, u0=u0, init="reference", t0_s=0.0, soft_fallback=False,
                           options={"tol": 1e-2, "acceptable_tol": 1e-2})
     loose_it = loose.iterations
     steps = round(elapsed_s / problem.scene.dt_s)
@@ -101,12 +101,13 @@ def fig12(scenario: str = "four-cylinders-trap", cycle_s: float = 1.2,
     for k in range(int(round(t_max_s / cycle_s)) + 1):
         t0 = k * cycle_s
         x = fly(ac, x0, u0, t0)[1][-1]
-        ref = problem.solve(x0=x, u0=u0, init="reference", t0_s=t0)
-        zero = problem.solve(x0=x, u0=u0, init="zero", t0_s=t0)
+        ref = problem.solve(x0=x, u0=u0, init="reference", t0_s=t0, soft_fallback=False)
+        zero = problem.solve(x0=x, u0=u0, init="zero", t0_s=t0, soft_fallback=False)
         if chain is None:
             shift = ref
         else:
-            shift = problem.solve(x0=x, u0=u0, init=Shift(chain, t0 - chain.t0_s), t0_s=t0)
+            shift = problem.solve(x0=x, u0=u0, init=Shift(chain, t0 - chain.t0_s), t0_s=t0,
+                                  soft_fallback=False)
         if shift.status in ("optimal", "acceptable"):
             chain = shift
         dist = _surface_distance_m(problem, x[:3])

@@ -66,6 +66,8 @@ class OCPData:
     margin_m: float = 0.0
     between_nodes: bool = False
     sagitta_m: float = 0.0
+    soft_penalty: float | None = None
+    """Exclusions with slack and this L1 penalty (the soft problem); None: hard."""
 
     def node_margin(self, pv: CanonicalPV) -> float:
         """Margin in gauge units on the node and chord exclusion of ``pv``.

@@ -173,13 +173,22 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
         # gauge units: y in the polar set has |y| <= L, so this keeps `clearance` metres
         return m.pv_lipschitz[j] * clearance
 
+    # the soft problem: slack on every exclusion, an exact L1 penalty in the cost
+    soft = data.soft_penalty is not None
+    m.s_node = pyo.Var(m.I if soft else [], m.J, bounds=(0.0, None), initialize=0.0)
+    m.s_ray = pyo.Var(m.J if soft else [], bounds=(0.0, None), initialize=0.0)
+
+    def slack(var, *idx):
+        return var[idx] if soft else 0.0
+
     def node_exclusion(_, i, j):
         if j in m.J_primal:
             hd = [sum(m.pv_H[j, 0, r, d] * offset(i, j, d) for d in _AXES)
                   for r in range(len(pvs_by_name[j].atoms[0].H))]
-            return sum(h * h for h in hd) - (1.0 + margin(j, m.node_clearance_m)) ** 2 >= 0.0
+            return (sum(h * h for h in hd) - (1.0 + margin(j, m.node_clearance_m)) ** 2
+                    + slack(m.s_node, i, j) >= 0.0)
         return (sum(offset(i, j, d) * m.y[i, j, d] for d in _AXES)
-                - margin(j, m.node_clearance_m) >= 1.0)
+                - margin(j, m.node_clearance_m) + slack(m.s_node, i, j) >= 1.0)
 
     m.node_exclusion = pyo.Constraint(m.I, m.J, rule=node_exclusion)
     # between nodes: y_k also separates node k + 1, so the chord of interval k is outside;
@@ -187,7 +196,7 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
     m.segment_exclusion = pyo.Constraint(
         m.K if data.between_nodes else [], m.J_dual,
         rule=lambda _, k, j: sum(offset(k + 1, j, d) * m.y[k, j, d] for d in _AXES)
-        - margin(j, m.node_clearance_m) >= 1.0)
+        - margin(j, m.node_clearance_m) + slack(m.s_node, k, j) >= 1.0)
 
     polar_atoms = [(j, b.atom) for j in m.J for b in coords[j] if b.kind != "linf"]
     box_coords = [(j, a) for j in m.J for b in coords[j] if b.kind == "linf" and not single[j]
@@ -224,7 +233,7 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
     # ---- terminal invariance: ray condition (Prop. 1) and steady flight (Eq. 21) ----
     m.terminal_ray_offset = pyo.Constraint(
         m.J, rule=lambda _, j: sum(offset(N, j, d) * m.eta[j, d] for d in _AXES)
-        - margin(j, m.ray_clearance_m) >= 1.0)
+        - margin(j, m.ray_clearance_m) + slack(m.s_ray, j) >= 1.0)
     gam, chi, V = m.x[N, "gamma"], m.x[N, "chi"], m.x[N, "V"]
     v_N = {"x": V * pyo.cos(gam) * pyo.cos(chi), "y": V * pyo.cos(gam) * pyo.sin(chi),
            "z": V * pyo.sin(gam)}
@@ -269,7 +278,8 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
     m.cost = pyo.Objective(
         expr=sum(Q[s] * dx2(i, s) for i in m.K for s in STATE_NAMES if Q[s])
         + sum(R[c] * (m.u[k, c] - m.u_ref[k, c]) ** 2 for k in m.K for c in INPUT_NAMES if R[c])
-        + sum(P[s] * dx2(N, s) for s in STATE_NAMES if P[s]),
+        + sum(P[s] * dx2(N, s) for s in STATE_NAMES if P[s])
+        + (data.soft_penalty * (sum(m.s_node.values()) + sum(m.s_ray.values())) if soft else 0),
         sense=pyo.minimize,
     )
     return m
@@ -294,8 +304,27 @@ def set_pv(m: pyo.ConcreteModel, pv) -> None:
 
 def set_initial_condition(m: pyo.ConcreteModel, data: OCPData, x0: np.ndarray,
                           u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Set x(t0), u(t0) and the reference trajectory parameters; returns the reference."""
+    """Set x(t0), u(t0), the reference trajectory parameters and the bounds.
+
+    The bounds are the envelope of :func:`avoidopt.ocp.envelope.envelope`: the nominal
+    ones, widened where x(t0) or u(t0) lies outside them. Returns the reference.
+    """
     from dataclasses import replace
+
+    from avoidopt.ocp.envelope import envelope
+
+    env = envelope(data, np.asarray(x0, float), np.asarray(u0, float))
+    for i in m.I:
+        for n, s in enumerate(STATE_NAMES):
+            m.x[i, s].setlb(_bound(env.x_lb[i, n]))
+            m.x[i, s].setub(_bound(env.x_ub[i, n]))
+    for n, c in enumerate(INPUT_NAMES):
+        for k in m.K:
+            m.u[k, c].setlb(float(env.u_lb[k, n]))
+            m.u[k, c].setub(float(env.u_ub[k, n]))
+        m.u_f[c].setlb(float(env.u_lb[-1, n]))
+        m.u_f[c].setub(float(env.u_ub[-1, n]))
+    m.envelope_widened = env.widened
 
     data = replace(data, x0=np.asarray(x0, float), u0=np.asarray(u0, float))
     x_ref, u_ref = data.reference()

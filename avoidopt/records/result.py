@@ -47,8 +47,25 @@ def trajectory_columns(sol: Solution) -> dict[str, list[float]]:
     return cols
 
 
+def _limits(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
+    """The bounds the solve had (its envelope per node), the rate limits, x(t0) and u(t0)."""
+    from avoidopt.ocp.envelope import envelope
+
+    d = problem.data
+    env = envelope(d, sol.x0, sol.u0)
+
+    def rows(a: np.ndarray) -> list[list[float | None]]:
+        return [[float(v) if np.isfinite(v) else None for v in r] for r in a]
+
+    return {"x0": sol.x0.tolist(), "u0": sol.u0.tolist(), "x_lb": rows(env.x_lb),
+            "x_ub": rows(env.x_ub), "u_lb": rows(env.u_lb), "u_ub": rows(env.u_ub),
+            "u_rate_per_s": d.u_rate.tolist(), "gamma_rate_rps": float(d.gamma_rate_rps),
+            "widened": list(env.widened)}
+
+
 def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
     """The self-describing record of a solve (plain JSON types)."""
+    problem = sol.problem or problem  # a soft fallback's solution belongs to the soft problem
     sc = problem.scenario
     nlp = problem.nlp
     ref = {"t": sol.t_s.tolist(),
@@ -57,8 +74,11 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
     p = sol.x[:, :3]
     for pv in problem.data.pvs:
         g = np.array([pv.gauge(p[i], t) for i, t in enumerate(sol.t_s)])
+        # the gauge is L-Lipschitz: a node at gauge g < 1 is at least (1 - g) / L inside
         pvs.append({**pv.to_record(), "min_gauge": float(np.min(g)),
-                    "min_gauge_node": int(np.argmin(g))})
+                    "min_gauge_node": int(np.argmin(g)),
+                    "penetration_m_lower_bound": max(0.0, (1.0 - float(np.min(g)))
+                                                     / pv.lipschitz)})
     record: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "scenario": {"name": sc.label, "source": sc.source, "hash": scenario_hash(sc),
@@ -74,6 +94,7 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
         "horizon": {"N": problem.data.N, "dt_s": problem.data.dt_s,
                     "integrator": problem.data.integrator},
         "t0_s": sol.t0_s,
+        "limits": _limits(problem, sol),
         "safety": {"between_nodes": problem.data.between_nodes,
                    "margin_m": problem.data.margin_m,
                    "sagitta_m": problem.data.sagitta_m},
@@ -83,6 +104,9 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
         "terminal_input": sol.u_f.tolist(),
         "reference": ref,
         "prohibited_volumes": pvs,
+        "inside_at_start": list(sol.inside),
+        "soft": None if sol.slack is None else {
+            "penalty": problem.data.soft_penalty, "slack": sol.slack},
         "culling": sol.culling.to_record() if sol.culling is not None else None,
         "duals": {"y": {j: v.tolist() for j, v in sol.y.items()},
                   "eta": {j: v.tolist() for j, v in sol.eta.items()}},

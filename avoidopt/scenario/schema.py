@@ -155,6 +155,12 @@ class Solver(Frozen):
     problem structure and cached; about 14 s for hemisphere, 2.4x faster Hessians)."""
     max_wall_time_s: float | None = Field(None, gt=0.0)
     """Real-time limit per solve (s); a solve that hits it ends with status ``time_limit``."""
+    soft_fallback: bool = True
+    """When no safe plan is found (or the aircraft starts inside a PV), solve again with
+    slack on every exclusion and an exact L1 penalty: the least-bad manoeuvre, recorded
+    with status ``infeasible`` and the penetration per PV."""
+    soft_penalty: float = Field(1000.0, gt=0.0)
+    """Penalty per unit of exclusion slack (gauge units) in the soft problem's cost."""
 
 
 class CullingOptions(Frozen):

@@ -81,16 +81,42 @@ def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, An
 
 
 def certify(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
-    """The full certificate of a record: nodes, terminal ray and the path between nodes.
+    """The full certificate of a record.
+
+    Nodes, terminal ray, the path between nodes, and the initial state, dynamics, bounds
+    and rates (``limits``).
 
     ``passed`` covers the path between nodes when the record says it was enforced
     (``safety.between_nodes``); otherwise that figure is reported for information.
     """
     from avoidopt.verify.continuous import between_nodes
+    from avoidopt.verify.limits import check_limits
 
     cert = check_record(record, tol)
     cert["between_nodes"] = between_nodes(record, tol)
     enforced = bool(record.get("safety", {}).get("between_nodes", False))
     cert["between_nodes"]["enforced"] = enforced
-    cert["passed"] = bool(cert["passed"] and (cert["between_nodes"]["passed"] or not enforced))
+    passed = cert["passed"] and (cert["between_nodes"]["passed"] or not enforced)
+    if "limits" in record:
+        cert["limits"] = check_limits(record)
+        passed = passed and cert["limits"]["passed"]
+    cert["passed"] = bool(passed)
     return cert
+
+
+def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
+    """The flown samples of an ``episode.json`` against every recorded PV.
+
+    Moving PVs are placed where they are at each sample's time.
+    """
+    f = record["flown"]
+    t = np.asarray(f["t"], float)
+    p = np.column_stack([f["xc"], f["yc"], f["zc"]])
+    pvs = {}
+    for pv in record["prohibited_volumes"]:
+        g = pv_gauge(pv, p, t)
+        k = int(np.argmin(g))
+        pvs[pv["name"]] = {"min_gauge": float(g[k]), "t_s": float(t[k]),
+                           "passed": bool(g[k] >= 1.0 - tol)}
+    return {"tolerance": tol, "samples": len(t), "flown": pvs,
+            "passed": all(v["passed"] for v in pvs.values())}

@@ -90,3 +90,49 @@ def test_margin_keeps_its_distance():
     dist = np.linalg.norm(sol.x[:, :3] - center, axis=1) - radius
     above = sol.x[:, 2] >= 0.0
     assert dist[above].min() >= 30.0 - 1e-3
+
+
+def test_limits_catch_a_broken_dynamics_bound_and_rate(solved):
+    from avoidopt.verify import certify
+
+    _, _, rec = solved("hemisphere")
+    assert rec["certificate"]["limits"]["passed"]
+    bad = copy.deepcopy(rec)
+    bad["trajectory"]["V"][20] += 0.5  # a defect in the dynamics
+    lim = certify(bad)["limits"]
+    assert not lim["dynamics"]["passed"] and "interval 19 V" in lim["dynamics"]["where"]
+    bad = copy.deepcopy(rec)
+    bad["trajectory"]["mu"][7] = np.radians(25.0)  # above the 20 deg bound, and too fast
+    lim = certify(bad)["limits"]
+    assert not lim["bounds"]["passed"] and lim["bounds"]["where"] == "input 7 mu high"
+    assert not lim["rates"]["passed"]
+    bad = copy.deepcopy(rec)
+    bad["limits"]["x0"][2] += 1.0
+    assert not certify(bad)["limits"]["initial_state"]["passed"]
+
+
+def test_verify_command(solved, tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from avoidopt.cli import app
+    from avoidopt.records import write_json
+
+    runner = CliRunner()
+    _, _, rec = solved("hemisphere")
+    good = tmp_path / "good.json"
+    write_json(good, rec)
+    res = runner.invoke(app, ["verify", str(good), "--json"])
+    assert res.exit_code == 0 and json.loads(res.output)["passed"]
+    bad = copy.deepcopy(rec)
+    bad["trajectory"]["zc"][25] = 10.0  # into the dome and off the dynamics
+    write_json(tmp_path / "bad.json", bad)
+    res = runner.invoke(app, ["verify", str(tmp_path / "bad.json")])
+    assert res.exit_code == 1 and "FAILED" in res.output
+    for text, msg in (("{", "not JSON"), ("[1, 2]", "not a result"), ('{"a": 1}', "not a")):
+        (tmp_path / "x.json").write_text(text)
+        res = runner.invoke(app, ["verify", str(tmp_path / "x.json")])
+        assert res.exit_code == 2 and msg in res.output and "Traceback" not in res.output
+    res = runner.invoke(app, ["verify", str(tmp_path / "missing.json")])
+    assert res.exit_code == 2 and "cannot read" in res.output

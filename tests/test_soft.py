@@ -1,0 +1,52 @@
+"""No safe plan: starting inside a PV is detected, and the soft problem gives the least-bad
+manoeuvre, recorded as infeasible with its penetration."""
+
+import pytest
+
+import avoidopt
+from avoidopt.records import build_record
+from avoidopt.scenario import load_scenario, scenario_with
+
+
+@pytest.fixture(scope="module")
+def dome():
+    return load_scenario("hemisphere")
+
+
+def test_start_inside_a_pv_is_detected_and_reported(dome):
+    sc = scenario_with(dome, {"initial_state": {"xc_m": 1450.0, "yc_m": 150.0}})
+    problem = avoidopt.compile(sc)
+    sol = problem.solve()
+    assert sol.inside == ("dome",)
+    assert sol.status == "infeasible" and "inside dome" in sol.message
+    rec = build_record(problem, sol)
+    assert rec["inside_at_start"] == ["dome"]
+    pv = rec["prohibited_volumes"][0]
+    assert pv["min_gauge"] < 1.0 and pv["penetration_m_lower_bound"] > 0.0
+    assert rec["soft"]["slack"]["dome"] > 1e-3
+    assert not rec["certificate"]["passed"]
+
+
+def test_inside_without_fallback_is_still_a_recorded_failure(dome):
+    sc = scenario_with(dome, {"initial_state": {"xc_m": 1450.0, "yc_m": 150.0},
+                              "solver": {"soft_fallback": False}})
+    sol = avoidopt.compile(sc).solve()
+    assert sol.inside == ("dome",) and sol.status != "optimal" and sol.slack is None
+
+
+def test_unavoidable_tower_gives_the_least_bad_manoeuvre():
+    sc = load_scenario("hemisphere")
+    sc = scenario_with(sc, {
+        "initial_state": {"xc_m": 1000.0, "zc_m": 100.0},
+        "initial_input": {"mu_deg": 0.0},
+        "prohibited_volumes": [{"name": "tower", "kind": "cylinder",
+                                "center_xy_m": [1500.0, 0.0], "radius_m": 150.0}]})
+    problem = avoidopt.compile(sc)
+    sol = problem.solve()
+    assert sol.inside == () and sol.status == "infeasible"
+    assert "hard solve ended" in sol.message
+    rec = build_record(problem, sol)
+    # flying straight crosses the tower's axis (gauge 0); the least-bad plan turns away
+    pv = rec["prohibited_volumes"][0]
+    assert 0.1 < pv["min_gauge"] < 1.0
+    assert 0.0 < pv["penetration_m_lower_bound"] < 150.0 * 0.9
