@@ -424,8 +424,17 @@ def simulate(
     _run(debug, body)
 
 
+def _terminate(signum: int, _frame: Any) -> None:
+    """SIGTERM: unwind like Ctrl-C, so that no record is left half written."""
+    err.print("terminated", markup=False)
+    raise SystemExit(128 + signum)
+
+
 def main() -> None:
     """Console-script entry point."""
+    import signal
+
+    signal.signal(signal.SIGTERM, _terminate)
     app()
 
 

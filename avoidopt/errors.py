@@ -28,7 +28,9 @@ class Problem:
     def __str__(self) -> str:
         where = self.file if self.line is None else f"{self.file}:{self.line}"
         key = f" {self.path}:" if self.path else ""
-        return f"{where}:{key} {self.message}"
+        text = f"{where}:{key} {self.message}"
+        # one line whatever the input held: control characters shown escaped
+        return text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
 
 
 class AvoidoptError(Exception):

@@ -45,10 +45,15 @@ _TAG_NAMES = {get_args(spec.model_fields["kind"].annotation)[0]
 
 
 def format_path(keys: list[Any] | tuple[Any, ...]) -> str:
-    """``('a', 2, 'b')`` -> ``a[2].b``."""
+    """``('a', 2, 'b')`` -> ``a[2].b``; a key that is not a plain word is quoted: ``a["x y"]``."""
     out = ""
     for k in keys:
-        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else str(k))
+        if isinstance(k, int):
+            out += f"[{k}]"
+        elif isinstance(k, str) and k and k.isprintable() and not any(c in k for c in ' .[]"'):
+            out += f".{k}" if out else k
+        else:
+            out += f"[{json.dumps(str(k))}]"
     return out
 
 

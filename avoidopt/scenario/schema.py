@@ -307,8 +307,10 @@ class PolytopeSpec(_PVBase, _Rotated):
         """The shape object."""
         R = self.rotation()
         if self.vertices_m is not None:
-            c = np.mean(self.vertices_m, axis=0)
-            V = c + (np.array(self.vertices_m) - c) @ R.T
+            V = np.array(self.vertices_m, dtype=float).reshape(-1, 3)
+            if len(V):  # rotate about the vertices' mean (none: from_vertices says so)
+                c = V.mean(axis=0)
+                V = c + (V - c) @ R.T
             return Polytope.from_vertices(V)
         has_rotation = any((self.yaw_deg, self.pitch_deg, self.roll_deg))
         return Polytope.from_halfspaces(self.A, self.b, self.center_m, R if has_rotation else None)

@@ -122,6 +122,10 @@ def chebyshev_center(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
     return res.x[:3], float(res.x[3])
 
 
+MIN_INRADIUS_M = 1e-3
+"""Smallest radius (m) of a ball inside a polytope given by vertices: thinner is an error."""
+
+
 @dataclass(frozen=True)
 class Polytope:
     """Convex polytope ``A p <= b`` (m) with an interior centre; build with the constructors."""
@@ -149,8 +153,11 @@ class Polytope:
                              f"b {b.shape}")
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
             raise ShapeError("A and b must be finite")
-        if np.any(np.linalg.norm(A, axis=1) == 0):
-            raise ShapeError("A has a zero row")
+        norms = np.linalg.norm(A, axis=1)
+        tiny = np.flatnonzero(norms <= 1e-9 * norms.max())
+        if tiny.size:
+            raise ShapeError(f"A has (nearly) zero rows {tiny.tolist()}")
+        A, b = A / norms[:, None], b / norms  # unit normals: b is then a distance in m
         if center_m is None:
             center_m, radius = chebyshev_center(A, b)
             if radius <= 1e-9 * max(1.0, float(np.abs(b).max())):
@@ -190,8 +197,12 @@ class Polytope:
         keys = np.round(np.hstack([A, b[:, None]]), 9)
         _, first = np.unique(keys, axis=0, return_index=True)
         first = np.sort(first)
-        poly = cls.from_halfspaces(A[first], b[first], center, rotation)
         radius = float(np.linalg.norm(V - center, axis=1).max())
+        _, inradius = chebyshev_center(A[first], b[first])
+        if inradius < max(MIN_INRADIUS_M, 1e-6 * radius):  # a sliver: gauges lose precision
+            raise ShapeError(f"vertices are nearly coplanar: the largest ball inside the hull "
+                             f"has radius {inradius:.3g} m")
+        poly = cls.from_halfspaces(A[first], b[first], center, rotation)
         return cls(poly.A, poly.b, poly.center_m, kind, radius)
 
     @classmethod
@@ -212,5 +223,8 @@ class Polytope:
         # half-diagonal of the bounding box from six support values
         from avoidopt.shapes.polar import support
 
-        ext = [max(support(pv, e), support(pv, -e)) for e in np.eye(3)]
+        try:
+            ext = [max(support(pv, e), support(pv, -e)) for e in np.eye(3)]
+        except RuntimeError as exc:  # the LP of a numerically degenerate polytope
+            raise ShapeError(f"polytope is numerically degenerate ({exc})") from None
         return replace(pv, radius_m=float(np.linalg.norm(ext)))

@@ -30,3 +30,54 @@ def test_non_finite_numbers_become_null(tmp_path):
 def test_creates_folders(tmp_path):
     atomic_write_bytes(tmp_path / "x" / "y" / "z.bin", b"ok")
     assert (tmp_path / "x" / "y" / "z.bin").read_bytes() == b"ok"
+
+
+def test_sigterm_mid_run_leaves_the_old_record_and_no_temporary_file(tmp_path):
+    """An interrupted simulate: the previous episode.json stays whole, nothing else left."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "episode.json").write_text('{"old": true}\n')
+    proc = subprocess.Popen([sys.executable, "-m", "avoidopt", "simulate", "four-cylinders-trap",
+                             "-o", str(out), "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)  # compiled and inside the loop by now (the episode takes ~20 s)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    assert "Traceback" not in stderr
+    assert json.loads((out / "episode.json").read_text()) == {"old": True}
+    assert [p.name for p in out.iterdir()] == ["episode.json"]
+
+
+def test_a_signal_during_the_write_keeps_the_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "result.json"
+    write_json(path, {"v": 1})
+
+    def interrupted(fd):
+        raise SystemExit(143)  # what the SIGTERM handler raises
+
+    monkeypatch.setattr(os, "fsync", interrupted)
+    with pytest.raises(SystemExit):
+        write_json(path, {"v": 2})
+    assert json.loads(path.read_text()) == {"v": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["result.json"]
+
+
+def test_same_scenario_same_record():
+    """Reproducible: two fresh compiles of one scenario give the same record bit for bit
+    (timings and the wall clock aside)."""
+    import avoidopt
+    from avoidopt.records import build_record
+
+    recs = []
+    for _ in range(2):
+        problem = avoidopt.compile("polyhedron")
+        recs.append(build_record(problem, problem.solve()))
+    for rec in recs:
+        rec.pop("timings")
+    assert json.dumps(recs[0], sort_keys=True) == json.dumps(recs[1], sort_keys=True)
