@@ -296,7 +296,8 @@ class AvoidanceProblem:
             return self._solve_soft(init, options, inside)
         sol = self._solve_hard(init, options)
         sol.inside = inside
-        if soft_fallback and sol.status not in ("optimal", "acceptable"):
+        # not after a time limit: the time is gone
+        if soft_fallback and sol.status not in ("optimal", "acceptable", "time_limit"):
             return self._solve_soft(init, options, inside, hard=sol)
         return sol
 

@@ -10,7 +10,7 @@ from scipy.optimize import minimize_scalar
 from typer.testing import CliRunner
 
 from avoidopt.cli import app
-from tests.conftest import PAPER_SCENARIOS, ROOT
+from tests.conftest import PAPER_SCENARIOS, ROOT, SCENARIOS
 from tests.conftest import independent_gauge as _gauge
 
 runner = CliRunner()
@@ -61,6 +61,7 @@ def test_solve_paper_scenarios_end_to_end(name, tmp_path):
     assert len(rec["scenario"]["hash"]) == 64
     assert rec["certificate"]["passed"]
     _check_record_independently(rec)
+    _assert_verify_passes(tmp_path / "result.json")
     import pyarrow.parquet as pq
 
     table = pq.read_table(tmp_path / "trajectory.parquet")
@@ -82,6 +83,25 @@ def test_the_cylinder_sits_on_the_hemisphere_solutions_ray(tmp_path):
     to_axis = np.asarray(mast["center_xy_m"]) - p
     miss = abs(d[0] * to_axis[1] - d[1] * to_axis[0])
     assert to_axis @ d > 0 and miss < mast["radius_m"]
+
+
+def _assert_verify_passes(path):
+    res = runner.invoke(app, ["verify", str(path), "--json"])
+    assert res.exit_code == 0, res.output
+    cert = json.loads(res.stdout)["certificate"]
+    assert cert["between_nodes"]["enforced"] and cert["between_nodes"]["passed"]
+    assert cert["limits"]["passed"]
+
+
+@pytest.mark.parametrize("name", sorted({p.stem for p in SCENARIOS} - set(PAPER_SCENARIOS)))
+def test_every_other_shipped_scenario_certifies(name, tmp_path):
+    """Issue 5's bar: each shipped scenario's record passes its full certificate, including
+    the continuous-time path between nodes, and `avoidopt verify` agrees."""
+    res = runner.invoke(app, ["solve", name, "-o", str(tmp_path), "--json"])
+    assert res.exit_code == 0, res.output
+    rec = json.loads((tmp_path / "result.json").read_text())
+    assert rec["certificate"]["passed"] and rec["certificate"]["between_nodes"]["passed"]
+    _assert_verify_passes(tmp_path / "result.json")
 
 
 def test_not_optimal_exits_1_and_records(tmp_path):

@@ -156,3 +156,30 @@ def test_wall_time_limit_is_a_status(tmp_path):
     sc = scenario_with(load_scenario("urban"), {"solver": {"max_wall_time_s": 0.01}})
     sol = avoidopt.compile(sc).solve()
     assert sol.status == "time_limit"
+
+
+def test_nan_in_the_callbacks_is_a_status_not_a_crash():
+    """A corrupt parameter makes every evaluation NaN: Ipopt stops, the solve says error."""
+    import avoidopt
+    from avoidopt.records import build_record
+
+    problem = avoidopt.compile("hemisphere")
+    problem.model.pv_center["dome", "x"] = float("nan")
+    sol = problem.solve(soft_fallback=False)
+    assert sol.status == "error" and "nvalid number" in sol.message
+    rec = build_record(problem, sol)
+    assert rec["status"] == "error" and not rec["certificate"]["passed"]
+
+
+def test_exception_in_a_callback_is_a_status(monkeypatch):
+    import avoidopt
+    from avoidopt.nlp import ipopt
+
+    problem = avoidopt.compile("hemisphere")
+
+    def broken(self, x):
+        raise FloatingPointError("evaluation failed")
+
+    monkeypatch.setattr(ipopt._Callbacks, "constraints", broken)
+    sol = problem.solve(soft_fallback=False)
+    assert sol.status == "error" and "evaluation failed" in sol.message
