@@ -256,15 +256,7 @@ def verify(
         from avoidopt.verify import certify, check_episode
 
         label = str(record_file)
-        try:
-            record = json.loads(record_file.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise InputError([InputProblem(label, "", f"cannot read: {exc.strerror}")]) \
-                from None
-        except ValueError as exc:
-            raise InputError([InputProblem(label, "", f"not JSON: {exc}")]) from None
-        if not isinstance(record, dict):
-            raise InputError([InputProblem(label, "", "not a result or episode record")])
+        record = _read_record(record_file)
         episode = record.get("kind") == "episode"
         try:
             cert = check_episode(record) if episode else certify(record)
@@ -349,6 +341,46 @@ def reproduce(
     _run(debug, body)
 
 
+@app.command()
+def plot(
+    record_file: Annotated[Path, typer.Argument(help="A result.json or episode.json.")],
+    output: Annotated[Path | None, typer.Option("-o", "--output",
+                                                help="Image file (default: figure.png beside "
+                                                     "the record).")] = None,
+    debug: Debug = False,
+) -> None:
+    """Draw the paper-style figure of a result or episode record."""
+
+    def body() -> int:
+        from avoidopt.plot import plot_record
+
+        record = _read_record(record_file)
+        path = output or record_file.with_name("figure.png")
+        try:
+            plot_record(record, path)
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise InputError([InputProblem(str(record_file), "", f"not a complete record "
+                                           f"({type(exc).__name__}: {exc})")]) from None
+        out.print(f"wrote {path}", markup=False, highlight=False)
+        return EXIT_OK
+
+    _run(debug, body)
+
+
+def _read_record(path: Path) -> dict[str, Any]:
+    """A JSON record, or an input error naming the file."""
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError([InputProblem(str(path), "", f"cannot read: {exc.strerror}")]) \
+            from None
+    except ValueError as exc:
+        raise InputError([InputProblem(str(path), "", f"not JSON: {exc}")]) from None
+    if not isinstance(record, dict):
+        raise InputError([InputProblem(str(path), "", "not a result or episode record")])
+    return record
+
+
 _SIM_INITS = ("shift", "shift-duals", "reference", "zero")
 
 
@@ -425,9 +457,22 @@ def simulate(
 
 
 def _terminate(signum: int, _frame: Any) -> None:
-    """SIGTERM: unwind like Ctrl-C, so that no record is left half written."""
-    err.print("terminated", markup=False)
-    raise SystemExit(128 + signum)
+    """SIGTERM or Ctrl-C: stop now, or just after the record being written is renamed.
+
+    An exception would not do: raised inside an Ipopt callback, cyipopt would take it for a
+    failed evaluation and the run would go on. Records are only ever renamed into place,
+    so stopping between writes leaves every file whole and no temporary file behind.
+    """
+    import os
+
+    from avoidopt.records import io
+
+    code = 128 + signum
+    err.print("interrupted" if signum == 2 else "terminated", markup=False)
+    if io.writing():
+        io.defer_exit(code)
+        return
+    os._exit(code)
 
 
 def main() -> None:
@@ -435,6 +480,7 @@ def main() -> None:
     import signal
 
     signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _terminate)
     app()
 
 

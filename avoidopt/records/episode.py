@@ -9,7 +9,7 @@ import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.control.loop import Episode
-from avoidopt.records.io import write_json
+from avoidopt.records.io import write_json, write_parquet
 from avoidopt.records.result import SCHEMA_VERSION, package_versions
 from avoidopt.scenario import scenario_hash
 
@@ -80,7 +80,11 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
 
 
 def write_episode(record: dict[str, Any], outdir: Path) -> Path:
-    """Write ``episode.json`` into ``outdir`` atomically; returns its path."""
+    """Write ``episode.json`` and ``flown.parquet`` into ``outdir`` atomically.
+
+    Returns the path of ``episode.json``.
+    """
     path = Path(outdir) / "episode.json"
+    write_parquet(Path(outdir) / "flown.parquet", record["flown"])
     write_json(path, record)
     return path

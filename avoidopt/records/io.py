@@ -8,9 +8,33 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+_WRITING = [0]
+"""Atomic writes in progress; a termination signal waits for them (see ``defer_exit``)."""
+_PENDING_EXIT: list[int] = []
+
+
+def writing() -> bool:
+    """Whether an atomic write is in progress."""
+    return _WRITING[0] > 0
+
+
+def defer_exit(code: int) -> None:
+    """Exit with ``code`` as soon as the atomic write in progress has finished."""
+    _PENDING_EXIT.append(code)
+
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that readers see the old file or the new one, never half."""
+    _WRITING[0] += 1
+    try:
+        _atomic_write_bytes(path, data)
+    finally:
+        _WRITING[0] -= 1
+        if _PENDING_EXIT and not _WRITING[0]:
+            os._exit(_PENDING_EXIT[0])
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)

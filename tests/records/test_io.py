@@ -54,15 +54,38 @@ def test_sigterm_mid_run_leaves_the_old_record_and_no_temporary_file(tmp_path):
     assert [p.name for p in out.iterdir()] == ["episode.json"]
 
 
-def test_a_signal_during_the_write_keeps_the_old_file(tmp_path, monkeypatch):
+def test_a_signal_during_the_write_exits_after_the_rename(tmp_path, monkeypatch):
+    """SIGTERM arriving mid-write: the write completes (the new file, whole), then exit."""
+    from avoidopt.records import io
+
+    path = tmp_path / "result.json"
+    write_json(path, {"v": 1})
+    exits = []
+    monkeypatch.setattr(os, "_exit", exits.append)
+    real_fsync = os.fsync
+
+    def signal_arrives(fd):
+        assert io.writing()
+        io.defer_exit(143)  # what the handler does while a write is in progress
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", signal_arrives)
+    write_json(path, {"v": 2})
+    assert exits == [143]
+    assert json.loads(path.read_text()) == {"v": 2}
+    assert [p.name for p in tmp_path.iterdir()] == ["result.json"]
+    io._PENDING_EXIT.clear()
+
+
+def test_an_exception_during_the_write_keeps_the_old_file(tmp_path, monkeypatch):
     path = tmp_path / "result.json"
     write_json(path, {"v": 1})
 
     def interrupted(fd):
-        raise SystemExit(143)  # what the SIGTERM handler raises
+        raise KeyboardInterrupt
 
     monkeypatch.setattr(os, "fsync", interrupted)
-    with pytest.raises(SystemExit):
+    with pytest.raises(KeyboardInterrupt):
         write_json(path, {"v": 2})
     assert json.loads(path.read_text()) == {"v": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["result.json"]
