@@ -55,6 +55,12 @@ def _run(debug: bool, body: Callable[[], int]) -> None:
     raise typer.Exit(code)
 
 
+def _warn(scenario: Any) -> None:
+    """Print the scenario's warnings, one line each, on stderr."""
+    for w in scenario.warnings:
+        err.print(f"warning: {w}", markup=False, highlight=False)
+
+
 def _summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, Any]:
     return {
         "scenario": record["scenario"]["name"],
@@ -89,6 +95,7 @@ def solve(
         from avoidopt.records import build_record, write_result
 
         problem = avoidopt.compile(scenario)
+        _warn(problem.scenario)
         start = init if init in (None, "reference", "zero") else str(Path(init).resolve())
         sol = problem.solve(init=start)
         record = build_record(problem, sol)
@@ -138,6 +145,7 @@ def validate(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = Fals
         from avoidopt.scenario import load_scenario
 
         sc = load_scenario(scenario)
+        _warn(sc)
         data = resolve(sc)
         info = {"scenario": sc.label, "file": sc.source, "aircraft": data.aircraft.id,
                 "N": data.N, "tf_s": data.N * data.dt_s, "integrator": data.integrator,
@@ -410,6 +418,7 @@ def simulate(
                                            f"must be one of {', '.join(_SIM_INITS)}, "
                                            f"got {init!r}")])
         problem = avoidopt.compile(scenario)
+        _warn(problem.scenario)
         duration = problem.scenario.simulation.duration_s
         with Progress(TextColumn("simulating {task.description}"), BarColumn(),
                       TextColumn("{task.completed:.1f} / {task.total:.1f} s simulated"),

@@ -19,6 +19,7 @@ from pydantic import ValidationError
 from avoidopt._resources import builtin_scenario
 from avoidopt.aircraft.data import AircraftData, load_aircraft
 from avoidopt.errors import AircraftError, Problem, ScenarioError, ShapeError
+from avoidopt.scenario.footprints import import_footprints
 from avoidopt.scenario.schema import PilotSpec, PVSpec, Scenario
 
 
@@ -157,6 +158,8 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
         raise ScenarioError([Problem(file, "", f"top level must be a mapping, got "
                                      f"{type(data).__name__}")])
     problems: list[Problem] = []
+    warnings: list[Problem] = []
+    imported: set[str] = set()
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
@@ -187,18 +190,27 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
                 pvs.append(pv)
             except (ShapeError, ValueError) as exc:
                 problems.append(Problem(file, format_path(keys), str(exc), _line_for(lines, keys)))
-    problems += _target_problems(data, file, lines)
+        taken = set(names)
+        for i, imp in enumerate(scenario.footprints):
+            new, bad, warn = import_footprints(imp, f"footprints[{i}]", file, base_dir, taken)
+            pvs += new
+            imported |= {pv.name for pv in new}
+            problems += bad
+            warnings += warn
+    problems += _target_problems(data, file, lines, imported)
     if problems:
         raise ScenarioError(problems)
     assert scenario is not None and aircraft is not None
     scenario._pvs = tuple(pvs)
+    scenario._warnings = tuple(warnings)
     scenario._source = file
     scenario._aircraft = aircraft
     scenario._name = scenario.name or default_name or "scenario"
     return scenario
 
 
-def _target_problems(data: dict, file: str, lines: dict) -> list[Problem]:
+def _target_problems(data: dict, file: str, lines: dict,
+                     imported: set[str] = frozenset()) -> list[Problem]:
     """A pursuit pilot's target must name a PV.
 
     Checked on the raw data, so that it is reported beside any other problem.
@@ -211,7 +223,7 @@ def _target_problems(data: dict, file: str, lines: dict) -> list[Problem]:
     raw = data.get("prohibited_volumes") or []
     names = {(pv.get("name") or f"{pv.get('kind')}-{i}") for i, pv in enumerate(raw)
              if isinstance(pv, dict)} if isinstance(raw, list) else set()
-    if not isinstance(target, str) or target in names:
+    if not isinstance(target, str) or target in names or target in imported:
         return []
     keys = ("simulation", "pilot", "target")
     return [Problem(file, format_path(keys), f"no PV named {target!r}", _line_for(lines, keys))]

@@ -352,6 +352,33 @@ class PrismSpec(_PVBase):
         return Polytope.extruded(self.footprint_xy_m, self.base_z_m, self.height_m)
 
 
+class FootprintImport(Frozen):
+    """Buildings from a GeoJSON file of footprints with heights: one prism per polygon."""
+
+    file: str
+    """GeoJSON file (FeatureCollection of Polygon / MultiPolygon features), relative to the
+    scenario."""
+    height_property: str = "height"
+    """Feature property holding the building height (m)."""
+    base_property: str | None = None
+    """Feature property holding the base altitude (m); omitted: ground (0 m)."""
+    name_property: str | None = "name"
+    """Feature property naming the PV; missing: ``<file stem>-<feature index>``."""
+    coordinates: Literal["local", "lonlat"] = "local"
+    """``local``: x, y in metres; ``lonlat``: WGS84 degrees, projected onto the tangent
+    plane at ``origin_lonlat`` (x east, y north)."""
+    origin_lonlat: Vec2 | None = None
+    """Tangent-plane origin (deg) for ``lonlat`` coordinates."""
+    nonconvex: Literal["hull", "error"] = "hull"
+    """A non-convex footprint: replaced by its convex hull (with a warning) or an error."""
+
+    @model_validator(mode="after")
+    def _origin(self) -> FootprintImport:
+        if self.coordinates == "lonlat" and self.origin_lonlat is None:
+            raise ValueError("origin_lonlat is required for lonlat coordinates")
+        return self
+
+
 PVSpec = Annotated[
     HemisphereSpec | BallSpec | EllipsoidSpec | BoxSpec | PolytopeSpec | CylinderSpec | PrismSpec,
     Field(discriminator="kind"),
@@ -516,6 +543,8 @@ class Scenario(Frozen):
     """Clearance between nodes and a safety margin."""
     prohibited_volumes: list[PVSpec] = Field(default_factory=list)
     """The prohibited volumes."""
+    footprints: list[FootprintImport] = Field(default_factory=list)
+    """PVs imported from building footprints (GeoJSON)."""
     simulation: Simulation = Field(default_factory=Simulation)
     """Receding-horizon episode settings (``avoidopt simulate``)."""
 
@@ -523,6 +552,12 @@ class Scenario(Frozen):
     _source: str = PrivateAttr(default="<input>")
     _aircraft: AircraftData | None = PrivateAttr(default=None)
     _name: str = PrivateAttr(default="scenario")
+    _warnings: tuple = PrivateAttr(default=())
+
+    @property
+    def warnings(self) -> tuple:
+        """Problems that did not stop loading (for example a footprint's convex hull)."""
+        return self._warnings
 
     @property
     def aircraft_data(self) -> AircraftData:

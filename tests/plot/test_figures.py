@@ -1,0 +1,47 @@
+"""Figures are drawn from records alone, for results and episodes."""
+
+import numpy as np
+from typer.testing import CliRunner
+
+from avoidopt.cli import app
+from avoidopt.plot import pv_surface
+from avoidopt.records import write_json
+
+runner = CliRunner()
+
+
+def test_pv_surface_lies_on_the_boundary(solved):
+    _, _, rec = solved("urban")
+    lo, hi = np.array([-5e3, -5e3, 0.0]), np.array([5e3, 5e3, 2e3])
+    from avoidopt.verify import pv_gauge
+
+    for pv in rec["prohibited_volumes"]:
+        X, Y, Z = pv_surface(pv, lo, hi)
+        pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+        g = pv_gauge(pv, pts)
+        inside_box = np.all((pts > lo + 1e-6) & (pts < hi - 1e-6), axis=1)
+        # points not cut by the box are on the boundary: gauge 1
+        assert np.allclose(g[inside_box], 1.0, atol=1e-6), pv["name"]
+        assert np.all(g <= 1.0 + 1e-6)
+
+
+def test_plot_command_writes_a_figure(solved, tmp_path):
+    _, _, rec = solved("hemisphere")
+    write_json(tmp_path / "result.json", rec)
+    res = runner.invoke(app, ["plot", str(tmp_path / "result.json")])
+    assert res.exit_code == 0, res.output
+    png = (tmp_path / "figure.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
+
+
+def test_plot_an_episode(tmp_path):
+    import avoidopt
+    from avoidopt.plot import plot_episode
+    from avoidopt.records.episode import build_episode_record
+    from avoidopt.scenario import load_scenario, scenario_with
+
+    sc = scenario_with(load_scenario("hemisphere"), {"simulation": {"duration_s": 4.0}})
+    ep = build_episode_record(avoidopt.simulate(avoidopt.compile(sc)))
+    fig = plot_episode(ep, tmp_path / "episode.png")
+    assert (tmp_path / "episode.png").stat().st_size > 50_000
+    assert len(fig.axes) == 10  # the 3-D view and nine panels
