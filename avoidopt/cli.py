@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -387,6 +388,80 @@ def _read_record(path: Path) -> dict[str, Any]:
     if not isinstance(record, dict):
         raise InputError([InputProblem(str(path), "", "not a result or episode record")])
     return record
+
+
+@app.command()
+def batch(
+    campaign_file: Annotated[Path, typer.Argument(help="Campaign YAML file.")],
+    outdir: Annotated[Path | None, typer.Option("-o", "--outdir",
+                                                help="Output folder (default "
+                                                     "results/<campaign>).")] = None,
+    workers: Annotated[int, typer.Option("--workers", "-w", min=1,
+                                         help="Worker processes.")] = 1,
+    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address, or 'local' "
+                                                       "for a LocalCluster of --workers "
+                                                       "processes.")] = None,
+    limit: Annotated[int | None, typer.Option(min=1, help="Run at most this many new "
+                                                          "cases.")] = None,
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Run a campaign of cases; one Parquet row per case, resumable."""
+
+    def body() -> int:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        from avoidopt.campaign import load_campaign, run_campaign
+
+        campaign = load_campaign(campaign_file)
+        folder = outdir or Path("results") / campaign.label
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                      TimeRemainingColumn(), console=err, transient=True,
+                      disable=as_json) as bar:
+            task = bar.add_task(campaign.label, total=None, rate="")
+            start = time.perf_counter()
+            count = [0]
+
+            def tick(_row: dict[str, Any]) -> None:
+                count[0] += 1
+                rate = count[0] / max(time.perf_counter() - start, 1e-9)
+                bar.update(task, advance=1, rate=f"{rate:.2f} cases/s")
+
+            todo = len(campaign.cases)
+            bar.update(task, total=min(todo, limit) if limit else todo)
+            summary = run_campaign(campaign, folder, workers, scheduler, limit, tick)
+        statuses: dict[str, int] = {}
+        for r in summary.rows:
+            statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+        passed = sum(1 for r in summary.rows if r.get("certificate_passed"))
+        info = {"campaign": campaign.label, "cases": summary.total, "skipped": summary.skipped,
+                "ran": summary.ran, "rows": len(summary.rows), "statuses": statuses,
+                "certificate_passed": passed, "wall_s": summary.wall_s,
+                "cases_per_s": summary.throughput, "workers": workers,
+                "scheduler": scheduler, "results": str(summary.results)}
+        if as_json:
+            print(json.dumps(info, indent=1))
+        else:
+            t = Table(title=f"avoidopt batch {campaign.label}", show_header=False)
+            t.add_row("cases", f"{summary.total} ({summary.skipped} already done, "
+                               f"{summary.ran} run now)")
+            t.add_row("statuses", ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())))
+            t.add_row("certificate passed", f"{passed} of {len(summary.rows)}")
+            t.add_row("throughput", f"{summary.throughput:.2f} cases/s with {workers} "
+                                    f"worker(s)" + (f" on {scheduler}" if scheduler else ""))
+            t.add_row("results", str(summary.results))
+            out.print(t)
+        return EXIT_OK
+
+    _run(debug, body)
 
 
 _SIM_INITS = ("shift", "shift-duals", "reference", "zero")

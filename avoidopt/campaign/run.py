@@ -1,0 +1,191 @@
+"""Running a campaign: cases on a local process pool or a Dask cluster, a Parquet row each.
+
+Every finished case is written at once to ``OUTDIR/parts/<case key>.parquet`` (atomically),
+so an interrupted campaign keeps its finished rows and a new run skips them; the rows are
+gathered into ``OUTDIR/results.parquet`` at the end. Each worker process compiles a problem
+structure once and re-solves it for every case that shares it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from avoidopt.campaign.spec import Campaign, changes_for
+from avoidopt.errors import AvoidoptError, Problem, ScenarioError
+from avoidopt.records.io import write_json, write_parquet
+
+_BASES: dict[str, Any] = {}
+_PROBLEMS: dict[str, Any] = {}
+_KEEP_PROBLEMS = 4
+"""Compiled structures a worker keeps (the oldest is dropped beyond that)."""
+
+
+def _encode(value: Any) -> Any:
+    """A Parquet-friendly scalar: vectors as JSON text."""
+    return json.dumps(value) if isinstance(value, list | dict) else value
+
+
+def run_case(base_path: str, params: dict[str, Any], index: int, key: str) -> dict[str, Any]:
+    """Solve one case in this process; never raises (failures are the row's status)."""
+    from avoidopt.problem import AvoidanceProblem, structure_key
+    from avoidopt.records import build_record
+    from avoidopt.scenario import load_scenario, validate_scenario
+
+    t = time.perf_counter()
+    row: dict[str, Any] = {"case": index, "key": key,
+                           **{f"param:{k}": _encode(v) for k, v in params.items()}}
+    try:
+        if base_path not in _BASES:
+            _BASES[base_path] = load_scenario(base_path)
+        base = _BASES[base_path]
+        data = changes_for(params, base.model_dump(mode="json", exclude_none=True))
+        src = Path(base.source)
+        sc = validate_scenario(data, base.source, src.parent if src.is_file() else None,
+                               base.label)
+        skey = structure_key(sc)
+        problem = _PROBLEMS.get(skey)
+        if problem is None:
+            problem = AvoidanceProblem(sc)
+            _PROBLEMS[skey] = problem
+            while len(_PROBLEMS) > _KEEP_PROBLEMS:
+                _PROBLEMS.pop(next(iter(_PROBLEMS)))
+            sol = problem.solve(init="reference")
+        else:  # same structure: new state and input through parameters only
+            from avoidopt.ocp import resolve
+
+            d = resolve(sc)
+            sol = problem.solve(x0=d.x0, u0=d.u0, init="reference", t0_s=0.0)
+        rec = build_record(problem, sol)
+        cert = rec["certificate"]
+        row.update({
+            "status": sol.status, "iterations": sol.iterations,
+            "solve_s": sol.timings["solve_s"], "objective": sol.objective,
+            "min_gauge": min((pv["min_gauge"] for pv in rec["prohibited_volumes"]),
+                             default=None),
+            "between_nodes_min_gauge": min((v["min_gauge"] for v in
+                                            cert["between_nodes"]["pvs"].values()),
+                                           default=None),
+            "certificate_passed": bool(cert["passed"]), "message": sol.message,
+        })
+    except AvoidoptError as exc:
+        row.update({"status": "input_error", "message": str(exc).splitlines()[0]})
+    except Exception as exc:  # a bug in one case must not end the campaign
+        row.update({"status": "error", "message": f"{type(exc).__name__}: {exc}"})
+    row["wall_s"] = time.perf_counter() - t
+    return row
+
+
+@dataclass
+class Summary:
+    """What a run did."""
+
+    total: int
+    skipped: int
+    ran: int
+    wall_s: float
+    rows: list[dict[str, Any]]
+    results: Path
+
+    @property
+    def throughput(self) -> float:
+        """Cases solved per second of wall time in this run."""
+        return self.ran / self.wall_s if self.wall_s > 0 else 0.0
+
+
+def _gather(outdir: Path) -> list[dict[str, Any]]:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    parts = sorted((outdir / "parts").glob("*.parquet"))
+    if not parts:
+        return []
+    table = pa.concat_tables([pq.read_table(p) for p in parts], promote_options="permissive")
+    table = table.sort_by("case")
+    write_parquet(outdir / "results.parquet", table.to_pydict())
+    return table.to_pylist()
+
+
+def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
+                 scheduler: str | None = None, limit: int | None = None,
+                 progress: Callable[[dict[str, Any]], None] | None = None) -> Summary:
+    """Run the cases of ``campaign`` not yet in ``outdir``.
+
+    Args:
+        campaign: The loaded campaign.
+        outdir: Output folder (``campaign.json``, ``parts/``, ``results.parquet``).
+        workers: Worker processes (local pool, or a Dask ``LocalCluster``).
+        scheduler: None for the local pool; ``local`` for a Dask ``LocalCluster``; else the
+            address of a running Dask scheduler.
+        limit: Run at most this many new cases (the rest waits for the next run).
+        progress: Called with each finished row.
+    """
+    outdir = Path(outdir)
+    meta = outdir / "campaign.json"
+    if meta.exists():
+        old = json.loads(meta.read_text(encoding="utf-8"))
+        if old.get("hash") != campaign.hash:
+            raise ScenarioError([Problem(str(outdir), "", f"holds campaign {old.get('name')!r} "
+                                         f"({old.get('hash')}), not this one "
+                                         f"({campaign.hash}): use another folder")])
+    write_json(meta, {"name": campaign.label, "hash": campaign.hash,
+                      "source": str(campaign.source), "base": campaign.base_path,
+                      "cases": len(campaign.cases), "spec": campaign.spec.model_dump(mode="json")})
+    parts = outdir / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    done = {p.stem for p in parts.glob("*.parquet")}
+    todo = [c for c in campaign.cases if c.key not in done]
+    skipped = len(campaign.cases) - len(todo)
+    if limit is not None:
+        todo = todo[:limit]
+    t = time.perf_counter()
+
+    def finish(row: dict[str, Any]) -> None:
+        write_parquet(parts / f"{row['key']}.parquet", {k: [v] for k, v in row.items()})
+        if progress is not None:
+            progress(row)
+
+    args = [(campaign.base_path, c.params, c.index, c.key) for c in todo]
+    if scheduler is not None:
+        _run_dask(args, workers, scheduler, finish)
+    elif workers <= 1:
+        for a in args:
+            finish(run_case(*a))
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(run_case, *a) for a in args]
+            for fut in as_completed(futures):
+                finish(fut.result())
+    wall = time.perf_counter() - t
+    rows = _gather(outdir)
+    return Summary(len(campaign.cases), skipped, len(todo), wall, rows,
+                   outdir / "results.parquet")
+
+
+def _run_dask(args: list[tuple], workers: int, scheduler: str,
+              finish: Callable[[dict[str, Any]], None]) -> None:
+    """Cases as Dask tasks, on a ``LocalCluster`` (``local``) or a running scheduler."""
+    from dask.distributed import Client, LocalCluster
+    from dask.distributed import as_completed as dask_completed
+
+    cluster = None
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = [client.submit(run_case, *a, pure=False) for a in args]
+        for fut in dask_completed(futures):
+            finish(fut.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

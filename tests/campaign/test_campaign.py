@@ -1,0 +1,91 @@
+"""Campaigns: expansion, resumable runs on a process pool and on Dask, bad cases as rows."""
+
+import json
+
+import pandas as pd
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from avoidopt.campaign import expand, load_campaign, run_campaign
+from avoidopt.campaign.spec import CampaignSpec, changes_for
+from avoidopt.cli import app
+from avoidopt.errors import ScenarioError
+from tests.conftest import ROOT
+
+runner = CliRunner()
+
+
+def _campaign(tmp_path, **extra):
+    spec = {"name": "tiny", "base": str(ROOT / "scenarios" / "hemisphere.yaml"),
+            "grid": {"initial_state.chi_deg": [-2.0, 2.0]},
+            "samples": {"count": 2, "seed": 3,
+                        "fields": {"initial_state.yc_m": {"uniform": [-20.0, 20.0]}}}}
+    spec.update(extra)
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def test_expansion_is_the_grid_times_the_seeded_samples():
+    spec = CampaignSpec(base="hemisphere", grid={"a.b": [1, 2, 3], "c": [0, 1]},
+                        samples={"count": 4, "seed": 7,
+                                 "fields": {"d": {"uniform": [[0, 0], [1, 10]]}}})
+    cases = expand(spec)
+    assert len(cases) == 3 * 2 * 4 and len({c.key for c in cases}) == len(cases)
+    assert [c.params for c in expand(spec)] == [c.params for c in cases]  # reproducible
+    d = [c.params["d"] for c in cases]
+    assert all(0 <= x <= 1 and 0 <= y <= 10 for x, y in d)
+
+
+def test_fields_reach_into_lists():
+    base = {"prohibited_volumes": [{"center_m": [0, 0, 0]}, {"center_m": [1, 1, 1]}]}
+    out = changes_for({"prohibited_volumes.1.center_m": [5, 5, 5], "initial_state.V_mps": 9},
+                      base)
+    assert out["prohibited_volumes"][1]["center_m"] == [5, 5, 5]
+    assert out["initial_state"]["V_mps"] == 9
+    assert base["prohibited_volumes"][1]["center_m"] == [1, 1, 1]  # the base is not changed
+
+
+def test_bad_campaign_files(tmp_path):
+    with pytest.raises(ScenarioError) as exc:
+        load_campaign(_campaign(tmp_path, grid={"initial_state.chi_deg": []}, colour="red"))
+    paths = {p.path for p in exc.value.problems}
+    assert "grid" in paths and "colour" in paths
+
+
+def test_pool_run_resumes_without_redoing_cases(tmp_path):
+    camp = load_campaign(_campaign(tmp_path))
+    out = tmp_path / "out"
+    first = run_campaign(camp, out, workers=2, limit=3)  # "interrupted" after 3 cases
+    assert first.ran == 3 and len(first.rows) == 3
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "parts").iterdir()}
+    second = run_campaign(camp, out, workers=2)
+    assert second.skipped == 3 and second.ran == 1
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "parts").iterdir()
+            if p.name in stamps} == stamps  # finished rows untouched
+    df = pd.read_parquet(out / "results.parquet")
+    assert list(df["case"]) == [0, 1, 2, 3]
+    assert (df["status"] == "optimal").all() and df["certificate_passed"].all()
+    assert df["iterations"].gt(0).all()
+
+
+def test_dask_local_cluster_and_a_bad_case(tmp_path):
+    path = _campaign(tmp_path, grid={"initial_state.V_mps": [130.0, -5.0]},
+                     samples={"count": 1})
+    res = runner.invoke(app, ["batch", str(path), "-o", str(tmp_path / "out"), "--workers", "2",
+                              "--scheduler", "local", "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.stdout)
+    assert info["ran"] == 2 and info["statuses"] == {"optimal": 1, "input_error": 1}
+    df = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    bad = df[df["status"] == "input_error"].iloc[0]
+    assert "V_mps" in bad["message"]
+
+
+def test_an_output_folder_belongs_to_one_campaign(tmp_path):
+    out = tmp_path / "out"
+    run_campaign(load_campaign(_campaign(tmp_path)), out, limit=1)
+    other = load_campaign(_campaign(tmp_path, grid={"initial_state.chi_deg": [5.0]}))
+    with pytest.raises(ScenarioError, match="not this one"):
+        run_campaign(other, out)
