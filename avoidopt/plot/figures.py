@@ -51,14 +51,28 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]]) -> tuple[np.ndarray, np.
 
 
 def _draw_pvs(ax, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
-              t_s: float = 0.0) -> None:
+              t_s: float = 0.0, t_end_s: float | None = None,
+              t_closest: dict[str, float] | None = None) -> None:
+    """PV surfaces at ``t_s``; a moving PV also at its closest approach, with its track."""
     for pv in pvs:
         c = np.asarray(pv["center"], float)
+        v = np.asarray(pv.get("velocity", [0, 0, 0]), float)
         if np.any(c < lo - 2 * (hi - lo)) or np.any(c > hi + 2 * (hi - lo)):
             continue  # far outside the view
+        moving = bool(np.any(v)) and t_end_s is not None
         X, Y, Z = pv_surface(pv, lo, hi, t_s)
-        ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.25, linewidth=0, shade=True)
-        ax.text(*c, pv["name"], fontsize=7, color="darkred")
+        ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.12 if moving else 0.25, linewidth=0,
+                        shade=True)
+        ax.text(*(c + t_s * v), pv["name"], fontsize=7, color="darkred")
+        if moving:
+            track = c + np.outer(np.linspace(t_s, t_end_s, 20), v)
+            ax.plot(*track.T, color="darkred", lw=1, ls=":")
+            tc = (t_closest or {}).get(pv["name"])
+            if tc is not None:
+                X, Y, Z = pv_surface(pv, lo, hi, tc)
+                ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.35, linewidth=0, shade=True)
+                ax.text(*(c + tc * v), f"{pv['name']} at {tc:.1f} s", fontsize=7,
+                        color="darkred")
 
 
 def _set_box(ax, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -103,7 +117,9 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     t = np.asarray(tr["t"], float)
     ray = _ray(x[-1])
     lo, hi = _box(np.vstack([x[:, :3], xr[:, :3], ray]), record["prohibited_volumes"])
-    _draw_pvs(ax3, record["prohibited_volumes"], lo, hi)
+    closest = {pv["name"]: float(t[pv["min_gauge_node"]])
+               for pv in record["prohibited_volumes"] if "min_gauge_node" in pv}
+    _draw_pvs(ax3, record["prohibited_volumes"], lo, hi, 0.0, float(t[-1]), closest)
     ax3.plot(*xr[:, :3].T, color="0.55", lw=1.5, label="reference")
     ax3.plot(*x[:, :3].T, color="tab:blue", lw=2, marker=".", ms=3, label="avoidance")
     ax3.plot(*ray.T, color="tab:blue", ls="--", lw=1.2, label="terminal ray")

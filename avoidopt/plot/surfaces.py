@@ -31,7 +31,7 @@ def pv_surface(pv: dict[str, Any], box_lo: np.ndarray, box_hi: np.ndarray, t_s: 
     phi = np.linspace(0.0, 2 * np.pi, n_phi)
     T, P = np.meshgrid(theta, phi, indexing="ij")
     d = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], axis=-1)
-    g = pv_gauge(pv, c + d.reshape(-1, 3)).reshape(T.shape)
+    g = pv_gauge(pv, c + d.reshape(-1, 3), t_s).reshape(T.shape)
     with np.errstate(divide="ignore"):
         r = np.where(g > 0, 1.0 / g, np.inf)
     # the largest r that keeps c + r d inside the box, per direction

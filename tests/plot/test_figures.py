@@ -45,3 +45,15 @@ def test_plot_an_episode(tmp_path):
     fig = plot_episode(ep, tmp_path / "episode.png")
     assert (tmp_path / "episode.png").stat().st_size > 50_000
     assert len(fig.axes) == 10  # the 3-D view and nine panels
+
+
+def test_moving_pv_surface_is_where_the_pv_is_then():
+    from avoidopt.verify import pv_gauge
+
+    pv = {"name": "m", "center": [0.0, 0.0, 500.0], "velocity": [-100.0, 0.0, 0.0],
+          "atoms": [{"norm": "2", "H": (np.eye(3) / 50.0).tolist()}]}
+    lo, hi = np.array([-5e3, -5e3, 0.0]), np.array([5e3, 5e3, 2e3])
+    X, Y, Z = pv_surface(pv, lo, hi, t_s=10.0)
+    pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+    assert np.allclose(pv_gauge(pv, pts, 10.0), 1.0)
+    assert np.allclose(pts.mean(axis=0)[0], -1000.0, atol=5.0)
