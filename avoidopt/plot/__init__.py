@@ -1,4 +1,4 @@
-"""Figures of result and episode records (matplotlib)."""
+"""Figures of result and episode records (matplotlib; ``interactive.view3d`` with plotly)."""
 
 from avoidopt.plot.figures import plot_episode, plot_record, plot_result
 from avoidopt.plot.surfaces import pv_surface

@@ -57,3 +57,13 @@ def test_moving_pv_surface_is_where_the_pv_is_then():
     pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
     assert np.allclose(pv_gauge(pv, pts, 10.0), 1.0)
     assert np.allclose(pts.mean(axis=0)[0], -1000.0, atol=5.0)
+
+
+def test_interactive_view(solved):
+    from avoidopt.plot.interactive import view3d
+
+    _, _, rec = solved("hemisphere")
+    fig = view3d(rec)
+    names = [tr.name for tr in fig.data]
+    assert names == ["dome", "reference", "avoidance", "terminal ray"]
+    assert fig.layout.scene.aspectmode == "data"
