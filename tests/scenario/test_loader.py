@@ -158,7 +158,9 @@ def test_readme_example_scenario_is_valid():
 
     text = (ROOT / "README.md").read_text()
     block = text.split("```yaml\n", 1)[1].split("```", 1)[0]
-    sc = parse_scenario(block, "README.md")
-    assert len(sc.pvs) == 9
+    # the example's footprint file is the shipped one, so read it as if it sat in scenarios/
+    sc = parse_scenario(block, "README.md", base_dir=ROOT / "scenarios")
+    assert len(sc.pvs) == 9 + 9  # its nine PVs and the nine buildings of city-block.geojson
+    assert "l-block" in {pv.name for pv in sc.pvs}
     assert {pv.kind for pv in sc.pvs} >= {"hemisphere", "box", "cylinder", "finite_cylinder",
                                            "ball", "ellipsoid", "polytope", "prism"}
