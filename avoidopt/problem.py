@@ -458,19 +458,23 @@ def structure_key(scenario: Scenario, pvs: tuple | None = None) -> str:
     """Hash of everything that shapes the compiled NLP.
 
     That is the scenario without its initial state, input, guess, Ipopt options and PV
-    list, plus the canonical form of the PVs in the model (``pvs``, default all), the
+    list, plus the atom structure of the PVs in the model (``pvs``, default all: names,
+    norms and row counts; centres, velocities and shape matrices are parameters), the
     aircraft data and avoidopt's own code. Scenes that differ only in PVs left out by
-    culling share a key.
+    culling, or in where their PVs are, share a key.
     """
     import casadi
 
     dump = scenario.model_dump(mode="json",
-                               exclude=_DYNAMIC_FIELDS | {"prohibited_volumes", "culling"})
+                               exclude=_DYNAMIC_FIELDS | {"prohibited_volumes", "footprints",
+                                                          "culling"})
     dump["solver"].pop("ipopt", None)
     dump["solver"].pop("max_wall_time_s", None)
     dump["solver"].pop("codegen", None)  # same NLP; the C library joins the same entry
     pvs = scenario.pvs if pvs is None else pvs
-    blob = json.dumps({"scenario": dump, "pvs": [pv.to_record() for pv in pvs],
+    shapes = [{"name": pv.name, "atoms": [[a.norm, a.H.shape[0]] for a in pv.atoms]}
+              for pv in pvs]
+    blob = json.dumps({"scenario": dump, "pvs": shapes,
                        "aircraft": scenario.aircraft_data.model_dump(),
                        "code": _code_fingerprint(), "casadi": casadi.__version__},
                       sort_keys=True)

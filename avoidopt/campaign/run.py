@@ -8,6 +8,7 @@ structure once and re-solves it for every case that shares it.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Callable
@@ -49,7 +50,10 @@ def run_case(base_path: str, params: dict[str, Any], index: int, key: str) -> di
         src = Path(base.source)
         sc = validate_scenario(data, base.source, src.parent if src.is_file() else None,
                                base.label)
-        skey = structure_key(sc)
+        # same structure and the same PVs: re-solve with the new state through parameters
+        # (moved PVs share the compiled NLP on disk, but this object holds the old PVs)
+        pv_blob = json.dumps([pv.to_record() for pv in sc.pvs], sort_keys=True)
+        skey = structure_key(sc) + hashlib.sha256(pv_blob.encode()).hexdigest()[:16]
         problem = _PROBLEMS.get(skey)
         if problem is None:
             problem = AvoidanceProblem(sc)

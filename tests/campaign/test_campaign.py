@@ -83,6 +83,19 @@ def test_dask_local_cluster_and_a_bad_case(tmp_path):
     assert "V_mps" in bad["message"]
 
 
+def test_moved_pvs_are_solved_where_they_are(tmp_path):
+    """Cases that move a PV share the compiled structure but not the PV's position."""
+    from avoidopt.campaign import run_case
+
+    base = str(ROOT / "scenarios" / "hemisphere.yaml")
+    rows = [run_case(base, {"prohibited_volumes.0.center_m": c}, i, f"k{i}")
+            for i, c in enumerate(([1500.0, 150.0, 0.0], [1500.0, -400.0, 0.0]))]
+    assert [r["status"] for r in rows] == ["optimal", "optimal"]
+    # moved out of the way, the dome no longer forces a deviation: a smaller cost
+    assert rows[1]["objective"] < 0.5 * rows[0]["objective"]
+    assert rows[0]["min_gauge"] == pytest.approx(1.0 + 0.0056, abs=1e-3)
+
+
 def test_an_output_folder_belongs_to_one_campaign(tmp_path):
     out = tmp_path / "out"
     run_campaign(load_campaign(_campaign(tmp_path)), out, limit=1)

@@ -62,3 +62,22 @@ def test_codegen_library_matches_the_sx_machine(cache_dir):
     again = avoidopt.compile(scenario_with(base, {"solver": {"codegen": True}}))
     assert again.nlp.cached and again.nlp.backend == "c"
     assert again.nlp.expressions()["g"].shape == (again.nlp.m, 1)  # SX still reachable
+
+
+def test_moved_pv_reuses_the_compiled_nlp(cache_dir, monkeypatch):
+    """PV centres and shapes are parameters: a moved and resized dome loads the cached NLP
+    and solves exactly as a fresh compile does."""
+    from avoidopt.scenario import load_scenario, scenario_with
+
+    avoidopt.compile("hemisphere")
+    moved = scenario_with(load_scenario("hemisphere"), {"prohibited_volumes": [{
+        "name": "dome", "kind": "hemisphere", "center_m": [1650.0, 100.0, 0.0],
+        "radius_m": 280.0}]})
+    cached = avoidopt.compile(moved)
+    assert cached.nlp.cached and len(list(cache_dir.iterdir())) == 1
+    monkeypatch.setenv("AVOIDOPT_CACHE_DIR", "off")
+    fresh = avoidopt.compile(moved)
+    assert not fresh.nlp.cached
+    a, b = cached.solve(), fresh.solve()
+    assert a.status == b.status == "optimal" and a.iterations == b.iterations
+    assert np.allclose(a.x, b.x, rtol=1e-10, atol=1e-8)
