@@ -367,7 +367,7 @@ class Simulator:
                     if not is_feasible(sol):
                         cyc.action = "failed: kept the plan flown"
                         cyc.message = sol.message
-                    elif st.replan and s < t1 - _EPS_S:
+                    elif st.replan and s <= t1 + _EPS_S:  # the new plan starts at s
                         x = self._fly_plan(plan, t, s, x)
                         t = s
                         plan = make_plan(sol, self.ac)

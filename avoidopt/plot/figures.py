@@ -34,10 +34,11 @@ def _figure():
         matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(16, 8), layout="constrained")
-    grid = fig.add_gridspec(3, 5)
+    fig = plt.figure(figsize=(17, 8), layout="constrained")
+    # room for the 3-D view's z label before the first panel
+    grid = fig.add_gridspec(3, 6, width_ratios=[1.2, 1.2, 0.25, 1, 1, 1])
     ax3 = fig.add_subplot(grid[:, :2], projection="3d")
-    panels = [fig.add_subplot(grid[r, 2 + c]) for r in range(3) for c in range(3)]
+    panels = [fig.add_subplot(grid[r, 3 + c]) for r in range(3) for c in range(3)]
     return fig, ax3, panels
 
 

@@ -108,3 +108,13 @@ def test_feedback_tracking_in_wind_stays_within_a_margin():
     # the wind alone would carry it 200 m off the plan in 20 s
     assert 1.0 < err.max() < 40.0
     _check_flown_outside(ep)
+
+
+def test_replan_switches_to_each_newer_feasible_plan(tmp_path):
+    scenario = _scenario_file(tmp_path, "four-cylinders-trap", duration_s=12.0, replan=True)
+    res, ep = _simulate(tmp_path, scenario)
+    assert res.exit_code == 0
+    adopted = [c for c in ep["cycles"] if c["action"] == "adopted"]
+    assert adopted and len(ep["plans"]) == 1 + len(adopted)
+    assert [p["t0_s"] for p in ep["plans"][1:]] == [c["plan_t0_s"] for c in adopted]
+    _check_flown_outside(ep)
