@@ -62,6 +62,22 @@ def _warn(scenario: Any) -> None:
         err.print(f"warning: {w}", markup=False, highlight=False)
 
 
+def _print_rows(title: str, rows: list[dict[str, Any]], cols: list[str] | None = None,
+                digits: int = 3) -> None:
+    """A table of row dicts on stdout: floats to ``digits`` places, None as -.
+
+    Wide enough not to wrap when piped.
+    """
+    t = Table(title=title)
+    cols = list(rows[0]) if cols is None else cols
+    for c in cols:
+        t.add_column(c)
+    for r in rows:
+        t.add_row(*["-" if r[c] is None else f"{r[c]:.{digits}f}" if isinstance(r[c], float)
+                    else str(r[c]) for c in cols])
+    Console(width=None if out.is_terminal else 220).print(t)
+
+
 def _summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, Any]:
     return {
         "scenario": record["scenario"]["name"],
@@ -220,16 +236,8 @@ def bench(
             if as_json:
                 print(json.dumps(tables, indent=1))
                 return EXIT_OK
-            wide = Console(width=None if out.is_terminal else 200)
             for name, rows in tables.items():
-                t = Table(title=f"scaling: {name} (median of {repeat})")
-                cols = list(rows[0])
-                for c in cols:
-                    t.add_column(c)
-                for r in rows:
-                    t.add_row(*[f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c])
-                                for c in cols])
-                wide.print(t)
+                _print_rows(f"scaling: {name} (median of {repeat})", rows)
             return EXIT_OK
         if not scenarios:
             raise InputError([InputProblem("<command line>", "SCENARIOS",
@@ -238,16 +246,11 @@ def bench(
         if as_json:
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK
-        t = Table(title=f"avoidopt bench (median of {repeat})")
         cols = ["scenario", "variables", "constraints", "iterations", "compile_s", "solve_s",
                 "solve_min_s", "solve_max_s", "ipopt_share"]
         if baseline:
             cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
-        for c in cols:
-            t.add_column(c)
-        for r in rows:
-            t.add_row(*[f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in cols])
-        Console(width=None if out.is_terminal else 200).print(t)
+        _print_rows(f"avoidopt bench (median of {repeat})", rows, cols, digits=4)
         return EXIT_OK
 
     _run(debug, body)
@@ -337,14 +340,7 @@ def reproduce(
                  if what == "table1" else
                  "Fig. 12: four-cylinder trap, states along the approach; paper: reference "
                  "fails (500 iterations), the shift chain solves")
-        t = Table(title=title)
-        cols = list(rows[0])
-        for c in cols:
-            t.add_column(c)
-        for r in rows:
-            t.add_row(*["-" if r[c] is None else f"{r[c]:.3f}" if isinstance(r[c], float)
-                        else str(r[c]) for c in cols])
-        Console(width=None if out.is_terminal else 220).print(t)
+        _print_rows(title, rows)
         return EXIT_OK
 
     _run(debug, body)

@@ -215,7 +215,7 @@ class Simulator:
         first = None
         scene = tuple(pv.at(t0_s) for pv in self.data.pvs)
         for pv in _reachable(scene, x[:3], reach, self.tf_s):
-            g = np.array([pv.gauge(p, t) for p, t in zip(path[:, :3], t_rel, strict=True)])
+            g = pv.gauge(path[:, :3], t_rel)
             inside = np.nonzero(g < 1.0)[0]
             if inside.size == 0:
                 continue

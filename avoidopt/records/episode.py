@@ -20,9 +20,7 @@ def flown_gauges(episode: Episode) -> dict[str, dict[str, float]]:
     p = np.array(episode.flown.x)[:, :3]
     out = {}
     for pv in episode.problem.scene.pvs:
-        c = pv.center[None, :] + t[:, None] * pv.velocity[None, :]
-        d = p - c
-        g = np.max([a.gauge(d) for a in pv.atoms], axis=0)
+        g = pv.gauge(p, t)
         k = int(np.argmin(g))
         out[pv.name] = {"min_gauge": float(g[k]), "t_s": float(t[k])}
     return out

@@ -136,9 +136,13 @@ class CanonicalPV:
             return self
         return replace(self, center=self.center + t_s * self.velocity)
 
-    def gauge(self, p: np.ndarray, t_s: float = 0.0) -> np.ndarray:
-        """Gauge of positions ``p`` (..., 3) in m at time ``t_s`` (s); < 1 means inside."""
-        d = np.asarray(p, dtype=float) - (self.center + t_s * self.velocity)
+    def gauge(self, p: np.ndarray, t_s: float | np.ndarray = 0.0) -> np.ndarray:
+        """Gauge of positions ``p`` (..., 3) in m at times ``t_s`` (s); < 1 means inside.
+
+        ``t_s`` is one time, or one per position.
+        """
+        t = np.asarray(t_s, dtype=float)[..., None]
+        d = np.asarray(p, dtype=float) - (self.center + t * self.velocity)
         return np.max([a.gauge(d) for a in self.atoms], axis=0)
 
     def contains(self, p: np.ndarray, t_s: float = 0.0) -> np.ndarray:
