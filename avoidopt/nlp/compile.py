@@ -1,10 +1,11 @@
 """Compile an active Pyomo model into an NLP with exact sparse derivatives (CasADi SX).
 
-One memoised walk over the objective and the active constraints turns every Pyomo
-expression node into a CasADi SX node (shared sub-expressions are translated once, so the
-expression DAG stays a DAG); variables become the NLP's unknowns, mutable parameters and
-fixed variables become NLP parameters. CasADi then produces the gradient, the sparse
-constraint Jacobian and the lower triangle of the Lagrangian Hessian.
+One memoised, iterative walk over the objective and the active constraints records every
+Pyomo expression node once (shared sub-expressions stay shared) on a flat tape of
+operations; variables become the NLP's unknowns, mutable parameters and fixed variables
+become NLP parameters. The tape is then turned into CasADi SX level by level, one vector
+operation per kind and level, instead of one Python call per node. CasADi produces the
+gradient, the sparse constraint Jacobian and the lower triangle of the Lagrangian Hessian.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import casadi as ca
 import numpy as np
 import pyomo.core.expr as EXPR  # noqa: N812 (Pyomo's own convention)
 import pyomo.environ as pyo
-from pyomo.core.base.expression import ExpressionData
+from pyomo.core.base.expression import NamedExpressionData
 from pyomo.core.base.param import ParamData
 from pyomo.core.base.var import VarData
 from pyomo.core.expr.numvalue import native_numeric_types
@@ -31,168 +32,225 @@ _UNARY = {
     "sinh": ca.sinh, "cosh": ca.cosh, "tanh": ca.tanh, "asinh": ca.asinh, "acosh": ca.acosh,
     "atanh": ca.atanh, "ceil": ca.ceil, "floor": ca.floor,
 }
+_BINARY = {"mul": ca.times, "div": ca.rdivide, "pow": ca.power, "max": ca.fmax,
+           "min": ca.fmin}
 
-
-def _sum(_, data):
-    out = data[0]
-    for d in data[1:]:
-        out = out + d
-    return out
-
-
-def _product(_, data):
-    return data[0] * data[1]
-
-
-def _division(_, data):
-    return data[0] / data[1]
-
-
-def _power(_, data):
-    base, exponent = data
-    if isinstance(exponent, float) and exponent == 2.0:
-        return base * base
-    return base ** exponent
-
-
-def _negation(_, data):
-    return -data[0]
-
-
-def _unary(node, data):
-    name = node.getname()
-    if name not in _UNARY:
-        raise CompileError(f"unsupported function {name!r} in expression")
-    return _UNARY[name](data[0])
-
-
-def _abs(_, data):
-    return ca.fabs(data[0])
-
-
-def _if(_, data):
-    return ca.if_else(data[0], data[1], data[2])
-
-
-def _passthrough(_, data):
-    return data[0]
-
-
-def _max(_, data):
-    out = data[0]
-    for d in data[1:]:
-        out = ca.fmax(out, d)
-    return out
-
-
-def _min(_, data):
-    out = data[0]
-    for d in data[1:]:
-        out = ca.fmin(out, d)
-    return out
-
-
-_HANDLERS = [
-    (EXPR.SumExpressionBase, _sum),
-    (EXPR.MonomialTermExpression, _product),
-    (EXPR.ProductExpression, _product),
-    (EXPR.DivisionExpression, _division),
-    (EXPR.PowExpression, _power),
-    (EXPR.NegationExpression, _negation),
-    (EXPR.AbsExpression, _abs),
-    (EXPR.UnaryFunctionExpression, _unary),
-    (EXPR.Expr_ifExpression, _if),
-    (EXPR.MaxExpression, _max),
-    (EXPR.MinExpression, _min),
-    (ExpressionData, _passthrough),
+# Pyomo node type -> tape operation (subclasses before their bases)
+_KINDS = [
+    (EXPR.MonomialTermExpression, "monomial"),
+    (EXPR.SumExpressionBase, "sum"),
+    (EXPR.NegationExpression, "neg"),
+    (EXPR.ProductExpression, "mul"),
+    (EXPR.DivisionExpression, "div"),
+    (EXPR.PowExpression, "pow"),
+    (EXPR.AbsExpression, "abs"),
+    (EXPR.UnaryFunctionExpression, "unary"),
+    (EXPR.Expr_ifExpression, "if"),
+    (EXPR.MaxExpression, "max"),
+    (EXPR.MinExpression, "min"),
+    (NamedExpressionData, "named"),
 ]
 
 
-class _ToCasadi(EXPR.StreamBasedExpressionVisitor):
-    """Pyomo expression -> CasADi SX, memoised on node identity across walks."""
+class _Tape:
+    """The Pyomo expression DAG as a flat list of operations on integer references.
 
-    def __init__(self, compiler: PyomoCompiler):
-        super().__init__()
-        self.c = compiler
-        self.dispatch: dict[type, Any] = {}
+    A reference ``r >= 0`` is operation ``r``; leaves are negative: variable ``k`` is
+    ``-(3k + 1)``, parameter ``k`` is ``-(3k + 2)`` and constant ``k`` is ``-(3k + 3)``.
+    Every operation has a level, one more than its deepest operand (leaves are level 0),
+    so all operations of one level can be evaluated together.
 
-    def beforeChild(self, node, child, child_idx):
-        if type(child) in native_numeric_types:
-            return False, float(child)
-        hit = self.c.memo.get(id(child))
-        if hit is not None:
-            return False, hit
-        if not child.is_expression_type():
-            return False, self.c.leaf(child)
-        return True, None
-
-    def exitNode(self, node, data):
-        handler = self.dispatch.get(type(node))
-        if handler is None:
-            for base, h in _HANDLERS:
-                if isinstance(node, base):
-                    handler = h
-                    break
-            else:
-                raise CompileError(f"unsupported Pyomo expression type {type(node).__name__}")
-            self.dispatch[type(node)] = handler
-        out = handler(node, data)
-        self.c.memo[id(node)] = out
-        self.c.keep.append(node)
-        return out
-
-
-def _intern(node, index: dict[int, int], items: list, syms: list, prefix: str) -> ca.SX:
-    """The SX symbol of ``node``, created on first sight (NLP order = order of discovery)."""
-    k = index.get(id(node))
-    if k is None:
-        k = index[id(node)] = len(items)
-        items.append(node)
-        syms.append(ca.SX.sym(f"{prefix}{k}"))
-    return syms[k]
-
-
-class PyomoCompiler:
-    """Holds the symbol tables of one compilation."""
+    Nodes are memoised on identity, so a shared sub-expression (a named Pyomo
+    Expression, one RK4 stage feeding eight continuity rows) is one operation.
+    """
 
     def __init__(self) -> None:
-        self.memo: dict[int, Any] = {}
+        self.memo: dict[int, int] = {}
         self.keep: list[Any] = []  # keeps visited nodes alive so ids stay unique
         self.var_index: dict[int, int] = {}
         self.vars: list[VarData] = []
-        self.x_syms: list[ca.SX] = []
         self.param_index: dict[int, int] = {}
         self.params: list[Any] = []
-        self.p_syms: list[ca.SX] = []
-        self.visitor = _ToCasadi(self)
+        self.const_index: dict[float, int] = {}
+        self.consts: list[float] = []
+        self.kind: list[str] = []
+        self.args: list[tuple[int, ...]] = []
+        self.extra: list[Any] = []
+        self.level: list[int] = []
+        self.dispatch: dict[type, str] = {}
 
-    def leaf(self, node) -> Any:
-        """SX for a leaf: a variable, a parameter, or a number."""
+    # ---- leaves ----
+    def const(self, value: float) -> int:
+        k = self.const_index.get(value)
+        if k is None:
+            k = self.const_index[value] = len(self.consts)
+            self.consts.append(value)
+        return -(3 * k + 3)
+
+    def _var(self, node) -> int:
+        k = self.var_index.get(id(node))
+        if k is None:
+            k = self.var_index[id(node)] = len(self.vars)
+            self.vars.append(node)
+        return -(3 * k + 1)
+
+    def _param(self, node) -> int:
+        k = self.param_index.get(id(node))
+        if k is None:
+            k = self.param_index[id(node)] = len(self.params)
+            self.params.append(node)
+        return -(3 * k + 2)
+
+    def leaf(self, node) -> int:
+        """Reference of a variable, parameter or constant leaf."""
         if isinstance(node, VarData):
-            if node.fixed:
-                return self._param(node)
-            return _intern(node, self.var_index, self.vars, self.x_syms, "x")
+            return self._param(node) if node.fixed else self._var(node)
         if isinstance(node, ParamData) and node.parent_component().mutable:
             return self._param(node)
         if node.is_constant() or isinstance(node, ParamData):
-            return float(pyo.value(node))
+            return self.const(float(pyo.value(node)))
         raise CompileError(f"unsupported leaf {node!r} of type {type(node).__name__}")
 
-    def _param(self, node) -> ca.SX:
-        return _intern(node, self.param_index, self.params, self.p_syms, "p")
+    # ---- operations ----
+    def _lev(self, r: int) -> int:
+        return self.level[r] if r >= 0 else 0
 
-    def to_sx(self, expr) -> Any:
-        """Translate one Pyomo expression (or number)."""
-        if expr is None:
-            return None
-        if type(expr) in native_numeric_types:
-            return float(expr)
-        hit = self.memo.get(id(expr))
+    def emit(self, kind: str, args: tuple[int, ...], extra: Any = None) -> int:
+        self.kind.append(kind)
+        self.args.append(args)
+        self.extra.append(extra)
+        self.level.append(1 + max(map(self._lev, args)) if args else 1)
+        return len(self.kind) - 1
+
+    def _linear(self, terms: list[tuple[float, int]]) -> int:
+        merged: dict[int, float] = {}
+        for coef, r in terms:
+            merged[r] = merged.get(r, 0.0) + coef
+        refs = tuple(merged)
+        return self.emit("lin", refs, tuple(merged[r] for r in refs))
+
+    def _kind_of(self, node) -> str:
+        kind = self.dispatch.get(type(node))
+        if kind is None:
+            for base, k in _KINDS:
+                if isinstance(node, base):
+                    kind = k
+                    break
+            else:
+                raise CompileError(f"unsupported Pyomo expression type {type(node).__name__}")
+            self.dispatch[type(node)] = kind
+        return kind
+
+    def _operation(self, node, refs: list[int]) -> int:
+        kind = self._kind_of(node)
+        if kind == "named":
+            return refs[0]
+        if kind == "sum":
+            return self._linear([(1.0, r) for r in refs])
+        if kind == "neg":
+            return self._linear([(-1.0, refs[0])])
+        if kind == "monomial":
+            coef = node.args[0]
+            if type(coef) in native_numeric_types:
+                return self._linear([(float(coef), refs[1])])
+            return self.emit("mul", (refs[0], refs[1]))
+        if kind == "pow":
+            exponent = node.args[1]
+            if type(exponent) in native_numeric_types and float(exponent) == 2.0:
+                return self.emit("mul", (refs[0], refs[0]))
+            return self.emit("pow", (refs[0], refs[1]))
+        if kind == "unary":
+            name = node.getname()
+            if name not in _UNARY:
+                raise CompileError(f"unsupported function {name!r} in expression")
+            return self.emit("unary", (refs[0],), name)
+        if kind in ("max", "min"):
+            out = refs[0]
+            for r in refs[1:]:
+                out = self.emit(kind, (out, r))
+            return out
+        return self.emit(kind, tuple(refs))
+
+    def ref(self, root) -> int:
+        """Reference of a Pyomo expression, number or leaf (walked once, iteratively)."""
+        if type(root) in native_numeric_types:
+            return self.const(float(root))
+        memo = self.memo
+        hit = memo.get(id(root))
         if hit is not None:
             return hit
-        if not expr.is_expression_type():
-            return self.leaf(expr)
-        return self.visitor.walk_expression(expr)
+        native, keep, const = native_numeric_types, self.keep, self.const
+        stack: list[tuple[Any, Any]] = [(root, None)]  # (node, its args once expanded)
+        while stack:
+            node, args = stack.pop()
+            key = id(node)
+            if key in memo:
+                continue
+            if args is None:
+                if not node.is_expression_type():
+                    memo[key] = self.leaf(node)
+                    keep.append(node)
+                    continue
+                args = node.args
+                pending = [a for a in args if type(a) not in native and id(a) not in memo]
+                if pending:
+                    stack.append((node, args))
+                    stack.extend((a, None) for a in reversed(pending))
+                    continue
+            refs = [const(float(a)) if type(a) in native else memo[id(a)] for a in args]
+            memo[key] = self._operation(node, refs)
+            keep.append(node)
+        return memo[id(root)]
+
+    # ---- evaluation ----
+    def assemble(self, outputs: list[int]) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """SX of the outputs, built level by level with one vector operation per kind.
+
+        Returns ``(x, p, outputs)``. A scalar SX operation from Python costs tens of
+        microseconds, so translating node by node dominated the compile; here each level
+        costs a handful of calls whatever its width.
+        """
+        x = ca.SX.sym("x", len(self.vars))
+        p = ca.SX.sym("p", len(self.params))
+        n_x, n_p, n_c = len(self.vars), len(self.params), len(self.consts)
+        base = n_x + n_p + n_c
+        # one slot per leaf and operation; each level's results are written into their
+        # slots, so the vector never has to be rebuilt
+        work = ca.vertcat(x, p, ca.DM(self.consts), ca.SX.zeros(len(self.kind)))
+
+        def pos(r: int) -> int:
+            if r >= 0:
+                return base + r
+            k, leaf = divmod(-r - 1, 3)
+            return k if leaf == 0 else n_x + k if leaf == 1 else n_x + n_p + k
+
+        by_level: dict[int, dict[Any, list[int]]] = {}
+        for op, (kind, level) in enumerate(zip(self.kind, self.level, strict=True)):
+            group = (kind, self.extra[op]) if kind == "unary" else kind
+            by_level.setdefault(level, {}).setdefault(group, []).append(op)
+        size = work.shape[0]
+        for level in sorted(by_level):
+            for group, ops in by_level[level].items():
+                kind = group[0] if isinstance(group, tuple) else group
+                cols = [[pos(r) for r in self.args[op]] for op in ops]
+                if kind == "lin":
+                    rows = [i for i, c in enumerate(cols) for _ in c]
+                    vals = [v for op in ops for v in self.extra[op]]
+                    flat = [j for c in cols for j in c]
+                    piece = ca.mtimes(ca.DM.triplet(rows, flat, vals, len(ops), size), work)
+                else:
+                    operands = [work[[c[k] for c in cols]] for k in range(len(cols[0]))]
+                    if kind == "unary":
+                        piece = _UNARY[group[1]](operands[0])
+                    elif kind == "abs":
+                        piece = ca.fabs(operands[0])
+                    elif kind == "if":
+                        piece = ca.if_else(*operands)
+                    else:
+                        piece = _BINARY[kind](*operands)
+                work[[base + op for op in ops]] = piece
+        out = work[[pos(r) for r in outputs]] if outputs else ca.SX(0, 1)
+        return x, p, out
 
 
 @dataclass
@@ -302,25 +360,27 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
         CompileError: For an unsupported expression, no or several active objectives.
     """
     t0 = time.perf_counter()
-    c = PyomoCompiler()
+    tape = _Tape()
     objectives = list(model.component_data_objects(pyo.Objective, active=True))
     if len(objectives) != 1:
         raise CompileError(f"model must have exactly one active objective, has {len(objectives)}")
     obj = objectives[0]
     sense = 1.0 if obj.sense == pyo.minimize else -1.0
-    f = sense * c.to_sx(obj.expr)
+    f_ref = tape.ref(obj.expr)
     cons, bodies, lows, ups = [], [], [], []
+    inf = tape.const(math.inf)
     for con in model.component_data_objects(pyo.Constraint, active=True):
-        body = c.to_sx(con.body)
-        lo, up = c.to_sx(con.lower), c.to_sx(con.upper)
+        body, lo, up = con.body, con.lower, con.upper
+        tape.keep.extend((body, lo, up))
         cons.append(con)
-        bodies.append(body)
-        lows.append(-math.inf if lo is None else lo)
-        ups.append(math.inf if up is None else up)
-    x = ca.vertcat(*c.x_syms) if c.x_syms else ca.SX(0, 1)
-    p = ca.vertcat(*c.p_syms) if c.p_syms else ca.SX(0, 1)
-    g = ca.vertcat(*bodies) if bodies else ca.SX(0, 1)
-    f = ca.SX(f)
+        bodies.append(tape.ref(body))
+        lows.append(tape.const(-math.inf) if lo is None else tape.ref(lo))
+        ups.append(inf if up is None else tape.ref(up))
+    m = len(cons)
+    x, p, out = tape.assemble([f_ref, *bodies, *lows, *ups])
+    f = sense * out[0]
+    g = out[1:1 + m] if m else ca.SX(0, 1)
+    lower, upper = (out[1 + m:1 + 2 * m], out[1 + 2 * m:]) if m else (ca.SX(0, 1), ca.SX(0, 1))
     lam = ca.SX.sym("lam", g.shape[0])
     sigma = ca.SX.sym("sigma")
     J = ca.jacobian(g, x)
@@ -330,9 +390,9 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
     hr, hc = H.sparsity().get_triplet()
     opts: dict[str, Any] = {}
     nlp = CompiledNLP(
-        variables=c.vars,
+        variables=tape.vars,
         constraints=cons,
-        params=c.params,
+        params=tape.params,
         objective=obj,
         sense=sense,
         fn_f=ca.Function("f", [x, p], [f], opts),
@@ -340,7 +400,7 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
         fn_g=ca.Function("g", [x, p], [g], opts),
         fn_jac=ca.Function("jac_g", [x, p], [J.nz[:]], opts),
         fn_hess=ca.Function("hess_l", [x, p, sigma, lam], [H.nz[:]], opts),
-        fn_bounds=ca.Function("bounds", [p], [ca.vertcat(*lows), ca.vertcat(*ups)]),
+        fn_bounds=ca.Function("bounds", [p], [lower, upper]),
         jac_rows=np.asarray(jr, dtype=np.int32),
         jac_cols=np.asarray(jc, dtype=np.int32),
         hess_rows=np.asarray(hr, dtype=np.int32),

@@ -183,3 +183,23 @@ def test_exception_in_a_callback_is_a_status(monkeypatch):
     monkeypatch.setattr(ipopt._Callbacks, "constraints", broken)
     sol = problem.solve(soft_fallback=False)
     assert sol.status == "error" and "evaluation failed" in sol.message
+
+
+def test_max_min_and_shared_subexpressions():
+    import pyomo.core.expr as EXPR  # noqa: N812
+
+    from avoidopt.nlp.compile import _Tape
+
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var([0, 1], bounds=(-3, 3), initialize=0.2)
+    m.e = pyo.Expression(expr=pyo.exp(m.x[0]) * m.x[1])
+    m.c = pyo.Constraint(expr=EXPR.MaxExpression((m.x[0], m.x[1], 0.5))
+                         + EXPR.MinExpression((m.x[0], -m.x[1])) + m.e <= 2)
+    m.o = pyo.Objective(expr=m.e + m.e ** 2)
+    nlp = compile_model(m)
+    x = np.array([0.3, -1.1])
+    g = float(nlp.fn_g(x, nlp.param_values()))
+    assert g == pytest.approx(max(0.3, -1.1, 0.5) + min(0.3, 1.1) + np.exp(0.3) * -1.1)
+    tape = _Tape()
+    tape.ref(m.o.expr)
+    assert tape.kind.count("unary") == 1  # exp(x0) * x1 is recorded once, used twice
