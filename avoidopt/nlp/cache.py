@@ -1,9 +1,13 @@
 """On-disk cache of compiled NLPs, keyed by a structure hash chosen by the caller.
 
-A cache entry is a folder holding the six CasADi functions (``Function.save``), the
-sparsity patterns and the names of the Pyomo variables, parameters and constraints in NLP
-order. Loading it skips the Pyomo walk and the symbolic differentiation; the names tie the
-functions back to the freshly built Pyomo model, and any mismatch means a miss.
+A cache entry is a folder holding the recorded expression tape (flat numpy arrays, some
+hundred kB), the derivative sparsity patterns and the names of the Pyomo variables,
+parameters and constraints in NLP order; with code generation also the C library. Loading
+it skips the Pyomo walk; the names tie the tape back to the freshly built Pyomo model, and
+any mismatch means a miss. The SX and its derivatives are rebuilt from the tape: that is
+as fast as reading CasADi's serialized functions (0.29 s for ``hemisphere``) and writing
+the tape costs milliseconds instead of 0.33 s, so a cold compile does not pay for the
+cache.
 
 The folder is ``$AVOIDOPT_CACHE_DIR`` (``off`` disables the cache), else
 ``$XDG_CACHE_HOME/avoidopt/nlp``, else ``~/.cache/avoidopt/nlp``.
@@ -22,16 +26,16 @@ import casadi as ca
 import numpy as np
 import pyomo.environ as pyo
 
-from avoidopt.nlp.compile import CompiledNLP
+from avoidopt.nlp.compile import CompiledNLP, from_tape
 
 FUNCTION_NAMES = {"fn_f": "f", "fn_grad": "grad_f", "fn_g": "g", "fn_jac": "jac_g",
                   "fn_hess": "hess_l", "fn_bounds": "bounds"}
 """CasADi names of the compiled functions (also their symbols in the C library)."""
 LIBRARY = "nlp.so"
 """File name of the generated C library inside an entry."""
-_FORMAT = 1
-MAX_ENTRIES = 16
-"""Entries kept; the least recently used go first (an entry is 5-30 MB)."""
+_FORMAT = 2
+MAX_ENTRIES = 32
+"""Entries kept; the least recently used go first (an entry is about 0.5-2 MB)."""
 
 
 def default_cache_dir() -> Path | None:
@@ -51,8 +55,7 @@ def store(nlp: CompiledNLP, key: str, folder: Path) -> None:
         return
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=folder))
     try:
-        for name in FUNCTION_NAMES:
-            getattr(nlp, name).save(str(tmp / f"{name}.casadi"))
+        np.savez(tmp / "tape.npz", **nlp.tape)
         np.savez(tmp / "sparsity.npz", jac_rows=nlp.jac_rows, jac_cols=nlp.jac_cols,
                  hess_rows=nlp.hess_rows, hess_cols=nlp.hess_cols)
         meta = {"format": _FORMAT, "casadi": ca.__version__, "sense": nlp.sense,
@@ -78,12 +81,20 @@ def _prune(folder: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def _discard(entry: Path) -> None:
+    """Remove an unreadable entry, so that the next store replaces it.
+
+    Entries are renamed into place whole, so an unreadable one is damaged, not half-written.
+    """
+    shutil.rmtree(entry, ignore_errors=True)
+
+
 def load(model: pyo.ConcreteModel, key: str, folder: Path,
          lazy: bool = False) -> CompiledNLP | None:
     """The cached NLP for ``model``, or None on a miss (absent, stale or unreadable).
 
     With ``lazy`` and a compiled library in the entry, the functions come from the library
-    and the serialized SX functions are read only if their expressions are asked for.
+    and the SX is rebuilt from the tape only if its expressions are asked for.
     """
     entry = folder / key
     if not (entry / "meta.json").is_file():
@@ -92,7 +103,7 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
     try:
         meta = json.loads((entry / "meta.json").read_text())
         if meta.get("format") != _FORMAT or meta.get("casadi") != ca.__version__:
-            return None
+            return _discard(entry)
         var_by_name = {v.name: v for v in model.component_data_objects(pyo.Var)}
         par_by_name = {p.name: p for p in model.component_data_objects(pyo.Param)}
         con_by_name = {c.name: c for c in model.component_data_objects(pyo.Constraint,
@@ -104,23 +115,25 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
         constraints = [con_by_name[n] for n in meta["constraints"]]
         objective = model.find_component(meta["objective"])
         library = entry / LIBRARY
+        with np.load(entry / "tape.npz") as z:
+            tape = {k: z[k] for k in z.files}
+        with np.load(entry / "sparsity.npz") as z:
+            sp = {k: z[k] for k in z.files}
+        if objective is None or not all(v.parent_component() is not None for v in variables):
+            return None
+        sense = float(meta["sense"])
         if lazy and library.is_file():
             fns = {name: ca.external(FUNCTION_NAMES[name], str(library)) for name in FUNCTION_NAMES}
+            nlp = CompiledNLP(variables=variables, constraints=constraints, params=params,
+                              objective=objective, sense=sense, **fns, compile_s=0.0,
+                              tape=tape, backend="c", **sp)
         else:
-            fns = {name: ca.Function.load(str(entry / f"{name}.casadi")) for name in FUNCTION_NAMES}
-        sp = np.load(entry / "sparsity.npz")
-    except (KeyError, OSError, ValueError, RuntimeError):
-        return None
-    if objective is None or not all(v.parent_component() is not None for v in variables):
-        return None
-    nlp = CompiledNLP(variables=variables, constraints=constraints, params=params,
-                      objective=objective, sense=float(meta["sense"]), **fns,
-                      jac_rows=sp["jac_rows"], jac_cols=sp["jac_cols"],
-                      hess_rows=sp["hess_rows"], hess_cols=sp["hess_cols"], compile_s=0.0)
+            nlp = from_tape(tape, variables, params, constraints, objective, sense)
+    except (KeyError, OSError, ValueError, RuntimeError, IndexError):
+        return _discard(entry)
+    if not all(np.array_equal(getattr(nlp, k), v) for k, v in sp.items()):
+        return _discard(entry)  # a tape that no longer gives the stored derivative structure
     nlp.read_scaling(model)
-    nlp.cache_entry = entry
-    if lazy and library.is_file():
-        nlp.backend = "c"
     nlp.compile_s = time.perf_counter() - t0
     nlp.cached = True
     os.utime(entry)  # mark as recently used

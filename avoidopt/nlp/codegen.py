@@ -56,7 +56,5 @@ def attach_library(nlp: CompiledNLP, library: Path) -> None:
     if nlp.backend == "c":
         return
     for name in FUNCTION_NAMES:
-        fn = getattr(nlp, name)
-        nlp.sx_functions.setdefault(name, fn)
-        setattr(nlp, name, ca.external(fn.name(), str(library)))
+        setattr(nlp, name, ca.external(getattr(nlp, name).name(), str(library)))
     nlp.backend = "c"

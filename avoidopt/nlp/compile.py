@@ -202,55 +202,83 @@ class _Tape:
             keep.append(node)
         return memo[id(root)]
 
-    # ---- evaluation ----
-    def assemble(self, outputs: list[int]) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """SX of the outputs, built level by level with one vector operation per kind.
+    # ---- the array form ----
+    def arrays(self, outputs: list[int]) -> dict[str, np.ndarray]:
+        """The tape as flat numpy arrays (what the cache stores), with ``outputs``."""
+        sizes = [len(a) for a in self.args]
+        unary = list(_UNARY)
+        return {
+            "n_vars": np.array([len(self.vars)]),
+            "n_params": np.array([len(self.params)]),
+            "consts": np.array(self.consts, dtype=float),
+            "kind": np.array([_KIND_CODES.index(k) for k in self.kind], dtype=np.int8),
+            "level": np.array(self.level, dtype=np.int32),
+            "offsets": np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)]),
+            "args": np.array([r for a in self.args for r in a], dtype=np.int64),
+            "coef": np.array([c for k, a, e in zip(self.kind, self.args, self.extra, strict=True)
+                              for c in (e if k == "lin" else (0.0,) * len(a))], dtype=float),
+            "function": np.array([unary.index(e) if k == "unary" else -1
+                                  for k, e in zip(self.kind, self.extra, strict=True)],
+                                 dtype=np.int8),
+            "outputs": np.array(outputs, dtype=np.int64),
+        }
 
-        Returns ``(x, p, outputs)``. A scalar SX operation from Python costs tens of
-        microseconds, so translating node by node dominated the compile; here each level
-        costs a handful of calls whatever its width.
-        """
-        x = ca.SX.sym("x", len(self.vars))
-        p = ca.SX.sym("p", len(self.params))
-        n_x, n_p, n_c = len(self.vars), len(self.params), len(self.consts)
-        base = n_x + n_p + n_c
-        # one slot per leaf and operation; each level's results are written into their
-        # slots, so the vector never has to be rebuilt
-        work = ca.vertcat(x, p, ca.DM(self.consts), ca.SX.zeros(len(self.kind)))
 
-        def pos(r: int) -> int:
-            if r >= 0:
-                return base + r
-            k, leaf = divmod(-r - 1, 3)
-            return k if leaf == 0 else n_x + k if leaf == 1 else n_x + n_p + k
+_KIND_CODES = ["lin", "mul", "div", "pow", "abs", "unary", "if", "max", "min"]
 
-        by_level: dict[int, dict[Any, list[int]]] = {}
-        for op, (kind, level) in enumerate(zip(self.kind, self.level, strict=True)):
-            group = (kind, self.extra[op]) if kind == "unary" else kind
-            by_level.setdefault(level, {}).setdefault(group, []).append(op)
-        size = work.shape[0]
-        for level in sorted(by_level):
-            for group, ops in by_level[level].items():
-                kind = group[0] if isinstance(group, tuple) else group
-                cols = [[pos(r) for r in self.args[op]] for op in ops]
-                if kind == "lin":
-                    rows = [i for i, c in enumerate(cols) for _ in c]
-                    vals = [v for op in ops for v in self.extra[op]]
-                    flat = [j for c in cols for j in c]
-                    piece = ca.mtimes(ca.DM.triplet(rows, flat, vals, len(ops), size), work)
-                else:
-                    operands = [work[[c[k] for c in cols]] for k in range(len(cols[0]))]
-                    if kind == "unary":
-                        piece = _UNARY[group[1]](operands[0])
-                    elif kind == "abs":
-                        piece = ca.fabs(operands[0])
-                    elif kind == "if":
-                        piece = ca.if_else(*operands)
-                    else:
-                        piece = _BINARY[kind](*operands)
-                work[[base + op for op in ops]] = piece
-        out = work[[pos(r) for r in outputs]] if outputs else ca.SX(0, 1)
-        return x, p, out
+
+def assemble(tape: dict[str, np.ndarray]) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """SX of a tape's outputs, built level by level with one vector operation per kind.
+
+    Returns ``(x, p, outputs)``. A scalar SX operation from Python costs tens of
+    microseconds, so translating node by node dominated the compile; here each level
+    costs a handful of calls whatever its width.
+    """
+    n_x, n_p = int(tape["n_vars"][0]), int(tape["n_params"][0])
+    consts, kind, offsets, args = tape["consts"], tape["kind"], tape["offsets"], tape["args"]
+    x = ca.SX.sym("x", n_x)
+    p = ca.SX.sym("p", n_p)
+    base = n_x + n_p + len(consts)
+    # one slot per leaf and operation; each level's results are written into their slots,
+    # so the vector is never rebuilt
+    work = ca.vertcat(x, p, ca.DM(consts), ca.SX.zeros(len(kind)))
+    size = work.shape[0]
+
+    def pos(refs: np.ndarray) -> np.ndarray:
+        leaf, k = (-refs - 1) % 3, (-refs - 1) // 3
+        return np.where(refs >= 0, base + refs,
+                        np.where(leaf == 0, k, np.where(leaf == 1, n_x + k, n_x + n_p + k)))
+
+    slots = pos(args)
+    unary = list(_UNARY.values())
+    order = np.lexsort((tape["function"], kind, tape["level"]))
+    keys = np.stack([tape["level"][order], kind[order], tape["function"][order]], axis=1)
+    starts = np.flatnonzero(np.any(np.diff(keys, axis=0) != 0, axis=1)) + 1
+    for ops in np.split(order, starts):
+        if not len(ops):
+            continue
+        name = _KIND_CODES[kind[ops[0]]]
+        lo, hi = offsets[ops], offsets[ops + 1]
+        if name == "lin":
+            sizes = hi - lo
+            rows = np.repeat(np.arange(len(ops)), sizes)
+            take = np.repeat(lo - (np.cumsum(sizes) - sizes), sizes) + np.arange(sizes.sum())
+            matrix = ca.DM.triplet(rows.tolist(), slots[take].tolist(),
+                                   tape["coef"][take].tolist(), len(ops), size)
+            piece = ca.mtimes(matrix, work)
+        else:
+            operands = [work[slots[lo + k].tolist()] for k in range(int(hi[0] - lo[0]))]
+            if name == "unary":
+                piece = unary[tape["function"][ops[0]]](operands[0])
+            elif name == "abs":
+                piece = ca.fabs(operands[0])
+            elif name == "if":
+                piece = ca.if_else(*operands)
+            else:
+                piece = _BINARY[name](*operands)
+        work[(base + ops).tolist()] = piece
+    outputs = tape["outputs"]
+    return x, p, (work[pos(outputs).tolist()] if len(outputs) else ca.SX(0, 1))
 
 
 @dataclass
@@ -268,6 +296,7 @@ class CompiledNLP:
         compile_s: Seconds spent walking Pyomo and building derivatives (or loading them).
         cached: Whether the functions came from the on-disk cache.
         backend: ``sx`` (CasADi's SX virtual machine) or ``c`` (generated C library).
+        tape: The recorded expression tape (:meth:`_Tape.arrays`) the functions came from.
     """
 
     variables: list[VarData]
@@ -292,8 +321,7 @@ class CompiledNLP:
     g_scaling: np.ndarray | None = None
     obj_scaling: float = 1.0
     backend: str = "sx"
-    sx_functions: dict[str, ca.Function] = field(default_factory=dict, repr=False)
-    cache_entry: Any = None
+    tape: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     def read_scaling(self, model: pyo.ConcreteModel) -> None:
         """Take user scaling from the model's ``scaling_factor`` suffix, if it has one."""
@@ -309,18 +337,11 @@ class CompiledNLP:
     def expressions(self) -> dict[str, Any]:
         """SX expressions ``x``, ``p``, ``f``, ``g`` of the NLP.
 
-        Rebuilt from the functions when the NLP came from the cache.
+        Rebuilt from the tape when the functions came from a compiled library.
         """
         if not self.symbols:
-            x = ca.SX.sym("x", self.n)
-            p = ca.SX.sym("p", len(self.params))
-            if self.backend == "c" and "fn_f" not in self.sx_functions:
-                for name in ("fn_f", "fn_g"):  # from the cache entry's serialized SX
-                    self.sx_functions[name] = ca.Function.load(
-                        str(self.cache_entry / f"{name}.casadi"))
-            fn_f = self.sx_functions.get("fn_f", self.fn_f)
-            fn_g = self.sx_functions.get("fn_g", self.fn_g)
-            self.symbols = {"x": x, "p": p, "f": fn_f(x, p), "g": fn_g(x, p)}
+            x, p, out = assemble(self.tape)
+            self.symbols = {"x": x, "p": p, "f": self.sense * out[0], "g": out[1:1 + self.m]}
         return self.symbols
 
     @property
@@ -368,38 +389,51 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
     sense = 1.0 if obj.sense == pyo.minimize else -1.0
     f_ref = tape.ref(obj.expr)
     cons, bodies, lows, ups = [], [], [], []
-    inf = tape.const(math.inf)
     for con in model.component_data_objects(pyo.Constraint, active=True):
         body, lo, up = con.body, con.lower, con.upper
         tape.keep.extend((body, lo, up))
         cons.append(con)
         bodies.append(tape.ref(body))
         lows.append(tape.const(-math.inf) if lo is None else tape.ref(lo))
-        ups.append(inf if up is None else tape.ref(up))
-    m = len(cons)
-    x, p, out = tape.assemble([f_ref, *bodies, *lows, *ups])
+        ups.append(tape.const(math.inf) if up is None else tape.ref(up))
+    nlp = from_tape(tape.arrays([f_ref, *bodies, *lows, *ups]), tape.vars, tape.params, cons,
+                    obj, sense)
+    nlp.read_scaling(model)
+    nlp.compile_s = time.perf_counter() - t0
+    return nlp
+
+
+def from_tape(tape: dict[str, np.ndarray], variables: list[VarData], params: list[Any],
+              constraints: list[Any], objective: Any, sense: float) -> CompiledNLP:
+    """The NLP of a tape whose outputs are ``f``, the bodies, lower and upper bounds.
+
+    Builds the SX, then the gradient, the constraint Jacobian and the lower triangle of
+    the Lagrangian Hessian, and the six CasADi functions.
+    """
+    m = len(constraints)
+    x, p, out = assemble(tape)
     f = sense * out[0]
-    g = out[1:1 + m] if m else ca.SX(0, 1)
-    lower, upper = (out[1 + m:1 + 2 * m], out[1 + 2 * m:]) if m else (ca.SX(0, 1), ca.SX(0, 1))
-    lam = ca.SX.sym("lam", g.shape[0])
+    empty = ca.SX(0, 1)
+    g, lower, upper = ((out[1:1 + m], out[1 + m:1 + 2 * m], out[1 + 2 * m:]) if m
+                       else (empty, empty, empty))
+    lam = ca.SX.sym("lam", m)
     sigma = ca.SX.sym("sigma")
     J = ca.jacobian(g, x)
     grad = ca.gradient(f, x)
     H = ca.tril(ca.hessian(sigma * f + ca.dot(lam, g), x)[0])
     jr, jc = J.sparsity().get_triplet()
     hr, hc = H.sparsity().get_triplet()
-    opts: dict[str, Any] = {}
-    nlp = CompiledNLP(
-        variables=tape.vars,
-        constraints=cons,
-        params=tape.params,
-        objective=obj,
+    return CompiledNLP(
+        variables=variables,
+        constraints=constraints,
+        params=params,
+        objective=objective,
         sense=sense,
-        fn_f=ca.Function("f", [x, p], [f], opts),
-        fn_grad=ca.Function("grad_f", [x, p], [grad], opts),
-        fn_g=ca.Function("g", [x, p], [g], opts),
-        fn_jac=ca.Function("jac_g", [x, p], [J.nz[:]], opts),
-        fn_hess=ca.Function("hess_l", [x, p, sigma, lam], [H.nz[:]], opts),
+        fn_f=ca.Function("f", [x, p], [f]),
+        fn_grad=ca.Function("grad_f", [x, p], [grad]),
+        fn_g=ca.Function("g", [x, p], [g]),
+        fn_jac=ca.Function("jac_g", [x, p], [J.nz[:]]),
+        fn_hess=ca.Function("hess_l", [x, p, sigma, lam], [H.nz[:]]),
         fn_bounds=ca.Function("bounds", [p], [lower, upper]),
         jac_rows=np.asarray(jr, dtype=np.int32),
         jac_cols=np.asarray(jc, dtype=np.int32),
@@ -407,7 +441,5 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
         hess_cols=np.asarray(hc, dtype=np.int32),
         compile_s=0.0,
         symbols={"x": x, "p": p, "f": f, "g": g},
+        tape=tape,
     )
-    nlp.read_scaling(model)
-    nlp.compile_s = time.perf_counter() - t0
-    return nlp

@@ -81,3 +81,20 @@ def test_moved_pv_reuses_the_compiled_nlp(cache_dir, monkeypatch):
     a, b = cached.solve(), fresh.solve()
     assert a.status == b.status == "optimal" and a.iterations == b.iterations
     assert np.allclose(a.x, b.x, rtol=1e-10, atol=1e-8)
+
+
+def test_entry_holds_the_tape_and_a_damaged_tape_is_a_miss(cache_dir):
+    avoidopt.compile("hemisphere")
+    (entry,) = cache_dir.iterdir()
+    assert {p.name for p in entry.iterdir()} == {"tape.npz", "sparsity.npz", "meta.json"}
+    assert sum(p.stat().st_size for p in entry.iterdir()) < 2_000_000
+    with np.load(entry / "tape.npz") as z:
+        tape = {k: z[k] for k in z.files}
+    tape["args"] = tape["args"][::-1].copy()  # same size, wrong graph
+    np.savez(entry / "tape.npz", **tape)
+    again = avoidopt.compile("hemisphere")
+    assert not again.nlp.cached and again.solve().status == "optimal"
+    assert avoidopt.compile("hemisphere").nlp.cached  # the damaged entry was replaced
+    (entry / "tape.npz").write_bytes(b"truncated")
+    assert not avoidopt.compile("hemisphere").nlp.cached
+    assert avoidopt.compile("hemisphere").nlp.cached
