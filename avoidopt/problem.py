@@ -431,9 +431,13 @@ class AvoidanceProblem:
         x = np.array([[pyo.value(m.x[i, s]) for s in STATE_NAMES] for i in m.I])
         u = np.array([[pyo.value(m.u[k, c]) for c in INPUT_NAMES] for k in m.K])
         u_f = np.array([pyo.value(m.u_f[c]) for c in INPUT_NAMES])
-        y = {j: np.array([[pyo.value(m.y[i, j, dd]) for dd in m.D] for i in m.I])
+        # y = G w and eta = G w from the polar coordinates, without evaluating Pyomo
+        # expressions (that took 10 % of a hemisphere solve)
+        G = {j: np.array([[m.pv_G[j, a, dd].value for dd in m.D] for (jj, a) in m.W if jj == j])
+             for j in m.J}
+        y = {j: np.array([[m.y_w[i, j, a].value for a in range(len(G[j]))] for i in m.I]) @ G[j]
              for j in m.J_dual}
-        eta = {j: np.array([pyo.value(m.eta[j, dd]) for dd in m.D]) for j in m.J}
+        eta = {j: np.array([m.eta_w[j, a].value for a in range(len(G[j]))]) @ G[j] for j in m.J}
         timings = {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s}
         slack = None
         if self.soft:

@@ -25,6 +25,11 @@ DEFAULT_OPTIONS: dict[str, str | int | float] = {
     # MUMPS without its own scaling: same iterations, 20-23 % less solve time on all five
     # shipped scenarios (Ipopt's gradient-based NLP scaling stays on)
     "mumps_scaling": 0,
+    # iterative refinement only when the residual asks for it (Ipopt still refines above
+    # residual_ratio_max): same iterations on all seven shipped scenarios, 10-12 % less
+    # solve time, as each MUMPS back-solve costs about 0.65 ms (hemisphere 49 -> 33 per
+    # solve; avoidopt bench, 2026-12-13)
+    "min_refinement_steps": 0,
 }
 """avoidopt's Ipopt defaults (scenario ``solver.ipopt`` overrides them)."""
 
