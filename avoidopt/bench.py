@@ -6,7 +6,9 @@ on the same compiled expressions, so the ratio is meaningful on a noisy machine.
 
 from __future__ import annotations
 
+import re
 import statistics
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -54,6 +56,33 @@ def casadi_baseline(problem: AvoidanceProblem, options: dict[str, Any],
             "status": str(stats.get("return_status", ""))}
 
 
+_TIMER = re.compile(r"^\s*(\w[\w ]*?)\.+:\s+[\d.]+ \(sys:\s+[\d.]+ wall:\s+([\d.]+)\)",
+                    re.M)
+
+
+def ipopt_breakdown(problem: AvoidanceProblem) -> dict[str, float]:
+    """Where Ipopt's time goes in one more solve, from its own timing statistics.
+
+    Returns the shares of Ipopt's wall time spent in the linear solver (``PDSystemSolver``,
+    that is MUMPS factorisations and back-solves), in function evaluations (the callbacks,
+    cyipopt and Ipopt's own bookkeeping of them) and elsewhere in Ipopt. The extra output
+    costs about 2 ms, so this solve is not one of the timed ones.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "ipopt.txt"
+        problem.solve(options={"output_file": str(out), "file_print_level": 3,
+                               "print_timing_statistics": "yes"})
+        text = out.read_text(encoding="utf-8", errors="replace") if out.is_file() else ""
+    wall = {name.replace(" ", ""): float(t) for name, t in _TIMER.findall(text)}
+    total = wall.get("OverallAlgorithm")
+    if not total:
+        return {}
+    linsolve = wall.get("PDSystemSolverTotal", 0.0) / total
+    evaluation = wall.get("FunctionEvaluations", 0.0) / total
+    return {"linsolve_share": linsolve, "evaluation_share": evaluation,
+            "ipopt_other_share": max(0.0, 1.0 - linsolve - evaluation)}
+
+
 def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> dict[str, Any]:
     """Benchmark one scenario; see the module docstring."""
     path = resolve_path(ref)
@@ -80,6 +109,7 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> d
         "solve_max_s": max(solve_s),
         "ipopt_share": statistics.median(outside_share),
         "repeat": repeat,
+        **ipopt_breakdown(problem),
     }
     if baseline:
         options = {**DEFAULT_OPTIONS, **scenario.solver.ipopt}

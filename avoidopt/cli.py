@@ -247,7 +247,8 @@ def bench(
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK
         cols = ["scenario", "variables", "constraints", "iterations", "compile_s", "solve_s",
-                "solve_min_s", "solve_max_s", "ipopt_share"]
+                "solve_min_s", "solve_max_s", "ipopt_share", "linsolve_share",
+                "evaluation_share"]
         if baseline:
             cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
         _print_rows(f"avoidopt bench (median of {repeat})", rows, cols, digits=4)

@@ -165,6 +165,9 @@ def test_bench_json_same_nlp_as_casadi():
     # the baseline solves the very same compiled NLP: Ipopt takes the same path
     assert row["baseline_iterations"] == row["iterations"]
     assert 0.0 < row["ipopt_share"] <= 1.0
+    # Ipopt's own timers: the linear solver and the evaluations are real parts of a solve
+    assert 0.0 < row["linsolve_share"] < 1.0 and 0.0 < row["evaluation_share"] < 1.0
+    assert row["linsolve_share"] + row["evaluation_share"] <= 1.0 + 1e-9
 
 
 def test_moving_intruder_avoided_at_every_node_time(tmp_path):
