@@ -1,11 +1,13 @@
 """Optional C code generation of the compiled NLP, built with the machine's C compiler.
 
-CasADi writes the six functions into one C file; ``gcc -O0`` turns it into a shared
-library that CasADi loads with ``external``. On ``hemisphere`` the library evaluates the
-Lagrangian Hessian 2.4 times faster than the SX virtual machine (0.55 against 1.35 ms) and
-loads in about a millisecond, but the compiler needs some 14 s per problem structure
-(30 s at -O1), so it is opt-in (``solver.codegen: true``) and its result is cached beside
-the serialized functions. Without a compiler the SX virtual machine is used.
+CasADi writes the six functions into one C file; the templates (:mod:`avoidopt.nlp.template`)
+appear once each, inside loops over their instances, so the file stays small (about
+0.5 MB for ``hemisphere``) and ``gcc -O2`` builds it in 3-6 s. CasADi loads the library with
+``external``. On ``hemisphere`` it evaluates the Lagrangian Hessian in 0.10 ms against 1.16 ms
+in CasADi's virtual machine and the Jacobian in 0.05 against 0.48 ms; solves take 24 %
+less time and return the same iterates bit for bit (``-ffp-contract=off`` keeps gcc from
+fusing multiply-adds). It is opt-in (``solver.codegen: true``), built once per structure
+and kept in the cache entry; without a compiler the virtual machine is used.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ def build_library(nlp: CompiledNLP, target: Path) -> Path | None:
             gen.add(getattr(nlp, name))
         gen.generate(tmp + os.sep)
         out = Path(tmp) / LIBRARY
-        proc = subprocess.run([cc, "-O0", "-shared", "-fPIC", str(Path(tmp) / "avoidopt_nlp.c"),
+        proc = subprocess.run([cc, "-O2", "-ffp-contract=off", "-shared", "-fPIC", str(Path(tmp) / "avoidopt_nlp.c"),
                                "-o", str(out), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
             return None

@@ -227,10 +227,27 @@ class _Tape:
 _KIND_CODES = ["lin", "mul", "div", "pow", "abs", "unary", "if", "max", "min"]
 
 
-def assemble(tape: dict[str, np.ndarray]) -> tuple[ca.SX, ca.SX, ca.SX]:
+def _needed(tape: dict[str, np.ndarray], outputs: np.ndarray) -> np.ndarray:
+    """Indices of the operations the ``outputs`` depend on (ascending)."""
+    offsets, args = tape["offsets"].tolist(), tape["args"].tolist()
+    need = [False] * len(offsets[:-1])
+    for r in outputs.tolist():
+        if r >= 0:
+            need[r] = True
+    for op in range(len(need) - 1, -1, -1):
+        if need[op]:
+            for q in args[offsets[op]:offsets[op + 1]]:
+                if q >= 0:
+                    need[q] = True
+    return np.flatnonzero(need)
+
+
+def assemble(tape: dict[str, np.ndarray],
+             outputs: np.ndarray | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
     """SX of a tape's outputs, built level by level with one vector operation per kind.
 
-    Returns ``(x, p, outputs)``. A scalar SX operation from Python costs tens of
+    Returns ``(x, p, outputs)``; ``outputs`` defaults to the tape's, and only the
+    operations they need are built. A scalar SX operation from Python costs tens of
     microseconds, so translating node by node dominated the compile; here each level
     costs a handful of calls whatever its width.
     """
@@ -251,7 +268,10 @@ def assemble(tape: dict[str, np.ndarray]) -> tuple[ca.SX, ca.SX, ca.SX]:
 
     slots = pos(args)
     unary = list(_UNARY.values())
-    order = np.lexsort((tape["function"], kind, tape["level"]))
+    outputs = tape["outputs"] if outputs is None else np.asarray(outputs, dtype=np.int64)
+    needed = _needed(tape, outputs)
+    sub = np.lexsort((tape["function"][needed], kind[needed], tape["level"][needed]))
+    order = needed[sub]
     keys = np.stack([tape["level"][order], kind[order], tape["function"][order]], axis=1)
     starts = np.flatnonzero(np.any(np.diff(keys, axis=0) != 0, axis=1)) + 1
     for ops in np.split(order, starts):
@@ -277,7 +297,6 @@ def assemble(tape: dict[str, np.ndarray]) -> tuple[ca.SX, ca.SX, ca.SX]:
             else:
                 piece = _BINARY[name](*operands)
         work[(base + ops).tolist()] = piece
-    outputs = tape["outputs"]
     return x, p, (work[pos(outputs).tolist()] if len(outputs) else ca.SX(0, 1))
 
 
@@ -407,39 +426,24 @@ def from_tape(tape: dict[str, np.ndarray], variables: list[VarData], params: lis
               constraints: list[Any], objective: Any, sense: float) -> CompiledNLP:
     """The NLP of a tape whose outputs are ``f``, the bodies, lower and upper bounds.
 
-    Builds the SX, then the gradient, the constraint Jacobian and the lower triangle of
-    the Lagrangian Hessian, and the six CasADi functions.
+    The objective, constraints and their derivatives come from templates
+    (:mod:`avoidopt.nlp.template`); the bounds, which depend on parameters only, from
+    the flat SX of their part of the tape.
     """
+    from avoidopt.nlp.template import build_functions
+
     m = len(constraints)
-    x, p, out = assemble(tape)
-    f = sense * out[0]
-    empty = ca.SX(0, 1)
-    g, lower, upper = ((out[1:1 + m], out[1 + m:1 + 2 * m], out[1 + 2 * m:]) if m
-                       else (empty, empty, empty))
-    lam = ca.SX.sym("lam", m)
-    sigma = ca.SX.sym("sigma")
-    J = ca.jacobian(g, x)
-    grad = ca.gradient(f, x)
-    H = ca.tril(ca.hessian(sigma * f + ca.dot(lam, g), x)[0])
-    jr, jc = J.sparsity().get_triplet()
-    hr, hc = H.sparsity().get_triplet()
+    fns = build_functions(tape, len(variables), len(params), m, sense)
+    _, p, bounds = assemble(tape, tape["outputs"][1 + m:])
+    lower, upper = (bounds[:m], bounds[m:]) if m else (ca.SX(0, 1), ca.SX(0, 1))
     return CompiledNLP(
         variables=variables,
         constraints=constraints,
         params=params,
         objective=objective,
         sense=sense,
-        fn_f=ca.Function("f", [x, p], [f]),
-        fn_grad=ca.Function("grad_f", [x, p], [grad]),
-        fn_g=ca.Function("g", [x, p], [g]),
-        fn_jac=ca.Function("jac_g", [x, p], [J.nz[:]]),
-        fn_hess=ca.Function("hess_l", [x, p, sigma, lam], [H.nz[:]]),
         fn_bounds=ca.Function("bounds", [p], [lower, upper]),
-        jac_rows=np.asarray(jr, dtype=np.int32),
-        jac_cols=np.asarray(jc, dtype=np.int32),
-        hess_rows=np.asarray(hr, dtype=np.int32),
-        hess_cols=np.asarray(hc, dtype=np.int32),
         compile_s=0.0,
-        symbols={"x": x, "p": p, "f": f, "g": g},
         tape=tape,
+        **fns,
     )

@@ -48,7 +48,7 @@ def test_cache_off(monkeypatch, tmp_path):
 def test_codegen_library_matches_the_sx_machine(cache_dir):
     from avoidopt.scenario import load_scenario, scenario_with
 
-    # a short horizon keeps the C file small enough to compile in a few seconds
+    # a short horizon keeps the compile short
     base = scenario_with(load_scenario("hemisphere"), {"horizon": {"N": 8, "tf_s": 20.0}})
     sx = avoidopt.compile(base)
     assert sx.nlp.backend == "sx"
