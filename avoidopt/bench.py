@@ -22,7 +22,11 @@ from avoidopt.scenario import load_scenario, resolve_path
 
 def casadi_baseline(problem: AvoidanceProblem, options: dict[str, Any],
                     repeat: int) -> dict[str, Any]:
-    """Solve the compiled NLP with CasADi's bundled ``nlpsol("ipopt")`` from the same start."""
+    """Solve the compiled NLP with CasADi's bundled ``nlpsol("ipopt")`` from the same start.
+
+    nlpsol gets the flat SX of the same tape and forms its own derivatives, as it would for
+    a hand-written script.
+    """
     import casadi as ca
 
     nlp = problem.nlp
@@ -34,11 +38,13 @@ def casadi_baseline(problem: AvoidanceProblem, options: dict[str, Any],
         # CasADi's Ipopt takes no user scaling: hand it the NLP already scaled the way
         # Ipopt's user-scaling scales ours (x~ = s_x x, g~ = s_g g, f~ = s_f f)
         opts["nlp_scaling_method"] = "none"
+    # the flat SX of the same tape, as a hand-written CasADi script would give nlpsol
+    sym = nlp.expressions()
+    fg = ca.Function("fg", [sym["x"], sym["p"]], [sym["f"], sym["g"]])
     xs = ca.SX.sym("xs", nlp.n)
     ps = ca.SX.sym("p", len(nlp.params))
-    x = xs / ca.DM(sx)
-    f = so * nlp.fn_f(x, ps)
-    g = ca.DM(sg) * nlp.fn_g(x, ps)
+    f, g = fg(xs / ca.DM(sx), ps)
+    f, g = so * f, ca.DM(sg) * g
     solver = ca.nlpsol("baseline", "ipopt", {"x": xs, "p": ps, "f": f, "g": g},
                        {"ipopt": {**opts, "sb": "yes"}, "print_time": False})
     problem.initialise(problem.scenario.init)
@@ -83,34 +89,61 @@ def ipopt_breakdown(problem: AvoidanceProblem) -> dict[str, float]:
             "ipopt_other_share": max(0.0, 1.0 - linsolve - evaluation)}
 
 
-def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> dict[str, Any]:
-    """Benchmark one scenario; see the module docstring."""
-    path = resolve_path(ref)
-    scenario = load_scenario(path)
-    t = time.perf_counter()
-    problem = AvoidanceProblem(scenario)
-    total_compile_s = time.perf_counter() - t
-    solve_s, outside_share, iterations, status = [], [], None, None
+def _timed_solves(problem: AvoidanceProblem, repeat: int) -> dict[str, Any]:
+    solve_s, outside_share, sol = [], [], None
     for _ in range(repeat):
         sol = problem.solve()
         solve_s.append(sol.timings["solve_s"])
         outside_share.append(1.0 - sol.timings["callback_s"] / sol.timings["solve_s"])
-        iterations, status = sol.iterations, sol.status
+    assert sol is not None
+    return {"status": sol.status, "iterations": sol.iterations,
+            "solve_s": statistics.median(solve_s), "solve_min_s": min(solve_s),
+            "solve_max_s": max(solve_s), "ipopt_share": statistics.median(outside_share)}
+
+
+def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> dict[str, Any]:
+    """Benchmark one scenario; see the module docstring.
+
+    The problem is compiled for CasADi's virtual machine (``compile_s``) and solved
+    ``repeat`` times (``vm_solve_s``); where a C compiler exists the library is then built
+    (``codegen_s``, 0 when the cache had it) and the solves are repeated through it. The
+    figures without the ``vm_`` prefix are those of the last backend (``backend``).
+    """
+    from avoidopt.nlp import codegen
+    from avoidopt.nlp.cache import LIBRARY, default_cache_dir
+    from avoidopt.problem import structure_key
+    from avoidopt.scenario import scenario_with
+
+    path = resolve_path(ref)
+    scenario = scenario_with(load_scenario(path), {"solver": {"codegen": False}})
+    t = time.perf_counter()
+    problem = AvoidanceProblem(scenario)
+    total_compile_s = time.perf_counter() - t
+    vm = _timed_solves(problem, repeat)
     row: dict[str, Any] = {
         "scenario": Path(path).stem,
         "variables": problem.nlp.n,
         "constraints": problem.nlp.m,
-        "status": status,
-        "iterations": iterations,
         "build_s": problem.timings["build_s"],
         "compile_s": total_compile_s,
-        "solve_s": statistics.median(solve_s),
-        "solve_min_s": min(solve_s),
-        "solve_max_s": max(solve_s),
-        "ipopt_share": statistics.median(outside_share),
+        **vm,
+        "vm_solve_s": vm["solve_s"],
+        "codegen_s": None,
+        "backend": "sx",
         "repeat": repeat,
-        **ipopt_breakdown(problem),
     }
+    if codegen.compiler() is not None:
+        folder = default_cache_dir()
+        key = structure_key(scenario, problem.data.pvs)
+        target = (folder / key / LIBRARY if folder is not None and (folder / key).is_dir()
+                  else Path(tempfile.mkdtemp(prefix="avoidopt-")) / LIBRARY)
+        t = time.perf_counter()
+        library = target if target.is_file() else codegen.build_library(problem.nlp, target)
+        if library is not None:
+            row["codegen_s"] = time.perf_counter() - t
+            codegen.attach_library(problem.nlp, library)
+            row.update(_timed_solves(problem, repeat), backend="c")
+    row.update(ipopt_breakdown(problem))
     if baseline:
         options = {**DEFAULT_OPTIONS, **scenario.solver.ipopt}
         base = casadi_baseline(problem, options, repeat)

@@ -246,12 +246,21 @@ def bench(
         if as_json:
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK
-        cols = ["scenario", "variables", "constraints", "iterations", "compile_s", "solve_s",
-                "solve_min_s", "solve_max_s", "ipopt_share", "linsolve_share",
+        # shorter headings than the JSON keys, so the table fits a terminal
+        short = {"variables": "n", "constraints": "m", "iterations": "it",
+                 "vm_solve_s": "vm_s", "solve_s": "solve_s", "ipopt_share": "in_ipopt",
+                 "linsolve_share": "linsolve", "evaluation_share": "evals",
+                 "baseline_solve_s": "nlpsol_s", "baseline_iterations": "nlpsol_it",
+                 "ratio_to_baseline": "ratio"}
+        cols = ["scenario", "variables", "constraints", "iterations", "compile_s", "vm_solve_s",
+                "codegen_s", "backend", "solve_s", "range_s", "ipopt_share", "linsolve_share",
                 "evaluation_share"]
         if baseline:
             cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
-        _print_rows(f"avoidopt bench (median of {repeat})", rows, cols, digits=4)
+        shown = [{**{short.get(k, k): v for k, v in r.items()},
+                  "range_s": f"{r['solve_min_s']:.4f}-{r['solve_max_s']:.4f}"} for r in rows]
+        _print_rows(f"avoidopt bench (median of {repeat}; *_s in s, shares of a solve)", shown,
+                    [short.get(c, c) for c in cols], digits=4)
         return EXIT_OK
 
     _run(debug, body)

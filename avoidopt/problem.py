@@ -28,6 +28,7 @@ from avoidopt.errors import ScenarioError
 from avoidopt.nlp import CompiledNLP, IpoptResult, compile_model, load_into_model, solve_nlp
 from avoidopt.nlp import cache as nlp_cache
 from avoidopt.nlp import codegen as codegen_mod
+from avoidopt.nlp.codegen import attach_library
 from avoidopt.ocp import (
     OCPData,
     apply_reference,
@@ -173,8 +174,15 @@ class AvoidanceProblem:
         apply_reference(self.model)
         build_s = time.perf_counter() - t
         key = structure_key(self.scenario, tuple(pvs)) + ("-soft" if self.soft else "")
-        self.nlp: CompiledNLP = compile_cached(self.model, key, self.scenario.solver.codegen)
+        self.nlp, self._library = compile_cached(self.model, key, self.scenario.solver.codegen)
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
+
+    def _use_library(self) -> None:
+        """Switch to the C library once its background build has put it in place."""
+        if self._library is not None and self._library.is_file():
+            with contextlib.suppress(OSError, RuntimeError):
+                attach_library(self.nlp, self._library)
+            self._library = None
 
     @property
     def scene_pvs(self) -> tuple:
@@ -289,6 +297,7 @@ class AvoidanceProblem:
         """
         if x0 is not None or u0 is not None or t0_s is not None:
             self.set_state(x0, u0, t0_s)
+        self._use_library()
         if soft_fallback is None:
             soft_fallback = self.scenario.solver.soft_fallback and not self.soft
         inside = tuple(pv.name for pv in self.data.pvs if pv.gauge(self.x0[:3]) < 1.0)
@@ -485,24 +494,30 @@ def structure_key(scenario: Scenario, pvs: tuple | None = None) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
-def compile_cached(model: pyo.ConcreteModel, key: str, codegen: bool = False) -> CompiledNLP:
+def compile_cached(model: pyo.ConcreteModel, key: str,
+                   codegen: bool | str | None = None) -> tuple[CompiledNLP, Path | None]:
     """Load the compiled NLP from the on-disk cache, or compile and store it.
 
-    With ``codegen`` the NLP is evaluated through a generated C library, built once per
-    structure and kept in the cache entry (the SX virtual machine when no compiler exists).
+    ``codegen`` is the scenario's ``solver.codegen`` (see :mod:`avoidopt.nlp.codegen`):
+    with ``auto`` a cached C library is used at once, and after a cold compile one is
+    built in the background; with ``True`` it is built now if missing.
+
+    Returns:
+        The NLP, and the library being built in the background (None if none is).
     """
+    how = codegen_mod.mode(codegen)
     folder = nlp_cache.default_cache_dir()
     nlp = None
     if folder is not None:
-        nlp = nlp_cache.load(model, key, folder, lazy=codegen)
+        nlp = nlp_cache.load(model, key, folder, lazy=how != "off")
     if nlp is None:
         nlp = compile_model(model)
         if folder is not None:
             # a read-only or full cache folder costs speed, not correctness
             with contextlib.suppress(OSError):
                 nlp_cache.store(nlp, key, folder)
-    if codegen:
-        entry = (folder / key) if folder is not None and (folder / key).is_dir() else None
+    entry = folder / key if folder is not None and (folder / key).is_dir() else None
+    if how == "on" and nlp.backend != "c":
         library = entry / codegen_mod.LIBRARY if entry is not None else None
         if library is None or not library.is_file():
             with contextlib.suppress(OSError):
@@ -510,7 +525,13 @@ def compile_cached(model: pyo.ConcreteModel, key: str, codegen: bool = False) ->
                     nlp, library or Path(tempfile.mkdtemp(prefix="avoidopt-")) / "nlp.so")
         if library is not None and library.is_file():
             codegen_mod.attach_library(nlp, library)
-    return nlp
+    elif how == "auto" and nlp.backend != "c" and entry is not None:
+        library = entry / codegen_mod.LIBRARY
+        if library.is_file():
+            codegen_mod.attach_library(nlp, library)
+        elif codegen_mod.start_build(nlp, entry) or (entry / ".building").exists():
+            return nlp, library  # being built, here or by another process
+    return nlp, None
 
 
 def _velocity(x: np.ndarray) -> np.ndarray:

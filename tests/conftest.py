@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,12 @@ settings.register_profile("default", max_examples=300, deadline=None,
 settings.register_profile("thorough", max_examples=5000, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("default")
+
+# Scenarios that leave solver.codegen unset use CasADi's virtual machine in the tests:
+# the C library gives the same iterates bit for bit (tests/nlp/test_codegen.py), and a
+# background gcc per new structure would compete with the tests for this machine's two
+# cores. Subprocesses (CLI, notebooks) inherit this.
+os.environ.setdefault("AVOIDOPT_CODEGEN", "off")
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))

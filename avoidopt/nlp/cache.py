@@ -2,7 +2,8 @@
 
 A cache entry is a folder holding the recorded expression tape (flat numpy arrays, some
 hundred kB), the derivative sparsity patterns and the names of the Pyomo variables,
-parameters and constraints in NLP order; with code generation also the C library. Loading
+parameters and constraints in NLP order; with code generation also the C library
+(:mod:`avoidopt.nlp.codegen`). Loading
 it skips the Pyomo walk; the names tie the tape back to the freshly built Pyomo model, and
 any mismatch means a miss. The SX and its derivatives are rebuilt from the tape: that is
 as fast as reading CasADi's serialized functions (0.29 s for ``hemisphere``) and writing
@@ -26,11 +27,11 @@ import casadi as ca
 import numpy as np
 import pyomo.environ as pyo
 
-from avoidopt.nlp.compile import CompiledNLP, from_tape
+from avoidopt.nlp.compile import CompiledNLP, bounds_function, from_tape
 
-FUNCTION_NAMES = {"fn_f": "f", "fn_grad": "grad_f", "fn_g": "g", "fn_jac": "jac_g",
-                  "fn_hess": "hess_l", "fn_bounds": "bounds"}
-"""CasADi names of the compiled functions (also their symbols in the C library)."""
+COMPILED = {"fn_f": "f", "fn_grad": "grad_f", "fn_g": "g", "fn_jac": "jac_g",
+            "fn_hess": "hess_l"}
+"""The functions in the C library and their CasADi names (the library's symbols)."""
 LIBRARY = "nlp.so"
 """File name of the generated C library inside an entry."""
 _FORMAT = 2
@@ -123,10 +124,11 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
             return None
         sense = float(meta["sense"])
         if lazy and library.is_file():
-            fns = {name: ca.external(FUNCTION_NAMES[name], str(library)) for name in FUNCTION_NAMES}
+            fns = {name: ca.external(COMPILED[name], str(library)) for name in COMPILED}
             nlp = CompiledNLP(variables=variables, constraints=constraints, params=params,
-                              objective=objective, sense=sense, **fns, compile_s=0.0,
-                              tape=tape, backend="c", **sp)
+                              objective=objective, sense=sense, **fns,
+                              fn_bounds=bounds_function(tape, len(constraints)),
+                              compile_s=0.0, tape=tape, backend="c", **sp)
         else:
             nlp = from_tape(tape, variables, params, constraints, objective, sense)
     except (KeyError, OSError, ValueError, RuntimeError, IndexError):

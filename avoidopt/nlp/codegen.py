@@ -1,13 +1,19 @@
-"""Optional C code generation of the compiled NLP, built with the machine's C compiler.
+"""C code generation of the compiled NLP, built with the machine's C compiler.
 
-CasADi writes the six functions into one C file; the templates (:mod:`avoidopt.nlp.template`)
-appear once each, inside loops over their instances, so the file stays small (about
-0.5 MB for ``hemisphere``) and ``gcc -O2`` builds it in 3-6 s. CasADi loads the library with
-``external``. On ``hemisphere`` it evaluates the Lagrangian Hessian in 0.10 ms against 1.16 ms
-in CasADi's virtual machine and the Jacobian in 0.05 against 0.48 ms; solves take 24 %
-less time and return the same iterates bit for bit (``-ffp-contract=off`` keeps gcc from
-fusing multiply-adds). It is opt-in (``solver.codegen: true``), built once per structure
-and kept in the cache entry; without a compiler the virtual machine is used.
+CasADi writes the five derivative functions into one C file; the templates
+(:mod:`avoidopt.nlp.template`) appear once each, inside loops over their instances, so the
+file stays small (about 0.5 MB for ``hemisphere``) and ``gcc -O2`` builds it in a few
+seconds. CasADi loads the library with ``external``. On ``hemisphere`` it evaluates the
+Lagrangian Hessian in 0.10 ms against 1.16 ms in CasADi's virtual machine and the Jacobian
+in 0.05 against 0.48 ms; solves take about a quarter less time and return the same iterates
+bit for bit (``-ffp-contract=off`` keeps gcc from fusing multiply-adds). The bounds, which
+depend on parameters only and are evaluated once per solve, stay in the virtual machine.
+
+``solver.codegen``: ``auto`` (the default) builds the library in a detached process after
+a cold compile and switches to it once it is there (this and later processes); ``true``
+builds it at once; ``false`` never. When a scenario does not say, ``$AVOIDOPT_CODEGEN``
+(``auto``, ``on``, ``off``) decides. Without a compiler, or with the cache off for
+``auto``, the virtual machine is used.
 """
 
 from __future__ import annotations
@@ -15,18 +21,49 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
 
-from avoidopt.nlp.cache import FUNCTION_NAMES, LIBRARY
+from avoidopt.nlp import _build
+from avoidopt.nlp.cache import COMPILED, LIBRARY
 from avoidopt.nlp.compile import CompiledNLP
+
+STALE_BUILD_S = 600.0
+"""A build marker older than this (s) belongs to a builder that died; it is ignored."""
+
+
+def mode(setting: bool | str | None) -> str:
+    """``on``, ``auto`` or ``off`` for a scenario's ``solver.codegen``.
+
+    An unset value (None) takes ``$AVOIDOPT_CODEGEN`` (``on``, ``auto`` or ``off``), else
+    ``auto``.
+    """
+    if setting is True:
+        return "on"
+    if setting is False:
+        return "off"
+    if setting is None:
+        env = os.environ.get("AVOIDOPT_CODEGEN", "").strip().lower()
+        if env in ("on", "auto", "off"):
+            return env
+    return "auto"
 
 
 def compiler() -> str | None:
     """The C compiler to use (``$CC`` or gcc), or None when there is none."""
     return shutil.which(os.environ.get("CC", "gcc"))
+
+
+def _source(nlp: CompiledNLP, folder: Path) -> Path:
+    gen = ca.CodeGenerator("avoidopt_nlp.c", {"with_header": False})
+    for name in COMPILED:
+        gen.add(getattr(nlp, name))
+    gen.generate(str(folder) + os.sep)
+    return folder / "avoidopt_nlp.c"
 
 
 def build_library(nlp: CompiledNLP, target: Path) -> Path | None:
@@ -40,23 +77,48 @@ def build_library(nlp: CompiledNLP, target: Path) -> Path | None:
         return None
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        gen = ca.CodeGenerator("avoidopt_nlp.c", {"with_header": False})
-        for name in FUNCTION_NAMES:
-            gen.add(getattr(nlp, name))
-        gen.generate(tmp + os.sep)
+        src = _source(nlp, Path(tmp))
         out = Path(tmp) / LIBRARY
-        proc = subprocess.run([cc, "-O2", "-ffp-contract=off", "-shared", "-fPIC", str(Path(tmp) / "avoidopt_nlp.c"),
-                               "-o", str(out), "-lm"], capture_output=True, text=True)
+        proc = subprocess.run([cc, *_build.FLAGS, str(src), "-o", str(out), "-lm"],
+                              capture_output=True, text=True)
         if proc.returncode != 0:
             return None
         os.replace(out, target)
     return target
 
 
+def start_build(nlp: CompiledNLP, entry: Path) -> bool:
+    """Start building ``entry``'s library in a detached process.
+
+    Returns False when there is no compiler or another process is already building it.
+    """
+    cc = compiler()
+    if cc is None or (entry / LIBRARY).is_file():
+        return False
+    marker = entry / ".building"
+    try:
+        if marker.exists() and time.time() - marker.stat().st_mtime > STALE_BUILD_S:
+            marker.unlink(missing_ok=True)
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except OSError:  # being built, or the entry is gone or read-only
+        return False
+    os.close(fd)
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=entry))
+        src = _source(nlp, tmp)
+        subprocess.Popen([sys.executable, _build.__file__, cc, str(src), str(entry / LIBRARY),
+                          str(marker)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, start_new_session=True, cwd=tmp)
+    except OSError:
+        marker.unlink(missing_ok=True)
+        return False
+    return True
+
+
 def attach_library(nlp: CompiledNLP, library: Path) -> None:
     """Evaluate the NLP through the compiled library from now on."""
     if nlp.backend == "c":
         return
-    for name in FUNCTION_NAMES:
+    for name in COMPILED:
         setattr(nlp, name, ca.external(getattr(nlp, name).name(), str(library)))
     nlp.backend = "c"

@@ -434,16 +434,21 @@ def from_tape(tape: dict[str, np.ndarray], variables: list[VarData], params: lis
 
     m = len(constraints)
     fns = build_functions(tape, len(variables), len(params), m, sense)
-    _, p, bounds = assemble(tape, tape["outputs"][1 + m:])
-    lower, upper = (bounds[:m], bounds[m:]) if m else (ca.SX(0, 1), ca.SX(0, 1))
     return CompiledNLP(
         variables=variables,
         constraints=constraints,
         params=params,
         objective=objective,
         sense=sense,
-        fn_bounds=ca.Function("bounds", [p], [lower, upper]),
+        fn_bounds=bounds_function(tape, m),
         compile_s=0.0,
         tape=tape,
         **fns,
     )
+
+
+def bounds_function(tape: dict[str, np.ndarray], m: int) -> ca.Function:
+    """``bounds(p) -> (lbg, ubg)`` from the flat SX of the bound outputs of the tape."""
+    _, p, bounds = assemble(tape, tape["outputs"][1 + m:])
+    lower, upper = (bounds[:m], bounds[m:]) if m else (ca.SX(0, 1), ca.SX(0, 1))
+    return ca.Function("bounds", [p], [lower, upper])

@@ -150,9 +150,12 @@ class Solver(Frozen):
     the primal form ||H (p - c)||^2 >= 1."""
     ipopt: dict[str, str | int | float] = Field(default_factory=dict)
     """Ipopt options overriding avoidopt's defaults."""
-    codegen: bool = False
-    """Evaluate the NLP through generated C compiled with the machine's gcc (built once per
-    problem structure and cached; about 14 s for hemisphere, 2.4x faster Hessians)."""
+    codegen: bool | Literal["auto"] | None = None
+    """Evaluate the NLP through generated C built with the machine's gcc, once per problem
+    structure and kept in the cache (a few seconds; Hessians 10x faster, identical
+    iterates): ``auto`` builds it in the background and switches when it is ready, ``true``
+    builds it at once, ``false`` keeps CasADi's virtual machine. Unset: ``$AVOIDOPT_CODEGEN``
+    (``auto``, ``on``, ``off``), else ``auto``."""
     max_wall_time_s: float | None = Field(None, gt=0.0)
     """Real-time limit per solve (s); a solve that hits it ends with status ``time_limit``."""
     soft_fallback: bool = True

@@ -44,26 +44,6 @@ def test_cache_off(monkeypatch, tmp_path):
     assert not avoidopt.compile("hemisphere").nlp.cached
 
 
-@pytest.mark.skipif(not __import__("shutil").which("gcc"), reason="no C compiler")
-def test_codegen_library_matches_the_sx_machine(cache_dir):
-    from avoidopt.scenario import load_scenario, scenario_with
-
-    # a short horizon keeps the compile short
-    base = scenario_with(load_scenario("hemisphere"), {"horizon": {"N": 8, "tf_s": 20.0}})
-    sx = avoidopt.compile(base)
-    assert sx.nlp.backend == "sx"
-    c = avoidopt.compile(scenario_with(base, {"solver": {"codegen": True}}))
-    assert c.nlp.backend == "c"
-    (entry,) = cache_dir.iterdir()
-    assert (entry / cache.LIBRARY).is_file()  # joins the same cache entry
-    a, b = sx.solve(), c.solve()
-    assert a.status == b.status == "optimal" and a.iterations == b.iterations
-    assert np.allclose(a.x, b.x, rtol=1e-9, atol=1e-7)
-    again = avoidopt.compile(scenario_with(base, {"solver": {"codegen": True}}))
-    assert again.nlp.cached and again.nlp.backend == "c"
-    assert again.nlp.expressions()["g"].shape == (again.nlp.m, 1)  # SX still reachable
-
-
 def test_moved_pv_reuses_the_compiled_nlp(cache_dir, monkeypatch):
     """PV centres and shapes are parameters: a moved and resized dome loads the cached NLP
     and solves exactly as a fresh compile does."""

@@ -1,0 +1,38 @@
+"""Build a generated C file into the cache entry's library, detached from the caller.
+
+Run as ``python _build.py CC SOURCE TARGET MARKER`` by :func:`avoidopt.nlp.codegen.start_build`.
+It imports nothing from avoidopt, so it starts at once; the library is renamed into place
+whole, and the source folder and the marker are removed whatever happens.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+
+def main(cc: str, source: str, target: str, marker: str) -> int:
+    src = Path(source)
+    out = src.with_suffix(".so")
+    try:
+        proc = subprocess.run([cc, *FLAGS, str(src), "-o", str(out), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode == 0:
+            os.replace(out, target)
+        return proc.returncode
+    except OSError:
+        return 1
+    finally:
+        shutil.rmtree(src.parent, ignore_errors=True)
+        Path(marker).unlink(missing_ok=True)
+
+
+FLAGS = ["-O2", "-ffp-contract=off", "-shared", "-fPIC"]
+"""gcc flags: optimised, but no fused multiply-adds, so the library computes exactly what
+CasADi's virtual machine computes."""
+
+if __name__ == "__main__":
+    sys.exit(main(*sys.argv[1:5]))
