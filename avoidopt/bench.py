@@ -164,6 +164,8 @@ def _hemisphere_base() -> dict[str, Any]:
 def _timed_case(data: dict[str, Any], label: str, repeat: int) -> dict[str, Any]:
     from avoidopt.scenario import validate_scenario
 
+    # CasADi's virtual machine throughout, so that every row measures the same backend
+    data = {**data, "solver": {**data.get("solver", {}), "codegen": False}}
     t = time.perf_counter()
     scenario = validate_scenario(data, f"<{label}>")
     load_s = time.perf_counter() - t
@@ -183,6 +185,8 @@ def _timed_case(data: dict[str, Any], label: str, repeat: int) -> dict[str, Any]
 
 def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
     """The three scaling tables of issue 3, on generated variants of ``hemisphere``.
+
+    Every case runs on CasADi's virtual machine (no C library), so rows compare.
 
     * reachable PVs 1, 2, 5, 10, 20: the dome plus boxes of a city grid placed within reach
       beside the path;
