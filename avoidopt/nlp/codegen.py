@@ -2,7 +2,7 @@
 
 CasADi writes the five derivative functions into one C file; the templates
 (:mod:`avoidopt.nlp.template`) appear once each, inside loops over their instances, so the
-file stays small (about 0.5 MB for ``hemisphere``) and ``gcc -O2`` builds it in a few
+file stays small (about 0.5 MB for ``hemisphere``) and ``gcc -O1`` builds it in a few
 seconds. CasADi loads the library with ``external``. On ``hemisphere`` it evaluates the
 Lagrangian Hessian in 0.10 ms against 1.16 ms in CasADi's virtual machine and the Jacobian
 in 0.05 against 0.48 ms; solves take about a quarter less time and return the same iterates

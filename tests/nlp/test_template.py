@@ -41,7 +41,8 @@ def test_templated_functions_equal_the_flat_graph(name):
             want = np.asarray(fn(*args)).ravel()
             got = np.asarray(getattr(nlp, key)(*args)).ravel()
             assert got.shape == want.shape, key
-            assert np.allclose(got, want, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(want).max())), key
+            scale = max(1.0, np.abs(want).max())
+            assert np.allclose(got, want, rtol=1e-12, atol=1e-12 * scale), key
 
 
 def test_intervals_share_one_template():
