@@ -61,7 +61,8 @@ class _Tape:
     so all operations of one level can be evaluated together.
 
     Nodes are memoised on identity, so a shared sub-expression (a named Pyomo
-    Expression, one RK4 stage feeding eight continuity rows) is one operation.
+    Expression, a Runge-Kutta stage feeding the continuity rows of its interval) is one
+    operation.
     """
 
     def __init__(self) -> None:
@@ -87,26 +88,23 @@ class _Tape:
             self.consts.append(value)
         return -(3 * k + 3)
 
-    def _var(self, node) -> int:
-        k = self.var_index.get(id(node))
+    @staticmethod
+    def _intern(node, index: dict[int, int], items: list, code: int) -> int:
+        """Reference of a variable (``code`` 1) or parameter (2), numbered on first sight."""
+        k = index.get(id(node))
         if k is None:
-            k = self.var_index[id(node)] = len(self.vars)
-            self.vars.append(node)
-        return -(3 * k + 1)
-
-    def _param(self, node) -> int:
-        k = self.param_index.get(id(node))
-        if k is None:
-            k = self.param_index[id(node)] = len(self.params)
-            self.params.append(node)
-        return -(3 * k + 2)
+            k = index[id(node)] = len(items)
+            items.append(node)
+        return -(3 * k + code)
 
     def leaf(self, node) -> int:
         """Reference of a variable, parameter or constant leaf."""
+        param = (node, self.param_index, self.params, 2)
         if isinstance(node, VarData):
-            return self._param(node) if node.fixed else self._var(node)
+            return self._intern(*param) if node.fixed else self._intern(
+                node, self.var_index, self.vars, 1)
         if isinstance(node, ParamData) and node.parent_component().mutable:
-            return self._param(node)
+            return self._intern(*param)
         if node.is_constant() or isinstance(node, ParamData):
             return self.const(float(pyo.value(node)))
         raise CompileError(f"unsupported leaf {node!r} of type {type(node).__name__}")

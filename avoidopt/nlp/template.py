@@ -3,7 +3,7 @@
 A multiple-shooting NLP repeats itself: the continuity rows of every interval compute the
 same expression of different variables, and so do the exclusion rows of every node. Here
 the rows of the tape are grouped into *blocks* (rows that share an operation belong to the
-same block, so the eight continuity rows of one interval, which share its RK4 stages, are
+same block, so the six continuity rows of one interval, which share its Runge-Kutta stages, are
 one block), and blocks that compute the same expression of different leaves share one
 *template*. Each template is written once as SX, with its Jacobian and its Lagrangian
 Hessian in its own variables; the NLP's functions are CasADi MX graphs that gather every

@@ -54,7 +54,7 @@ def test_intervals_share_one_template():
     for t in found:
         first = {names[id(nlp.constraints[r])] for r in t.rows[0]}
         by_rows[frozenset(first)] = len(t.rows)
-    # the continuity rows of one interval share its RK4 stages: one block per interval, and
+    # the continuity rows of one interval share its Runge-Kutta stages: one block per interval, and
     # every interval computes the same expression of its own variables
     assert by_rows[frozenset({"continuity"})] == N
     assert sum(len(t.rows) for t in found) < nlp.m  # blocks, not rows
