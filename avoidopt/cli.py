@@ -131,7 +131,8 @@ def solve(
                       f"{record['sizes']['variables']} / {record['sizes']['constraints']}")
             tm = record["timings"]
             t.add_row("build / compile / solve (s)",
-                      f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}")
+                      f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}"
+                      + (" (C library)" if record.get("backend") == "c" else ""))
             for pv in record["prohibited_volumes"]:
                 deep = pv["penetration_m_lower_bound"]
                 t.add_row(f"min gauge {pv['name']}", f"{pv['min_gauge']:.6f}" +

@@ -127,6 +127,9 @@ class Solution:
     """Largest exclusion slack per PV (gauge units) when the soft problem was solved."""
     problem: AvoidanceProblem | None = field(default=None, repr=False)
     """The compiled problem this solution belongs to (the soft one after a fallback)."""
+    backend: str = "sx"
+    """How the NLP's functions were evaluated: ``sx`` (CasADi's virtual machine) or ``c``
+    (the generated library); the iterates are the same either way."""
 
     @property
     def is_optimal(self) -> bool:
@@ -455,7 +458,8 @@ class AvoidanceProblem:
         return Solution(res.status, res.message, res.iterations, res.objective, d.t_s, x, u,
                         u_f, self.x_ref.copy(), y, eta, init, timings, res,
                         nlp_id=id(self.nlp), t0_s=self.t0_s, x0=self.x0.copy(),
-                        u0=self.u0.copy(), slack=slack, problem=self)
+                        u0=self.u0.copy(), slack=slack, problem=self,
+                        backend=self.nlp.backend)
 
 
 def _code_fingerprint() -> str:

@@ -58,6 +58,7 @@ def test_solve_paper_scenarios_end_to_end(name, tmp_path):
                 "prohibited_volumes", "versions", "certificate"):
         assert key in rec
     assert set(rec["timings"]) >= {"build_s", "compile_s", "solve_s"}
+    assert rec["backend"] == "sx"  # the tests evaluate on the virtual machine (conftest)
     assert len(rec["scenario"]["hash"]) == 64
     assert rec["certificate"]["passed"]
     _check_record_independently(rec)

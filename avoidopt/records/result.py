@@ -89,6 +89,7 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
         "objective": sol.objective,
         "init": sol.init,
         "timings": {k: float(v) for k, v in sol.timings.items()},
+        "backend": sol.backend,
         "sizes": {"variables": nlp.n, "constraints": nlp.m, "parameters": len(nlp.params),
                   "jacobian_nonzeros": len(nlp.jac_rows), "hessian_nonzeros": len(nlp.hess_rows)},
         "horizon": {"N": problem.data.N, "dt_s": problem.data.dt_s,

@@ -43,6 +43,7 @@ def test_library_gives_the_same_iterates_bit_for_bit(cache_dir):
     (entry,) = cache_dir.iterdir()
     assert (entry / cache.LIBRARY).is_file()  # joins the same cache entry
     a, b = vm.solve(), c.solve()
+    assert (a.backend, b.backend) == ("sx", "c")
     assert a.status == b.status == "optimal" and a.iterations == b.iterations
     assert np.array_equal(a.x, b.x) and np.array_equal(a.u, b.u)
     again = avoidopt.compile(_short(codegen=True))
