@@ -373,7 +373,7 @@ class CompiledNLP:
 
     def param_values(self) -> np.ndarray:
         """Current values of the parameters, read from the Pyomo model."""
-        return np.array([float(pyo.value(p)) for p in self.params])
+        return np.array([p.value for p in self.params], dtype=float)
 
     def primal_values(self) -> np.ndarray:
         """Current values of the variables (NaN where unset)."""
@@ -381,8 +381,9 @@ class CompiledNLP:
 
     def variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Current variable bounds (infinite where absent)."""
-        lb = np.array([-np.inf if v.lb is None else float(v.lb) for v in self.variables])
-        ub = np.array([np.inf if v.ub is None else float(v.ub) for v in self.variables])
+        bounds = [v.bounds for v in self.variables]  # one Pyomo call per variable
+        lb = np.array([-np.inf if lo is None else lo for lo, _ in bounds], dtype=float)
+        ub = np.array([np.inf if up is None else up for _, up in bounds], dtype=float)
         return lb, ub
 
     def constraint_bounds(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

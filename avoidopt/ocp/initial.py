@@ -24,12 +24,12 @@ def apply_reference(m: pyo.ConcreteModel) -> None:
     N = m.I.last()
     for i in m.I:
         for s in STATE_NAMES:
-            m.x[i, s].set_value(pyo.value(m.x_ref[i, s]), skip_validation=True)
+            m.x[i, s].set_value(m.x_ref[i, s].value, skip_validation=True)
     for k in m.K:
         for c in INPUT_NAMES:
-            m.u[k, c].set_value(pyo.value(m.u_ref[k, c]), skip_validation=True)
+            m.u[k, c].set_value(m.u_ref[k, c].value, skip_validation=True)
     for c in INPUT_NAMES:
-        m.u_f[c].set_value(pyo.value(m.u_ref[N - 1, c]), skip_validation=True)
+        m.u_f[c].set_value(m.u_ref[N - 1, c].value, skip_validation=True)
     _zero_duals(m)
 
 
