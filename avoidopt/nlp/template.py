@@ -192,7 +192,7 @@ def build_functions(tape: dict[str, np.ndarray], n_x: int, n_p: int, m: int,
         mult = ca.SX.sym("l", out.shape[0])
         jac = ca.jacobian(out, zv)
         hess = ca.tril(ca.hessian(ca.dot(mult, out), zv)[0]) if var_in else ca.SX(0, 0)
-        leaf_pos = pos(np.array(t.leaves, dtype=np.int64).reshape(n_inst, -1))  # inst x in
+        leaf_pos = pos(np.array(t.leaves, dtype=np.int64).reshape(n_inst, len(t.leaf_kinds)))
         rows = np.array(t.rows, dtype=np.int64).reshape(n_inst, -1)  # inst x out
         Z = ca.reshape(leaves[leaf_pos.ravel().tolist()], len(t.leaf_kinds), n_inst)
         L = ca.reshape(lam_ext[rows.ravel().tolist()], rows.shape[1], n_inst)
