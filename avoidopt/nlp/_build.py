@@ -14,15 +14,21 @@ import sys
 from pathlib import Path
 
 
+def compile_library(cc: str, source: Path, out: Path) -> bool:
+    """Compile ``source`` into the shared library ``out``; whether it worked."""
+    proc = subprocess.run([cc, *FLAGS, str(source), "-o", str(out), "-lm"],
+                          capture_output=True, text=True)
+    return proc.returncode == 0
+
+
 def main(cc: str, source: str, target: str, marker: str) -> int:
     src = Path(source)
     out = src.with_suffix(".so")
     try:
-        proc = subprocess.run([cc, *FLAGS, str(src), "-o", str(out), "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode == 0:
-            os.replace(out, target)
-        return proc.returncode
+        if not compile_library(cc, src, out):
+            return 1
+        os.replace(out, target)
+        return 0
     except OSError:
         return 1
     finally:

@@ -79,9 +79,7 @@ def build_library(nlp: CompiledNLP, target: Path) -> Path | None:
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         src = _source(nlp, Path(tmp))
         out = Path(tmp) / LIBRARY
-        proc = subprocess.run([cc, *_build.FLAGS, str(src), "-o", str(out), "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
+        if not _build.compile_library(cc, src, out):
             return None
         os.replace(out, target)
     return target

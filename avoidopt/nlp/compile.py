@@ -225,6 +225,15 @@ class _Tape:
 _KIND_CODES = ["lin", "mul", "div", "pow", "abs", "unary", "if", "max", "min"]
 
 
+def leaf_slots(refs: np.ndarray, n_x: int, n_p: int) -> np.ndarray:
+    """Position of each leaf reference (< 0) in the vector ``[x; p; consts]``.
+
+    Entries for operation references (>= 0) are meaningless.
+    """
+    kind, k = (-refs - 1) % 3, (-refs - 1) // 3
+    return np.where(kind == 0, k, np.where(kind == 1, n_x + k, n_x + n_p + k))
+
+
 def _needed(tape: dict[str, np.ndarray], outputs: np.ndarray) -> np.ndarray:
     """Indices of the operations the ``outputs`` depend on (ascending)."""
     offsets, args = tape["offsets"].tolist(), tape["args"].tolist()
@@ -260,9 +269,7 @@ def assemble(tape: dict[str, np.ndarray],
     size = work.shape[0]
 
     def pos(refs: np.ndarray) -> np.ndarray:
-        leaf, k = (-refs - 1) % 3, (-refs - 1) // 3
-        return np.where(refs >= 0, base + refs,
-                        np.where(leaf == 0, k, np.where(leaf == 1, n_x + k, n_x + n_p + k)))
+        return np.where(refs >= 0, base + refs, leaf_slots(refs, n_x, n_p))
 
     slots = pos(args)
     unary = list(_UNARY.values())

@@ -13,8 +13,8 @@ where blocks overlap).
 
 Compared with one flat SX graph, differentiation costs a few templates instead of the
 whole NLP, and the generated C code is some hundred kB instead of several MB, so gcc
-builds it with optimisation in about two seconds (on ``hemisphere``: Hessian 1.05 ms in the
-SX virtual machine, 0.10 ms compiled). Values agree with the flat graph to rounding.
+builds it with optimisation in 3-5 s (on ``hemisphere``: Hessian 1.16 ms in CasADi's
+virtual machine, 0.10 ms compiled). Values agree with the flat graph to rounding.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from avoidopt.nlp.compile import _KIND_CODES, assemble
+from avoidopt.nlp.compile import _KIND_CODES, assemble, leaf_slots
 
 _LIN = _KIND_CODES.index("lin")
 
@@ -177,10 +177,6 @@ def build_functions(tape: dict[str, np.ndarray], n_x: int, n_p: int, m: int,
     lam_ext = ca.vertcat(lam, sense * sigma)
     leaves = ca.vertcat(x, p, ca.DM(consts))
 
-    def pos(q: np.ndarray) -> np.ndarray:
-        leaf, k = (-q - 1) % 3, (-q - 1) // 3
-        return np.where(leaf == 0, k, np.where(leaf == 1, n_x + k, n_x + n_p + k))
-
     g_parts, g_rows = [], []
     j_parts, j_rows, j_cols = [], [], []
     h_parts, h_rows, h_cols = [], [], []
@@ -192,7 +188,8 @@ def build_functions(tape: dict[str, np.ndarray], n_x: int, n_p: int, m: int,
         mult = ca.SX.sym("l", out.shape[0])
         jac = ca.jacobian(out, zv)
         hess = ca.tril(ca.hessian(ca.dot(mult, out), zv)[0]) if var_in else ca.SX(0, 0)
-        leaf_pos = pos(np.array(t.leaves, dtype=np.int64).reshape(n_inst, len(t.leaf_kinds)))
+        leaf_pos = leaf_slots(np.array(t.leaves, dtype=np.int64).reshape(
+            n_inst, len(t.leaf_kinds)), n_x, n_p)
         rows = np.array(t.rows, dtype=np.int64).reshape(n_inst, -1)  # inst x out
         Z = ca.reshape(leaves[leaf_pos.ravel().tolist()], len(t.leaf_kinds), n_inst)
         L = ca.reshape(lam_ext[rows.ravel().tolist()], rows.shape[1], n_inst)
