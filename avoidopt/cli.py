@@ -88,6 +88,10 @@ def _summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, Any]:
         "sizes": record["sizes"],
         "min_gauge": {pv["name"]: pv["min_gauge"] for pv in record["prohibited_volumes"]},
         "certificate_passed": record["certificate"]["passed"],
+        "clearance_m": {"asked": record["safety"]["margin_m"],
+                        "achieved": record["certificate"]["clearance"]["achieved_m"],
+                        "pvs": {k: v["min_m"] for k, v in
+                                record["certificate"]["clearance"]["pvs"].items()}},
         "between_nodes_min_gauge": {k: v["min_gauge"] for k, v in
                                     record["certificate"]["between_nodes"]["pvs"].items()},
         "files": {k: str(v) for k, v in paths.items()},
@@ -133,13 +137,19 @@ def solve(
             t.add_row("build / compile / solve (s)",
                       f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}"
                       + (" (C library)" if record.get("backend") == "c" else ""))
+            cl = record["certificate"]["clearance"]
             for pv in record["prohibited_volumes"]:
                 deep = pv["penetration_m_lower_bound"]
-                t.add_row(f"min gauge {pv['name']}", f"{pv['min_gauge']:.6f}" +
+                c = cl["pvs"][pv["name"]]
+                t.add_row(f"{pv['name']}" + ("" if pv.get("in_model", True) else " (culled)"),
+                          f"min gauge {pv['min_gauge']:.4f}, clearance "
+                          f"{'' if c['exact'] else '>= '}{c['min_m']:.1f} m ({c['where']})" +
                           (f" (inside by at least {deep:.1f} m)" if deep > 0 else ""))
+            t.add_row("clearance asked / achieved (m)",
+                      f"{cl['margin_m']:.1f} / {cl['achieved_m']:.1f}"
+                      + ("" if cl["passed"] else " - TOO CLOSE"))
             bn = record["certificate"]["between_nodes"]
-            t.add_row("certificate (nodes, terminal ray" +
-                      (", between nodes)" if bn["enforced"] else ")"),
+            t.add_row("certificate (clearance, steady flight, dynamics, limits)",
                       "passed" if summary["certificate_passed"] else "FAILED")
             worst = min(bn["pvs"].items(), key=lambda kv: kv[1]["min_gauge"], default=None)
             if worst is not None:
@@ -149,7 +159,9 @@ def solve(
                           + ("" if bn["passed"] else " - ENTERS"))
             t.add_row("result", str(paths["result"]))
             out.print(t)
-        return EXIT_OK if record["status"] == "optimal" else EXIT_NOT_OPTIMAL
+        # an optimal status is not a safe plan: exit 0 needs the certificate as well
+        safe = record["status"] == "optimal" and record["certificate"]["passed"]
+        return EXIT_OK if safe else EXIT_NOT_OPTIMAL
 
     _run(debug, body)
 
@@ -270,10 +282,13 @@ def bench(
 @app.command()
 def verify(
     record_file: Annotated[Path, typer.Argument(help="A result.json or episode.json.")],
+    scenario: Annotated[str | None, typer.Option(
+        "--scenario", "-s", help="Check against this scenario's own PVs, aircraft and "
+                                 "clearance instead of the record's.")] = None,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
-    """Re-check a record on its own: nodes, terminal ray, between nodes, dynamics, bounds."""
+    """Re-check a record on its own: clearance, steady flight, dynamics, bounds, rates."""
 
     def body() -> int:
         from avoidopt.verify import certify, check_episode
@@ -282,7 +297,8 @@ def verify(
         record = _read_record(record_file)
         episode = record.get("kind") == "episode"
         try:
-            cert = check_episode(record) if episode else certify(record)
+            cert = (check_episode(record, scenario=scenario) if episode
+                    else certify(record, scenario=scenario))
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise InputError([InputProblem(label, "", f"not a complete "
                                            f"{'episode' if episode else 'result'} record "
@@ -291,34 +307,61 @@ def verify(
             print(json.dumps({"file": label, "passed": cert["passed"], "certificate": cert},
                              indent=1))
         else:
-            t = Table(title=f"avoidopt verify {label}")
-            for c in ("check", "figure", "result"):
-                t.add_column(c)
-            if episode:
-                for name, v in cert["flown"].items():
-                    t.add_row(f"flown {name}", f"min gauge {v['min_gauge']:.6f}",
-                              "pass" if v["passed"] else "FAIL")
-            else:
-                for part in ("nodes", "terminal_ray"):
-                    for name, v in cert[part].items():
-                        t.add_row(f"{part} {name}", f"min gauge {v['min_gauge']:.6f}",
-                                  "pass" if v["passed"] else "FAIL")
-                bn = cert["between_nodes"]
-                for name, v in bn["pvs"].items():
-                    t.add_row(f"between nodes {name}" + ("" if bn["enforced"] else
-                                                         " (not enforced)"),
-                              f"min gauge {v['min_gauge']:.6f}",
-                              "pass" if v["passed"] else "FAIL")
-                for name, v in cert.get("limits", {}).items():
-                    if isinstance(v, dict):
-                        t.add_row(name.replace("_", " "),
-                                  f"max violation {v['max_violation']:.2e} {v['where']}",
-                                  "pass" if v["passed"] else "FAIL")
-            t.add_row("all", "", "PASSED" if cert["passed"] else "FAILED")
-            out.print(t)
+            out.print(_verify_table(label, cert, episode))
         return EXIT_OK if cert["passed"] else EXIT_NOT_OPTIMAL
 
     _run(debug, body)
+
+
+def _verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
+    """The table ``avoidopt verify`` prints."""
+    t = Table(title=f"avoidopt verify {label}")
+    for c in ("check", "figure", "result"):
+        t.add_column(c)
+
+    def row(check: str, figure: str, passed: bool) -> None:
+        t.add_row(check, figure, "pass" if passed else "FAIL")
+
+    if episode:
+        for name, v in cert["flown"].items():
+            row(f"flown {name}", f"min gauge {v['min_gauge']:.6f}", v["passed"])
+        for name, v in cert.get("clearance", {}).items():
+            row(f"flown {name} (scenario)", f"distance >= {v['min_m']:.2f} m", v["passed"])
+    else:
+        sc = cert.get("scenario")
+        if sc is not None:
+            row("scenario PVs in the record", f"{sc['pvs'] - len(sc['missing_from_record'])} of "
+                f"{sc['pvs']}" + (f"; missing {', '.join(sc['missing_from_record'])}"
+                                  if sc["missing_from_record"] else ""),
+                not sc["missing_from_record"])
+            row("initial state and horizon as in the scenario", "",
+                sc["initial_state_matches"] and sc["horizon_matches"])
+        for part in ("nodes", "terminal_ray"):
+            for name, v in cert.get(part, {}).items():
+                row(f"{part.replace('_', ' ')} {name}", f"min gauge {v['min_gauge']:.6f}",
+                    v["passed"])
+        cl = cert["clearance"]
+        for name, v in cl["pvs"].items():
+            row(f"clearance {name}", f"{'' if v['exact'] else '>= '}{v['min_m']:.2f} m at "
+                f"{v['where']} (asked {cl['margin_m']:.2f} m)", v["passed"])
+        st = cert["steady"]
+        worst = max(abs(st["gamma_dot_rps"]), abs(st["chi_dot_rps"]), abs(st["V_dot_mps2"]))
+        row("steady terminal flight (Eq. 21)", f"|rates| {worst:.1e}", st["passed"])
+        df = cert["defect"]
+        row("integrator defect", f"{df['max_node_defect_m']:.4f} m (bound "
+            f"{df['bound_m'] if df['bound_m'] is None else round(df['bound_m'], 4)} m)",
+            df["passed"])
+        bn = cert.get("between_nodes")
+        if bn is not None:
+            for name, v in bn["pvs"].items():
+                row(f"between nodes {name}" + ("" if bn["enforced"] else " (not enforced)"),
+                    f"min gauge {v['min_gauge']:.6f}", v["passed"] or not bn["enforced"])
+        for name, v in cert.get("limits", {}).items():
+            if isinstance(v, dict):
+                row(name.replace("_", " "), f"max violation {v['max_violation']:.2e} "
+                    f"{v['where']}", v["passed"])
+    t.add_row("all", "", "PASSED" if cert["passed"] else "FAILED")
+    return t
 
 
 @app.command()

@@ -40,7 +40,9 @@ from avoidopt.ocp import (
     set_initial_condition,
     set_pv,
 )
-from avoidopt.ocp.culling import Culling, cull, ray_hits, reach_radius_m
+from avoidopt.ocp.culling import Culling, cull, near_misses, reach_radius_m
+from avoidopt.ocp.envelope import envelope
+from avoidopt.ocp.tightening import Tightening, tightening
 from avoidopt.scenario import Scenario, load_scenario
 
 WARM_START_OPTIONS: dict[str, str | float] = {
@@ -130,6 +132,8 @@ class Solution:
     backend: str = "sx"
     """How the NLP's functions were evaluated: ``sx`` (CasADi's virtual machine) or ``c``
     (the generated library); the iterates are the same either way."""
+    tightening: Tightening | None = None
+    """The clearance every node, chord and the terminal ray kept (m), and its parts."""
 
     @property
     def is_optimal(self) -> bool:
@@ -156,10 +160,24 @@ class AvoidanceProblem:
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
         self._moving = any(pv.is_moving for pv in self.scene.pvs)
-        self.reach_m = reach_radius_m(float(self.scene.x_ub[5]), self.scene.N * self.scene.dt_s,
-                                      scenario.culling.margin_m)
+        self._bounds()
         self.culling = self._cull(self.x0, frozenset())
         self._build(self.culling.kept)
+
+    def _bounds(self) -> None:
+        """Envelope, tightening and reach radius of the current x(t0), u(t0).
+
+        The reach uses the largest airspeed bound of the envelope in force (an overspeed
+        start widens it), plus the culling margin and the clearance.
+        """
+        d = self.scene
+        self.envelope = envelope(d, self.x0, self.u0)
+        self.tightening: Tightening = tightening(d.aircraft, d.dt_s, d.integrator, self.envelope,
+                                                 d.margin_m, d.between_nodes)
+        v_ub = self.envelope.x_ub[:, 5]
+        v_max = float(np.max(v_ub[np.isfinite(v_ub)], initial=float(self.x0[5])))
+        self.reach_m = reach_radius_m(v_max, d.N * d.dt_s,
+                                      self.scenario.culling.margin_m + self.tightening.clearance_m)
 
     def _cull(self, x0: np.ndarray, always: frozenset[str]) -> Culling:
         pvs = self.scene_pvs
@@ -173,7 +191,9 @@ class AvoidanceProblem:
         self.data: OCPData = replace(self.scene, pvs=tuple(pvs), soft_penalty=penalty)
         t = time.perf_counter()
         self.model = build_model(self.data, name=self.scenario.label)
-        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0)
+        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0,
+                                                       self.envelope,
+                                                       self.tightening.clearance_m)
         apply_reference(self.model)
         build_s = time.perf_counter() - t
         key = structure_key(self.scenario, tuple(pvs)) + ("-soft" if self.soft else "")
@@ -208,6 +228,7 @@ class AvoidanceProblem:
         """
         self.x0 = self.x0 if x0 is None else np.asarray(x0, float)
         self.u0 = self.u0 if u0 is None else np.asarray(u0, float)
+        self._bounds()
         if t0_s is not None and float(t0_s) != self.t0_s:
             self.t0_s = float(t0_s)
             if self._moving:
@@ -225,7 +246,9 @@ class AvoidanceProblem:
             self.culling = replace(culling, kept=self.data.pvs,
                                    dropped=tuple((pv, d) for pv, d in culling.dropped
                                                  if pv.name not in self.model_pv_names))
-        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0)
+        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0,
+                                                       self.envelope,
+                                                       self.tightening.clearance_m)
 
     def initialise(self, init: str | dict[str, Any] | Solution | Shift = "reference") -> str:
         """Set the initial guess: ``reference``, ``zero``, a result record or its path.
@@ -344,13 +367,16 @@ class AvoidanceProblem:
         return sol
 
     def _solve_hard(self, init: Any, options: dict[str, Any] | None) -> Solution:
-        """Solve this problem, re-adding culled PVs that the terminal ray enters."""
+        """Solve this problem, re-adding culled PVs that the plan comes near.
+
+        Near: a node, a chord or the terminal ray within the clearance of the PV.
+        """
         init = self.scenario.init if init is None else init
         opts = dict(self.scenario.solver.ipopt)
         if self.scenario.solver.max_wall_time_s is not None:
             opts["max_wall_time"] = float(self.scenario.solver.max_wall_time_s)
         opts.update(options or {})
-        added: list[str] = list(self.culling.ray_added)
+        added: list[str] = list(self.culling.added)
         while True:  # ends: every round moves at least one culled PV into the model
             used = self.initialise(init)
             warm = self._warm_point(init) if used == "solution" else None
@@ -365,15 +391,14 @@ class AvoidanceProblem:
                                 option_source=self.scenario.source)
             load_into_model(self.model, self.nlp, res)
             sol = self._solution(res, used)
-            hits = ray_hits(self.culling.dropped, sol.x[-1, :3], _velocity(sol.x[-1]),
-                            float(sol.t_s[-1]))
+            hits = near_misses(self.culling.dropped, sol.x, sol.t_s,
+                               self.tightening.clearance_m)
             if not hits:
                 break
-            # the terminal ray enters a left-out PV: put it in the model and solve again
+            # the plan comes near a left-out PV: put it in the model and solve again
             added += hits
             always = self.model_pv_names | set(hits)
-            self.culling = replace(self._cull(self.x0, frozenset(always)),
-                                   ray_added=tuple(added))
+            self.culling = replace(self._cull(self.x0, frozenset(always)), added=tuple(added))
             self._build(self.culling.kept)
         sol.culling = self.culling
         return sol
@@ -459,7 +484,7 @@ class AvoidanceProblem:
                         u_f, self.x_ref.copy(), y, eta, init, timings, res,
                         nlp_id=id(self.nlp), t0_s=self.t0_s, x0=self.x0.copy(),
                         u0=self.u0.copy(), slack=slack, problem=self,
-                        backend=self.nlp.backend)
+                        backend=self.nlp.backend, tightening=self.tightening)
 
 
 def _code_fingerprint() -> str:
@@ -536,12 +561,6 @@ def compile_cached(model: pyo.ConcreteModel, key: str,
         elif codegen_mod.start_build(nlp, entry) or (entry / ".building").exists():
             return nlp, library  # being built, here or by another process
     return nlp, None
-
-
-def _velocity(x: np.ndarray) -> np.ndarray:
-    """Inertial velocity (m/s) of state ``x``."""
-    g, c, V = x[3], x[4], x[5]
-    return V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
 
 
 def compile(scenario: Scenario | str | Path) -> AvoidanceProblem:  # noqa: A001

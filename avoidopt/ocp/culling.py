@@ -1,11 +1,12 @@
 """Culling: keep only the PVs the aircraft can reach within the horizon.
 
-Over the horizon the aircraft stays inside the ball of radius ``R = 1.05 V_max t_f`` (plus a
-margin) about its initial position (the 5 % covers the integrator's overshoot between
-nodes). A PV whose distance lower bound exceeds ``R`` (plus its own travel, for a moving
-PV) cannot meet any node and is left out of the model. The terminal ray, which extends
-for ever, is checked against the left-out PVs after each solve (:func:`ray_hits`); a PV it
-enters goes back into the model.
+Over the horizon the aircraft stays inside the ball of radius ``R = 1.05 V_max t_f`` about
+its initial position, ``V_max`` the largest airspeed bound of the envelope in force (an
+overspeed start widens it; the 5 % covers the overshoot between nodes). A PV farther than
+``R`` plus the clearance (plus its own travel, for a moving PV) is left out of the model.
+That is a guess, not a proof: after every solve the plan's nodes, the chords between them
+and its terminal ray are checked against every left-out PV (:func:`near_misses`), and a PV
+any of them comes within the clearance of goes back into the model.
 """
 
 from __future__ import annotations
@@ -28,13 +29,13 @@ class Culling:
         reach_m: Radius of the reachable ball about the initial position (m).
         kept: PVs in the model.
         dropped: ``(pv, distance_lower_bound_m)`` for each PV left out.
-        ray_added: Names of PVs put back because a terminal ray entered them.
+        added: Names of PVs put back because a plan came within the clearance of them.
     """
 
     reach_m: float
     kept: tuple[CanonicalPV, ...]
     dropped: tuple[tuple[CanonicalPV, float], ...]
-    ray_added: tuple[str, ...] = ()
+    added: tuple[str, ...] = ()
 
     def to_record(self) -> dict:
         """JSON form for ``result.json``."""
@@ -42,15 +43,22 @@ class Culling:
             "reach_m": self.reach_m,
             "kept": [pv.name for pv in self.kept],
             "dropped": [{"name": pv.name, "kind": pv.kind, "center": pv.center.tolist(),
-                         "distance_lower_bound_m": d,
-                         "reason": "beyond the reachable ball and not on the terminal ray"}
+                         "distance_lower_bound_m": d, "reason": CULLED_REASON}
                         for pv, d in self.dropped],
-            "ray_added": list(self.ray_added),
+            "added": list(self.added),
         }
 
 
+CULLED_REASON = ("beyond the reachable ball; the plan's nodes, chords and terminal ray "
+                 "checked farther than the clearance from it")
+"""Why a PV left out of the model is safe to leave out."""
+
+
 def reach_radius_m(V_max_mps: float, tf_s: float, margin_m: float = 0.0) -> float:
-    """Radius (m) of a ball that holds every position reachable within ``tf_s``."""
+    """Radius (m) of a ball that holds every position reachable within ``tf_s``.
+
+    ``margin_m`` is added: the culling margin and the clearance kept from every PV.
+    """
     return REACH_FACTOR * V_max_mps * tf_s + margin_m
 
 
@@ -86,22 +94,80 @@ def cull(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float, tf_s: flo
     return Culling(reach_m, tuple(kept), tuple(dropped))
 
 
-def ray_hits(dropped: tuple[tuple[CanonicalPV, float], ...], p_N: np.ndarray, v_N: np.ndarray,
-             t_N_s: float, tol: float = 1e-6) -> list[str]:
-    """Names of left-out PVs that the terminal ray ``p_N + s v_N`` (s >= 0) enters."""
+def _segment_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (m) from the origin to each segment ``[a_k, b_k]`` (rows)."""
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    lam = np.clip(-np.einsum("ij,ij->i", a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return np.linalg.norm(a + lam[:, None] * d, axis=1)
+
+
+def _segment_min_gauge(pv: CanonicalPV, a: np.ndarray, b: np.ndarray,
+                       iterations: int = 80) -> np.ndarray:
+    """Smallest gauge along each segment ``c + [a_k, b_k]`` (offsets from the centre).
+
+    The gauge is convex along a segment: golden-section search on every segment at once.
+    """
+    phi = (np.sqrt(5.0) - 1.0) / 2.0
+    lo, hi = np.zeros(len(a)), np.ones(len(a))
+
+    def g(lam: np.ndarray) -> np.ndarray:
+        return pv.gauge(pv.center + a + lam[:, None] * (b - a))
+
+    x1, x2 = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    g1, g2 = g(x1), g(x2)
+    for _ in range(iterations):
+        left = g1 <= g2
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x2n = np.where(left, x1, lo + phi * (hi - lo))
+        x1n = np.where(left, hi - phi * (hi - lo), x2)
+        gn = g(np.where(left, x1n, x2n))
+        g1, g2 = np.where(left, gn, g2), np.where(left, g1, gn)
+        x1, x2 = x1n, x2n
+    return np.minimum.reduce([g1, g2, g(np.zeros(len(a))), g(np.ones(len(a)))])
+
+
+def near_misses(dropped: tuple[tuple[CanonicalPV, float], ...], x: np.ndarray, t_s: np.ndarray,
+                clearance_m: float, tol_m: float = 1e-6) -> list[str]:
+    """Names of left-out PVs that a plan's nodes, chords or terminal ray come near.
+
+    A PV is near when its distance from some node, some chord between consecutive nodes or
+    the terminal ray (``p_N + s (v_N - v_pv)``, s >= 0, in the PV's frame when it moves)
+    may be less than ``clearance_m`` + ``tol_m``: a cheap bounding-ball test first, then the
+    gauge bound ``(gauge - 1) / L`` on the distance (a lower bound, so nothing near is
+    missed).
+
+    Args:
+        dropped: The PVs left out, with their distance bounds.
+        x: The plan's states (N + 1, 6), SI units.
+        t_s: Node times (N + 1,) on the scene's clock, s (where moving PVs are).
+        clearance_m: The clearance the model keeps (m).
+        tol_m: Slack (m) on the comparison.
+    """
     if not dropped:
         return []
+    x = np.asarray(x, float)
+    t = np.asarray(t_s, float)
+    p = x[:, :3]
+    g, c, V = x[-1, 3], x[-1, 4], x[-1, 5]
+    v_N = V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
+    limit = clearance_m + tol_m
     hits = []
-    p_N = np.asarray(p_N, float)
     for pv, _ in dropped:
-        w = np.asarray(v_N, float) - pv.velocity  # relative velocity
-        c = pv.center + t_N_s * pv.velocity
-        d = c - p_N
+        rel = p - (pv.center + t[:, None] * pv.velocity)  # offsets in the PV's frame
+        near = _segment_distance(rel[:-1], rel[1:]) - pv.radius_m <= limit
+        if np.any(near):
+            gmin = _segment_min_gauge(pv, rel[:-1][near], rel[1:][near])
+            if np.any((gmin - 1.0) / pv.lipschitz <= limit):
+                hits.append(pv.name)
+                continue
+        w = v_N - pv.velocity
         ww = float(w @ w)
-        s = max(0.0, float(d @ w) / ww) if ww > 0 else 0.0
-        miss = float(np.linalg.norm(p_N + s * w - c))  # distance from centre to the ray
-        if miss > pv.radius_m:
-            continue
-        if ray_min_gauge(pv, p_N - c, w / max(np.sqrt(ww), 1e-12), horizon=1e7) < 1.0 + tol:
+        s = max(0.0, -float(rel[-1] @ w) / ww) if ww > 0 else 0.0
+        if float(np.linalg.norm(rel[-1] + s * w)) - pv.radius_m > limit:
+            continue  # the ray passes the bounding ball
+        gmin = ray_min_gauge(pv, rel[-1], w / max(np.sqrt(ww), 1e-12), horizon=1e7)
+        if (gmin - 1.0) / pv.lipschitz <= limit:
             hits.append(pv.name)
     return hits

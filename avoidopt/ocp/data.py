@@ -37,10 +37,11 @@ class OCPData:
         x_unit: Cost unit of each state (6,) (m or rad or m/s).
         pvs: Prohibited volumes.
         exclusion: ``dual`` or ``primal``.
-        margin_m: Clearance (m) kept from every PV (nodes, between nodes, terminal ray).
+        margin_m: Clearance (m) asked for from every PV (nodes, between nodes, terminal
+            ray): ``safety.margin_m``, by default half the wing span. Each solve adds the
+            sagitta and integrator-defect bounds of its envelope
+            (:mod:`avoidopt.ocp.tightening`).
         between_nodes: Whether the path between nodes is kept out too.
-        sagitta_m: Bound (m) on the distance between the path over an interval and its
-            chord (relative to any PV), used when ``between_nodes``.
     """
 
     aircraft: AircraftData
@@ -65,23 +66,8 @@ class OCPData:
     exclusion: str
     margin_m: float = 0.0
     between_nodes: bool = False
-    sagitta_m: float = 0.0
     soft_penalty: float | None = None
     """Exclusions with slack and this L1 penalty (the soft problem); None: hard."""
-
-    def node_margin(self, pv: CanonicalPV) -> float:
-        """Margin in gauge units on the node and chord exclusion of ``pv``.
-
-        A point that ``y`` (in the polar set) separates with ``(p - c)^T y >= 1 + L d``,
-        L the gauge's Lipschitz constant (so ``|y| <= L``), is at least ``d`` metres from
-        the PV; ``d`` is the clearance plus, between nodes, the sagitta bound.
-        """
-        d = self.margin_m + (self.sagitta_m if self.between_nodes else 0.0)
-        return pv.lipschitz * d
-
-    def ray_margin(self, pv: CanonicalPV) -> float:
-        """Margin in gauge units on the terminal ray of ``pv``: the clearance only."""
-        return pv.lipschitz * self.margin_m
 
     @property
     def t_s(self) -> np.ndarray:
@@ -94,32 +80,18 @@ class OCPData:
         return simulate_held(self.aircraft, self.x0, u, self.dt_s, self.integrator), u
 
 
-def sagitta_bound_m(ac: AircraftData, dt_s: float, V_max_mps: float, alpha_min_rad: float,
-                    alpha_max_rad: float) -> float:
-    """Largest distance (m) between the path over one interval and the chord of its ends.
-
-    Relative to a PV of constant velocity the path q(t) has the aircraft's acceleration,
-    and ``|q(t) - chord(t)| <= a_max dt^2 / 8`` for ``|q''| <= a_max``. Here
-    ``a_max = (T_max + |L| + |D|) / m + g`` over sea-level density (the densest air
-    allowed), speeds up to ``V_max_mps`` + 5 m/s (the speed bound holds at the nodes only)
-    and the angle-of-attack range.
-    """
-    from avoidopt.aircraft.backend import numpy_backend
-    from avoidopt.aircraft.dynamics import lift_drag_n, max_thrust_n
-
-    V = np.linspace(1.0, V_max_mps + 5.0, 64)[:, None]
-    alpha = np.linspace(alpha_min_rad, alpha_max_rad, 33)[None, :]
-    L, D = lift_drag_n(ac, 0.0, V, alpha)
-    T = max_thrust_n(ac, 0.0, V, numpy_backend())
-    a_max = float(np.max((np.abs(T) + np.abs(L) + np.abs(D)) / ac.mass_kg)) + isa.G0_MPS2
-    return a_max * dt_s**2 / 8.0
-
-
 def stall_speed_mps(ac: AircraftData, z_m: float) -> float:
     """1-g stall true airspeed (m/s) at altitude ``z_m`` (m), clean configuration."""
     rho = float(isa.density_kgpm3(z_m))
     return float(np.sqrt(2 * ac.mass_kg * isa.G0_MPS2 / (rho * ac.wing_area_m2
                                                          * ac.aerodynamics.cl_max)))
+
+
+def clearance_margin_m(scenario: Scenario) -> float:
+    """The clearance (m) a scenario asks for: ``safety.margin_m``, default half the span."""
+    if scenario.safety.margin_m is not None:
+        return float(scenario.safety.margin_m)
+    return 0.5 * float(scenario.aircraft_data.wing_span_m)
 
 
 def resolve(scenario: Scenario) -> OCPData:
@@ -189,7 +161,6 @@ def resolve(scenario: Scenario) -> OCPData:
         x_unit=np.array([c.position_unit_m] * 3 + [1.0, 1.0, c.speed_unit_mps]),
         pvs=scenario.pvs,
         exclusion=scenario.solver.exclusion,
-        margin_m=scenario.safety.margin_m,
+        margin_m=clearance_margin_m(scenario),
         between_nodes=scenario.safety.between_nodes,
-        sagitta_m=sagitta_bound_m(ac, h.dt_s, v_max, alpha_lo, alpha_hi),
     )

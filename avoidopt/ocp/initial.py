@@ -63,8 +63,9 @@ def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], floa
     Drop the first ``steps`` nodes of the previous solution and move everything forward:
     states, inputs and node duals. The freed end is filled by forward simulation holding
     the terminal input u_f, which under the terminal conditions is steady straight flight
-    along the terminal ray, so the previous terminal-ray dual eta certifies the new end
-    nodes and initialises their duals.
+    along the terminal ray, so the previous terminal-ray dual eta certifies the old end
+    node and the new ones (with the same clearance as every node and chord) and
+    initialises their duals.
 
     Args:
         m: The model (its parameters already hold the new x(t0), u(t0)).
@@ -88,10 +89,13 @@ def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], floa
     eta_w = {idx: value(v) for idx, v in m.eta_w.items()}
     eta_t = {idx: value(v) for idx, v in m.eta_t.items()}
     apply_trajectory(m, x_new, u_new, u_f)  # sets duals to zero, refilled below
+    # from the old end node on, eta: it separates the whole ray (old node N and the new
+    # nodes along it) with the same clearance, and so every chord between them; the old
+    # y_N need not separate the first new node
     for (i, j, a), v in m.y_w.items():
-        v.set_value(y_w[i + k, j, a] if i + k <= N else eta_w[j, a], skip_validation=True)
+        v.set_value(y_w[i + k, j, a] if i + k < N else eta_w[j, a], skip_validation=True)
     for (i, j, kk), v in m.y_t.items():
-        v.set_value(y_t[i + k, j, kk] if i + k <= N else eta_t[j, kk], skip_validation=True)
+        v.set_value(y_t[i + k, j, kk] if i + k < N else eta_t[j, kk], skip_validation=True)
     for idx, v in m.eta_w.items():
         v.set_value(eta_w[idx], skip_validation=True)
     for idx, v in m.eta_t.items():

@@ -10,7 +10,8 @@ Components (``m`` is the model):
 * expressions ``m.y[i, j, d]`` (the node duals y_ij in C_j°) and ``m.eta[j, d]``;
 * mutable parameters ``m.x_init``, ``m.u_init``, ``m.x_ref``, ``m.u_ref``, ``m.pv_center``,
   ``m.pv_velocity``, ``m.pv_G`` (polar map), ``m.pv_H`` (atom rows), ``m.pv_lipschitz``
-  (gauge Lipschitz constant, 1/m), ``m.node_clearance_m`` and ``m.ray_clearance_m``;
+  (gauge Lipschitz constant, 1/m) and ``m.clearance_m`` (the one tightening of nodes, chords
+  and terminal ray, :mod:`avoidopt.ocp.tightening`);
 * constraints ``m.initial_state``, ``m.continuity``, ``m.input_rate``, ``m.gamma_rate``,
   ``m.node_exclusion``, ``m.segment_exclusion`` (between nodes), ``m.node_polar``,
   ``m.node_polar_box``, ``m.node_polar_total``,
@@ -21,12 +22,15 @@ Components (``m`` is the model):
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pyomo.environ as pyo
 
 from avoidopt.aircraft.backend import pyomo_backend
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES, f, step
 from avoidopt.ocp.data import OCPData
+from avoidopt.ocp.envelope import Envelope, envelope
 from avoidopt.ocp.polar import AtomCoords, atom_coordinates
 
 _BK = pyomo_backend()
@@ -79,9 +83,9 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
     m.pv_G = pyo.Param(m.W, m.D, mutable=True, initialize=0.0)
     m.pv_H = pyo.Param(m.HR, m.D, mutable=True, initialize=0.0)
     m.pv_lipschitz = pyo.Param(m.J, mutable=True, initialize=0.0)
-    m.node_clearance_m = pyo.Param(
-        mutable=True, initialize=data.margin_m + (data.sagitta_m if data.between_nodes else 0.0))
-    m.ray_clearance_m = pyo.Param(mutable=True, initialize=data.margin_m)
+    # one tightening everywhere (set per solve from its envelope): nodes, chords and the
+    # terminal ray keep the same clearance, so a shifted plan stays feasible
+    m.clearance_m = pyo.Param(mutable=True, initialize=data.margin_m)
     for pv in pvs:
         set_pv(m, pv)
 
@@ -185,18 +189,19 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
         if j in m.J_primal:
             hd = [sum(m.pv_H[j, 0, r, d] * offset(i, j, d) for d in _AXES)
                   for r in range(len(pvs_by_name[j].atoms[0].H))]
-            return (sum(h * h for h in hd) - (1.0 + margin(j, m.node_clearance_m)) ** 2
+            return (sum(h * h for h in hd) - (1.0 + margin(j, m.clearance_m)) ** 2
                     + slack(m.s_node, i, j) >= 0.0)
         return (sum(offset(i, j, d) * m.y[i, j, d] for d in _AXES)
-                - margin(j, m.node_clearance_m) + slack(m.s_node, i, j) >= 1.0)
+                - margin(j, m.clearance_m) + slack(m.s_node, i, j) >= 1.0)
 
     m.node_exclusion = pyo.Constraint(m.I, m.J, rule=node_exclusion)
     # between nodes: y_k also separates node k + 1, so the chord of interval k is outside;
-    # the path strays from its chord by at most the sagitta bound inside the clearance
+    # the path strays from its chord by at most the sagitta and defect bounds, which the
+    # clearance holds
     m.segment_exclusion = pyo.Constraint(
         m.K if data.between_nodes else [], m.J_dual,
         rule=lambda _, k, j: sum(offset(k + 1, j, d) * m.y[k, j, d] for d in _AXES)
-        - margin(j, m.node_clearance_m) + slack(m.s_node, k, j) >= 1.0)
+        - margin(j, m.clearance_m) + slack(m.s_node, k, j) >= 1.0)
 
     polar_atoms = [(j, b.atom) for j in m.J for b in coords[j] if b.kind != "linf"]
     box_coords = [(j, a) for j in m.J for b in coords[j] if b.kind == "linf" and not single[j]
@@ -233,7 +238,7 @@ def build_model(data: OCPData, name: str = "avoidopt") -> pyo.ConcreteModel:
     # ---- terminal invariance: ray condition (Prop. 1) and steady flight (Eq. 21) ----
     m.terminal_ray_offset = pyo.Constraint(
         m.J, rule=lambda _, j: sum(offset(N, j, d) * m.eta[j, d] for d in _AXES)
-        - margin(j, m.ray_clearance_m) + slack(m.s_ray, j) >= 1.0)
+        - margin(j, m.clearance_m) + slack(m.s_ray, j) >= 1.0)
     gam, chi, V = m.x[N, "gamma"], m.x[N, "chi"], m.x[N, "V"]
     v_N = {"x": V * pyo.cos(gam) * pyo.cos(chi), "y": V * pyo.cos(gam) * pyo.sin(chi),
            "z": V * pyo.sin(gam)}
@@ -303,17 +308,17 @@ def set_pv(m: pyo.ConcreteModel, pv) -> None:
 
 
 def set_initial_condition(m: pyo.ConcreteModel, data: OCPData, x0: np.ndarray,
-                          u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Set x(t0), u(t0), the reference trajectory parameters and the bounds.
+                          u0: np.ndarray, env: Envelope | None = None,
+                          clearance_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Set x(t0), u(t0), the reference trajectory parameters, the bounds and the clearance.
 
-    The bounds are the envelope of :func:`avoidopt.ocp.envelope.envelope`: the nominal
-    ones, widened where x(t0) or u(t0) lies outside them. Returns the reference.
+    The bounds are ``env`` (default :func:`avoidopt.ocp.envelope.envelope` of x(t0), u(t0):
+    the nominal ones, widened where x(t0) or u(t0) lies outside them); ``clearance_m``
+    (default ``data.margin_m``) is the tightening of every exclusion row. Returns the
+    reference.
     """
-    from dataclasses import replace
-
-    from avoidopt.ocp.envelope import envelope
-
-    env = envelope(data, np.asarray(x0, float), np.asarray(u0, float))
+    x0, u0 = np.asarray(x0, float), np.asarray(u0, float)
+    env = envelope(data, x0, u0) if env is None else env
     xs = [m.x[i, s] for i in m.I for s in STATE_NAMES]
     us = [m.u[k, c] for k in m.K for c in INPUT_NAMES] + [m.u_f[c] for c in INPUT_NAMES]
     for v, lo, up in zip(xs, env.x_lb.ravel().tolist(), env.x_ub.ravel().tolist(), strict=True):
@@ -324,8 +329,9 @@ def set_initial_condition(m: pyo.ConcreteModel, data: OCPData, x0: np.ndarray,
         v.setlb(lo)
         v.setub(up)
     m.envelope_widened = env.widened
+    m.clearance_m.set_value(float(data.margin_m if clearance_m is None else clearance_m))
 
-    data = replace(data, x0=np.asarray(x0, float), u0=np.asarray(u0, float))
+    data = replace(data, x0=x0, u0=u0)
     x_ref, u_ref = data.reference()
     # the values are floats of the right shape: store them without Pyomo's per-entry
     # validation (12x faster; set_state is on every receding-horizon cycle)

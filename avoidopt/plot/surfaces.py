@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from avoidopt.verify.certificate import pv_gauge
+from avoidopt.verify.gauge import pv_gauge
 
 
 def pv_surface(pv: dict[str, Any], box_lo: np.ndarray, box_hi: np.ndarray, t_s: float = 0.0,

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
+from avoidopt.ocp.culling import CULLED_REASON
 from avoidopt.problem import AvoidanceProblem, Solution
 from avoidopt.records.io import write_json, write_parquet
 from avoidopt.scenario import scenario_hash
@@ -70,19 +71,30 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
     nlp = problem.nlp
     ref = {"t": sol.t_s.tolist(),
            **{s: sol.x_ref[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
-    pvs = []
     p = sol.x[:, :3]
-    for pv in problem.data.pvs:
-        g = np.array([pv.gauge(p[i], t) for i, t in enumerate(sol.t_s)])
+    culled = {pv.name: d for pv, d in sol.culling.dropped} if sol.culling is not None else {}
+    every = list(problem.data.pvs) + ([pv for pv, _ in sol.culling.dropped]
+                                      if sol.culling is not None else [])
+    order = {pv.name: n for n, pv in enumerate(problem.scene.pvs)}
+    pvs = []
+    for pv in sorted(every, key=lambda pv: order.get(pv.name, len(order))):
+        g = pv.gauge(p, sol.t_s)
         # the gauge is L-Lipschitz: a node at gauge g < 1 is at least (1 - g) / L inside
-        pvs.append({**pv.to_record(), "min_gauge": float(np.min(g)),
-                    "min_gauge_node": int(np.argmin(g)),
-                    "penetration_m_lower_bound": max(0.0, (1.0 - float(np.min(g)))
-                                                     / pv.lipschitz)})
+        entry = {**pv.to_record(), "in_model": pv.name not in culled,
+                 "min_gauge": float(np.min(g)), "min_gauge_node": int(np.argmin(g)),
+                 "penetration_m_lower_bound": max(0.0, (1.0 - float(np.min(g)))
+                                                  / pv.lipschitz)}
+        if pv.name in culled:
+            entry["culled"] = {"reason": CULLED_REASON,
+                               "distance_lower_bound_m": float(culled[pv.name])}
+        pvs.append(entry)
+    tight = sol.tightening or problem.tightening
+    safety = {**tight.to_record(), "clearance_achieved_m": None}
     record: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "scenario": {"name": sc.label, "source": sc.source, "hash": scenario_hash(sc),
                      "aircraft": problem.data.aircraft.id},
+        "aircraft": problem.data.aircraft.model_dump(mode="json"),
         "status": sol.status,
         "solver_message": sol.message,
         "iterations": sol.iterations,
@@ -96,9 +108,7 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
                     "integrator": problem.data.integrator},
         "t0_s": sol.t0_s,
         "limits": _limits(problem, sol),
-        "safety": {"between_nodes": problem.data.between_nodes,
-                   "margin_m": problem.data.margin_m,
-                   "sagitta_m": problem.data.sagitta_m},
+        "safety": safety,
         "units": {"position": "m", "angle": "rad", "speed": "m/s", "time": "s",
                   "throttle": "fraction of T_max(z, V)"},
         "trajectory": trajectory_columns(sol),
@@ -114,6 +124,7 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
         "versions": package_versions(),
     }
     record["certificate"] = certify(record)
+    record["safety"]["clearance_achieved_m"] = record["certificate"]["clearance"]["achieved_m"]
     return record
 
 

@@ -81,6 +81,31 @@ def import_footprints(spec: FootprintImport, where: str, file: str, base_dir: Pa
     Returns:
         ``(pvs, problems, warnings)``.
     """
+    prisms, problems, warnings = _prisms(spec, where, file, base_dir, taken)
+    pvs = []
+    for name, footprint, base, height, at in prisms:
+        try:
+            pvs.append(Polytope.extruded(footprint, base, height).canonical(name))
+            taken.add(name)
+        except (ValueError, ShapeError, IndexError) as exc:
+            problems.append(Problem(file, at, str(exc)))
+    return pvs, problems, warnings
+
+
+def footprint_prisms(spec: FootprintImport, base_dir: Path | None
+                     ) -> list[tuple[str, np.ndarray, float, float]]:
+    """The buildings of a (valid) footprint import, as plain numbers.
+
+    Each is ``(name, footprint_xy_m, base_z_m, height_m)``, the footprint convex (n x 2,
+    m, local tangent-plane coordinates).
+    """
+    prisms, _, _ = _prisms(spec, "footprints", "<scenario>", base_dir, set())
+    return [(name, xy, base, h) for name, xy, base, h, _ in prisms]
+
+
+def _prisms(spec: FootprintImport, where: str, file: str, base_dir: Path | None,
+            taken: set[str]) -> tuple[list, list[Problem], list[Problem]]:
+    """Convex footprints of one import: ``(name, xy, base, height, key path)`` each."""
     path = Path(spec.file)
     if not path.is_absolute() and base_dir is not None:
         path = base_dir / path
@@ -94,7 +119,8 @@ def import_footprints(spec: FootprintImport, where: str, file: str, base_dir: Pa
     if not isinstance(features, list):
         return [], [Problem(file, f"{where}.file", f"{path} is not a GeoJSON "
                                                     "FeatureCollection")], []
-    pvs, problems, warnings = [], [], []
+    out, problems, warnings = [], [], []
+    new: set[str] = set()
     for i, feat in enumerate(features):
         at = f"{where}: {path.name} feature {i}"
         props = (feat.get("properties") if isinstance(feat, dict) else None) or {}
@@ -115,7 +141,7 @@ def import_footprints(spec: FootprintImport, where: str, file: str, base_dir: Pa
         for k, ring in enumerate(rings):
             name = str(label) if label else f"{path.stem}-{i}"
             name = name if len(rings) == 1 else f"{name}-{k}"
-            if name in taken:
+            if name in taken or name in new:
                 problems.append(Problem(file, at, f"duplicate PV name {name!r}"))
                 continue
             try:
@@ -130,9 +156,8 @@ def import_footprints(spec: FootprintImport, where: str, file: str, base_dir: Pa
                         raise ValueError("footprint is not convex")
                     warnings.append(Problem(file, at, f"footprint of {name!r} is not convex: "
                                                       "its convex hull is used"))
-                prism = Polytope.extruded(footprint, base, height)
-                pvs.append(prism.canonical(name))
-                taken.add(name)
+                out.append((name, footprint, base, height, at))
+                new.add(name)
             except (ValueError, ShapeError, IndexError) as exc:
                 problems.append(Problem(file, at, str(exc)))
-    return pvs, problems, warnings
+    return out, problems, warnings

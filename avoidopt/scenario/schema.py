@@ -10,9 +10,19 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator,
 from avoidopt.aircraft.data import AircraftData, load_aircraft
 from avoidopt.shapes import Box, CanonicalPV, Cylinder, NormBall, Polytope, rotation
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Vec2 = Annotated[list[float], Field(min_length=2, max_length=2)]
-PositiveVec3 = Annotated[list[Annotated[float, Field(gt=0.0)]], Field(min_length=3, max_length=3)]
+MAX_LENGTH_M = 1e7
+"""Largest coordinate or size (m) accepted anywhere: 10,000 km, beyond any scene."""
+MAX_SPEED_MPS = 500.0
+"""Largest airspeed or PV speed (m/s) accepted."""
+MAX_ALTITUDE_M = 20000.0
+"""Largest altitude (m) accepted for the aircraft."""
+
+Coord = Annotated[float, Field(ge=-MAX_LENGTH_M, le=MAX_LENGTH_M)]
+Vec3 = Annotated[list[Coord], Field(min_length=3, max_length=3)]
+Vec2 = Annotated[list[Coord], Field(min_length=2, max_length=2)]
+PositiveVec3 = Annotated[list[Annotated[float, Field(gt=0.0, le=MAX_LENGTH_M)]],
+                         Field(min_length=3, max_length=3)]
+Length = Annotated[float, Field(gt=0.0, le=MAX_LENGTH_M)]
 
 
 class Frozen(BaseModel):
@@ -26,17 +36,17 @@ class Frozen(BaseModel):
 class InitialState(Frozen):
     """Aircraft state x(t0)."""
 
-    xc_m: float = 0.0
+    xc_m: Coord = 0.0
     """East-ish position x_c (m)."""
-    yc_m: float = 0.0
+    yc_m: Coord = 0.0
     """Position y_c (m)."""
-    zc_m: float = Field(ge=0.0)
+    zc_m: float = Field(ge=0.0, le=MAX_ALTITUDE_M)
     """Altitude z_c above ground (m)."""
     gamma_deg: float = Field(0.0, ge=-89.0, le=89.0)
     """Flight-path angle (deg)."""
     chi_deg: float = 0.0
     """Heading angle from the x axis towards y (deg)."""
-    V_mps: float = Field(gt=0.0)
+    V_mps: float = Field(gt=0.0, le=MAX_SPEED_MPS)
     """True airspeed (m/s)."""
 
     def as_array(self) -> np.ndarray:
@@ -61,7 +71,7 @@ class Horizon(Frozen):
 
     N: int = Field(50, ge=2, le=2000)
     """Number of shooting intervals."""
-    tf_s: float = Field(20.0, gt=0.0)
+    tf_s: float = Field(20.0, gt=0.0, le=600.0)
     """Horizon length (s)."""
     integrator: Literal["rk2", "euler", "rk4"] = "rk2"
     """Explicit integrator over each interval."""
@@ -87,15 +97,15 @@ class Bounds(Frozen):
     """Smallest throttle."""
     throttle_max: float = Field(1.0, ge=0.0, le=1.0)
     """Largest throttle."""
-    z_min_m: float = 0.0
+    z_min_m: float = Field(0.0, ge=-MAX_ALTITUDE_M, le=MAX_ALTITUDE_M)
     """Ground bound on altitude (m)."""
-    z_max_m: float | None = None
+    z_max_m: float | None = Field(None, le=MAX_ALTITUDE_M)
     """Largest altitude (m); default the aircraft ceiling."""
-    V_min_mps: float | None = Field(None, gt=0.0)
+    V_min_mps: float | None = Field(None, gt=0.0, le=MAX_SPEED_MPS)
     """Smallest airspeed (m/s); default 1.2 x the stall speed at z(t0)."""
-    V_max_mps: float | None = Field(None, gt=0.0)
+    V_max_mps: float | None = Field(None, gt=0.0, le=MAX_SPEED_MPS)
     """Largest airspeed (m/s); default the smaller of VMO and MMO at z(t0)."""
-    terminal_z_min_m: float = 50.0
+    terminal_z_min_m: float = Field(50.0, ge=-MAX_ALTITUDE_M, le=MAX_ALTITUDE_M)
     """Smallest final altitude z_N (m)."""
     terminal_gamma_min_deg: float = 0.0
     """Smallest final flight-path angle (deg)."""
@@ -117,13 +127,13 @@ class Bounds(Frozen):
 class Rates(Frozen):
     """Rate limits, Eq. (8a)-(8c): symmetric bounds on finite differences over one interval."""
 
-    alpha_dps: float = Field(3.0, gt=0.0)
+    alpha_dps: float = Field(3.0, gt=0.0, le=360.0)
     """Largest |d alpha / dt| (deg/s)."""
-    mu_dps: float = Field(10.0, gt=0.0)
+    mu_dps: float = Field(10.0, gt=0.0, le=360.0)
     """Largest |d mu / dt| (deg/s)."""
-    throttle_ps: float = Field(0.25, gt=0.0)
+    throttle_ps: float = Field(0.25, gt=0.0, le=100.0)
     """Largest |d throttle / dt| (1/s)."""
-    gamma_dps: float = Field(3.0, gt=0.0)
+    gamma_dps: float = Field(3.0, gt=0.0, le=360.0)
     """Largest |d gamma / dt| (deg/s)."""
 
 
@@ -136,7 +146,7 @@ class Cost(Frozen):
     """Terminal state weights (diagonal)."""
     R: list[Annotated[float, Field(ge=0.0)]] = Field(default=[1.0] * 3, min_length=3, max_length=3)
     """Stage input weights (diagonal, order alpha, mu, throttle)."""
-    position_unit_m: float = Field(1000.0, gt=0.0)
+    position_unit_m: Length = 1000.0
     """Length unit of position deviations in the cost (m); the paper uses km."""
     speed_unit_mps: float = Field(1.0, gt=0.0)
     """Unit of airspeed deviations in the cost (m/s)."""
@@ -156,13 +166,13 @@ class Solver(Frozen):
     iterates): ``auto`` builds it in the background and switches when it is ready, ``true``
     builds it at once, ``false`` keeps CasADi's virtual machine. Unset: ``$AVOIDOPT_CODEGEN``
     (``auto``, ``on``, ``off``), else ``auto``."""
-    max_wall_time_s: float | None = Field(None, gt=0.0)
+    max_wall_time_s: float | None = Field(None, gt=0.0, le=1e6)
     """Real-time limit per solve (s); a solve that hits it ends with status ``time_limit``."""
     soft_fallback: bool = True
     """When no safe plan is found (or the aircraft starts inside a PV), solve again with
     slack on every exclusion and an exact L1 penalty: the least-bad manoeuvre, recorded
     with status ``infeasible`` and the penetration per PV."""
-    soft_penalty: float = Field(1000.0, gt=0.0)
+    soft_penalty: float = Field(1000.0, gt=0.0, le=1e12)
     """Penalty per unit of exclusion slack (gauge units) in the soft problem's cost."""
 
 
@@ -172,7 +182,7 @@ class CullingOptions(Frozen):
     enabled: bool = True
     """Leave out PVs that no node can reach within the horizon; the terminal ray is
     checked against them after the solve and any PV it enters is put back."""
-    margin_m: float = Field(0.0, ge=0.0)
+    margin_m: float = Field(0.0, ge=0.0, le=MAX_LENGTH_M)
     """Extra radius (m) added to the reachable ball 1.05 V_max t_f."""
 
 
@@ -183,15 +193,19 @@ class Safety(Frozen):
     """Keep the whole flown path out of every PV, not only the nodes: each interval's
     chord is separated from the PV by the node's dual hyperplane, with a margin for the
     path's deviation from its chord (``ocp.data.sagitta_bound_m``)."""
-    margin_m: float = Field(0.0, ge=0.0)
-    """Extra clearance (m) kept from every PV by the nodes, the path between them and the
-    terminal ray."""
+    margin_m: float | None = Field(None, ge=0.0, le=10000.0)
+    """Clearance (m) kept from every PV by the nodes, the path between them and the
+    terminal ray. Default: half the aircraft's wing span (``wing_span_m`` of its model
+    file, 23.8 m for the 767), so that no wingtip enters a PV. ``0`` treats the aircraft
+    as a point mass, as the paper does."""
 
 
 class _PVBase(Frozen):
     name: str | None = None
     """Unique name; default ``<kind>-<index>``."""
-    velocity_mps: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    velocity_mps: Annotated[list[Annotated[float, Field(ge=-MAX_SPEED_MPS, le=MAX_SPEED_MPS)]],
+                            Field(min_length=3, max_length=3)] = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
     """Constant velocity of the PV (m/s)."""
 
 
@@ -215,7 +229,7 @@ class HemisphereSpec(_PVBase):
     """Shape kind."""
     center_m: Vec3
     """Centre (m), normally with z = 0."""
-    radius_m: float = Field(gt=0.0)
+    radius_m: Length
     """Radius (m)."""
 
     def shape(self) -> NormBall:
@@ -230,7 +244,7 @@ class BallSpec(_PVBase, _Rotated):
     """Shape kind."""
     center_m: Vec3
     """Centre (m)."""
-    radius_m: float | None = Field(None, gt=0.0)
+    radius_m: Length | None = None
     """Radius (m) for a round ball; give this or ``radii_m``."""
     radii_m: PositiveVec3 | None = None
     """Semi-axes along the body axes (m)."""
@@ -290,7 +304,7 @@ class PolytopeSpec(_PVBase, _Rotated):
     """Shape kind."""
     A: list[Vec3] | None = None
     """Halfspace normals, one row per face."""
-    b: list[float] | None = None
+    b: list[Coord] | None = None
     """Halfspace offsets (m)."""
     center_m: Vec3 | None = None
     """Interior point for ``A``/``b`` (m); default the Chebyshev centre."""
@@ -326,11 +340,11 @@ class CylinderSpec(_PVBase):
     """Shape kind."""
     center_xy_m: Vec2
     """Axis position (m)."""
-    radius_m: float = Field(gt=0.0)
+    radius_m: Length
     """Radius (m)."""
-    base_z_m: float = 0.0
+    base_z_m: Coord = 0.0
     """Altitude of the bottom face (m)."""
-    height_m: float | None = Field(None, gt=0.0)
+    height_m: Length | None = None
     """Height (m); omitted for an infinite-height cylinder."""
 
     def shape(self) -> Cylinder:
@@ -345,9 +359,9 @@ class PrismSpec(_PVBase):
     """Shape kind."""
     footprint_xy_m: list[Vec2] = Field(min_length=3)
     """Footprint polygon vertices (m), convex."""
-    base_z_m: float = 0.0
+    base_z_m: Coord = 0.0
     """Altitude of the base (m)."""
-    height_m: float = Field(gt=0.0)
+    height_m: Length
     """Height (m)."""
 
     def shape(self) -> Polytope:

@@ -4,7 +4,9 @@ These are the small convex programs behind Lemma 2 and Proposition 1 of the pape
 
 * ``support(pv, y) = sup { y^T d : d in C }`` (the support function of C, in m),
 * ``polar_max(pv, d, v) = max { d^T y : y in C°, v^T y >= 0 }`` (equal to the gauge of ``d``
-  when ``v`` is omitted, and to the smallest gauge along the ray ``d + beta v`` otherwise).
+  when ``v`` is omitted, and to the smallest gauge along the ray ``d + beta v`` otherwise),
+  a SciPy computation that notebook 02 uses to show Lemma 2; the NLP does not use it. The
+  NLP's own polar constraints are tested in ``tests/ocp/test_polar.py``.
 """
 
 from __future__ import annotations

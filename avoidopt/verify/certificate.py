@@ -1,7 +1,23 @@
-"""Independent checks of a result record: uses only the record's numbers, no optimiser code.
+"""The certificate of a result record: independent checks, nothing shared with the optimiser.
 
-The gauges are recomputed from the canonical atoms stored in ``result.json``
-(``{"norm": ..., "H": ...}`` about ``center``), so a record can be checked on its own.
+What is checked (every part is in ``passed``):
+
+* ``nodes``, ``terminal_ray``: the gauge of every recorded PV at the nodes and along the
+  terminal ray (from the record's canonical atoms; left out with ``scenario``);
+* ``clearance``: the exact Euclidean distance (m, cvxpy) from every PV to every chord
+  between nodes, less how far the true path strays from that chord, and to the terminal
+  ray, against the clearance asked for. With ``scenario`` the PVs are rebuilt from the
+  scenario file itself (all of them, culled or not) and the record's PV list is not trusted;
+* ``steady``: steady flight under the terminal input (Eq. 21: gamma_dot = chi_dot = V_dot =
+  0), without which the terminal ray is not the path flown after the horizon;
+* ``defect``: every interval's integrator defect within the bound the record claims;
+* ``between_nodes``: the gauges along the re-integrated path (when enforced);
+* ``limits``: initial state, discrete dynamics, bounds and rates;
+* ``scenario`` (with a scenario): every PV of the scenario is in the record, and the record's
+  initial state and horizon are the scenario's.
+
+The equations of motion, the gauges and the PV sets are the verifier's own
+(:mod:`~avoidopt.verify.eom`, :mod:`~avoidopt.verify.gauge`, :mod:`~avoidopt.verify.regions`).
 """
 
 from __future__ import annotations
@@ -9,52 +25,24 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
-GAUGE_TOL = 1e-6
-"""Allowed shortfall of a gauge below 1 (Ipopt's constraint tolerance and bound relaxation)."""
+from avoidopt.verify import regions as rg
+from avoidopt.verify.continuous import Flown, aircraft_of, between_nodes, fly
+from avoidopt.verify.distance import distances
+from avoidopt.verify.eom import PointMass
+from avoidopt.verify.gauge import GAUGE_TOL, pv_gauge, ray_min_gauge
+from avoidopt.verify.limits import check_limits
 
-
-def atom_gauge(norm: str, H: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Gauge of offsets ``d`` (..., 3) for one atom given by its norm name and matrix."""
-    hd = d @ np.asarray(H, float).T
-    if norm == "halfspace":
-        return np.maximum(hd.max(axis=-1), 0.0)
-    order = np.inf if norm == "inf" else float(norm)
-    return np.linalg.norm(hd, ord=order, axis=-1)
-
-
-def pv_gauge(pv: dict[str, Any], p: np.ndarray, t_s: np.ndarray | float = 0.0) -> np.ndarray:
-    """Gauge of positions ``p`` (..., 3) against a recorded PV at times ``t_s``."""
-    c = np.asarray(pv["center"], float)
-    v = np.asarray(pv.get("velocity", [0.0, 0.0, 0.0]), float)
-    t = np.asarray(t_s, float)[..., None]
-    d = np.asarray(p, float) - (c + t * v)
-    return np.max([atom_gauge(a["norm"], np.asarray(a["H"]), d) for a in pv["atoms"]], axis=0)
-
-
-def ray_min_gauge(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t0_s: float = 0.0,
-                  horizon_s: float = 3600.0) -> float:
-    """Smallest gauge along ``p + s v`` relative to the (possibly moving) PV, s in [0, horizon].
-
-    The gauge along a ray is convex in ``s`` for a fixed PV and for a PV moving at constant
-    velocity (the relative offset is affine in ``s``): a geometric grid brackets the
-    minimum and a bounded scalar search refines it.
-    """
-    c = np.asarray(pv["center"], float) + t0_s * np.asarray(pv.get("velocity", [0, 0, 0]), float)
-    w = np.asarray(v, float) - np.asarray(pv.get("velocity", [0, 0, 0]), float)
-    fixed = {**pv, "center": c.tolist(), "velocity": [0.0, 0.0, 0.0]}
-
-    def phi(s: float) -> float:
-        return float(pv_gauge(fixed, np.asarray(p, float) + s * w))
-
-    grid = np.concatenate([[0.0], np.geomspace(1e-6 * horizon_s, horizon_s, 400)])
-    vals = pv_gauge(fixed, np.asarray(p, float) + grid[:, None] * w)
-    k = int(np.argmin(vals))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    res = minimize_scalar(phi, bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-12 * max(hi, 1.0)})
-    return float(min(vals[k], res.fun))
+CLEARANCE_TOL_M = 0.01
+"""Allowed shortfall (m) of a clearance: the optimiser's constraint tolerance in metres
+(1e-6 in gauge units over the gauge's Lipschitz constant) and the conic solver's accuracy."""
+STEADY_TOL = 1e-5
+"""Largest |gamma_dot| (rad/s), |chi_dot| (rad/s) and |V_dot| (m/s^2) of steady flight."""
+DEFECT_TOL_M = 1e-3
+"""Allowed excess (m) of an interval's defect over the recorded bound."""
+EXACT_WITHIN_M = 500.0
+"""PVs whose bounding ball keeps farther than the margin plus this (m) from the plan get a
+lower bound instead of an exact distance (a city of 10,000 buildings stays cheap)."""
 
 
 def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
@@ -67,8 +55,7 @@ def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, An
     tr = record["trajectory"]
     t = np.asarray(tr["t"], float)
     p = np.column_stack([tr["xc"], tr["yc"], tr["zc"]])
-    gam, chi, V = (float(tr[k][-1]) for k in ("gamma", "chi", "V"))
-    v_N = V * np.array([np.cos(gam) * np.cos(chi), np.cos(gam) * np.sin(chi), np.sin(gam)])
+    v_N = _velocity(np.array([tr[k][-1] for k in ("gamma", "chi", "V")]))
     nodes, ray = {}, {}
     for pv in record["prohibited_volumes"]:
         g = pv_gauge(pv, p, t)
@@ -80,34 +67,149 @@ def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, An
     return {"tolerance": tol, "nodes": nodes, "terminal_ray": ray, "passed": passed}
 
 
-def certify(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
-    """The full certificate of a record.
+def _velocity(angles: np.ndarray) -> np.ndarray:
+    """Inertial velocity (m/s) from flight-path angle, heading (rad) and airspeed (m/s)."""
+    g, c, V = angles
+    return V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
 
-    Nodes, terminal ray, the path between nodes, and the initial state, dynamics, bounds
-    and rates (``limits``).
 
-    ``passed`` covers the path between nodes when the record says it was enforced
-    (``safety.between_nodes``); otherwise that figure is reported for information.
+def _segment_lower_bound(region: rg.Region, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Bounding-ball lower bound (m) on the distance from the region to each segment."""
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    lam = np.clip(-np.einsum("ij,ij->i", a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return np.linalg.norm(a + lam[:, None] * d, axis=1) - region.radius_m
+
+
+def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
+              margin_m: float, chords: bool, tol_m: float = CLEARANCE_TOL_M
+              ) -> dict[str, Any]:
+    """Distances (m) from every region to the plan: chords (or nodes), true path and ray.
+
+    ``path_m`` is the chord distance less the true path's deviation from the chord in that
+    interval, a lower bound on the distance of the flown path.
     """
-    from avoidopt.verify.continuous import between_nodes
-    from avoidopt.verify.limits import check_limits
+    tr = record["trajectory"]
+    t = float(record.get("t0_s", 0.0)) + np.asarray(tr["t"], float)
+    p = np.column_stack([tr["xc"], tr["yc"], tr["zc"]])
+    v_N = _velocity(np.array([tr[k][-1] for k in ("gamma", "chi", "V")]))
+    out = {}
+    for region in regions:
+        rel = region.offsets(p, t)
+        a, e = (rel[:-1], rel[1:] - rel[:-1]) if chords else (rel, np.zeros_like(rel))
+        w = v_N - region.velocity
+        bound = _segment_lower_bound(region, a, a + e)
+        miss = (np.linalg.norm(rel[-1] + max(0.0, -float(rel[-1] @ w) / max(float(w @ w), 1e-300))
+                               * w) - region.radius_m)
+        near = float(bound.min()) <= margin_m + EXACT_WITHIN_M
+        if near:
+            d = distances(region, a, e)
+            seg, lam, exact = d.distance_m, d.lam, d.solved
+            if not exact:  # the conic solver failed: fall back to the bound, say so
+                seg, lam = bound, np.zeros(len(a))
+        else:
+            seg, lam, exact = bound, np.zeros(len(a)), False
+        path = seg - flown.deviation_m if chords else seg
+        if miss <= margin_m + EXACT_WITHIN_M:
+            r = distances(region, rel[-1], w, half_line=True)
+            ray_m = float(r.distance_m[0]) if r.solved else float(miss)
+            exact = exact and r.solved
+        else:
+            ray_m = float(miss)
+        k = int(np.argmin(path))
+        where_t = float(t[k] + lam[k] * (t[min(k + 1, len(t) - 1)] - t[k]))
+        worst = min(float(path[k]), ray_m)
+        out[region.name] = {
+            "chords_m" if chords else "nodes_m": float(seg.min()), "path_m": float(path[k]),
+            "ray_m": ray_m, "min_m": worst, "exact": bool(exact),
+            "where": "terminal ray" if ray_m < path[k] else
+            (f"interval {k}, t = {where_t - t[0]:.2f} s" if chords else f"node {k}"),
+            "passed": bool(worst >= margin_m - tol_m)}
+    achieved = min((v["min_m"] for v in out.values()), default=float("inf"))
+    return {"margin_m": margin_m, "tolerance_m": tol_m, "achieved_m": achieved, "pvs": out,
+            "passed": all(v["passed"] for v in out.values())}
 
-    cert = check_record(record, tol)
-    cert["between_nodes"] = between_nodes(record, tol)
-    enforced = bool(record.get("safety", {}).get("between_nodes", False))
-    cert["between_nodes"]["enforced"] = enforced
-    passed = cert["passed"] and (cert["between_nodes"]["passed"] or not enforced)
+
+def steady(record: dict[str, Any], aircraft: dict[str, Any]) -> dict[str, Any]:
+    """Eq. (21): gamma_dot, chi_dot, V_dot at the terminal state under the terminal input."""
+    tr = record["trajectory"]
+    x_N = np.array([tr[k][-1] for k in ("xc", "yc", "zc", "gamma", "chi", "V")])
+    u_f = np.asarray(record["terminal_input"], float)
+    rates = PointMass(aircraft).rates(x_N, u_f)[3:]
+    return {"gamma_dot_rps": float(rates[0]), "chi_dot_rps": float(rates[1]),
+            "V_dot_mps2": float(rates[2]), "tolerance": STEADY_TOL,
+            "passed": bool(np.all(np.abs(rates) <= STEADY_TOL))}
+
+
+def _scenario_checks(record: dict[str, Any], sc: Any, regions: list[rg.Region]) -> dict:
+    names = {pv["name"] for pv in record["prohibited_volumes"]}
+    missing = [r.name for r in regions if r.name not in names]
+    x0 = sc.initial_state.as_array()
+    x_rec = np.array([record["trajectory"][k][0] for k in ("xc", "yc", "zc", "gamma", "chi",
+                                                         "V")])
+    first = float(record.get("t0_s", 0.0)) == 0.0
+    x0_ok = (not first) or bool(np.all(np.abs(x_rec - x0) <= 1e-6 * np.maximum(1, np.abs(x0))))
+    h = record["horizon"]
+    horizon_ok = (int(h["N"]) == sc.horizon.N and h["integrator"] == sc.horizon.integrator
+                  and abs(float(h["dt_s"]) - sc.horizon.dt_s) <= 1e-12 * sc.horizon.dt_s)
+    return {"file": sc.source, "pvs": len(regions), "missing_from_record": missing,
+            "initial_state_matches": x0_ok, "horizon_matches": bool(horizon_ok),
+            "passed": not missing and x0_ok and bool(horizon_ok)}
+
+
+def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None = None
+            ) -> dict[str, Any]:
+    """The full certificate of a record (see the module); ``scenario``: a scenario file.
+
+    With a scenario file, the PVs, the aircraft data and the clearance asked for come from
+    it, not from the record.
+    """
+    safety = record.get("safety", {})
+    chords = bool(safety.get("between_nodes", False))
+    if scenario is not None:
+        regions, sc = rg.from_scenario(scenario)
+        aircraft = sc.aircraft_data.model_dump(mode="json")
+        margin = (float(sc.safety.margin_m) if sc.safety.margin_m is not None
+                  else 0.5 * float(aircraft["wing_span_m"]))
+        cert: dict[str, Any] = {"tolerance": tol,
+                                "scenario": _scenario_checks(record, sc, regions)}
+    else:
+        t0 = float(record.get("t0_s", 0.0))
+        regions = [rg.from_record(pv, t0) for pv in record["prohibited_volumes"]]
+        aircraft = aircraft_of(record)
+        margin = float(safety.get("margin_m") or 0.0)
+        cert = check_record(record, tol)
+    flown = fly(record, aircraft)
+    cert["clearance"] = clearance(regions, record, flown, margin, chords)
+    cert["steady"] = steady(record, aircraft)
+    bound = safety.get("defect_m")
+    worst = float(flown.defect_m.max(initial=0.0))
+    cert["defect"] = {"max_node_defect_m": worst, "bound_m": bound,
+                      "passed": (not chords) or bound is None or worst <= bound + DEFECT_TOL_M}
+    if scenario is None:
+        cert["between_nodes"] = between_nodes(record, tol, flown)
+        cert["between_nodes"]["enforced"] = chords
     if "limits" in record:
-        cert["limits"] = check_limits(record)
-        passed = passed and cert["limits"]["passed"]
-    cert["passed"] = bool(passed)
+        cert["limits"] = check_limits(record, aircraft)
+    parts = [cert.get("passed", True), cert["clearance"]["passed"], cert["steady"]["passed"],
+             cert["defect"]["passed"]]
+    if "between_nodes" in cert and chords:
+        parts.append(cert["between_nodes"]["passed"])
+    if "limits" in cert:
+        parts.append(cert["limits"]["passed"])
+    if "scenario" in cert:
+        parts.append(cert["scenario"]["passed"])
+    cert["passed"] = bool(all(parts))
     return cert
 
 
-def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
+def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None = None
+                  ) -> dict[str, Any]:
     """The flown samples of an ``episode.json`` against every recorded PV.
 
-    Moving PVs are placed where they are at each sample's time.
+    Moving PVs are placed where they are at each sample's time. With ``scenario`` the
+    samples are also checked against the scenario's own PVs (``clearance``: a lower bound
+    on the distance of the samples, m; below zero, inside).
     """
     f = record["flown"]
     t = np.asarray(f["t"], float)
@@ -118,5 +220,19 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, A
         k = int(np.argmin(g))
         pvs[pv["name"]] = {"min_gauge": float(g[k]), "t_s": float(t[k]),
                            "passed": bool(g[k] >= 1.0 - tol)}
-    return {"tolerance": tol, "samples": len(t), "flown": pvs,
-            "passed": all(v["passed"] for v in pvs.values())}
+    out = {"tolerance": tol, "samples": len(t), "flown": pvs}
+    passed = all(v["passed"] for v in pvs.values())
+    if scenario is not None:
+        regions, _ = rg.from_scenario(scenario)
+        cl = {}
+        for region in regions:
+            e = region.excess(region.offsets(p, t))
+            k = int(np.argmin(e))
+            cl[region.name] = {"min_m": float(e[k]), "t_s": float(t[k]),
+                               "passed": bool(e[k] >= -CLEARANCE_TOL_M)}
+        missing = [r.name for r in regions if r.name not in pvs]
+        out["clearance"] = cl
+        out["missing_from_record"] = missing
+        passed = passed and all(v["passed"] for v in cl.values()) and not missing
+    out["passed"] = bool(passed)
+    return out

@@ -1,57 +1,94 @@
-"""Continuous-time check: the path between nodes, integrated with SciPy at tight tolerance.
+"""Continuous-time check: the true path between nodes, integrated with the verifier's own model.
 
-The optimiser constrains the nodes only; between them the aircraft flies the equations of
-motion under the piecewise-constant inputs. This re-integrates each interval with
-``solve_ivp`` from the recorded node state (no optimiser code: only the aircraft model and
-the recorded atoms) and reports the smallest gauge along the way, per PV.
+The optimiser constrains the nodes and the chords between them; between nodes the aircraft
+flies the equations of motion under the piecewise-constant inputs. Each interval is
+re-integrated from the recorded node state with :class:`avoidopt.verify.eom.PointMass`
+(RK4 at a fine step; no optimiser or ``aircraft`` code), which gives the integrator defect
+of every interval, how far the true path strays from the chord, and the smallest gauge of
+every recorded PV along the way.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from avoidopt.aircraft.backend import numpy_backend
-from avoidopt.aircraft.data import load_aircraft
-from avoidopt.aircraft.dynamics import f
-from avoidopt.verify.certificate import GAUGE_TOL, pv_gauge
+from avoidopt.verify.eom import PointMass
+from avoidopt.verify.gauge import GAUGE_TOL, pv_gauge
 
 SAMPLES_PER_INTERVAL = 40
 """Points per interval at which the integrated path is checked."""
+STATES = ("xc", "yc", "zc", "gamma", "chi", "V")
+INPUTS = ("alpha", "mu", "throttle")
 
 
-def between_nodes(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
+def aircraft_of(record: dict[str, Any]) -> dict[str, Any]:
+    """The aircraft data a record was solved with (records before it was stored: by id)."""
+    if isinstance(record.get("aircraft"), dict):
+        return record["aircraft"]
+    from avoidopt.aircraft.data import load_aircraft  # data files only, no model code
+
+    return load_aircraft(record["scenario"]["aircraft"]).model_dump(mode="json")
+
+
+@dataclass(frozen=True)
+class Flown:
+    """The true path of every interval of a record.
+
+    Attributes:
+        t_s: Sample times (N, S + 1), s from t0.
+        path: States (N, S + 1, 6) along each interval, from its recorded start node.
+        defect_m: (N,) distance between each interval's true end and the next node.
+        deviation_m: (N,) largest distance between the true path and the chord of the
+            interval's nodes (at the same time along the interval).
+    """
+
+    t_s: np.ndarray
+    path: np.ndarray
+    defect_m: np.ndarray
+    deviation_m: np.ndarray
+
+
+def fly(record: dict[str, Any], aircraft: dict[str, Any] | None = None) -> Flown:
+    """Integrate every interval of a record from its start node under its input."""
+    model = PointMass(aircraft or aircraft_of(record))
+    tr = record["trajectory"]
+    t = np.asarray(tr["t"], float)
+    x = np.column_stack([tr[k] for k in STATES])
+    u = np.column_stack([tr[k] for k in INPUTS])
+    s = np.linspace(0.0, 1.0, SAMPLES_PER_INTERVAL + 1)
+    dt = np.diff(t)
+    # every interval at once: (N, 6) states, the same number of RK4 steps each
+    paths = model.flow(x[:-1], u[:-1], dt[:, None], SAMPLES_PER_INTERVAL)  # (S + 1, N, 6)
+    paths = np.transpose(paths, (1, 0, 2))
+    p = paths[..., :3]
+    chord = x[:-1, None, :3] + s[None, :, None] * (x[1:, None, :3] - x[:-1, None, :3])
+    return Flown(t[:-1, None] + s[None, :] * dt[:, None], paths,
+                 np.linalg.norm(p[:, -1] - x[1:, :3], axis=1),
+                 np.linalg.norm(p - chord, axis=2).max(axis=1))
+
+
+def between_nodes(record: dict[str, Any], tol: float = GAUGE_TOL,
+                  flown: Flown | None = None) -> dict[str, Any]:
     """Smallest gauge of every recorded PV along the integrated path between the nodes.
 
     Returns:
-        ``{"samples_per_interval", "max_node_defect_m", "pvs": {name: {"min_gauge",
-        "interval", "t_s", "passed"}}, "passed"}``; the defect is the largest distance
-        between an interval's integrated end and the next recorded node.
+        ``{"samples_per_interval", "max_node_defect_m", "max_chord_deviation_m",
+        "pvs": {name: {"min_gauge", "interval", "t_s", "passed"}}, "passed"}``.
     """
-    ac = load_aircraft(record["scenario"]["aircraft"])
-    bk = numpy_backend()
-    tr = record["trajectory"]
-    t = np.asarray(tr["t"], float)
-    x = np.column_stack([tr[k] for k in ("xc", "yc", "zc", "gamma", "chi", "V")])
-    u = np.column_stack([tr[k] for k in ("alpha", "mu", "throttle")])
-    best = {pv["name"]: (np.inf, -1, 0.0) for pv in record["prohibited_volumes"]}
-    defect = 0.0
-    s = np.linspace(0.0, 1.0, SAMPLES_PER_INTERVAL + 1)
-    for k in range(len(t) - 1):
-        dt = t[k + 1] - t[k]
-        sol = solve_ivp(lambda _, xx, uk=u[k]: f(ac, xx, uk, bk), (0.0, dt), x[k],
-                        rtol=1e-10, atol=1e-8, dense_output=True)
-        path = sol.sol(s * dt).T
-        defect = max(defect, float(np.linalg.norm(path[-1, :3] - x[k + 1, :3])))
-        times = t[k] + s * dt
-        for pv in record["prohibited_volumes"]:
-            g = pv_gauge(pv, path[:, :3], times)
-            j = int(np.argmin(g))
-            if g[j] < best[pv["name"]][0]:
-                best[pv["name"]] = (float(g[j]), k, float(times[j]))
-    pvs = {name: {"min_gauge": g, "interval": k, "t_s": ts, "passed": bool(g >= 1.0 - tol)}
-           for name, (g, k, ts) in best.items()}
-    return {"samples_per_interval": SAMPLES_PER_INTERVAL, "max_node_defect_m": defect,
+    flown = flown or fly(record)
+    pts = flown.path[..., :3].reshape(-1, 3)
+    times = flown.t_s.reshape(-1)
+    pvs = {}
+    for pv in record["prohibited_volumes"]:
+        g = pv_gauge(pv, pts, times)
+        j = int(np.argmin(g))
+        pvs[pv["name"]] = {"min_gauge": float(g[j]),
+                           "interval": int(j // (SAMPLES_PER_INTERVAL + 1)),
+                           "t_s": float(times[j]), "passed": bool(g[j] >= 1.0 - tol)}
+    return {"samples_per_interval": SAMPLES_PER_INTERVAL,
+            "max_node_defect_m": float(flown.defect_m.max(initial=0.0)),
+            "max_chord_deviation_m": float(flown.deviation_m.max(initial=0.0)),
             "pvs": pvs, "passed": all(v["passed"] for v in pvs.values())}

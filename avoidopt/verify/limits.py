@@ -1,8 +1,8 @@
 """Dynamics, bounds and rates of a record, checked from the record alone.
 
-The discrete defects re-run the recorded integrator over each interval (the aircraft
-model is shared with the optimiser, no constraint code is); bounds are the recorded
-envelope per node; rates are the recorded limits times the interval.
+The discrete defects re-run the recorded integrator over each interval with the verifier's
+own equations of motion (:mod:`avoidopt.verify.eom`); bounds are the recorded envelope per
+node; rates are the recorded limits times the interval.
 """
 
 from __future__ import annotations
@@ -11,9 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from avoidopt.aircraft.backend import numpy_backend
-from avoidopt.aircraft.data import load_aircraft
-from avoidopt.aircraft.dynamics import f, step
+from avoidopt.verify.continuous import aircraft_of
+from avoidopt.verify.eom import PointMass
 
 REL_TOL = 1e-6
 """Tolerance relative to max(1, |value|) on equalities and bounds (Ipopt's tolerance)."""
@@ -25,7 +24,8 @@ def _arr(rows: list, fill: float) -> np.ndarray:
     return np.array([[fill if v is None else v for v in r] for r in rows], float)
 
 
-def check_limits(record: dict[str, Any]) -> dict[str, Any]:
+def check_limits(record: dict[str, Any], aircraft: dict[str, Any] | None = None
+                 ) -> dict[str, Any]:
     """Initial state, discrete dynamics, bounds and rates of a record.
 
     Returns:
@@ -53,15 +53,11 @@ def check_limits(record: dict[str, Any]) -> dict[str, Any]:
     result("initial_state", np.abs(x[0] - x0), REL_TOL * np.maximum(1.0, np.abs(x0)),
            list(STATES))
 
-    ac = load_aircraft(record["scenario"]["aircraft"])
-    bk = numpy_backend()
+    model = PointMass(aircraft or aircraft_of(record))
     method = record["horizon"]["integrator"]
-    rows, labels = [], []
-    for k in range(len(x) - 1):
-        nxt = np.asarray(step(lambda xx, uu: f(ac, xx, uu, bk), x[k], u[k], dt, method), float)
-        rows.append(np.abs(nxt - x[k + 1]))
-        labels += [f"interval {k} {s}" for s in STATES]
-    result("dynamics", np.concatenate(rows) if rows else np.zeros(0),
+    rows = [np.abs(model.step(x[:-1], u[:-1], dt, method) - x[1:]).ravel()]
+    labels = [f"interval {k} {s}" for k in range(len(x) - 1) for s in STATES]
+    result("dynamics", np.concatenate(rows) if len(x) > 1 else np.zeros(0),
            REL_TOL * scale_x[1:].ravel(), labels)
 
     xl, xu = _arr(lim["x_lb"], -np.inf), _arr(lim["x_ub"], np.inf)

@@ -93,7 +93,9 @@ def test_moved_pvs_are_solved_where_they_are(tmp_path):
     assert [r["status"] for r in rows] == ["optimal", "optimal"]
     # moved out of the way, the dome no longer forces a deviation: a smaller cost
     assert rows[1]["objective"] < 0.5 * rows[0]["objective"]
-    assert rows[0]["min_gauge"] == pytest.approx(1.0 + 0.0056, abs=1e-3)
+    # the dome binds at its clearance: half the 767's span plus sagitta and RK2 defect
+    # bounds (1.40 m, 0.08 m), 1 + 25.26 m / 250 m in gauge units
+    assert rows[0]["min_gauge"] == pytest.approx(1.0 + 25.264 / 250.0, abs=1e-3)
 
 
 def test_an_output_folder_belongs_to_one_campaign(tmp_path):

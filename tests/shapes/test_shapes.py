@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from avoidopt.errors import ShapeError
@@ -9,8 +8,6 @@ from avoidopt.shapes import (
     Cylinder,
     NormBall,
     Polytope,
-    polar_max,
-    ray_min_gauge,
     rotation,
     support,
 )
@@ -51,35 +48,6 @@ def shapes(draw):
     if hull.volume < 1e4:
         return Box(c, radii, R).canonical("box")
     return Polytope.from_vertices(pts[hull.vertices]).canonical(kind)
-
-
-@given(pv=shapes(), p=vec3)
-def test_gauge_equals_polar_support(pv, p):
-    """Lemma 2: gauge_C(d) = max { d^T y : y in C° }; so gauge >= 1 iff a certificate y exists."""
-    d = p - pv.center
-    g = float(pv.gauge(p))
-    val, y = polar_max(pv, d)
-    assert val == pytest.approx(g, rel=1e-4, abs=1e-6)
-    if g >= 1.0 + 1e-3:
-        assert d @ y >= 1.0  # the certificate of Eq. (10)
-    if g <= 1.0 - 1e-3:
-        assert val < 1.0  # no certificate exists inside
-
-
-@given(pv=shapes(), p=vec3, v=vec3)
-def test_ray_condition_matches_primal(pv, p, v):
-    """Proposition 1: min_beta gauge(d + beta v) = max { d^T y : y in C°, v^T y >= 0 }."""
-    assume(np.linalg.norm(v) > 1e-3)
-    v = v / np.linalg.norm(v)
-    d = p - pv.center
-    primal = ray_min_gauge(pv, d, v, horizon=1e9)
-    # the primal search is truncated; skip rays whose infimum lies beyond 1e9 m (nearly
-    # parallel to an unbounded direction), where the dual side is right and the primal is not
-    assume(abs(ray_min_gauge(pv, d, v, horizon=1e11) - primal) < 1e-9)
-    dual, y = polar_max(pv, d, v)
-    assert dual == pytest.approx(primal, rel=1e-3, abs=1e-4)
-    if primal >= 1.0 + 1e-3:
-        assert d @ y >= 1.0 and v @ y >= -1e-7
 
 
 def test_hemisphere_gauge_and_support():

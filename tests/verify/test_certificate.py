@@ -65,7 +65,9 @@ def test_between_nodes_safety_keeps_the_polyhedron_corner_out(between_nodes):
     from avoidopt.records import build_record
     from avoidopt.scenario import load_scenario, scenario_with
 
-    sc = scenario_with(load_scenario("polyhedron"), {"safety": {"between_nodes": between_nodes}})
+    # no clearance: the paper's point mass (with half a span the nodes alone keep it out)
+    sc = scenario_with(load_scenario("polyhedron"),
+                       {"safety": {"between_nodes": between_nodes, "margin_m": 0.0}})
     problem = avoidopt.compile(sc)
     rec = build_record(problem, problem.solve())
     assert rec["status"] == "optimal" and rec["certificate"]["nodes"]["tower"]["passed"]

@@ -1,0 +1,123 @@
+"""Exact Euclidean distances between a convex PV and points, segments and half-lines.
+
+Each distance is a small second-order-cone program, solved with cvxpy (Clarabel):
+
+    min  ||d - (a + lam e)||_2   s.t.  d in the region (offsets from its reference point),
+                                       0 <= lam <= 1 (a segment) or lam >= 0 (a half-line).
+
+The segments of a whole plan are one program (the terms are independent, so the minimum of
+their sum is every term at its own minimum), and that program is compiled once per region
+structure and number of segments: the region's matrices and the segments are cvxpy
+parameters (DPP), so every PV of the same kind and every chord reuse it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from avoidopt.verify.regions import Region
+
+
+@dataclass
+class _Program:
+    problem: cp.Problem
+    a: cp.Parameter
+    e: cp.Parameter
+    mats: list[tuple[cp.Parameter, cp.Parameter | None]]
+    d: cp.Variable
+    lam: cp.Variable
+
+
+_PROGRAMS: dict[tuple, _Program] = {}
+
+
+def _program(region: Region, n: int, half_line: bool) -> _Program:
+    key = (region.signature(), n, half_line)
+    if key in _PROGRAMS:
+        return _PROGRAMS[key]
+    d = cp.Variable((n, 3))
+    lam = cp.Variable(n)
+    a = cp.Parameter((n, 3))
+    e = cp.Parameter((n, 3))
+    cons = [lam >= 0] + ([] if half_line else [lam <= 1])
+    mats: list[tuple[cp.Parameter, cp.Parameter | None]] = []
+    for kind, q, M in region.parts:
+        if kind == "norm":
+            P = cp.Parameter(M.shape)
+            mats.append((P, None))
+            hd = d @ P.T
+            if q in (1.0, 2.0, np.inf):
+                cons.append(cp.norm(hd, q, axis=1) <= 1)
+            else:
+                cons += [cp.pnorm(hd[i], float(q)) <= 1 for i in range(n)]
+        else:
+            A, b = q, M
+            P, B = cp.Parameter(A.shape), cp.Parameter((n, b.shape[0]))
+            mats.append((P, B))
+            cons.append(d @ P.T <= B)
+    point = a + cp.multiply(e, cp.reshape(lam, (n, 1), order="C") @ np.ones((1, 3)))
+    prob = cp.Problem(cp.Minimize(cp.sum(cp.norm(d - point, 2, axis=1))), cons)
+    _PROGRAMS[key] = _Program(prob, a, e, mats, d, lam)
+    return _PROGRAMS[key]
+
+
+@dataclass(frozen=True)
+class Distances:
+    """Per segment: the distance (m, negative: depth inside) and where it is attained.
+
+    Attributes:
+        distance_m: (n,) distances; below zero a lower bound on the depth inside.
+        lam: (n,) position along each segment (0 at its start) of the closest point.
+        solved: Whether the conic solver reported an optimal solution.
+    """
+
+    distance_m: np.ndarray
+    lam: np.ndarray
+    solved: bool
+
+
+def distances(region: Region, a: np.ndarray, e: np.ndarray, half_line: bool = False
+              ) -> Distances:
+    """Distances from the region to the segments ``a_k + lam e_k`` (offsets, m).
+
+    ``lam`` in [0, 1], or lam >= 0 for half-lines (``half_line``); ``e = 0`` is a point.
+    """
+    a = np.atleast_2d(np.asarray(a, float))
+    e = np.atleast_2d(np.asarray(e, float))
+    n = len(a)
+    prog = _program(region, n, half_line)
+    prog.a.value, prog.e.value = a, e
+    for (P, B), (kind, q, M) in zip(prog.mats, region.parts, strict=True):
+        if kind == "norm":
+            P.value = M
+        else:
+            P.value = q
+            B.value = np.tile(M, (n, 1))
+    try:
+        prog.problem.solve(solver=cp.CLARABEL)
+        solved = prog.problem.status == cp.OPTIMAL
+    except cp.error.SolverError:
+        solved = False
+    if not solved:
+        return Distances(np.full(n, np.nan), np.zeros(n), False)
+    lam = np.clip(np.asarray(prog.lam.value, float), 0.0, None if half_line else 1.0)
+    q = a + lam[:, None] * e
+    dist = np.linalg.norm(np.asarray(prog.d.value) - q, axis=1)
+    # inside: the distance says nothing of depth. The deepest of 257 points along each
+    # segment (its first 10 km, for a half-line), by the constraint excess, bounds it
+    span = np.ones(n)
+    if half_line:
+        span = np.minimum(1.0, 1e4 / np.maximum(np.linalg.norm(e, axis=1), 1e-12))
+    s = np.linspace(0.0, 1.0, 257)[None, :] * span[:, None]  # (n, 257)
+    depth = region.excess(a[:, None, :] + s[..., None] * e[:, None, :])
+    j = np.argmin(depth, axis=1)
+    deepest = depth[np.arange(n), j]
+    inside = (deepest <= 0.0) | (region.excess(q) <= 0.0)
+    dist = np.where(inside, np.minimum(deepest, 0.0), dist)
+    lam = np.where(inside & (deepest <= 0.0), s[np.arange(n), j], lam)
+    # to the micrometre: the conic solver's last digits differ between the first solve of
+    # a compiled program and later ones, and a record must not
+    return Distances(np.round(dist, 6), np.round(lam, 9), True)

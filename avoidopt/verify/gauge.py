@@ -1,0 +1,59 @@
+"""The verifier's own gauge of recorded PVs (numpy and a scalar search; no optimiser code).
+
+A record stores each PV's canonical atoms (``{"norm": ..., "H": ...}`` about ``center``);
+the gauge of an offset ``d`` is the largest atom gauge, ``||H d||_q`` for a norm atom and
+``max(0, max_r (H d)_r)`` for a halfspace block. Certificates, the continuous check and the
+figures use it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+GAUGE_TOL = 1e-6
+"""Allowed shortfall of a gauge below 1 (Ipopt's constraint tolerance and bound relaxation)."""
+
+
+def atom_gauge(norm: str, H: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Gauge of offsets ``d`` (..., 3) for one atom given by its norm name and matrix."""
+    hd = d @ np.asarray(H, float).T
+    if norm == "halfspace":
+        return np.maximum(hd.max(axis=-1), 0.0)
+    order = np.inf if norm == "inf" else float(norm)
+    return np.linalg.norm(hd, ord=order, axis=-1)
+
+
+def pv_gauge(pv: dict[str, Any], p: np.ndarray, t_s: np.ndarray | float = 0.0) -> np.ndarray:
+    """Gauge of positions ``p`` (..., 3) against a recorded PV at times ``t_s``."""
+    c = np.asarray(pv["center"], float)
+    v = np.asarray(pv.get("velocity", [0.0, 0.0, 0.0]), float)
+    t = np.asarray(t_s, float)[..., None]
+    d = np.asarray(p, float) - (c + t * v)
+    return np.max([atom_gauge(a["norm"], np.asarray(a["H"]), d) for a in pv["atoms"]], axis=0)
+
+
+def ray_min_gauge(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t0_s: float = 0.0,
+                  horizon_s: float = 3600.0) -> float:
+    """Smallest gauge along ``p + s v`` relative to the (possibly moving) PV, s in [0, horizon].
+
+    The gauge along a ray is convex in ``s`` for a fixed PV and for a PV moving at constant
+    velocity (the relative offset is affine in ``s``): a geometric grid brackets the
+    minimum and a bounded scalar search refines it.
+    """
+    c = np.asarray(pv["center"], float) + t0_s * np.asarray(pv.get("velocity", [0, 0, 0]), float)
+    w = np.asarray(v, float) - np.asarray(pv.get("velocity", [0, 0, 0]), float)
+    fixed = {**pv, "center": c.tolist(), "velocity": [0.0, 0.0, 0.0]}
+
+    def phi(s: float) -> float:
+        return float(pv_gauge(fixed, np.asarray(p, float) + s * w))
+
+    grid = np.concatenate([[0.0], np.geomspace(1e-6 * horizon_s, horizon_s, 400)])
+    vals = pv_gauge(fixed, np.asarray(p, float) + grid[:, None] * w)
+    k = int(np.argmin(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    res = minimize_scalar(phi, bounds=(lo, hi), method="bounded",
+                          options={"xatol": 1e-12 * max(hi, 1.0)})
+    return float(min(vals[k], res.fun))

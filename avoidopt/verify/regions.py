@@ -1,0 +1,235 @@
+"""The verifier's own description of prohibited volumes, as convex sets.
+
+A :class:`Region` is a convex set given by a reference point and constraints on the offset
+``d = p - ref(t)`` from it (``ref(t) = ref + velocity (t - t_ref_s)`` for a moving PV):
+
+* ``("norm", q, M)``: ``||M d||_q <= 1``;
+* ``("half", A, b)``: ``A d <= b`` (rows of unit length).
+
+Regions are built either from a record's canonical atoms (:func:`from_record`) or, without
+trusting the record at all, from the scenario's own PV descriptions (:func:`from_scenario`):
+hemispheres, balls, ellipsoids, boxes, polytopes, cylinders, prisms and imported footprints,
+with this module's own rotations, hulls and centres. Nothing here comes from
+``avoidopt.shapes`` or the optimiser.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+Part = tuple[str, float, np.ndarray] | tuple[str, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class Region:
+    """A convex PV for the verifier.
+
+    Attributes:
+        name: PV name.
+        ref: Reference point (3,), m, where it is at time ``t_ref_s``.
+        parts: Constraints on the offset from the reference point (see the module).
+        velocity: Velocity (3,), m/s.
+        t_ref_s: Scene time (s) at which the reference point is at ``ref``.
+        radius_m: Radius (m) of a ball about ``ref`` holding the set (inf if unbounded).
+    """
+
+    name: str
+    ref: np.ndarray
+    parts: tuple[Part, ...]
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    t_ref_s: float = 0.0
+    radius_m: float = float("inf")
+
+    def offsets(self, p: np.ndarray, t_s: np.ndarray | float) -> np.ndarray:
+        """Offsets (..., 3) of positions ``p`` at scene times ``t_s`` from the moving ref."""
+        t = np.asarray(t_s, float)[..., None] - self.t_ref_s
+        return np.asarray(p, float) - (self.ref + t * self.velocity)
+
+    def signature(self) -> tuple:
+        """The structure of the constraints (kinds, orders, row counts)."""
+        return tuple((k, a if k == "norm" else None, (b if k == "norm" else a).shape[0])
+                     for k, a, b in self.parts)
+
+    def excess(self, d: np.ndarray) -> np.ndarray:
+        """Largest constraint excess over its Lipschitz constant, per offset (..., 3), m.
+
+        Positive: a lower bound on the distance to the set. Negative: the offset is inside
+        and at least that far (m) from the boundary.
+        """
+        d = np.asarray(d, float)
+        out = []
+        for kind, a, b in self.parts:
+            if kind == "norm":
+                q, M = float(a), b
+                r = M.shape[0]
+                lip = np.linalg.norm(M, 2) * (r ** (1.0 / q - 0.5) if q < 2 else 1.0)
+                out.append((np.linalg.norm(d @ M.T, ord=q, axis=-1) - 1.0) / lip)
+            else:
+                out.append((d @ a.T - b).max(axis=-1))
+        return np.max(out, axis=0)
+
+
+def _unit_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = np.linalg.norm(A, axis=1)
+    return A / n[:, None], b / n
+
+
+def _rotation(yaw_deg: float, pitch_deg: float, roll_deg: float) -> np.ndarray:
+    """Body-to-world rotation: yaw about z, then pitch about y, then roll about x."""
+    y, p, r = np.radians([yaw_deg, pitch_deg, roll_deg])
+    Rz = np.array([[np.cos(y), -np.sin(y), 0.0], [np.sin(y), np.cos(y), 0.0], [0.0, 0.0, 1.0]])
+    Ry = np.array([[np.cos(p), 0.0, np.sin(p)], [0.0, 1.0, 0.0], [-np.sin(p), 0.0, np.cos(p)]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(r), -np.sin(r)], [0.0, np.sin(r), np.cos(r)]])
+    return Rz @ Ry @ Rx
+
+
+def _polytope(A: np.ndarray, b: np.ndarray, ref: np.ndarray, name: str, **kw: Any) -> Region:
+    """Region ``A p <= b`` (world) about an interior point ``ref``."""
+    A, b = _unit_rows(np.asarray(A, float), np.asarray(b, float))
+    slack = b - A @ ref
+    hs = HalfspaceIntersection(np.hstack([A, -b[:, None]]), ref)
+    radius = float(np.linalg.norm(hs.intersections - ref, axis=1).max())
+    return Region(name, ref, (("half", A, slack),), radius_m=radius, **kw)
+
+
+def _chebyshev(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    A, b = _unit_rows(np.asarray(A, float), np.asarray(b, float))
+    res = linprog([0, 0, 0, -1.0], A_ub=np.hstack([A, np.ones((len(A), 1))]), b_ub=b,
+                  bounds=[(None, None)] * 3 + [(0, 1e9)], method="highs")
+    return res.x[:3]
+
+
+def _hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Halfspaces ``A p <= b`` of the convex hull of ``points``."""
+    eq = ConvexHull(points).equations
+    return eq[:, :-1], -eq[:, -1]
+
+
+def from_spec(spec: Any, name: str) -> Region:
+    """A region from one PV description of a scenario (a ``prohibited_volumes`` entry)."""
+    kind = spec.kind
+    v = np.asarray(spec.velocity_mps, float)
+    if kind == "hemisphere":
+        c = np.asarray(spec.center_m, float)
+        return Region(name, c, (("norm", 2.0, np.eye(3) / spec.radius_m),
+                                ("half", np.array([[0.0, 0.0, -1.0]]), np.zeros(1))),
+                      velocity=v, radius_m=float(spec.radius_m))
+    if kind in ("ball", "ellipsoid"):
+        c = np.asarray(spec.center_m, float)
+        if kind == "ellipsoid":
+            radii, q = np.asarray(spec.semi_axes_m, float), 2.0
+        else:
+            radii = (np.full(3, spec.radius_m) if spec.radii_m is None
+                     else np.asarray(spec.radii_m, float))
+            q = np.inf if spec.p == "inf" else float(spec.p)
+        R = _rotation(spec.yaw_deg, spec.pitch_deg, spec.roll_deg)
+        bound = float(radii.max() if q <= 2 else np.linalg.norm(radii))
+        return Region(name, c, (("norm", q, np.diag(1.0 / radii) @ R.T),), velocity=v,
+                      radius_m=bound)
+    if kind == "box":
+        c = np.asarray(spec.center_m, float)
+        half = np.asarray(spec.size_m, float) / 2.0
+        R = _rotation(spec.yaw_deg, spec.pitch_deg, spec.roll_deg)
+        return Region(name, c, (("norm", np.inf, np.diag(1.0 / half) @ R.T),), velocity=v,
+                      radius_m=float(np.linalg.norm(half)))
+    if kind == "cylinder":
+        x, y = spec.center_xy_m
+        disc = ("norm", 2.0, np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) / spec.radius_m)
+        ref = np.array([x, y, spec.base_z_m], float)
+        if spec.height_m is None:
+            return Region(name, ref, (disc,), velocity=v)
+        half_h = spec.height_m / 2.0  # about the mid-height point: -h/2 <= d_z <= h/2
+        slab = ("half", np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]), np.array([half_h, half_h]))
+        ref = ref + [0.0, 0.0, half_h]
+        return Region(name, ref, (disc, slab), velocity=v,
+                      radius_m=float(np.hypot(spec.radius_m, spec.height_m / 2.0)))
+    if kind == "prism":
+        return prism(name, np.asarray(spec.footprint_xy_m, float), spec.base_z_m,
+                     spec.height_m, velocity=v)
+    if kind == "polytope":
+        R = _rotation(spec.yaw_deg, spec.pitch_deg, spec.roll_deg)
+        if spec.vertices_m is not None:
+            V = np.asarray(spec.vertices_m, float)
+            V = V.mean(axis=0) + (V - V.mean(axis=0)) @ R.T
+            A, b = _hull(V)
+            return _polytope(A, b, V.mean(axis=0), name, velocity=v)
+        A, b = np.asarray(spec.A, float), np.asarray(spec.b, float)
+        A, b = _unit_rows(A, b)
+        c = _chebyshev(A, b) if spec.center_m is None else np.asarray(spec.center_m, float)
+        # rotated about c: p = c + R (p_body - c), so A R^T (p - c) <= b - A c
+        return _polytope(A @ R.T, b - A @ c + A @ R.T @ c, c, name, velocity=v)
+    raise ValueError(f"unknown PV kind {kind!r}")
+
+
+def prism(name: str, footprint_xy: np.ndarray, base_z_m: float, height_m: float,
+          velocity: np.ndarray | None = None) -> Region:
+    """A convex footprint (n x 2, m) extruded from ``base_z_m`` by ``height_m``."""
+    eq = ConvexHull(footprint_xy).equations
+    A = np.vstack([np.column_stack([eq[:, :2], np.zeros(len(eq))]),
+                   [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
+    b = np.concatenate([-eq[:, 2], [base_z_m + height_m, -base_z_m]])
+    ref = np.array([*footprint_xy.mean(axis=0), base_z_m + height_m / 2.0])
+    return _polytope(A, b, ref, name, velocity=np.zeros(3) if velocity is None else velocity)
+
+
+def from_record(pv: dict[str, Any], t0_s: float = 0.0) -> Region:
+    """A region from a record's PV entry (its canonical atoms about its centre at ``t0_s``)."""
+    parts: list[Part] = []
+    for atom in pv["atoms"]:
+        H = np.asarray(atom["H"], float)
+        if atom["norm"] == "halfspace":
+            n = np.linalg.norm(H, axis=1)
+            parts.append(("half", H / n[:, None], 1.0 / n))
+        else:
+            q = np.inf if atom["norm"] == "inf" else float(atom["norm"])
+            parts.append(("norm", q, H))
+    c = np.asarray(pv["center"], float)
+    return Region(pv["name"], c, tuple(parts), np.asarray(pv.get("velocity", [0, 0, 0]), float),
+                  t0_s, _radius(tuple(parts)))
+
+
+def _radius(parts: tuple[Part, ...]) -> float:
+    """Radius (m) of a ball about the reference point holding the intersection (or inf).
+
+    Each part bounds it on its own: a polytope by its vertices, a full-rank norm atom by
+    ``||M^-1||_2`` times the Euclidean size of the unit q-ball (1 for q <= 2, sqrt 3 above).
+    """
+    best = float("inf")
+    for kind, a, b in parts:
+        if kind == "half":
+            try:
+                hs = HalfspaceIntersection(np.hstack([a, -b[:, None]]), np.zeros(3))
+            except Exception:  # noqa: BLE001 -- unbounded or degenerate: no bound from it
+                continue
+            if np.all(np.isfinite(hs.intersections)):
+                best = min(best, float(np.linalg.norm(hs.intersections, axis=1).max()))
+        elif b.shape == (3, 3) and abs(np.linalg.det(b)) > 1e-300:
+            size = 1.0 if float(a) <= 2 else np.sqrt(3.0)
+            best = min(best, float(np.linalg.norm(np.linalg.inv(b), 2)) * size)
+    return best
+
+
+def from_scenario(path: str) -> tuple[list[Region], Any]:
+    """Every PV of a scenario file as regions, and the validated scenario.
+
+    The scenario is read by avoidopt's loader (validation and file handling only); the
+    regions are built here from its PV descriptions and footprint polygons.
+    """
+    from avoidopt.scenario import load_scenario  # the input layer, not the optimiser
+    from avoidopt.scenario.footprints import footprint_prisms
+
+    sc = load_scenario(path)
+    regions = []
+    for i, spec in enumerate(sc.prohibited_volumes):
+        regions.append(from_spec(spec, spec.name or f"{spec.kind}-{i}"))
+    base = Path(sc.source).parent
+    for imp in sc.footprints:
+        for name, xy, z0, h in footprint_prisms(imp, base):
+            regions.append(prism(name, xy, z0, h))
+    return regions, sc

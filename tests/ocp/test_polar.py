@@ -1,0 +1,168 @@
+"""The NLP's own polar constraints, for every atom kind (issue 11, item 6).
+
+For a PV of each kind, points y are sampled in the polar set exactly as the Pyomo model
+parameterises it (its coordinates y_w and scales y_t, accepted by the model's own
+``node_polar*`` rows and bounds) and checked against an independent support function of
+the PV: sup over p in C of y.(p - c) <= 1 (Lemma 2), computed with cvxpy over the
+verifier's own set built from the scenario text. Conversely, for points outside C, a
+supporting hyperplane found from the exact distance gives a y that the model's rows accept
+and that separates the point.
+"""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+
+import avoidopt
+from avoidopt.ocp import build_model, resolve
+from avoidopt.ocp.polar import atom_coordinates
+from avoidopt.verify.distance import distances
+from avoidopt.verify.regions import Region, from_scenario
+
+KINDS = {
+    "2-norm (ellipsoid)": "{name: s, kind: ellipsoid, center_m: [0, 0, 400], "
+                          "semi_axes_m: [200, 120, 90], yaw_deg: 30, pitch_deg: 15}",
+    "1-norm": "{name: s, kind: ball, center_m: [0, 0, 400], radii_m: [200, 150, 100], p: 1, "
+              "roll_deg: 20}",
+    "inf-norm (box)": "{name: s, kind: box, center_m: [0, 0, 400], size_m: [300, 200, 150], "
+                      "yaw_deg: 40}",
+    "p-norm": "{name: s, kind: ball, center_m: [0, 0, 400], radii_m: [200, 150, 100], p: 3.5}",
+    "halfspace block": "{name: s, kind: polytope, vertices_m: [[-100, -80, 300], [150, -60, 320],"
+                       " [20, 140, 310], [0, 0, 520], [-60, 40, 280]]}",
+    "finite cylinder (2-norm and inf-norm)": "{name: s, kind: cylinder, center_xy_m: [0, 0], "
+                                             "radius_m: 120, base_z_m: 300, height_m: 200}",
+    "prism (halfspace)": "{name: s, kind: prism, footprint_xy_m: [[-100, -50], [120, -80], "
+                         "[90, 100], [-80, 60]], base_z_m: 250, height_m: 300}",
+}
+
+
+@pytest.fixture(scope="module", params=list(KINDS))
+def case(request, tmp_path_factory):
+    path = tmp_path_factory.mktemp("polar") / "s.yaml"
+    path.write_text("initial_state: {xc_m: -3000, zc_m: 400, V_mps: 130}\n"
+                    "horizon: {N: 2, tf_s: 2}\nprohibited_volumes:\n  - " + KINDS[request.param]
+                    + "\n")
+    sc = avoidopt.load_scenario(path)
+    m = build_model(resolve(sc))
+    region = from_scenario(str(path))[0][0]
+    return m, sc.pvs[0], region
+
+
+def _rows(m, j="s"):
+    """The model's polar rows of PV ``j`` at node 0."""
+    rows = []
+    for comp in (m.node_polar, m.node_polar_box, m.node_polar_total):
+        rows += [c for idx, c in comp.items() if idx[0] == 0 and idx[1] == j]
+    return rows
+
+
+def _accepted(m, tol=1e-9) -> bool:
+    for c in _rows(m):
+        body = pyo.value(c.body)
+        if (c.lower is not None and body < pyo.value(c.lower) - tol) or \
+                (c.upper is not None and body > pyo.value(c.upper) + tol):
+            return False
+    for v in list(m.y_w.values()) + list(m.y_t.values()):
+        if (v.lb is not None and v.value < v.lb - tol) or \
+                (v.ub is not None and v.value > v.ub + tol):
+            return False
+    return True
+
+
+def _support(region: Region, y: np.ndarray, c: np.ndarray) -> float:
+    """sup { y.(p - c) : p in the region } with cvxpy (the verifier's own set)."""
+    d = cp.Variable(3)
+    cons = []
+    for kind, a, b in region.parts:
+        cons.append(cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b)
+    prob = cp.Problem(cp.Maximize(y @ (d + region.ref - c)), cons)
+    prob.solve(solver=cp.CLARABEL)
+    assert prob.status == cp.OPTIMAL
+    return float(prob.value)
+
+
+def _set(m, w: np.ndarray, t: np.ndarray) -> None:
+    ws = [v for (i, j, a), v in m.y_w.items() if i == 0]
+    for v, val in zip(ws, w, strict=True):
+        v.set_value(float(val), skip_validation=True)
+    ts = [v for (i, j, k), v in m.y_t.items() if i == 0]
+    for v, val in zip(ts, t, strict=True):
+        v.set_value(float(val), skip_validation=True)
+
+
+def test_sampled_polar_points_satisfy_lemma_2(case):
+    m, pv, region = case
+    blocks, G = atom_coordinates(pv)
+    c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])
+    rng = np.random.default_rng(11)
+    n_t = len(list(m.y_t.keys())) // len(m.I)
+    best = 0.0
+    for _ in range(25):
+        w = rng.normal(size=G.shape[1])
+        for b in blocks:
+            if b.nonneg:
+                w[b.start:b.start + b.size] = np.abs(w[b.start:b.start + b.size])
+        t = rng.dirichlet(np.ones(n_t)) if n_t else np.zeros(0)
+        lo, hi = 0.0, 1e3  # the largest scale of w the model's rows accept: the boundary
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            _set(m, mid * w, t)
+            lo, hi = (mid, hi) if _accepted(m) else (lo, mid)
+        _set(m, lo * w, t)
+        assert _accepted(m) and lo > 0
+        y = np.array([pyo.value(m.y[0, "s", d]) for d in m.D])
+        h = _support(region, y, c)
+        assert h <= 1.0 + 1e-6
+        best = max(best, h)
+    # the lifted coordinates map boundary points inside C° too (w+ and w- cancelling, atom
+    # scales summing below one), but the samples must reach near its boundary
+    assert best >= 0.5
+
+def test_points_outside_are_separated_by_a_polar_point(case):
+    m, pv, region = case
+    blocks, G = atom_coordinates(pv)
+    c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])
+    rng = np.random.default_rng(5)
+    n_t = len(list(m.y_t.keys())) // len(m.I)
+    tested = 0
+    for p in c + rng.normal(scale=300.0, size=(40, 3)):
+        dist = distances(region, region.offsets(p[None], 0.0), np.zeros((1, 3)))
+        if dist.distance_m[0] < 1.0:
+            continue
+        # the supporting hyperplane at the closest point q: n.(x - q) <= 0 on C
+        q = p - dist.distance_m[0] * _direction(region, p)
+        n = p - q
+        # (shrunk by 1e-3: the closest point is known to the conic solver's accuracy only)
+        y = n / float(n @ (q - c)) / (1 + 1e-3)
+        # a witness in the model's coordinates (cvxpy); the model's rows are the judge
+        w = cp.Variable(G.shape[1])
+        t = cp.Variable(max(n_t, 1), nonneg=True)
+        cons = [G @ w == y, cp.sum(t) <= 1]
+        for b in blocks:
+            blk = w[b.start:b.start + b.size]
+            tk = t[b.atom] if n_t else 1.0
+            if b.nonneg:
+                cons.append(blk >= 0)
+            dual = {"l2": 2, "l1": 1, "simplex": 1, "linf": np.inf}.get(b.kind, b.q)
+            cons.append(cp.norm(blk, dual) <= tk)
+        cp.Problem(cp.Minimize(cp.norm(w)), cons).solve(solver=cp.CLARABEL)
+        _set(m, np.asarray(w.value), np.asarray(t.value)[:n_t])
+        assert _accepted(m, tol=1e-7), p
+        y_model = np.array([pyo.value(m.y[0, "s", d]) for d in m.D])
+        assert np.allclose(y_model, y, atol=1e-9 + 1e-6 * np.abs(y).max())
+        assert float(y_model @ (p - c)) > 1.0
+        tested += 1
+    assert tested >= 10
+
+
+def _direction(region: Region, p: np.ndarray) -> np.ndarray:
+    """Unit vector from the closest point of the region to ``p``."""
+    d = cp.Variable(3)
+    cons = [cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b
+            for kind, a, b in region.parts]
+    cp.Problem(cp.Minimize(cp.norm(d - (p - region.ref))), cons).solve(solver=cp.CLARABEL)
+    v = p - (region.ref + d.value)
+    return v / np.linalg.norm(v)
