@@ -355,7 +355,7 @@ def _verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
         if bn is not None:
             for name, v in bn["pvs"].items():
                 row(f"between nodes {name}" + ("" if bn["enforced"] else " (not enforced)"),
-                    f"min gauge {v['min_gauge']:.6f}", v["passed"] or not bn["enforced"])
+                    f"min gauge {v['min_gauge']:.6f}", v["passed"])
         for name, v in cert.get("limits", {}).items():
             if isinstance(v, dict):
                 row(name.replace("_", " "), f"max violation {v['max_violation']:.2e} "

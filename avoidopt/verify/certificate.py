@@ -10,8 +10,10 @@ What is checked (every part is in ``passed``):
   scenario file itself (all of them, culled or not) and the record's PV list is not trusted;
 * ``steady``: steady flight under the terminal input (Eq. 21: gamma_dot = chi_dot = V_dot =
   0), without which the terminal ray is not the path flown after the horizon;
-* ``defect``: every interval's integrator defect within the bound the record claims;
-* ``between_nodes``: the gauges along the re-integrated path (when enforced);
+* ``defect``: every interval's integrator defect within the bound the record claims (when
+  its clearance counted one: ``safety.between_nodes``);
+* ``between_nodes``: the gauges along the re-integrated path (``enforced`` says whether
+  the optimiser constrained the chords; the path must stay out either way);
 * ``limits``: initial state, discrete dynamics, bounds and rates;
 * ``scenario`` (with a scenario): every PV of the scenario is in the record, and the record's
   initial state and horizon are the scenario's.
@@ -82,12 +84,12 @@ def _segment_lower_bound(region: rg.Region, a: np.ndarray, b: np.ndarray) -> np.
 
 
 def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
-              margin_m: float, chords: bool, tol_m: float = CLEARANCE_TOL_M
-              ) -> dict[str, Any]:
-    """Distances (m) from every region to the plan: chords (or nodes), true path and ray.
+              margin_m: float, tol_m: float = CLEARANCE_TOL_M) -> dict[str, Any]:
+    """Distances (m) from every region to the plan: chords, true path and terminal ray.
 
     ``path_m`` is the chord distance less the true path's deviation from the chord in that
-    interval, a lower bound on the distance of the flown path.
+    interval, a lower bound on the distance of the flown path. It is checked whatever the
+    record says of its own safety settings: a node-only plan that cuts a corner fails.
     """
     tr = record["trajectory"]
     t = float(record.get("t0_s", 0.0)) + np.asarray(tr["t"], float)
@@ -96,7 +98,7 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
     out = {}
     for region in regions:
         rel = region.offsets(p, t)
-        a, e = (rel[:-1], rel[1:] - rel[:-1]) if chords else (rel, np.zeros_like(rel))
+        a, e = rel[:-1], rel[1:] - rel[:-1]
         w = v_N - region.velocity
         bound = _segment_lower_bound(region, a, a + e)
         miss = (np.linalg.norm(rel[-1] + max(0.0, -float(rel[-1] @ w) / max(float(w @ w), 1e-300))
@@ -109,7 +111,7 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
                 seg, lam = bound, np.zeros(len(a))
         else:
             seg, lam, exact = bound, np.zeros(len(a)), False
-        path = seg - flown.deviation_m if chords else seg
+        path = seg - flown.deviation_m
         if miss <= margin_m + EXACT_WITHIN_M:
             r = distances(region, rel[-1], w, half_line=True)
             ray_m = float(r.distance_m[0]) if r.solved else float(miss)
@@ -120,10 +122,10 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
         where_t = float(t[k] + lam[k] * (t[min(k + 1, len(t) - 1)] - t[k]))
         worst = min(float(path[k]), ray_m)
         out[region.name] = {
-            "chords_m" if chords else "nodes_m": float(seg.min()), "path_m": float(path[k]),
+            "chords_m": float(seg.min()), "path_m": float(path[k]),
             "ray_m": ray_m, "min_m": worst, "exact": bool(exact),
             "where": "terminal ray" if ray_m < path[k] else
-            (f"interval {k}, t = {where_t - t[0]:.2f} s" if chords else f"node {k}"),
+            f"interval {k}, t = {where_t - t[0]:.2f} s",
             "passed": bool(worst >= margin_m - tol_m)}
     achieved = min((v["min_m"] for v in out.values()), default=float("inf"))
     return {"margin_m": margin_m, "tolerance_m": tol_m, "achieved_m": achieved, "pvs": out,
@@ -150,8 +152,11 @@ def _scenario_checks(record: dict[str, Any], sc: Any, regions: list[rg.Region]) 
     first = float(record.get("t0_s", 0.0)) == 0.0
     x0_ok = (not first) or bool(np.all(np.abs(x_rec - x0) <= 1e-6 * np.maximum(1, np.abs(x0))))
     h = record["horizon"]
+    t = np.asarray(record["trajectory"]["t"], float)
+    dt = sc.horizon.dt_s
     horizon_ok = (int(h["N"]) == sc.horizon.N and h["integrator"] == sc.horizon.integrator
-                  and abs(float(h["dt_s"]) - sc.horizon.dt_s) <= 1e-12 * sc.horizon.dt_s)
+                  and abs(float(h["dt_s"]) - dt) <= 1e-12 * dt and len(t) == sc.horizon.N + 1
+                  and bool(np.all(np.abs(t - dt * np.arange(len(t))) <= 1e-9 * dt)))
     return {"file": sc.source, "pvs": len(regions), "missing_from_record": missing,
             "initial_state_matches": x0_ok, "horizon_matches": bool(horizon_ok),
             "passed": not missing and x0_ok and bool(horizon_ok)}
@@ -180,7 +185,7 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         margin = float(safety.get("margin_m") or 0.0)
         cert = check_record(record, tol)
     flown = fly(record, aircraft)
-    cert["clearance"] = clearance(regions, record, flown, margin, chords)
+    cert["clearance"] = clearance(regions, record, flown, margin)
     cert["steady"] = steady(record, aircraft)
     bound = safety.get("defect_m")
     worst = float(flown.defect_m.max(initial=0.0))
@@ -193,7 +198,7 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         cert["limits"] = check_limits(record, aircraft)
     parts = [cert.get("passed", True), cert["clearance"]["passed"], cert["steady"]["passed"],
              cert["defect"]["passed"]]
-    if "between_nodes" in cert and chords:
+    if "between_nodes" in cert:
         parts.append(cert["between_nodes"]["passed"])
     if "limits" in cert:
         parts.append(cert["limits"]["passed"])

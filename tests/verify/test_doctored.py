@@ -140,3 +140,32 @@ def test_scenario_regions_agree_with_the_recorded_atoms(kind, tmp_path):
     outside = d1 > 1e-3
     assert outside.sum() > 10
     assert np.allclose(d1[outside], d2[outside], atol=1e-3)
+
+
+def test_a_record_claiming_node_only_safety_still_has_its_path_checked(solved):
+    """Setting ``safety.between_nodes: false`` in a record does not switch off the path:
+    a chord through the dome fails (a node-only plan that cuts a corner fails too)."""
+    _, _, rec = solved("hemisphere")
+    bad = copy.deepcopy(rec)
+    bad["safety"]["between_nodes"] = False
+    dome = next(pv for pv in bad["prohibited_volumes"] if pv["name"] == "dome")
+    c, r = np.asarray(dome["center"]), 250.0
+    tr = bad["trajectory"]
+    # two nodes either side of the dome's top, each just outside it: the chord between
+    # them crosses the dome
+    k = 25
+    for n, dy in ((k, -0.75), (k + 1, 0.75)):
+        p = c + np.array([0.0, dy * r, 0.72 * r])
+        tr["xc"][n], tr["yc"][n], tr["zc"][n] = (float(v) for v in p)
+    assert certify(bad)["nodes"]["dome"]["passed"]  # both nodes are outside
+    cert = certify(bad)
+    assert cert["clearance"]["pvs"]["dome"]["chords_m"] < 0
+    assert not cert["passed"]
+
+
+def test_trajectory_times_must_be_the_scenario_horizon(solved):
+    _, _, rec = solved("hemisphere")
+    bad = copy.deepcopy(rec)
+    bad["trajectory"]["t"] = [2.0 * t for t in bad["trajectory"]["t"]]
+    cert = certify(bad, scenario=str(ROOT / "scenarios" / "hemisphere.yaml"))
+    assert not cert["scenario"]["horizon_matches"] and not cert["passed"]
