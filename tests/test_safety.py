@@ -24,7 +24,8 @@ prohibited_volumes:
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_shifted_plan_is_feasible_for_the_next_problem(path):
     """Recursive feasibility: flown for 1 to 3 intervals, the plan shifted and extended
-    along its terminal ray under u_f satisfies every row of the next problem."""
+    along its terminal ray under u_f (trimmed again at the new end node) satisfies every
+    row of the next problem to 1e-6."""
     problem = avoidopt.compile(path)
     first = problem.solve()
     assert first.status == "optimal"
@@ -38,15 +39,9 @@ def test_shifted_plan_is_feasible_for_the_next_problem(path):
         lbg, ubg = nlp.constraint_bounds(pv)
         lbx, ubx = nlp.variable_bounds()
         rows = np.maximum(lbg - g, g - ubg)
-        names = [c.parent_component().local_name for c in nlp.constraints]
-        steady = np.array([n == "terminal_steady" for n in names])
-        worst = int(np.argmax(np.where(steady, -np.inf, rows)))
+        worst = int(np.argmax(rows))
         assert rows[worst] <= 1e-6, (k, rows[worst], nlp.constraints[worst].name)
         assert max(np.max(lbx - xv), np.max(xv - ubx)) <= 1e-6
-        # steady flight holds at x_N only: climbing along the ray the air thins, so the
-        # steady rows drift (V_dot 1e-5 m/s^2 per interval at 0.6 m of climb): within
-        # Ipopt's constr_viol_tol (1e-4), not its tol
-        assert np.max(rows[steady]) <= 1e-4, (k, rows[steady])
 
 
 def test_overspeed_start_keeps_the_ball_in_the_model_and_clears_it(tmp_path):

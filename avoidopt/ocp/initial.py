@@ -9,7 +9,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
-from avoidopt.aircraft.simulate import simulate_held
+from avoidopt.aircraft.simulate import simulate_held, trim
 from avoidopt.ocp.data import OCPData
 
 
@@ -56,6 +56,24 @@ def apply_trajectory(m: pyo.ConcreteModel, x: np.ndarray, u: np.ndarray,
     _zero_duals(m)
 
 
+def _retrim(m: pyo.ConcreteModel, data: OCPData, x_N: np.ndarray, u_f: np.ndarray
+            ) -> np.ndarray:
+    """u_f trimmed again at the new end node (bank kept), so that flight is steady there.
+
+    Steady flight (Eq. 21) holds at the old x_N only; along a climbing ray the air thins
+    and the held u_f drifts off steady (V_dot 1e-5 m/s^2 per interval on
+    hemisphere-cylinder). Keeps ``u_f`` when no trim exists within its bounds.
+    """
+    try:
+        alpha, throttle = trim(data.aircraft, x_N, float(u_f[1]))
+    except ValueError:
+        return u_f
+    new = np.array([alpha, u_f[1], throttle])
+    lb = np.array([m.u_f[c].lb for c in INPUT_NAMES], float)
+    ub = np.array([m.u_f[c].ub for c in INPUT_NAMES], float)
+    return new if np.all((new >= lb) & (new <= ub)) else u_f
+
+
 def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], float],
                 steps: int) -> None:
     """Shift initialisation (paper Section III.B) from a previous solution of this model.
@@ -65,7 +83,8 @@ def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], floa
     the terminal input u_f, which under the terminal conditions is steady straight flight
     along the terminal ray, so the previous terminal-ray dual eta certifies the old end
     node and the new ones (with the same clearance as every node and chord) and
-    initialises their duals.
+    initialises their duals. The new u_f is trimmed at the new end node, where the held
+    one is steady only up to the change of air density along the climb.
 
     Args:
         m: The model (its parameters already hold the new x(t0), u(t0)).
@@ -84,6 +103,7 @@ def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], floa
                          data.integrator)[1:]
     x_new = np.vstack([x_prev[k:], tail])
     u_new = np.vstack([u_prev[k:], np.tile(u_f, (k, 1))])
+    u_f = _retrim(m, data, x_new[-1], u_f)
     y_w = {idx: value(v) for idx, v in m.y_w.items()}
     y_t = {idx: value(v) for idx, v in m.y_t.items()}
     eta_w = {idx: value(v) for idx, v in m.eta_w.items()}
