@@ -174,9 +174,7 @@ class AvoidanceProblem:
         self.envelope = envelope(d, self.x0, self.u0)
         self.tightening: Tightening = tightening(d.aircraft, d.dt_s, d.integrator, self.envelope,
                                                  d.margin_m, d.between_nodes)
-        v_ub = self.envelope.x_ub[:, 5]
-        v_max = float(np.max(v_ub[np.isfinite(v_ub)], initial=float(self.x0[5])))
-        self.reach_m = reach_radius_m(v_max, d.N * d.dt_s,
+        self.reach_m = reach_radius_m(self.envelope.speed_max_mps, d.N * d.dt_s,
                                       self.scenario.culling.margin_m + self.tightening.clearance_m)
 
     def _cull(self, x0: np.ndarray, always: frozenset[str]) -> Culling:

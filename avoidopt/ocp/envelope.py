@@ -43,6 +43,11 @@ class Envelope:
     u_ub: np.ndarray
     widened: tuple[str, ...]
 
+    @property
+    def speed_max_mps(self) -> float:
+        """Largest airspeed bound (m/s) over the horizon (an overspeed start raises it)."""
+        return float(np.max(self.x_ub[:, STATE_NAMES.index("V")]))
+
 
 def _widen(lb: np.ndarray, ub: np.ndarray, start: float, rate: float,
            t: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:

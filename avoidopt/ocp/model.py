@@ -32,6 +32,7 @@ from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES, f, step
 from avoidopt.ocp.data import OCPData
 from avoidopt.ocp.envelope import Envelope, envelope
 from avoidopt.ocp.polar import AtomCoords, atom_coordinates
+from avoidopt.ocp.tightening import tightening
 
 _BK = pyomo_backend()
 _AXES = ("x", "y", "z")
@@ -314,8 +315,8 @@ def set_initial_condition(m: pyo.ConcreteModel, data: OCPData, x0: np.ndarray,
 
     The bounds are ``env`` (default :func:`avoidopt.ocp.envelope.envelope` of x(t0), u(t0):
     the nominal ones, widened where x(t0) or u(t0) lies outside them); ``clearance_m``
-    (default ``data.margin_m``) is the tightening of every exclusion row. Returns the
-    reference.
+    (default: the :func:`~avoidopt.ocp.tightening.tightening` of that envelope) is the
+    tightening of every exclusion row. Returns the reference.
     """
     x0, u0 = np.asarray(x0, float), np.asarray(u0, float)
     env = envelope(data, x0, u0) if env is None else env
@@ -329,7 +330,10 @@ def set_initial_condition(m: pyo.ConcreteModel, data: OCPData, x0: np.ndarray,
         v.setlb(lo)
         v.setub(up)
     m.envelope_widened = env.widened
-    m.clearance_m.set_value(float(data.margin_m if clearance_m is None else clearance_m))
+    if clearance_m is None:
+        clearance_m = tightening(data.aircraft, data.dt_s, data.integrator, env, data.margin_m,
+                                 data.between_nodes).clearance_m
+    m.clearance_m.set_value(float(clearance_m))
 
     data = replace(data, x0=x0, u0=u0)
     x_ref, u_ref = data.reference()

@@ -30,6 +30,9 @@ DEFECT_SAFETY = 1.5
 """Factor on the largest sampled integrator defect (the certificate checks the real one)."""
 DEFECT_SAMPLES = 3000
 """Random states and inputs at which the integrator defect is sampled (plus the corners)."""
+BOX_GRID = (100.0, 0.01, 5.0, 0.005, 0.01, 0.01)
+"""Grid (m, rad, m/s, rad, rad, 1) the sampled box of z, gamma, V, alpha, mu, throttle is
+widened out to."""
 SPEED_SLACK_MPS = 5.0
 """Airspeed beyond the node bound allowed for between nodes (the bound holds at nodes only)."""
 
@@ -130,20 +133,21 @@ def defect_bound_m(ac: AircraftData, dt_s: float, method: str, env: Envelope) ->
     box = ((z_lo, max(z_hi, z_lo)),
            (_finite(env.x_lb[:, 3], -np.radians(30.0), lowest=True),
             _finite(env.x_ub[:, 3], np.radians(30.0))),
-           (_finite(env.x_lb[:, 5], 50.0, lowest=True),
-            _finite(env.x_ub[:, 5], 300.0) + SPEED_SLACK_MPS),
+           (_finite(env.x_lb[:, 5], 50.0, lowest=True), env.speed_max_mps + SPEED_SLACK_MPS),
            (float(env.u_lb[:, 0].min()), float(env.u_ub[:, 0].max())),
            (float(env.u_lb[:, 1].min()), float(env.u_ub[:, 1].max())),
            (float(env.u_lb[:, 2].min()), float(env.u_ub[:, 2].max())))
-    box = tuple((round(a, 9), round(b, 9)) for a, b in box)
+    # widened outwards to a grid: a larger box keeps the bound valid, and the receding
+    # horizon's slowly shrinking envelopes then share the cached figure
+    box = tuple((float(np.floor(lo / q) * q), float(np.ceil(hi / q) * q))
+                for (lo, hi), q in zip(box, BOX_GRID, strict=True))
     return _defect(ac, float(dt_s), method, box)
 
 
 def tightening(ac: AircraftData, dt_s: float, method: str, env: Envelope, margin_m: float,
                between_nodes: bool) -> Tightening:
     """The tightening of a solve whose bounds are ``env``."""
-    V_max = _finite(env.x_ub[:, 5], 300.0)
-    sagitta = sagitta_bound_m(ac, dt_s, V_max, float(env.u_lb[:, 0].min()),
+    sagitta = sagitta_bound_m(ac, dt_s, env.speed_max_mps, float(env.u_lb[:, 0].min()),
                               float(env.u_ub[:, 0].max()))
     defect = defect_bound_m(ac, dt_s, method, env) if between_nodes else 0.0
     return Tightening(float(margin_m), sagitta, defect, bool(between_nodes))

@@ -72,9 +72,9 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
     ref = {"t": sol.t_s.tolist(),
            **{s: sol.x_ref[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
     p = sol.x[:, :3]
-    culled = {pv.name: d for pv, d in sol.culling.dropped} if sol.culling is not None else {}
-    every = list(problem.data.pvs) + ([pv for pv, _ in sol.culling.dropped]
-                                      if sol.culling is not None else [])
+    dropped = sol.culling.dropped if sol.culling is not None else ()
+    culled = {pv.name: d for pv, d in dropped}
+    every = list(problem.data.pvs) + [pv for pv, _ in dropped]
     order = {pv.name: n for n, pv in enumerate(problem.scene.pvs)}
     pvs = []
     for pv in sorted(every, key=lambda pv: order.get(pv.name, len(order))):

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from avoidopt.aircraft.data import load_aircraft  # model data files only, no model code
 from avoidopt.verify.eom import PointMass
 from avoidopt.verify.gauge import GAUGE_TOL, pv_gauge
 
@@ -28,8 +29,6 @@ def aircraft_of(record: dict[str, Any]) -> dict[str, Any]:
     """The aircraft data a record was solved with (records before it was stored: by id)."""
     if isinstance(record.get("aircraft"), dict):
         return record["aircraft"]
-    from avoidopt.aircraft.data import load_aircraft  # data files only, no model code
-
     return load_aircraft(record["scenario"]["aircraft"]).model_dump(mode="json")
 
 

@@ -23,6 +23,9 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
+from avoidopt.scenario import load_scenario  # the input layer only, not the optimiser
+from avoidopt.scenario.footprints import footprint_prisms
+
 Part = tuple[str, float, np.ndarray] | tuple[str, np.ndarray, np.ndarray]
 
 
@@ -92,10 +95,8 @@ def _rotation(yaw_deg: float, pitch_deg: float, roll_deg: float) -> np.ndarray:
 def _polytope(A: np.ndarray, b: np.ndarray, ref: np.ndarray, name: str, **kw: Any) -> Region:
     """Region ``A p <= b`` (world) about an interior point ``ref``."""
     A, b = _unit_rows(np.asarray(A, float), np.asarray(b, float))
-    slack = b - A @ ref
-    hs = HalfspaceIntersection(np.hstack([A, -b[:, None]]), ref)
-    radius = float(np.linalg.norm(hs.intersections - ref, axis=1).max())
-    return Region(name, ref, (("half", A, slack),), radius_m=radius, **kw)
+    parts: tuple[Part, ...] = (("half", A, b - A @ ref),)
+    return Region(name, ref, parts, radius_m=_radius(parts), **kw)
 
 
 def _chebyshev(A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -221,9 +222,6 @@ def from_scenario(path: str) -> tuple[list[Region], Any]:
     The scenario is read by avoidopt's loader (validation and file handling only); the
     regions are built here from its PV descriptions and footprint polygons.
     """
-    from avoidopt.scenario import load_scenario  # the input layer, not the optimiser
-    from avoidopt.scenario.footprints import footprint_prisms
-
     sc = load_scenario(path)
     regions = []
     for i, spec in enumerate(sc.prohibited_volumes):

@@ -48,7 +48,10 @@ def case(request, tmp_path_factory):
     sc = avoidopt.load_scenario(path)
     m = build_model(resolve(sc))
     region = from_scenario(str(path))[0][0]
-    return m, sc.pvs[0], region
+    blocks, G = atom_coordinates(sc.pvs[0])
+    c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])  # the polar set's centre
+    n_t = len(list(m.y_t.keys())) // len(m.I)  # atom scales per node (0: a single atom)
+    return m, region, blocks, G, c, n_t
 
 
 def _rows(m, j="s"):
@@ -72,13 +75,16 @@ def _accepted(m, tol=1e-9) -> bool:
     return True
 
 
+def _inside(region: Region, d: cp.Variable) -> list:
+    """cvxpy constraints: the offset ``d`` from the region's reference point is in it."""
+    return [cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b
+            for kind, a, b in region.parts]
+
+
 def _support(region: Region, y: np.ndarray, c: np.ndarray) -> float:
     """sup { y.(p - c) : p in the region } with cvxpy (the verifier's own set)."""
     d = cp.Variable(3)
-    cons = []
-    for kind, a, b in region.parts:
-        cons.append(cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b)
-    prob = cp.Problem(cp.Maximize(y @ (d + region.ref - c)), cons)
+    prob = cp.Problem(cp.Maximize(y @ (d + region.ref - c)), _inside(region, d))
     prob.solve(solver=cp.CLARABEL)
     assert prob.status == cp.OPTIMAL
     return float(prob.value)
@@ -94,11 +100,8 @@ def _set(m, w: np.ndarray, t: np.ndarray) -> None:
 
 
 def test_sampled_polar_points_satisfy_lemma_2(case):
-    m, pv, region = case
-    blocks, G = atom_coordinates(pv)
-    c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])
+    m, region, blocks, G, c, n_t = case
     rng = np.random.default_rng(11)
-    n_t = len(list(m.y_t.keys())) // len(m.I)
     best = 0.0
     for _ in range(25):
         w = rng.normal(size=G.shape[1])
@@ -122,11 +125,8 @@ def test_sampled_polar_points_satisfy_lemma_2(case):
     assert best >= 0.5
 
 def test_points_outside_are_separated_by_a_polar_point(case):
-    m, pv, region = case
-    blocks, G = atom_coordinates(pv)
-    c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])
+    m, region, blocks, G, c, n_t = case
     rng = np.random.default_rng(5)
-    n_t = len(list(m.y_t.keys())) // len(m.I)
     tested = 0
     for p in c + rng.normal(scale=300.0, size=(40, 3)):
         dist = distances(region, region.offsets(p[None], 0.0), np.zeros((1, 3)))
@@ -161,8 +161,7 @@ def test_points_outside_are_separated_by_a_polar_point(case):
 def _direction(region: Region, p: np.ndarray) -> np.ndarray:
     """Unit vector from the closest point of the region to ``p``."""
     d = cp.Variable(3)
-    cons = [cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b
-            for kind, a, b in region.parts]
-    cp.Problem(cp.Minimize(cp.norm(d - (p - region.ref))), cons).solve(solver=cp.CLARABEL)
+    cp.Problem(cp.Minimize(cp.norm(d - (p - region.ref))), _inside(region, d)).solve(
+        solver=cp.CLARABEL)
     v = p - (region.ref + d.value)
     return v / np.linalg.norm(v)
