@@ -30,9 +30,9 @@ DEFECT_SAFETY = 1.5
 """Factor on the largest sampled integrator defect (the certificate checks the real one)."""
 DEFECT_SAMPLES = 3000
 """Random states and inputs at which the integrator defect is sampled (plus the corners)."""
-BOX_GRID = (100.0, 0.01, 5.0, 0.005, 0.01, 0.01)
-"""Grid (m, rad, m/s, rad, rad, 1) the sampled box of z, gamma, V, alpha, mu, throttle is
-widened out to."""
+BOX_GRID = (("z", 100.0), ("gamma", 0.01), ("V", 5.0), ("alpha", 0.005), ("mu", 0.01),
+            ("throttle", 0.01))
+"""Grid (m, rad, m/s, rad, rad, 1) widened bounds of the sampled box go out to."""
 SPEED_SLACK_MPS = 5.0
 """Airspeed beyond the node bound allowed for between nodes (the bound holds at nodes only)."""
 
@@ -137,10 +137,12 @@ def defect_bound_m(ac: AircraftData, dt_s: float, method: str, env: Envelope) ->
            (float(env.u_lb[:, 0].min()), float(env.u_ub[:, 0].max())),
            (float(env.u_lb[:, 1].min()), float(env.u_ub[:, 1].max())),
            (float(env.u_lb[:, 2].min()), float(env.u_ub[:, 2].max())))
-    # widened outwards to a grid: a larger box keeps the bound valid, and the receding
-    # horizon's slowly shrinking envelopes then share the cached figure
+    # widened bounds go out to a grid: a larger box keeps the bound valid, and the receding
+    # horizon's slowly shrinking envelopes then share the cached figure (nominal bounds
+    # stay as they are)
     box = tuple((float(np.floor(lo / q) * q), float(np.ceil(hi / q) * q))
-                for (lo, hi), q in zip(box, BOX_GRID, strict=True))
+                if name in env.widened else (lo, hi)
+                for (lo, hi), (name, q) in zip(box, BOX_GRID, strict=True))
     return _defect(ac, float(dt_s), method, box)
 
 
