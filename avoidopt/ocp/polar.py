@@ -1,67 +1,154 @@
-"""Polar-set coordinates of canonical PVs, as plain numbers for the transcription.
+"""The polar sets in the transcription: each PV's polar blocks as Pyomo variables and rows.
 
-For PV j the dual vector is ``y = G w`` with one block of coordinates ``w`` per atom
-(ARCHITECTURE.md section 2): a 2-norm atom has free coordinates ``w`` (r of them) with
-``w.w <= t^2``; an inf-norm atom (dual 1-norm) has ``w+ , w- >= 0`` (2r) with
-``1^T (w+ + w-) <= t``; a 1-norm atom (dual inf-norm) has free ``w`` with ``-t <= w <= t``;
-a halfspace block has ``z >= 0`` (r) with ``1^T z <= t``; a general p-norm atom has
-``w+, w- >= 0`` with ``sum (w+)^q + (w-)^q <= t^q``. With one atom, ``t`` is the number 1;
-with several, ``t_k >= 0`` are variables with ``sum_k t_k <= 1``.
+For PV j the dual vector is ``y = G w``, one block of coordinates ``w`` per atom, each
+owned by its atom (:mod:`avoidopt.shapes.atoms`). With one atom the block's scale ``t``
+is the number 1; with several, ``t_k >= 0`` are variables with ``sum_k t_k <= 1``.
+:data:`POLAR_ROWS` maps each block type to its smooth Pyomo row.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import pyomo.environ as pyo
 
-from avoidopt.shapes import CanonicalPV, dual_order, norm_order
+from avoidopt.shapes import (
+    CanonicalPV,
+    HalfspacePolar,
+    InfNormPolar,
+    OneNormPolar,
+    PNormPolar,
+    PolarBlock,
+    TwoNormPolar,
+    polar_blocks,
+)
+
+
+def _two_norm_row(w: Sequence[Any], t: Any, b: PolarBlock) -> Any:
+    return sum(x ** 2 for x in w) <= t ** 2
+
+
+def _sum_row(w: Sequence[Any], t: Any, b: PolarBlock) -> Any:
+    return sum(w) <= t
+
+
+def _q_norm_row(w: Sequence[Any], t: Any, b: PolarBlock) -> Any:
+    # on the nonnegative split coordinates, written |w|^q: defined (and with a zero first
+    # derivative at 0) also for the tiny negative values of Ipopt's bound relaxation
+    return sum(abs(x) ** b.q for x in w) <= t ** b.q
+
+
+POLAR_ROWS: dict[type[PolarBlock], Callable[[Sequence[Any], Any, PolarBlock], Any] | None] = {
+    TwoNormPolar: _two_norm_row,
+    PNormPolar: _q_norm_row,
+    InfNormPolar: _sum_row,
+    HalfspacePolar: _sum_row,
+    OneNormPolar: None,  # no joint row: each coordinate is boxed, |w_a| <= t
+}
+"""Polar block type -> its row ``||w||_q <= t`` (None: a box, bounds or two rows per coordinate)."""
 
 
 @dataclass(frozen=True)
-class AtomCoords:
-    """Coordinates of one atom's polar block.
+class PolarLayout:
+    """One PV's polar coordinates: its blocks and ``G`` (3 x n) with ``y = G w``."""
 
-    Attributes:
-        atom: Atom index within its PV.
-        kind: ``l2``, ``l1`` (dual of inf), ``linf`` (dual of 1), ``simplex`` (halfspace) or ``lq``.
-        start: First coordinate index within the PV.
-        size: Number of coordinates.
-        nonneg: Whether the coordinates are >= 0.
-        q: Dual norm order (for ``lq``).
-    """
+    blocks: tuple[PolarBlock, ...]
+    G: np.ndarray
 
-    atom: int
-    kind: str
-    start: int
-    size: int
-    nonneg: bool
-    q: float = 2.0
+    @property
+    def single(self) -> bool:
+        """One atom: the scale t is 1."""
+        return len(self.blocks) == 1
+
+    @property
+    def size(self) -> int:
+        """Number of polar coordinates."""
+        return self.G.shape[1]
+
+    def block_of(self, a: int) -> PolarBlock:
+        """The block holding coordinate ``a``."""
+        return next(b for b in self.blocks if a in b.coords)
+
+    def row_blocks(self) -> list[PolarBlock]:
+        """Blocks with a joint row."""
+        return [b for b in self.blocks if POLAR_ROWS[type(b)] is not None]
+
+    def box_coords(self) -> list[int]:
+        """Boxed coordinates that need rows ``-t <= w_a <= t`` (several atoms)."""
+        if self.single:
+            return []
+        return [a for b in self.blocks if POLAR_ROWS[type(b)] is None for a in b.coords]
+
+    def bounds(self, a: int) -> tuple[float | None, float | None]:
+        """Bounds of coordinate ``a``: >= 0 when nonnegative, [-1, 1] when boxed with t = 1."""
+        b = self.block_of(a)
+        if b.nonneg:
+            return 0.0, None
+        if POLAR_ROWS[type(b)] is None and self.single:
+            return -1.0, 1.0
+        return None, None
 
 
-def atom_coordinates(pv: CanonicalPV) -> tuple[list[AtomCoords], np.ndarray]:
-    """Coordinate blocks of a PV's polar set and the matrix ``G`` (3 x n) with ``y = G w``."""
-    blocks: list[AtomCoords] = []
-    columns: list[np.ndarray] = []
-    start = 0
-    for k, atom in enumerate(pv.atoms):
-        Ht = atom.H.T  # 3 x r
-        r = Ht.shape[1]
-        if atom.is_halfspace:
-            blocks.append(AtomCoords(k, "simplex", start, r, True))
-            columns.append(Ht)
-        elif atom.norm == "2":
-            blocks.append(AtomCoords(k, "l2", start, r, False))
-            columns.append(Ht)
-        elif atom.norm == "1":
-            blocks.append(AtomCoords(k, "linf", start, r, False))
-            columns.append(Ht)
-        elif atom.norm == "inf":
-            blocks.append(AtomCoords(k, "l1", start, 2 * r, True))
-            columns.append(np.hstack([Ht, -Ht]))
-        else:
-            q = dual_order(norm_order(atom.norm))
-            blocks.append(AtomCoords(k, "lq", start, 2 * r, True, q))
-            columns.append(np.hstack([Ht, -Ht]))
-        start += blocks[-1].size
-    return blocks, np.hstack(columns)
+def layout(pv: CanonicalPV) -> PolarLayout:
+    """The polar layout of a PV."""
+    blocks, G = polar_blocks(pv)
+    return PolarLayout(tuple(blocks), G)
+
+
+def add_polar_variables(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> None:
+    """``y_w``, ``eta_w``, atom scales ``y_t``, ``eta_t`` and the expressions ``y``, ``eta``."""
+
+    def w_bounds(_, *idx):
+        return lay[idx[-2]].bounds(idx[-1])
+
+    m.y_w = pyo.Var(m.I, [(j, a) for (j, a) in m.W if j in m.J_dual], bounds=w_bounds,
+                    initialize=0.0)
+    m.eta_w = pyo.Var(m.W, bounds=w_bounds, initialize=0.0)
+    m.y_t = pyo.Var(m.I, [(j, k) for (j, k) in m.T if j in m.J_dual], bounds=(0.0, 1.0),
+                    initialize=0.0)
+    m.eta_t = pyo.Var(m.T, bounds=(0.0, 1.0), initialize=0.0)
+    m.y = pyo.Expression(m.I, m.J_dual, m.D, rule=lambda _, i, j, d: sum(
+        m.pv_G[j, a, d] * m.y_w[i, j, a] for a in range(lay[j].size)))
+    m.eta = pyo.Expression(m.J, m.D, rule=lambda _, j, d: sum(
+        m.pv_G[j, a, d] * m.eta_w[j, a] for a in range(lay[j].size)))
+
+
+def _polar_row(lay: PolarLayout, k: int, w: Callable[[int], Any], t: Callable[[int], Any]):
+    b = lay.blocks[k]
+    return POLAR_ROWS[type(b)]([w(a) for a in b.coords], 1.0 if lay.single else t(k), b)
+
+
+def _rows(lay: dict[str, PolarLayout], js) -> tuple[list, list]:
+    atoms = [(j, b.atom) for j in js for b in lay[j].row_blocks()]
+    boxed = [(j, a) for j in js for a in lay[j].box_coords()]
+    return atoms, boxed
+
+
+def add_node_polar(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> None:
+    """Every node dual ``y_i`` in its PV's polar set: rows, boxes and the atom total."""
+    atoms, boxed = _rows(lay, m.J_dual)
+    m.node_polar = pyo.Constraint(m.I, atoms, rule=lambda _, i, j, k: _polar_row(
+        lay[j], k, lambda a: m.y_w[i, j, a], lambda kk: m.y_t[i, j, kk]))
+    m.SIGN = pyo.Set(initialize=(-1, 1))
+    m.node_polar_box = pyo.Constraint(
+        m.I, boxed, m.SIGN,
+        rule=lambda _, i, j, a, s: s * m.y_w[i, j, a] <= m.y_t[i, j, lay[j].block_of(a).atom])
+    m.node_polar_total = pyo.Constraint(
+        m.I, [j for j in m.J_dual if not lay[j].single],
+        rule=lambda _, i, j: sum(m.y_t[i, j, k] for k in range(len(lay[j].blocks))) <= 1.0)
+
+
+def add_terminal_polar(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> None:
+    """Every terminal-ray dual ``eta_j`` in its PV's polar set."""
+    atoms, boxed = _rows(lay, m.J)
+    m.terminal_polar = pyo.Constraint(atoms, rule=lambda _, j, k: _polar_row(
+        lay[j], k, lambda a: m.eta_w[j, a], lambda kk: m.eta_t[j, kk]))
+    m.terminal_polar_box = pyo.Constraint(
+        boxed, m.SIGN,
+        rule=lambda _, j, a, s: s * m.eta_w[j, a] <= m.eta_t[j, lay[j].block_of(a).atom])
+    m.terminal_polar_total = pyo.Constraint(
+        [j for j in m.J if not lay[j].single],
+        rule=lambda _, j: sum(m.eta_t[j, k] for k in range(len(lay[j].blocks))) <= 1.0)

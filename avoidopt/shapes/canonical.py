@@ -20,77 +20,7 @@ from typing import Any
 
 import numpy as np
 
-NORMS = ("1", "2", "inf", "halfspace")
-"""Named atom norms; any other atom norm is a general p-norm written as its number."""
-
-
-def norm_order(norm: str) -> float:
-    """Return the order p of a norm atom (``inf`` for the infinity norm)."""
-    if norm == "inf":
-        return np.inf
-    if norm == "halfspace":
-        raise ValueError("a halfspace block is not a norm")
-    p = float(norm)
-    if not p >= 1.0:
-        raise ValueError(f"norm order must be >= 1, got {norm!r}")
-    return p
-
-
-def dual_order(p: float) -> float:
-    """Hölder conjugate q of p, with 1/p + 1/q = 1."""
-    if p == 1.0:
-        return np.inf
-    if np.isinf(p):
-        return 1.0
-    return p / (p - 1.0)
-
-
-@dataclass(frozen=True)
-class Atom:
-    """One atom ``gamma(d) <= 1`` of a canonical PV.
-
-    Attributes:
-        norm: ``"1"``, ``"2"``, ``"inf"``, a general order such as ``"4"``, or ``"halfspace"``.
-        H: Shape matrix (rows x 3), in 1/m.
-    """
-
-    norm: str
-    H: np.ndarray
-
-    def __post_init__(self) -> None:
-        H = np.atleast_2d(np.asarray(self.H, dtype=float))
-        if H.ndim != 2 or H.shape[1] != 3 or H.shape[0] < 1:
-            raise ValueError(f"atom H must be (rows x 3), got shape {H.shape}")
-        if not np.all(np.isfinite(H)):
-            raise ValueError("atom H has non-finite entries")
-        if self.norm != "halfspace":
-            norm_order(self.norm)
-        H.setflags(write=False)
-        object.__setattr__(self, "H", H)
-
-    @property
-    def is_halfspace(self) -> bool:
-        """Whether this atom is a polytope block ``H d <= 1``."""
-        return self.norm == "halfspace"
-
-    @property
-    def is_smooth(self) -> bool:
-        """Whether the atom gauge is differentiable away from 0 (the 2-norm and 1 < p < inf)."""
-        if self.is_halfspace:
-            return False
-        p = norm_order(self.norm)
-        return 1.0 < p < np.inf
-
-    def gauge(self, d: np.ndarray) -> np.ndarray:
-        """Atom gauge of offsets ``d`` (..., 3) in metres; dimensionless."""
-        hd = np.asarray(d, dtype=float) @ self.H.T
-        if self.is_halfspace:
-            return np.maximum(hd.max(axis=-1), 0.0)
-        return np.linalg.norm(hd, ord=norm_order(self.norm), axis=-1)
-
-    def to_record(self) -> dict[str, Any]:
-        """JSON form: ``{"norm": ..., "H": [[...], ...]}``."""
-        return {"norm": self.norm, "H": self.H.tolist()}
+from avoidopt.shapes.atoms import Atom
 
 
 @dataclass(frozen=True)
@@ -157,16 +87,12 @@ class CanonicalPV:
     @property
     def lipschitz(self) -> float:
         """A Lipschitz constant (1/m) of the gauge: |gauge(p) - gauge(q)| <= L ||p - q||."""
-        out = 0.0
-        for a in self.atoms:
-            rows = np.linalg.norm(a.H, axis=1)
-            if a.norm in ("inf", "halfspace"):
-                out = max(out, float(rows.max()))
-            elif a.norm == "2":
-                out = max(out, float(np.linalg.norm(a.H, 2)))
-            else:  # ||H d||_p <= ||H d||_1 <= sum_r ||h_r|| ||d||
-                out = max(out, float(rows.sum()))
-        return out
+        return max(a.lipschitz for a in self.atoms)
+
+    @property
+    def is_polyhedral(self) -> bool:
+        """Whether every atom is a polyhedron (the support function is then an LP)."""
+        return all(a.polyhedron() is not None for a in self.atoms)
 
     def distance_lower_bound_m(self, p: np.ndarray, t_s: float = 0.0) -> np.ndarray:
         """A lower bound (m) on the distance from positions ``p`` (..., 3) to the PV.

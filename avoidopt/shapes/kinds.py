@@ -13,7 +13,8 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
 
 from avoidopt.errors import ShapeError
-from avoidopt.shapes.canonical import Atom, CanonicalPV
+from avoidopt.shapes.atoms import HalfspaceAtom, InfNormAtom, TwoNormAtom, norm_atom
+from avoidopt.shapes.canonical import CanonicalPV
 
 
 def rotation(yaw_rad: float = 0.0, pitch_rad: float = 0.0, roll_rad: float = 0.0) -> np.ndarray:
@@ -57,12 +58,11 @@ class NormBall:
         radii = _positive("radii_m", self.radii_m)
         if not self.p >= 1:
             raise ShapeError(f"norm order p must be >= 1, got {self.p}")
-        norm = "inf" if np.isinf(self.p) else ("1" if self.p == 1 else
-                                               "2" if self.p == 2 else repr(float(self.p)))
         H = np.diag(1.0 / radii) @ np.asarray(self.rotation).T
         # the unit p-ball lies in the unit 2-ball for p <= 2 and in the unit box otherwise
         radius = float(radii.max() if self.p <= 2 else np.linalg.norm(radii))
-        return CanonicalPV(name, self.kind, self.center_m, (Atom(norm, H),), radius_m=radius)
+        return CanonicalPV(name, self.kind, self.center_m, (norm_atom(self.p, H),),
+                           radius_m=radius)
 
 
 @dataclass(frozen=True)
@@ -77,7 +77,7 @@ class Box:
         """Lower to one inf-norm atom."""
         half = _positive("size_m", self.size_m) / 2.0
         H = np.diag(1.0 / half) @ np.asarray(self.rotation).T
-        return CanonicalPV(name, "box", self.center_m, (Atom("inf", H),),
+        return CanonicalPV(name, "box", self.center_m, (InfNormAtom(H),),
                            radius_m=float(np.linalg.norm(half)))
 
 
@@ -100,12 +100,12 @@ class Cylinder:
     def canonical(self, name: str) -> CanonicalPV:
         """Lower to a disc atom (2-norm, 2x3) and, if finite, a slab atom (inf-norm on z)."""
         r = float(_positive("radius_m", np.array([self.radius_m]))[0])
-        disc = Atom("2", np.array([[1.0 / r, 0, 0], [0, 1.0 / r, 0]]))
+        disc = TwoNormAtom(np.array([[1.0 / r, 0, 0], [0, 1.0 / r, 0]]))
         x, y = np.asarray(self.center_xy_m, dtype=float)
         if self.height_m is None:
             return CanonicalPV(name, "cylinder", np.array([x, y, self.base_z_m]), (disc,))
         h = float(_positive("height_m", np.array([self.height_m]))[0])
-        slab = Atom("inf", np.array([[0.0, 0.0, 2.0 / h]]))
+        slab = InfNormAtom(np.array([[0.0, 0.0, 2.0 / h]]))
         center = np.array([x, y, self.base_z_m + h / 2.0])
         return CanonicalPV(name, "finite_cylinder", center, (disc, slab),
                            radius_m=float(np.hypot(r, h / 2.0)))
@@ -217,7 +217,7 @@ class Polytope:
     def canonical(self, name: str) -> CanonicalPV:
         """Lower to one halfspace block ``H (p - c) <= 1``."""
         H = self.A / (self.b - self.A @ self.center_m)[:, None]
-        pv = CanonicalPV(name, self.kind, self.center_m, (Atom("halfspace", H),))
+        pv = CanonicalPV(name, self.kind, self.center_m, (HalfspaceAtom(H),))
         if self.radius_m is not None:
             return replace(pv, radius_m=self.radius_m)
         # half-diagonal of the bounding box from six support values

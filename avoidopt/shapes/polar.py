@@ -12,58 +12,45 @@ These are the small convex programs behind Lemma 2 and Proposition 1 of the pape
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linprog, minimize
+from scipy.optimize import linprog, minimize, minimize_scalar
 
-from avoidopt.shapes.canonical import Atom, CanonicalPV, dual_order, norm_order
+from avoidopt.shapes.atoms import PolarBlock
+from avoidopt.shapes.canonical import CanonicalPV
 
 _BIG_M = 1e7  # box (m) that keeps the lifted support problems bounded
 
 
-def _is_polyhedral(atoms: tuple[Atom, ...]) -> bool:
-    return all(a.norm in ("1", "inf", "halfspace") for a in atoms)
+def polar_blocks(pv: CanonicalPV) -> tuple[list[PolarBlock], np.ndarray]:
+    """The polar blocks of a PV's atoms and the matrix ``G`` (3 x n) with ``y = G w``."""
+    blocks: list[PolarBlock] = []
+    start = 0
+    for k, atom in enumerate(pv.atoms):
+        blocks.append(atom.polar_block(k, start))
+        start += blocks[-1].size
+    G = np.hstack([b.columns(a.H) for b, a in zip(blocks, pv.atoms, strict=True)])
+    return blocks, G
 
 
 def support(pv: CanonicalPV, y: np.ndarray) -> float:
     """Support function of the PV about its centre, ``sup { y^T d : d in C }`` (inf: unbounded)."""
     y = np.asarray(y, dtype=float).reshape(3)
     atoms = pv.atoms
-    if len(atoms) == 1 and not atoms[0].is_halfspace and atoms[0].H.shape[0] == 3:
+    if len(atoms) == 1 and atoms[0].H.shape[0] == 3:
         H = atoms[0].H
         if abs(np.linalg.det(H)) > 1e-12 * np.linalg.norm(H) ** 3:
-            q = dual_order(norm_order(atoms[0].norm))
-            return float(np.linalg.norm(np.linalg.solve(H.T, y), ord=q))
-    if _is_polyhedral(atoms):
-        # variables: d (3) then one slack block s >= |H d| per 1-norm atom
-        rows, rhs, n_extra, blocks = [], [], 0, []
-        for a in atoms:
-            r = a.H.shape[0]
-            if a.norm == "1":
-                blocks.append((a, n_extra))
-                n_extra += r
-        n = 3 + n_extra
-        for a in atoms:
-            H = a.H
-            r = H.shape[0]
-            if a.norm == "halfspace":
-                rows.append(np.hstack([H, np.zeros((r, n_extra))]))
-                rhs.append(np.ones(r))
-            elif a.norm == "inf":
-                rows += [np.hstack([H, np.zeros((r, n_extra))]),
-                         np.hstack([-H, np.zeros((r, n_extra))])]
-                rhs += [np.ones(r), np.ones(r)]
-        for a, off in blocks:
-            r = a.H.shape[0]
-            sel = np.zeros((r, n_extra))
-            sel[:, off:off + r] = np.eye(r)
-            rows += [np.hstack([a.H, -sel]), np.hstack([-a.H, -sel])]
-            rhs += [np.zeros(r), np.zeros(r)]
-            total = np.zeros((1, n))
-            total[0, 3 + off:3 + off + r] = 1.0
-            rows.append(total)
-            rhs.append(np.ones(1))
-        c = np.concatenate([-y, np.zeros(n_extra)])
-        res = linprog(c, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs),
-                      bounds=[(None, None)] * 3 + [(0, None)] * n_extra, method="highs")
+            # sup { y.d : gamma(H d) <= 1 } is the block's norm of the w with H^T w = y
+            w = np.linalg.solve(H.T, y)
+            block = atoms[0].polar_block(0, 0)
+            if not block.nonneg:
+                return block.scale(w)
+            if block.size == len(w):  # a halfspace block: bounded only for w >= 0
+                return block.scale(w) if np.all(w >= 0) else float("inf")
+            return block.scale(np.concatenate([np.maximum(w, 0), np.maximum(-w, 0)]))
+    if pv.is_polyhedral:
+        parts = [a.polyhedron() for a in atoms]
+        A = np.vstack([A for A, _ in parts])
+        b = np.concatenate([b for _, b in parts])
+        res = linprog(-y, A_ub=A, b_ub=b, bounds=[(None, None)] * 3, method="highs")
         if res.status == 3:
             return float("inf")
         if res.status != 0:
@@ -83,9 +70,10 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
               v: np.ndarray | None = None) -> tuple[float, np.ndarray]:
     """Maximise ``d^T y`` over ``y`` in the polar set (and ``v^T y >= 0`` when ``v`` is given).
 
-    The polar set is parameterised as in ARCHITECTURE.md section 2, ``y = sum_k H_k^T w_k``
-    with ``sum_k t_k <= 1`` and ``||w_k||_{q*} <= t_k``. With polyhedral atoms only this is
-    a linear program (solved exactly); otherwise SLSQP with exact constraint gradients.
+    The polar set is parameterised by the atoms' polar blocks (ARCHITECTURE.md section 2),
+    ``y = G w`` with ``sum_k t_k <= 1`` and ``||w_k||_q <= t_k`` in each block's norm. When
+    every block's norm is polyhedral (q = 1 on nonnegative coordinates, or q = inf) this
+    is a linear program (solved exactly); otherwise SLSQP with exact constraint gradients.
 
     Args:
         pv: The canonical PV.
@@ -97,51 +85,37 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
         ray from ``d`` along ``v`` never enters it) and a maximiser ``y`` (1/m).
     """
     d = np.asarray(d, dtype=float).reshape(3)
-    atoms = pv.atoms
-    sizes = [a.H.shape[0] for a in atoms]
-    K = len(atoms)
-    offs = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-    nw = int(offs[-1])
+    blocks, G = polar_blocks(pv)
+    K = len(blocks)
+    nw = G.shape[1]
     n = nw + K
-    G = np.hstack([a.H.T for a in atoms])  # y = G w
     # linear inequalities A_ub z <= b_ub over z = (w, t)
-    rows: list[np.ndarray] = []
-    rhs: list[float] = []
     total = np.zeros(n)
     total[nw:] = 1.0
-    rows.append(total)
-    rhs.append(1.0)
-    smooth: list[tuple[slice, int, float]] = []  # (w block, atom, dual order q) for SLSQP
+    rows: list[np.ndarray] = [total]
+    rhs: list[float] = [1.0]
+    smooth: list[PolarBlock] = []
     bounds = [(None, None)] * nw + [(0.0, 1.0)] * K
-    for k, a in enumerate(atoms):
-        sl = slice(offs[k], offs[k + 1])
-        if a.is_halfspace:  # z >= 0, 1^T z <= t
-            for i in range(sl.start, sl.stop):
+    for b in blocks:
+        if b.nonneg:
+            for i in b.coords:
                 bounds[i] = (0.0, None)
+        if b.nonneg and b.q == 1.0:  # sum w <= t
             row = np.zeros(n)
-            row[sl] = 1.0
-            row[nw + k] = -1.0
+            row[b.start:b.start + b.size] = 1.0
+            row[nw + b.atom] = -1.0
             rows.append(row)
             rhs.append(0.0)
-        elif a.norm == "1":  # dual inf-norm: -t <= w_r <= t
-            for i in range(sl.start, sl.stop):
+        elif np.isinf(b.q):  # -t <= w_a <= t
+            for i in b.coords:
                 for sign in (1.0, -1.0):
                     row = np.zeros(n)
                     row[i] = sign
-                    row[nw + k] = -1.0
+                    row[nw + b.atom] = -1.0
                     rows.append(row)
                     rhs.append(0.0)
-        elif a.norm == "inf":  # dual 1-norm: s^T w <= t for every sign vector s
-            r = sl.stop - sl.start
-            for signs in np.array(np.meshgrid(*[[-1.0, 1.0]] * r)).reshape(r, -1).T:
-                row = np.zeros(n)
-                row[sl] = signs
-                row[nw + k] = -1.0
-                rows.append(row)
-                rhs.append(0.0)
         else:
-            p = norm_order(a.norm)
-            smooth.append((sl, k, dual_order(p)))
+            smooth.append(b)
     A_ub = np.vstack(rows)
     b_ub = np.array(rhs)
     if v is not None:
@@ -155,20 +129,21 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
             raise RuntimeError(f"polar LP failed: {res.message}")
         return float(-res.fun), G @ res.x[:nw]
 
-    def qnorm_con(z, sl, k, q):
-        return z[nw + k] - np.linalg.norm(z[sl], ord=q)
+    def qnorm_con(z, b):
+        return z[nw + b.atom] - np.linalg.norm(z[b.start:b.start + b.size], ord=b.q)
 
-    def qnorm_jac(z, sl, k, q):
+    def qnorm_jac(z, b):
+        sl = slice(b.start, b.start + b.size)
         w = z[sl]
-        nrm = np.linalg.norm(w, ord=q)
+        nrm = np.linalg.norm(w, ord=b.q)
         jac = np.zeros(n)
         if nrm > 0:
-            jac[sl] = -np.sign(w) * np.abs(w) ** (q - 1) / nrm ** (q - 1)
-        jac[nw + k] = 1.0
+            jac[sl] = -np.sign(w) * np.abs(w) ** (b.q - 1) / nrm ** (b.q - 1)
+        jac[nw + b.atom] = 1.0
         return jac
 
     cons = [{"type": "ineq", "fun": lambda z: b_ub - A_ub @ z, "jac": lambda z: -A_ub}]
-    cons += [{"type": "ineq", "fun": qnorm_con, "jac": qnorm_jac, "args": blk} for blk in smooth]
+    cons += [{"type": "ineq", "fun": qnorm_con, "jac": qnorm_jac, "args": (b,)} for b in smooth]
     best_val, best_y = 0.0, np.zeros(3)  # y = 0 is always in the polar set
     rng = np.random.default_rng(0)
     for trial in range(3):
@@ -176,10 +151,13 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
         z0[nw:] = 0.5 / K
         if trial:
             z0[:nw] = rng.normal(scale=1e-3, size=nw)
+            for b in blocks:
+                if b.nonneg:
+                    z0[b.start:b.start + b.size] = np.abs(z0[b.start:b.start + b.size])
             z0[nw:] = rng.uniform(0.1, 0.9) / K
         res = minimize(lambda z: c @ z, z0, jac=lambda z: c, bounds=bounds, constraints=cons,
                        method="SLSQP", options={"ftol": 1e-12, "maxiter": 1000})
-        y = G @ _repair(res.x[:nw], atoms, offs)
+        y = G @ _repair(res.x[:nw], blocks)
         if v is not None and v @ y < -1e-9 * np.linalg.norm(v) * np.linalg.norm(y):
             continue
         if d @ y > best_val:
@@ -187,22 +165,20 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
     return best_val, best_y
 
 
-def _repair(w: np.ndarray, atoms: tuple[Atom, ...], offs: np.ndarray) -> np.ndarray:
+def _repair(w: np.ndarray, blocks: list[PolarBlock]) -> np.ndarray:
     """Project a nearly feasible polar point onto the polar set.
 
-    Each atom's scale t_k is reset to the exact dual norm of its block (clipping halfspace
-    weights at zero), then all blocks shrink together until sum_k t_k <= 1. Every condition
-    but the total is homogeneous, so the result is feasible.
+    Each block's scale t_k is reset to the exact norm of its coordinates (clipping
+    nonnegative ones at zero), then all blocks shrink together until sum_k t_k <= 1. Every
+    condition but the total is homogeneous, so the result is feasible.
     """
     w = w.copy()
-    t = np.zeros(len(atoms))
-    for k, a in enumerate(atoms):
-        blk = w[offs[k]:offs[k + 1]]
-        if a.is_halfspace:
+    t = np.zeros(len(blocks))
+    for k, b in enumerate(blocks):
+        blk = w[b.start:b.start + b.size]
+        if b.nonneg:
             blk[:] = np.maximum(blk, 0.0)
-            t[k] = blk.sum()
-        else:
-            t[k] = np.linalg.norm(blk, ord=dual_order(norm_order(a.norm)))
+        t[k] = b.scale(blk)
     return w / max(1.0, t.sum())
 
 
@@ -212,8 +188,6 @@ def ray_min_gauge(pv: CanonicalPV, d: np.ndarray, v: np.ndarray, horizon: float 
     The gauge along a ray is convex in ``beta``: a geometric grid brackets the minimum,
     a bounded scalar search refines it.
     """
-    from scipy.optimize import minimize_scalar
-
     d = np.asarray(d, dtype=float).reshape(3)
     v = np.asarray(v, dtype=float).reshape(3)
 

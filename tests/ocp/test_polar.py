@@ -18,7 +18,7 @@ import pytest
 
 import avoidopt
 from avoidopt.ocp import build_model, resolve
-from avoidopt.ocp.polar import atom_coordinates
+from avoidopt.shapes import polar_blocks
 from avoidopt.verify.distance import distances
 from avoidopt.verify.regions import Region, from_scenario
 
@@ -48,7 +48,7 @@ def case(request, tmp_path_factory):
     sc = avoidopt.load_scenario(path)
     m = build_model(resolve(sc))
     region = from_scenario(str(path))[0][0]
-    blocks, G = atom_coordinates(sc.pvs[0])
+    blocks, G = polar_blocks(sc.pvs[0])
     c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])  # the polar set's centre
     n_t = len(list(m.y_t.keys())) // len(m.I)  # atom scales per node (0: a single atom)
     return m, region, blocks, G, c, n_t
@@ -146,8 +146,7 @@ def test_points_outside_are_separated_by_a_polar_point(case):
             tk = t[b.atom] if n_t else 1.0
             if b.nonneg:
                 cons.append(blk >= 0)
-            dual = {"l2": 2, "l1": 1, "simplex": 1, "linf": np.inf}.get(b.kind, b.q)
-            cons.append(cp.norm(blk, dual) <= tk)
+            cons.append(cp.norm(blk, b.q) <= tk)
         cp.Problem(cp.Minimize(cp.norm(w)), cons).solve(solver=cp.CLARABEL)
         _set(m, np.asarray(w.value), np.asarray(t.value)[:n_t])
         assert _accepted(m, tol=1e-7), p

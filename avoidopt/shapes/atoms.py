@@ -1,0 +1,350 @@
+"""Atoms of the canonical PV form, one class each, and the polar blocks they own.
+
+An atom is one convex condition ``gamma(d) <= 1`` on the offset ``d`` (m) from a PV's
+centre, with shape matrix ``H`` (rows x 3, 1/m):
+
+* :class:`TwoNormAtom` ``||H d||_2``, :class:`PNormAtom` ``||H d||_p`` (1 < p < inf),
+  :class:`InfNormAtom` ``||H d||_inf``, :class:`OneNormAtom` ``||H d||_1``,
+* :class:`HalfspaceAtom` ``max(0, max_r (H d)_r)`` (a polytope block ``H d <= 1``).
+
+Each atom owns its gauge, its Lipschitz constant, its polyhedral description where it has
+one, and its :class:`PolarBlock`: the coordinates ``w`` with ``y = columns(H) w`` that span
+its part of the polar set, ``||w||_q <= t`` in the block's own norm (ARCHITECTURE.md
+section 2). The transcription maps block types to Pyomo rows (:mod:`avoidopt.ocp.polar`);
+the independent verifier uses none of this.
+
+The one place a norm is named by a string is :func:`make_atom`, at the YAML and record
+boundary.
+"""
+
+from __future__ import annotations
+
+import itertools
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+
+def dual_order(p: float) -> float:
+    """Hölder conjugate q of p, with 1/p + 1/q = 1."""
+    if p == 1.0:
+        return np.inf
+    if np.isinf(p):
+        return 1.0
+    return p / (p - 1.0)
+
+
+# ---- polar blocks ----
+
+@dataclass(frozen=True)
+class PolarBlock(ABC):
+    """One atom's coordinates of the polar set: ``w`` (``size`` of them) with ``||w||_q <= t``.
+
+    Attributes:
+        atom: Index of the atom within its PV.
+        start: First coordinate index within the PV's polar coordinates.
+        size: Number of coordinates.
+    """
+
+    atom: int
+    start: int
+    size: int
+    nonneg: ClassVar[bool] = False
+    """Whether the coordinates are >= 0 (split or halfspace blocks)."""
+
+    @property
+    def q(self) -> float:
+        """Order of the block's norm on ``w`` (1 on nonnegative coordinates is their sum)."""
+        return 2.0
+
+    @property
+    def coords(self) -> range:
+        """The block's coordinate indices within its PV."""
+        return range(self.start, self.start + self.size)
+
+    def columns(self, H: np.ndarray) -> np.ndarray:
+        """The block's columns of ``G`` (3 x size), ``y = G w``."""
+        return H.T
+
+    def scale(self, w: np.ndarray) -> float:
+        """Smallest ``t`` with ``w`` (the block's coordinates) in the block at scale ``t``."""
+        return float(np.linalg.norm(w, ord=self.q))
+
+
+@dataclass(frozen=True)
+class TwoNormPolar(PolarBlock):
+    """Polar block of a 2-norm atom: free ``w`` (rows of H), ``||w||_2 <= t``."""
+
+
+@dataclass(frozen=True)
+class PNormPolar(PolarBlock):
+    """Polar block of a p-norm atom: ``w+, w- >= 0`` (2 x rows), ``||w||_q <= t``, 1/p + 1/q = 1."""
+
+    dual: float = 2.0
+    nonneg: ClassVar[bool] = True
+
+    @property
+    def q(self) -> float:
+        """Order of the block's norm."""
+        return self.dual
+
+    def columns(self, H: np.ndarray) -> np.ndarray:
+        """The block's columns of ``G``: ``[H^T, -H^T]``."""
+        return np.hstack([H.T, -H.T])
+
+
+@dataclass(frozen=True)
+class InfNormPolar(PolarBlock):
+    """Polar block of an inf-norm atom (dual 1-norm): ``w+, w- >= 0`` (2 x rows), ``sum w <= t``."""
+
+    nonneg: ClassVar[bool] = True
+
+    @property
+    def q(self) -> float:
+        """Order of the block's norm."""
+        return 1.0
+
+    def columns(self, H: np.ndarray) -> np.ndarray:
+        """The block's columns of ``G``: ``[H^T, -H^T]``."""
+        return np.hstack([H.T, -H.T])
+
+
+@dataclass(frozen=True)
+class OneNormPolar(PolarBlock):
+    """Polar block of a 1-norm atom (dual inf-norm): free ``w`` (rows of H), ``|w_a| <= t``."""
+
+    @property
+    def q(self) -> float:
+        """Order of the block's norm."""
+        return np.inf
+
+
+@dataclass(frozen=True)
+class HalfspacePolar(PolarBlock):
+    """Polar block of a halfspace block: ``z >= 0`` (rows of H), ``sum z <= t``."""
+
+    nonneg: ClassVar[bool] = True
+
+    @property
+    def q(self) -> float:
+        """Order of the block's norm."""
+        return 1.0
+
+
+# ---- atoms ----
+
+@dataclass(frozen=True)
+class Atom(ABC):
+    """One atom ``gamma(d) <= 1`` of a canonical PV.
+
+    Attributes:
+        H: Shape matrix (rows x 3), in 1/m.
+    """
+
+    H: np.ndarray
+    norm: ClassVar[str] = ""
+    """The atom's name in records and YAML: ``"1"``, ``"2"``, ``"inf"``, ``"halfspace"``."""
+
+    def __post_init__(self) -> None:
+        H = np.atleast_2d(np.asarray(self.H, dtype=float))
+        if H.ndim != 2 or H.shape[1] != 3 or H.shape[0] < 1:
+            raise ValueError(f"atom H must be (rows x 3), got shape {H.shape}")
+        if not np.all(np.isfinite(H)):
+            raise ValueError("atom H has non-finite entries")
+        H.setflags(write=False)
+        object.__setattr__(self, "H", H)
+
+    @property
+    def rows(self) -> int:
+        """Number of rows of ``H``."""
+        return self.H.shape[0]
+
+    @property
+    def is_smooth(self) -> bool:
+        """Whether the gauge is differentiable away from 0 (the 2-norm and 1 < p < inf)."""
+        return False
+
+    @abstractmethod
+    def gauge(self, d: np.ndarray) -> np.ndarray:
+        """Atom gauge of offsets ``d`` (..., 3) in metres; dimensionless."""
+
+    @property
+    @abstractmethod
+    def lipschitz(self) -> float:
+        """A Lipschitz constant (1/m) of the gauge."""
+
+    @abstractmethod
+    def polar_block(self, atom: int, start: int) -> PolarBlock:
+        """The atom's polar block, numbered ``atom`` in its PV, coordinates from ``start``."""
+
+    def polyhedron(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(A, b)`` with the atom's set ``{d : A d <= b}``; None for a curved atom."""
+        return None
+
+    def to_record(self) -> dict[str, Any]:
+        """JSON form: ``{"norm": ..., "H": [[...], ...]}``."""
+        return {"norm": self.norm, "H": self.H.tolist()}
+
+    def _row_norms(self) -> np.ndarray:
+        return np.linalg.norm(self.H, axis=1)
+
+
+@dataclass(frozen=True)
+class TwoNormAtom(Atom):
+    """``||H d||_2 <= 1``: an ellipsoid (or a disc, with two rows)."""
+
+    norm: ClassVar[str] = "2"
+
+    @property
+    def is_smooth(self) -> bool:
+        """Differentiable away from 0."""
+        return True
+
+    def gauge(self, d: np.ndarray) -> np.ndarray:
+        """Atom gauge of offsets ``d`` (..., 3) in m."""
+        return np.linalg.norm(np.asarray(d, dtype=float) @ self.H.T, axis=-1)
+
+    @property
+    def lipschitz(self) -> float:
+        """A Lipschitz constant (1/m) of the gauge."""
+        return float(np.linalg.norm(self.H, 2))
+
+    def polar_block(self, atom: int, start: int) -> PolarBlock:
+        """The atom's polar block."""
+        return TwoNormPolar(atom, start, self.rows)
+
+
+@dataclass(frozen=True)
+class PNormAtom(Atom):
+    """``||H d||_p <= 1`` for a general order 1 < p < inf."""
+
+    p: float = 2.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 1.0 < float(self.p) < np.inf:
+            raise ValueError(f"a p-norm atom needs 1 < p < inf, got {self.p!r}")
+
+    @property
+    def norm(self) -> str:  # type: ignore[override]
+        """The order as a string, e.g. ``"4.0"``."""
+        return repr(float(self.p))
+
+    @property
+    def is_smooth(self) -> bool:
+        """Differentiable away from 0."""
+        return True
+
+    def gauge(self, d: np.ndarray) -> np.ndarray:
+        """Atom gauge of offsets ``d`` (..., 3) in m."""
+        return np.linalg.norm(np.asarray(d, dtype=float) @ self.H.T, ord=self.p, axis=-1)
+
+    @property
+    def lipschitz(self) -> float:
+        """A Lipschitz constant (1/m) of the gauge."""
+        # ||H d||_p <= ||H d||_1 <= sum_r ||h_r|| ||d||
+        return float(self._row_norms().sum())
+
+    def polar_block(self, atom: int, start: int) -> PolarBlock:
+        """The atom's polar block."""
+        return PNormPolar(atom, start, 2 * self.rows, dual_order(float(self.p)))
+
+
+@dataclass(frozen=True)
+class InfNormAtom(Atom):
+    """``||H d||_inf <= 1``: a box (or a slab, with one row)."""
+
+    norm: ClassVar[str] = "inf"
+
+    def gauge(self, d: np.ndarray) -> np.ndarray:
+        """Atom gauge of offsets ``d`` (..., 3) in m."""
+        return np.abs(np.asarray(d, dtype=float) @ self.H.T).max(axis=-1)
+
+    @property
+    def lipschitz(self) -> float:
+        """A Lipschitz constant (1/m) of the gauge."""
+        return float(self._row_norms().max())
+
+    def polar_block(self, atom: int, start: int) -> PolarBlock:
+        """The atom's polar block."""
+        return InfNormPolar(atom, start, 2 * self.rows)
+
+    def polyhedron(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, b)`` with the atom's set ``{d : A d <= b}``."""
+        return np.vstack([self.H, -self.H]), np.ones(2 * self.rows)
+
+
+@dataclass(frozen=True)
+class OneNormAtom(Atom):
+    """``||H d||_1 <= 1``: a cross-polytope."""
+
+    norm: ClassVar[str] = "1"
+
+    def gauge(self, d: np.ndarray) -> np.ndarray:
+        """Atom gauge of offsets ``d`` (..., 3) in m."""
+        return np.abs(np.asarray(d, dtype=float) @ self.H.T).sum(axis=-1)
+
+    @property
+    def lipschitz(self) -> float:
+        """A Lipschitz constant (1/m) of the gauge."""
+        return float(self._row_norms().sum())
+
+    def polar_block(self, atom: int, start: int) -> PolarBlock:
+        """The atom's polar block."""
+        return OneNormPolar(atom, start, self.rows)
+
+    def polyhedron(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, b)`` with the atom's set ``{d : A d <= b}``."""
+        signs = np.array(list(itertools.product((-1.0, 1.0), repeat=self.rows)))
+        return signs @ self.H, np.ones(len(signs))
+
+
+@dataclass(frozen=True)
+class HalfspaceAtom(Atom):
+    """``H d <= 1``: a polytope block; its gauge is ``max(0, max_r (H d)_r)``."""
+
+    norm: ClassVar[str] = "halfspace"
+
+    def gauge(self, d: np.ndarray) -> np.ndarray:
+        """Atom gauge of offsets ``d`` (..., 3) in m."""
+        return np.maximum((np.asarray(d, dtype=float) @ self.H.T).max(axis=-1), 0.0)
+
+    @property
+    def lipschitz(self) -> float:
+        """A Lipschitz constant (1/m) of the gauge."""
+        return float(self._row_norms().max())
+
+    def polar_block(self, atom: int, start: int) -> PolarBlock:
+        """The atom's polar block."""
+        return HalfspacePolar(atom, start, self.rows)
+
+    def polyhedron(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, b)`` with the atom's set ``{d : A d <= b}``."""
+        return self.H, np.ones(self.rows)
+
+
+def norm_atom(p: float, H: np.ndarray) -> Atom:
+    """The norm atom ``||H d||_p <= 1`` of order ``p >= 1`` (``inf`` allowed)."""
+    p = float(p)
+    if not p >= 1.0:
+        raise ValueError(f"norm order must be >= 1, got {p!r}")
+    if p == 1.0:
+        return OneNormAtom(H)
+    if p == 2.0:
+        return TwoNormAtom(H)
+    if np.isinf(p):
+        return InfNormAtom(H)
+    return PNormAtom(H, p)
+
+
+def make_atom(norm: str, H: np.ndarray) -> Atom:
+    """The atom a record or YAML names: ``"1"``, ``"2"``, ``"inf"``, ``"halfspace"`` or ``"p"``."""
+    if norm == "halfspace":
+        return HalfspaceAtom(H)
+    try:
+        p = np.inf if norm == "inf" else float(norm)
+    except (TypeError, ValueError):
+        raise ValueError(f"unknown atom norm {norm!r}") from None
+    return norm_atom(p, H)
