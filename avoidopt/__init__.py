@@ -16,15 +16,16 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "AvoidanceProblem": "avoidopt.problem",
-    "Solution": "avoidopt.problem",
+    "Solution": "avoidopt.solution",
+    "Shift": "avoidopt.guess",
     "compile": "avoidopt.problem",
     "Scenario": "avoidopt.scenario",
     "load_scenario": "avoidopt.scenario",
     "simulate": "avoidopt.control",
 }
 
-__all__ = ["AvoidanceProblem", "Scenario", "Solution", "__version__", "compile", "load_scenario",
-           "simulate"]
+__all__ = ["AvoidanceProblem", "Scenario", "Shift", "Solution", "__version__", "compile",
+           "load_scenario", "simulate"]
 
 
 def __getattr__(name: str) -> Any:

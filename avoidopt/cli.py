@@ -1,21 +1,26 @@
-"""The ``avoidopt`` command line: parse, call, format errors. No mathematics here."""
+"""The ``avoidopt`` command line: parse, dispatch, map errors to exit codes.
+
+What each command prints is :mod:`avoidopt.render`. The library is imported inside each
+command, on purpose: a bad argument is answered before Pyomo, CasADi and cyipopt load.
+"""
 
 from __future__ import annotations
 
 import json
 import time
 import traceback
+import typing
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
-import numpy as np
 import typer
 from rich.console import Console
-from rich.table import Table
 
+from avoidopt import render
 from avoidopt.errors import AvoidoptError, InputError
 from avoidopt.errors import Problem as InputProblem
+from avoidopt.scenario.schema import Simulation
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Aircraft avoidance trajectories by online optimisation.")
@@ -62,42 +67,6 @@ def _warn(scenario: Any) -> None:
         err.print(f"warning: {w}", markup=False, highlight=False)
 
 
-def _print_rows(title: str, rows: list[dict[str, Any]], cols: list[str] | None = None,
-                digits: int = 3) -> None:
-    """A table of row dicts on stdout: floats to ``digits`` places, None as -.
-
-    Wide enough not to wrap when piped.
-    """
-    t = Table(title=title)
-    cols = list(rows[0]) if cols is None else cols
-    for c in cols:
-        t.add_column(c)
-    for r in rows:
-        t.add_row(*["-" if r[c] is None else f"{r[c]:.{digits}f}" if isinstance(r[c], float)
-                    else str(r[c]) for c in cols])
-    Console(width=None if out.is_terminal else 220).print(t)
-
-
-def _summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, Any]:
-    return {
-        "scenario": record["scenario"]["name"],
-        "status": record["status"],
-        "iterations": record["iterations"],
-        "objective": record["objective"],
-        "timings": record["timings"],
-        "sizes": record["sizes"],
-        "min_gauge": {pv["name"]: pv["min_gauge"] for pv in record["prohibited_volumes"]},
-        "certificate_passed": record["certificate"]["passed"],
-        "clearance_m": {"asked": record["safety"]["margin_m"],
-                        "achieved": record["certificate"]["clearance"]["achieved_m"],
-                        "pvs": {k: v["min_m"] for k, v in
-                                record["certificate"]["clearance"]["pvs"].items()}},
-        "between_nodes_min_gauge": {k: v["min_gauge"] for k, v in
-                                    record["certificate"]["between_nodes"]["pvs"].items()},
-        "files": {k: str(v) for k, v in paths.items()},
-    }
-
-
 @app.command()
 def solve(
     scenario: ScenarioArg,
@@ -119,46 +88,12 @@ def solve(
         _warn(problem.scenario)
         start = init if init in (None, "reference", "zero") else str(Path(init).resolve())
         sol = problem.solve(init=start)
-        record = build_record(problem, sol)
+        record = build_record(sol)
         paths = write_result(record, outdir or Path("results") / problem.scenario.label)
-        summary = _summary(record, paths)
         if as_json:
-            print(json.dumps(summary, indent=1))
+            print(json.dumps(render.solve_summary(record, paths), indent=1))
         else:
-            t = Table(title=f"avoidopt solve {problem.scenario.label}", show_header=False)
-            t.add_row("status", record["status"])
-            if record["status"] != "optimal":
-                t.add_row("message", record["solver_message"])
-            t.add_row("iterations", str(record["iterations"]))
-            t.add_row("objective", f"{record['objective']:.6g}")
-            t.add_row("variables / constraints",
-                      f"{record['sizes']['variables']} / {record['sizes']['constraints']}")
-            tm = record["timings"]
-            t.add_row("build / compile / solve (s)",
-                      f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}"
-                      + (" (C library)" if record.get("backend") == "c" else ""))
-            cl = record["certificate"]["clearance"]
-            for pv in record["prohibited_volumes"]:
-                deep = pv["penetration_m_lower_bound"]
-                c = cl["pvs"][pv["name"]]
-                t.add_row(f"{pv['name']}" + ("" if pv.get("in_model", True) else " (culled)"),
-                          f"min gauge {pv['min_gauge']:.4f}, clearance "
-                          f"{'' if c['exact'] else '>= '}{c['min_m']:.1f} m ({c['where']})" +
-                          (f" (inside by at least {deep:.1f} m)" if deep > 0 else ""))
-            t.add_row("clearance asked / achieved (m)",
-                      f"{cl['margin_m']:.1f} / {cl['achieved_m']:.1f}"
-                      + ("" if cl["passed"] else " - TOO CLOSE"))
-            bn = record["certificate"]["between_nodes"]
-            t.add_row("certificate (clearance, steady flight, dynamics, limits)",
-                      "passed" if summary["certificate_passed"] else "FAILED")
-            worst = min(bn["pvs"].items(), key=lambda kv: kv[1]["min_gauge"], default=None)
-            if worst is not None:
-                name, w = worst
-                t.add_row("between nodes" + ("" if bn["enforced"] else " (not enforced)"),
-                          f"min gauge {w['min_gauge']:.4f} ({name}, t = {w['t_s']:.2f} s)"
-                          + ("" if bn["passed"] else " - ENTERS"))
-            t.add_row("result", str(paths["result"]))
-            out.print(t)
+            out.print(render.solve_table(record, paths))
         # an optimal status is not a safe plan: exit 0 needs the certificate as well
         safe = record["status"] == "optimal" and record["certificate"]["passed"]
         return EXIT_OK if safe else EXIT_NOT_OPTIMAL
@@ -212,15 +147,7 @@ def show(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -
         if as_json:
             print(json.dumps({"scenario": sc.label, "components": rows}, indent=1))
         else:
-            t = Table(title=f"model {sc.label}")
-            for col in ("component", "type", "size"):
-                t.add_column(col)
-            for r in rows:
-                t.add_row(r["component"], r["type"], str(r["size"]))
-            nv = sum(r["size"] for r in rows if r["type"] == "Var")
-            nc = sum(r["size"] for r in rows if r["type"] == "Constraint")
-            t.add_row("total", "Var / Constraint", f"{nv} / {nc}")
-            out.print(t)
+            out.print(render.model_table(sc.label, rows))
         return EXIT_OK
 
     _run(debug, body)
@@ -242,7 +169,7 @@ def bench(
     """Compile each scenario once, re-solve it K times, compare with CasADi's nlpsol."""
 
     def body() -> int:
-        from avoidopt.bench import bench_scenario, scaling_report
+        from avoidopt.experiments.bench import bench_scenario, scaling_report
 
         if scaling:
             tables = scaling_report(repeat)
@@ -250,7 +177,8 @@ def bench(
                 print(json.dumps(tables, indent=1))
                 return EXIT_OK
             for name, rows in tables.items():
-                _print_rows(f"scaling: {name} (median of {repeat})", rows)
+                render.print_wide(out, render.rows_table(f"scaling: {name} (median of {repeat})",
+                                                         rows))
             return EXIT_OK
         if not scenarios:
             raise InputError([InputProblem("<command line>", "SCENARIOS",
@@ -259,21 +187,7 @@ def bench(
         if as_json:
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK
-        # shorter headings than the JSON keys, so the table fits a terminal
-        short = {"variables": "n", "constraints": "m", "iterations": "it",
-                 "vm_solve_s": "vm_s", "solve_s": "solve_s", "ipopt_share": "in_ipopt",
-                 "linsolve_share": "linsolve", "evaluation_share": "evals",
-                 "baseline_solve_s": "nlpsol_s", "baseline_iterations": "nlpsol_it",
-                 "ratio_to_baseline": "ratio"}
-        cols = ["scenario", "variables", "constraints", "iterations", "compile_s", "vm_solve_s",
-                "codegen_s", "backend", "solve_s", "range_s", "ipopt_share", "linsolve_share",
-                "evaluation_share"]
-        if baseline:
-            cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
-        shown = [{**{short.get(k, k): v for k, v in r.items()},
-                  "range_s": f"{r['solve_min_s']:.4f}-{r['solve_max_s']:.4f}"} for r in rows]
-        _print_rows(f"avoidopt bench (median of {repeat}; *_s in s, shares of a solve)", shown,
-                    [short.get(c, c) for c in cols], digits=4)
+        render.print_wide(out, render.bench_table(rows, repeat, baseline))
         return EXIT_OK
 
     _run(debug, body)
@@ -307,61 +221,10 @@ def verify(
             print(json.dumps({"file": label, "passed": cert["passed"], "certificate": cert},
                              indent=1))
         else:
-            out.print(_verify_table(label, cert, episode))
+            out.print(render.verify_table(label, cert, episode))
         return EXIT_OK if cert["passed"] else EXIT_NOT_OPTIMAL
 
     _run(debug, body)
-
-
-def _verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
-    """The table ``avoidopt verify`` prints."""
-    t = Table(title=f"avoidopt verify {label}")
-    for c in ("check", "figure", "result"):
-        t.add_column(c)
-
-    def row(check: str, figure: str, passed: bool) -> None:
-        t.add_row(check, figure, "pass" if passed else "FAIL")
-
-    if episode:
-        for name, v in cert["flown"].items():
-            row(f"flown {name}", f"min gauge {v['min_gauge']:.6f}", v["passed"])
-        for name, v in cert.get("clearance", {}).items():
-            row(f"flown {name} (scenario)", f"distance >= {v['min_m']:.2f} m", v["passed"])
-    else:
-        sc = cert.get("scenario")
-        if sc is not None:
-            row("scenario PVs in the record", f"{sc['pvs'] - len(sc['missing_from_record'])} of "
-                f"{sc['pvs']}" + (f"; missing {', '.join(sc['missing_from_record'])}"
-                                  if sc["missing_from_record"] else ""),
-                not sc["missing_from_record"])
-            row("initial state and horizon as in the scenario", "",
-                sc["initial_state_matches"] and sc["horizon_matches"])
-        for part in ("nodes", "terminal_ray"):
-            for name, v in cert.get(part, {}).items():
-                row(f"{part.replace('_', ' ')} {name}", f"min gauge {v['min_gauge']:.6f}",
-                    v["passed"])
-        cl = cert["clearance"]
-        for name, v in cl["pvs"].items():
-            row(f"clearance {name}", f"{'' if v['exact'] else '>= '}{v['min_m']:.2f} m at "
-                f"{v['where']} (asked {cl['margin_m']:.2f} m)", v["passed"])
-        st = cert["steady"]
-        worst = max(abs(st["gamma_dot_rps"]), abs(st["chi_dot_rps"]), abs(st["V_dot_mps2"]))
-        row("steady terminal flight (Eq. 21)", f"|rates| {worst:.1e}", st["passed"])
-        df = cert["defect"]
-        row("integrator defect", f"{df['max_node_defect_m']:.4f} m (bound "
-            f"{df['bound_m'] if df['bound_m'] is None else round(df['bound_m'], 4)} m)",
-            df["passed"])
-        bn = cert.get("between_nodes")
-        if bn is not None:
-            for name, v in bn["pvs"].items():
-                row(f"between nodes {name}" + ("" if bn["enforced"] else " (not enforced)"),
-                    f"min gauge {v['min_gauge']:.6f}", v["passed"])
-        for name, v in cert.get("limits", {}).items():
-            if isinstance(v, dict):
-                row(name.replace("_", " "), f"max violation {v['max_violation']:.2e} "
-                    f"{v['where']}", v["passed"])
-    t.add_row("all", "", "PASSED" if cert["passed"] else "FAILED")
-    return t
 
 
 @app.command()
@@ -379,9 +242,9 @@ def reproduce(
     """Reproduce the paper's Table 1 or Fig. 12, our figures beside the paper's."""
 
     def body() -> int:
-        from avoidopt.control.reproduce import fig12, table1
+        from avoidopt.experiments.reproduce import fig12, table1
 
-        if what not in ("table1", "fig12"):
+        if what not in render.REPRODUCE_TITLES:
             raise InputError([InputProblem("<command line>", "WHAT",
                                            f"must be table1 or fig12, got {what!r}")])
         rows = table1(repeat=repeat) if what == "table1" else fig12(cycle_s=cycle,
@@ -389,12 +252,7 @@ def reproduce(
         if as_json:
             print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
             return EXIT_OK
-        title = ("Table 1: forward problem 1.2 s later (hemisphere); paper: C++ on a 2.4 GHz "
-                 "iMac, times only (iterations estimated at its 18.5 ms per iteration)"
-                 if what == "table1" else
-                 "Fig. 12: four-cylinder trap, states along the approach; paper: reference "
-                 "fails (500 iterations), the shift chain solves")
-        _print_rows(title, rows)
+        render.print_wide(out, render.rows_table(render.REPRODUCE_TITLES[what], rows))
         return EXIT_OK
 
     _run(debug, body)
@@ -500,21 +358,14 @@ def batch(
         if as_json:
             print(json.dumps(info, indent=1))
         else:
-            t = Table(title=f"avoidopt batch {campaign.label}", show_header=False)
-            t.add_row("cases", f"{summary.total} ({summary.skipped} already done, "
-                               f"{summary.ran} run now)")
-            t.add_row("statuses", ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())))
-            t.add_row("certificate passed", f"{passed} of {len(summary.rows)}")
-            t.add_row("throughput", f"{summary.throughput:.2f} cases/s with {workers} "
-                                    f"worker(s)" + (f" on {scheduler}" if scheduler else ""))
-            t.add_row("results", str(summary.results))
-            out.print(t)
+            out.print(render.batch_table(info))
         return EXIT_OK
 
     _run(debug, body)
 
 
-_SIM_INITS = ("shift", "shift-duals", "reference", "zero")
+_SIM_INITS = typing.get_args(Simulation.model_fields["init"].annotation)
+"""The initialisations ``simulation.init`` allows (the schema's ``Literal``)."""
 
 
 @app.command()
@@ -554,37 +405,10 @@ def simulate(
                                   progress=lambda t: bar.update(task, completed=t))
         record = build_episode_record(episode)
         path = write_episode(record, outdir or Path("results") / problem.scenario.label)
-        iters = [c["iterations"] for c in record["cycles"]]
-        times = [c["solve_s"] for c in record["cycles"]]
-        summary = {
-            "scenario": problem.scenario.label, "init": record["init"],
-            "trigger_time_s": record["trigger_time_s"],
-            "triggers": len(record["triggers"]), "solves": record["solves"],
-            "median_iterations": float(np.median(iters)) if iters else None,
-            "median_solve_s": float(np.median(times)) if times else None,
-            "max_solve_s": max(times, default=None),
-            "min_gauge": record["min_gauge"], "safe": record["safe"],
-            "episode": str(path),
-        }
         if as_json:
-            print(json.dumps(summary, indent=1))
+            print(json.dumps(render.episode_summary(record, path), indent=1))
         else:
-            t = Table(title=f"avoidopt simulate {problem.scenario.label}", show_header=False)
-            t.add_row("initialisation", record["init"])
-            trig = record["trigger_time_s"]
-            t.add_row("trigger", "none" if trig is None else
-                      f"at {trig:.1f} s ({record['triggers'][0]['mode']}); "
-                      f"{len(record['triggers'])} in all")
-            statuses = ", ".join(f"{k} {v}" for k, v in record["solves"]["statuses"].items())
-            t.add_row("solves", f"{record['solves']['count']} ({statuses})")
-            if iters:
-                t.add_row("iterations median / max", f"{np.median(iters):.0f} / {max(iters)}")
-                t.add_row("solve s median / max", f"{np.median(times):.3f} / {max(times):.3f}")
-            for name, g in record["min_gauge_per_pv"].items():
-                t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
-            t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")
-            t.add_row("episode", str(path))
-            out.print(t)
+            out.print(render.episode_table(record, path))
         return EXIT_OK if record["safe"] else EXIT_NOT_OPTIMAL
 
     _run(debug, body)

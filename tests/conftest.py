@@ -58,7 +58,7 @@ def solved():
         if name not in cache:
             problem = avoidopt.compile(ROOT / "scenarios" / f"{name}.yaml")
             sol = problem.solve()
-            cache[name] = (problem, sol, build_record(problem, sol))
+            cache[name] = (problem, sol, build_record(sol))
         return cache[name]
 
     return get

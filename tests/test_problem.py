@@ -12,7 +12,7 @@ from avoidopt.records import build_record, write_result
 def test_initialise_from_a_previous_result(tmp_path):
     problem = avoidopt.compile("hemisphere")
     first = problem.solve()
-    write_result(build_record(problem, first), tmp_path)
+    write_result(build_record(first), tmp_path)
     again = problem.solve(init=str(tmp_path / "result.json"))
     assert again.status == "optimal"
     assert again.init.startswith("result:")
@@ -48,7 +48,7 @@ def test_scenario_init_path_is_relative_to_the_scenario(tmp_path):
     from tests.conftest import ROOT
 
     problem = avoidopt.compile("hemisphere")
-    write_result(build_record(problem, problem.solve()), tmp_path / "prev")
+    write_result(build_record(problem.solve()), tmp_path / "prev")
     text = (ROOT / "scenarios" / "hemisphere.yaml").read_text()
     (tmp_path / "again.yaml").write_text(text + "init: prev/result.json\n")
     sol = avoidopt.compile(tmp_path / "again.yaml").solve()
@@ -60,7 +60,7 @@ def test_shifted_solution_is_feasible_for_the_next_problem():
     ray under u_f, end duals from eta) satisfies every constraint of the problem 1.2 s on."""
     import numpy as np
 
-    from avoidopt.problem import Shift
+    from avoidopt.guess import Shift
 
     problem = avoidopt.compile("hemisphere")
     first = problem.solve()
@@ -79,7 +79,7 @@ def test_shifted_solution_is_feasible_for_the_next_problem():
 
 
 def test_shift_with_multipliers_reaches_the_same_optimum():
-    from avoidopt.problem import Shift
+    from avoidopt.guess import Shift
 
     problem = avoidopt.compile("hemisphere")
     first = problem.solve()

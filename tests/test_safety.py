@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import avoidopt
-from avoidopt.problem import Shift
+from avoidopt.guess import Shift
 from avoidopt.verify import certify
 from tests.conftest import ROOT, SCENARIOS
 
@@ -58,7 +58,7 @@ def test_overspeed_start_keeps_the_ball_in_the_model_and_clears_it(tmp_path):
     assert sol.status == "optimal"
     from avoidopt.records import build_record
 
-    rec = build_record(problem, sol)
+    rec = build_record(sol)
     cert = certify(rec, scenario=str(scenario))
     assert cert["passed"], cert["clearance"]
     assert cert["clearance"]["pvs"]["ball"]["min_m"] >= 0.5 * 47.57 - 0.01
@@ -77,7 +77,7 @@ def test_a_culled_pv_the_plan_comes_near_is_put_back(monkeypatch, tmp_path):
     assert [pv.name for pv in problem.data.pvs] == ["dome"]
     from avoidopt.records import build_record
 
-    rec = build_record(problem, sol)
+    rec = build_record(sol)
     assert rec["certificate"]["passed"]
     assert rec["prohibited_volumes"][0]["in_model"]
 
@@ -96,7 +96,7 @@ def test_culled_pvs_are_listed_in_the_record(solved):
         scenario = Path(d) / "far.yaml"
         scenario.write_text(text)
         problem = avoidopt.compile(scenario)
-        rec = build_record(problem, problem.solve())
+        rec = build_record(problem.solve())
         by_name = {pv["name"]: pv for pv in rec["prohibited_volumes"]}
         assert set(by_name) == {"dome", "far"}
         assert not by_name["far"]["in_model"] and "reason" in by_name["far"]["culled"]

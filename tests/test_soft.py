@@ -19,7 +19,11 @@ def test_start_inside_a_pv_is_detected_and_reported(dome):
     sol = problem.solve()
     assert sol.inside == ("dome",)
     assert sol.status == "infeasible" and "inside dome" in sol.message
-    rec = build_record(problem, sol)
+    # two axes: the soft solve converged, and there is no safe plan
+    assert sol.termination == "optimal" and not sol.safety.safe and not sol.is_feasible
+    assert "inside dome" in sol.safety.reason and sol.safety.penetration_m["dome"] > 0.0
+    rec = build_record(sol)
+    assert rec["termination"] == "optimal" and rec["safety"]["verdict"] == "no_safe_plan"
     assert rec["inside_at_start"] == ["dome"]
     pv = rec["prohibited_volumes"][0]
     assert pv["min_gauge"] < 1.0 and pv["penetration_m_lower_bound"] > 0.0
@@ -45,7 +49,7 @@ def test_unavoidable_tower_gives_the_least_bad_manoeuvre():
     sol = problem.solve()
     assert sol.inside == () and sol.status == "infeasible"
     assert "hard solve ended" in sol.message
-    rec = build_record(problem, sol)
+    rec = build_record(sol)
     # flying straight crosses the tower's axis (gauge 0); the least-bad plan turns away
     pv = rec["prohibited_volumes"][0]
     assert 0.1 < pv["min_gauge"] < 1.0

@@ -33,9 +33,23 @@ def _encode(value: Any) -> Any:
     return json.dumps(value) if isinstance(value, list | dict) else value
 
 
+def problem_key(scenario: Any) -> str:
+    """Key of what an :class:`~avoidopt.problem.AvoidanceProblem` holds of a scenario.
+
+    That is all of it but the initial state and input, which
+    :meth:`~avoidopt.problem.AvoidanceProblem.solve` takes as arguments.
+    """
+    dump = scenario.model_dump(mode="json", exclude={"initial_state", "initial_input"})
+    blob = json.dumps({"scenario": dump, "pvs": [pv.to_record() for pv in scenario.pvs]},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
 def run_case(base_path: str, params: dict[str, Any], index: int, key: str) -> dict[str, Any]:
     """Solve one case in this process; never raises (failures are the row's status)."""
-    from avoidopt.problem import AvoidanceProblem, structure_key
+    # imported in the worker, on first use: the driver process needs none of them
+    from avoidopt.ocp import resolve
+    from avoidopt.problem import AvoidanceProblem
     from avoidopt.records import build_record
     from avoidopt.scenario import load_scenario, validate_scenario
 
@@ -50,10 +64,9 @@ def run_case(base_path: str, params: dict[str, Any], index: int, key: str) -> di
         src = Path(base.source)
         sc = validate_scenario(data, base.source, src.parent if src.is_file() else None,
                                base.label)
-        # same structure and the same PVs: re-solve with the new state through parameters
-        # (moved PVs share the compiled NLP on disk, but this object holds the old PVs)
-        pv_blob = json.dumps([pv.to_record() for pv in sc.pvs], sort_keys=True)
-        skey = structure_key(sc) + hashlib.sha256(pv_blob.encode()).hexdigest()[:16]
+        # a problem object re-solves from a new initial state and input through parameters;
+        # anything else in the scenario (PVs, options, bounds) needs its own object
+        skey = problem_key(sc)
         problem = _PROBLEMS.get(skey)
         if problem is None:
             problem = AvoidanceProblem(sc)
@@ -62,11 +75,9 @@ def run_case(base_path: str, params: dict[str, Any], index: int, key: str) -> di
                 _PROBLEMS.pop(next(iter(_PROBLEMS)))
             sol = problem.solve(init="reference")
         else:  # same structure: new state and input through parameters only
-            from avoidopt.ocp import resolve
-
             d = resolve(sc)
             sol = problem.solve(x0=d.x0, u0=d.u0, init="reference", t0_s=0.0)
-        rec = build_record(problem, sol)
+        rec = build_record(sol)
         cert = rec["certificate"]
         row.update({
             "status": sol.status, "iterations": sol.iterations,

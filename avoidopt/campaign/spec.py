@@ -32,6 +32,7 @@ import yaml
 from pydantic import Field, ValidationError, field_validator
 
 from avoidopt.errors import Problem, ScenarioError
+from avoidopt.scenario.loader import format_path
 from avoidopt.scenario.schema import Frozen
 
 FieldPath = Annotated[str, Field(pattern=r"^[A-Za-z_][\w]*(\.[\w]+)*$")]
@@ -148,8 +149,6 @@ def changes_for(params: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
 
 def load_campaign(path: str | Path) -> Campaign:
     """Read and validate a campaign file; every problem names the file and key path."""
-    from avoidopt.scenario.loader import format_path
-
     path = Path(path)
     file = str(path)
     try:

@@ -25,19 +25,18 @@ import numpy as np
 from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.pilot import make_pilot
 from avoidopt.control.tracking import FeedbackTracker
-from avoidopt.problem import AvoidanceProblem, Shift, Solution
+from avoidopt.guess import Shift
+from avoidopt.problem import AvoidanceProblem
 from avoidopt.scenario.schema import Simulation
 from avoidopt.shapes import CanonicalPV
-
-FEASIBLE = ("optimal", "acceptable")
-"""Statuses whose point satisfies the constraints to Ipopt's tolerance."""
+from avoidopt.solution import Solution
 
 _EPS_S = 1e-9
 
 
 def is_feasible(sol: Solution | None) -> bool:
     """Whether a solve produced a plan that can be flown."""
-    return sol is not None and sol.status in FEASIBLE
+    return sol is not None and sol.is_feasible
 
 
 @dataclass

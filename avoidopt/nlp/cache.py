@@ -1,4 +1,4 @@
-"""On-disk cache of compiled NLPs, keyed by a structure hash chosen by the caller.
+"""On-disk cache of compiled NLPs, keyed by a hash of what shapes the NLP, and its policy.
 
 A cache entry is a folder holding the recorded expression tape (flat numpy arrays, some
 hundred kB), the derivative sparsity patterns and the names of the Pyomo variables,
@@ -16,24 +16,26 @@ The folder is ``$AVOIDOPT_CACHE_DIR`` (``off`` disables the cache), else
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import os
 import shutil
 import tempfile
 import time
+from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
 import pyomo.environ as pyo
 
-from avoidopt.nlp.compile import CompiledNLP, bounds_function, from_tape
+from avoidopt.nlp import codegen
+from avoidopt.nlp.codegen import COMPILED, LIBRARY
+from avoidopt.nlp.compile import CompiledNLP, bounds_function, compile_model, from_tape
+from avoidopt.nlp.tape import Tape
 
-COMPILED = {"fn_f": "f", "fn_grad": "grad_f", "fn_g": "g", "fn_jac": "jac_g",
-            "fn_hess": "hess_l"}
-"""The functions in the C library and their CasADi names (the library's symbols)."""
-LIBRARY = "nlp.so"
-"""File name of the generated C library inside an entry."""
 _FORMAT = 2
 MAX_ENTRIES = 32
 """Entries kept; the least recently used go first (an entry is about 0.5-2 MB)."""
@@ -56,7 +58,7 @@ def store(nlp: CompiledNLP, key: str, folder: Path) -> None:
         return
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=folder))
     try:
-        np.savez(tmp / "tape.npz", **nlp.tape)
+        np.savez(tmp / "tape.npz", **nlp.tape.arrays())
         np.savez(tmp / "sparsity.npz", jac_rows=nlp.jac_rows, jac_cols=nlp.jac_cols,
                  hess_rows=nlp.hess_rows, hess_cols=nlp.hess_cols)
         meta = {"format": _FORMAT, "casadi": ca.__version__, "sense": nlp.sense,
@@ -117,7 +119,7 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
         objective = model.find_component(meta["objective"])
         library = entry / LIBRARY
         with np.load(entry / "tape.npz") as z:
-            tape = {k: z[k] for k in z.files}
+            tape = Tape.from_arrays({k: z[k] for k in z.files})
         with np.load(entry / "sparsity.npz") as z:
             sp = {k: z[k] for k in z.files}
         if objective is None or not all(v.parent_component() is not None for v in variables):
@@ -140,3 +142,68 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
     nlp.cached = True
     os.utime(entry)  # mark as recently used
     return nlp
+
+
+@lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """Hash of avoidopt's own source: a new version never reads an old version's entries."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def structure_key(structure: dict[str, Any]) -> str:
+    """Cache key of an NLP: its structure (plain JSON data), avoidopt's code and CasADi's version.
+
+    ``structure`` is what the caller's model builder turns into expressions (for the
+    avoidance problem :meth:`avoidopt.ocp.data.OCPData.structure`); values that reach the
+    NLP as parameters or bounds stay out of it, so scenes that differ only in those share
+    an entry.
+    """
+    blob = json.dumps({"structure": structure, "code": code_fingerprint(),
+                       "casadi": ca.__version__}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def compile_cached(model: pyo.ConcreteModel, key: str,
+                   codegen_setting: bool | str | None = None) -> tuple[CompiledNLP, Path | None]:
+    """Load the compiled NLP from the on-disk cache, or compile and store it.
+
+    ``codegen_setting`` is ``solver.codegen`` (see :mod:`avoidopt.nlp.codegen`): with
+    ``auto`` a cached C library is used at once, and after a cold compile one is built in
+    the background; with ``True`` it is built now if missing.
+
+    Returns:
+        The NLP, and the library being built in the background (None if none is).
+    """
+    how = codegen.mode(codegen_setting)
+    folder = default_cache_dir()
+    nlp = None
+    if folder is not None:
+        nlp = load(model, key, folder, lazy=how != "off")
+    if nlp is None:
+        nlp = compile_model(model)
+        if folder is not None:
+            # a read-only or full cache folder costs speed, not correctness
+            with contextlib.suppress(OSError):
+                store(nlp, key, folder)
+    nlp.key = key
+    entry = folder / key if folder is not None and (folder / key).is_dir() else None
+    if how == "on" and nlp.backend != "c":
+        library = entry / LIBRARY if entry is not None else None
+        if library is None or not library.is_file():
+            with contextlib.suppress(OSError):
+                library = codegen.build_library(
+                    nlp, library or Path(tempfile.mkdtemp(prefix="avoidopt-")) / LIBRARY)
+        if library is not None and library.is_file():
+            codegen.attach_library(nlp, library)
+    elif how == "auto" and nlp.backend != "c" and entry is not None:
+        library = entry / LIBRARY
+        if library.is_file():
+            codegen.attach_library(nlp, library)
+        elif codegen.start_build(nlp, entry) or (entry / ".building").exists():
+            return nlp, library  # being built, here or by another process
+    return nlp, None

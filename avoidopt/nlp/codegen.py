@@ -3,10 +3,10 @@
 CasADi writes the five derivative functions into one C file; the templates
 (:mod:`avoidopt.nlp.template`) appear once each, inside loops over their instances, so the
 file stays small (about 0.5 MB for ``hemisphere``) and ``gcc -O1`` builds it in a few
-seconds. CasADi loads the library with ``external``. On ``hemisphere`` it evaluates the
-Lagrangian Hessian in 0.10 ms against 1.16 ms in CasADi's virtual machine and the Jacobian
-in 0.05 against 0.48 ms; solves take about a quarter less time and return the same iterates
-bit for bit (``-ffp-contract=off`` keeps gcc from fusing multiply-adds). The bounds, which
+seconds. CasADi loads the library with ``external``. It evaluates the derivatives about ten
+times faster than CasADi's virtual machine (``avoidopt bench`` shows both backends) and
+returns the same iterates bit for bit (``-ffp-contract=off`` keeps gcc from fusing
+multiply-adds). The bounds, which
 depend on parameters only and are evaluated once per solve, stay in the virtual machine.
 
 ``solver.codegen``: ``auto`` (the default) builds the library in a detached process after
@@ -29,8 +29,13 @@ from pathlib import Path
 import casadi as ca
 
 from avoidopt.nlp import _build
-from avoidopt.nlp.cache import COMPILED, LIBRARY
 from avoidopt.nlp.compile import CompiledNLP
+
+COMPILED = {"fn_f": "f", "fn_grad": "grad_f", "fn_g": "g", "fn_jac": "jac_g",
+            "fn_hess": "hess_l"}
+"""The functions in the C library and their CasADi names (the library's symbols)."""
+LIBRARY = "nlp.so"
+"""File name of the generated C library inside a cache entry."""
 
 STALE_BUILD_S = 600.0
 """A build marker older than this (s) belongs to a builder that died; it is ignored."""

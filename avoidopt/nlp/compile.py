@@ -25,15 +25,8 @@ from pyomo.core.base.var import VarData
 from pyomo.core.expr.numvalue import native_numeric_types
 
 from avoidopt.errors import CompileError
-
-_UNARY = {
-    "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "exp": ca.exp, "log": ca.log,
-    "log10": ca.log10, "sqrt": ca.sqrt, "asin": ca.asin, "acos": ca.acos, "atan": ca.atan,
-    "sinh": ca.sinh, "cosh": ca.cosh, "tanh": ca.tanh, "asinh": ca.asinh, "acosh": ca.acosh,
-    "atanh": ca.atanh, "ceil": ca.ceil, "floor": ca.floor,
-}
-_BINARY = {"mul": ca.times, "div": ca.rdivide, "pow": ca.power, "max": ca.fmax,
-           "min": ca.fmin}
+from avoidopt.nlp.tape import KIND_CODES, UNARY, Tape, assemble
+from avoidopt.nlp.template import build_functions
 
 # Pyomo node type -> tape operation (subclasses before their bases)
 _KINDS = [
@@ -52,13 +45,10 @@ _KINDS = [
 ]
 
 
-class _Tape:
-    """The Pyomo expression DAG as a flat list of operations on integer references.
+class Recorder:
+    """Records the Pyomo expression DAG as a :class:`~avoidopt.nlp.tape.Tape`.
 
-    A reference ``r >= 0`` is operation ``r``; leaves are negative: variable ``k`` is
-    ``-(3k + 1)``, parameter ``k`` is ``-(3k + 2)`` and constant ``k`` is ``-(3k + 3)``.
-    Every operation has a level, one more than its deepest operand (leaves are level 0),
-    so all operations of one level can be evaluated together.
+    References are the tape's: operations ``r >= 0``, negative leaves.
 
     Nodes are memoised on identity, so a shared sub-expression (a named Pyomo
     Expression, a Runge-Kutta stage feeding the continuity rows of its interval) is one
@@ -82,6 +72,7 @@ class _Tape:
 
     # ---- leaves ----
     def const(self, value: float) -> int:
+        """Reference of a constant, interned by value."""
         k = self.const_index.get(value)
         if k is None:
             k = self.const_index[value] = len(self.consts)
@@ -114,6 +105,7 @@ class _Tape:
         return self.level[r] if r >= 0 else 0
 
     def emit(self, kind: str, args: tuple[int, ...], extra: Any = None) -> int:
+        """Append an operation; returns its reference."""
         self.kind.append(kind)
         self.args.append(args)
         self.extra.append(extra)
@@ -159,7 +151,7 @@ class _Tape:
             return self.emit("pow", (refs[0], refs[1]))
         if kind == "unary":
             name = node.getname()
-            if name not in _UNARY:
+            if name not in UNARY:
                 raise CompileError(f"unsupported function {name!r} in expression")
             return self.emit("unary", (refs[0],), name)
         if kind in ("max", "min"):
@@ -200,109 +192,26 @@ class _Tape:
             keep.append(node)
         return memo[id(root)]
 
-    # ---- the array form ----
-    def arrays(self, outputs: list[int]) -> dict[str, np.ndarray]:
-        """The tape as flat numpy arrays (what the cache stores), with ``outputs``."""
+    # ---- the tape ----
+    def tape(self, outputs: list[int]) -> Tape:
+        """The recording as a :class:`Tape` with ``outputs``."""
         sizes = [len(a) for a in self.args]
-        unary = list(_UNARY)
-        return {
-            "n_vars": np.array([len(self.vars)]),
-            "n_params": np.array([len(self.params)]),
-            "consts": np.array(self.consts, dtype=float),
-            "kind": np.array([_KIND_CODES.index(k) for k in self.kind], dtype=np.int8),
-            "level": np.array(self.level, dtype=np.int32),
-            "offsets": np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)]),
-            "args": np.array([r for a in self.args for r in a], dtype=np.int64),
-            "coef": np.array([c for k, a, e in zip(self.kind, self.args, self.extra, strict=True)
-                              for c in (e if k == "lin" else (0.0,) * len(a))], dtype=float),
-            "function": np.array([unary.index(e) if k == "unary" else -1
-                                  for k, e in zip(self.kind, self.extra, strict=True)],
-                                 dtype=np.int8),
-            "outputs": np.array(outputs, dtype=np.int64),
-        }
-
-
-_KIND_CODES = ["lin", "mul", "div", "pow", "abs", "unary", "if", "max", "min"]
-
-
-def leaf_slots(refs: np.ndarray, n_x: int, n_p: int) -> np.ndarray:
-    """Position of each leaf reference (< 0) in the vector ``[x; p; consts]``.
-
-    Entries for operation references (>= 0) are meaningless.
-    """
-    kind, k = (-refs - 1) % 3, (-refs - 1) // 3
-    return np.where(kind == 0, k, np.where(kind == 1, n_x + k, n_x + n_p + k))
-
-
-def _needed(tape: dict[str, np.ndarray], outputs: np.ndarray) -> np.ndarray:
-    """Indices of the operations the ``outputs`` depend on (ascending)."""
-    offsets, args = tape["offsets"].tolist(), tape["args"].tolist()
-    need = [False] * len(offsets[:-1])
-    for r in outputs.tolist():
-        if r >= 0:
-            need[r] = True
-    for op in range(len(need) - 1, -1, -1):
-        if need[op]:
-            for q in args[offsets[op]:offsets[op + 1]]:
-                if q >= 0:
-                    need[q] = True
-    return np.flatnonzero(need)
-
-
-def assemble(tape: dict[str, np.ndarray],
-             outputs: np.ndarray | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """SX of a tape's outputs, built level by level with one vector operation per kind.
-
-    Returns ``(x, p, outputs)``; ``outputs`` defaults to the tape's, and only the
-    operations they need are built. A scalar SX operation from Python costs tens of
-    microseconds, so translating node by node dominated the compile; here each level
-    costs a handful of calls whatever its width.
-    """
-    n_x, n_p = int(tape["n_vars"][0]), int(tape["n_params"][0])
-    consts, kind, offsets, args = tape["consts"], tape["kind"], tape["offsets"], tape["args"]
-    x = ca.SX.sym("x", n_x)
-    p = ca.SX.sym("p", n_p)
-    base = n_x + n_p + len(consts)
-    # one slot per leaf and operation; each level's results are written into their slots,
-    # so the vector is never rebuilt
-    work = ca.vertcat(x, p, ca.DM(consts), ca.SX.zeros(len(kind)))
-    size = work.shape[0]
-
-    def pos(refs: np.ndarray) -> np.ndarray:
-        return np.where(refs >= 0, base + refs, leaf_slots(refs, n_x, n_p))
-
-    slots = pos(args)
-    unary = list(_UNARY.values())
-    outputs = tape["outputs"] if outputs is None else np.asarray(outputs, dtype=np.int64)
-    needed = _needed(tape, outputs)
-    sub = np.lexsort((tape["function"][needed], kind[needed], tape["level"][needed]))
-    order = needed[sub]
-    keys = np.stack([tape["level"][order], kind[order], tape["function"][order]], axis=1)
-    starts = np.flatnonzero(np.any(np.diff(keys, axis=0) != 0, axis=1)) + 1
-    for ops in np.split(order, starts):
-        if not len(ops):
-            continue
-        name = _KIND_CODES[kind[ops[0]]]
-        lo, hi = offsets[ops], offsets[ops + 1]
-        if name == "lin":
-            sizes = hi - lo
-            rows = np.repeat(np.arange(len(ops)), sizes)
-            take = np.repeat(lo - (np.cumsum(sizes) - sizes), sizes) + np.arange(sizes.sum())
-            matrix = ca.DM.triplet(rows.tolist(), slots[take].tolist(),
-                                   tape["coef"][take].tolist(), len(ops), size)
-            piece = ca.mtimes(matrix, work)
-        else:
-            operands = [work[slots[lo + k].tolist()] for k in range(int(hi[0] - lo[0]))]
-            if name == "unary":
-                piece = unary[tape["function"][ops[0]]](operands[0])
-            elif name == "abs":
-                piece = ca.fabs(operands[0])
-            elif name == "if":
-                piece = ca.if_else(*operands)
-            else:
-                piece = _BINARY[name](*operands)
-        work[(base + ops).tolist()] = piece
-    return x, p, (work[pos(outputs).tolist()] if len(outputs) else ca.SX(0, 1))
+        unary = list(UNARY)
+        return Tape(
+            n_vars=len(self.vars),
+            n_params=len(self.params),
+            consts=np.array(self.consts, dtype=float),
+            kind=np.array([KIND_CODES.index(k) for k in self.kind], dtype=np.int8),
+            level=np.array(self.level, dtype=np.int32),
+            offsets=np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)]),
+            args=np.array([r for a in self.args for r in a], dtype=np.int64),
+            coef=np.array([c for k, a, e in zip(self.kind, self.args, self.extra, strict=True)
+                           for c in (e if k == "lin" else (0.0,) * len(a))], dtype=float),
+            function=np.array([unary.index(e) if k == "unary" else -1
+                               for k, e in zip(self.kind, self.extra, strict=True)],
+                              dtype=np.int8),
+            outputs=np.array(outputs, dtype=np.int64),
+        )
 
 
 @dataclass
@@ -320,7 +229,7 @@ class CompiledNLP:
         compile_s: Seconds spent walking Pyomo and building derivatives (or loading them).
         cached: Whether the functions came from the on-disk cache.
         backend: ``sx`` (CasADi's SX virtual machine) or ``c`` (generated C library).
-        tape: The recorded expression tape (:meth:`_Tape.arrays`) the functions came from.
+        tape: The recorded expression tape the functions came from.
     """
 
     variables: list[VarData]
@@ -345,7 +254,9 @@ class CompiledNLP:
     g_scaling: np.ndarray | None = None
     obj_scaling: float = 1.0
     backend: str = "sx"
-    tape: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    tape: Tape | None = field(default=None, repr=False)
+    key: str = ""
+    """The structure key it was compiled or loaded under (empty when not cached)."""
 
     def read_scaling(self, model: pyo.ConcreteModel) -> None:
         """Take user scaling from the model's ``scaling_factor`` suffix, if it has one."""
@@ -406,7 +317,7 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
         CompileError: For an unsupported expression, no or several active objectives.
     """
     t0 = time.perf_counter()
-    tape = _Tape()
+    tape = Recorder()
     objectives = list(model.component_data_objects(pyo.Objective, active=True))
     if len(objectives) != 1:
         raise CompileError(f"model must have exactly one active objective, has {len(objectives)}")
@@ -421,14 +332,14 @@ def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
         bodies.append(tape.ref(body))
         lows.append(tape.const(-math.inf) if lo is None else tape.ref(lo))
         ups.append(tape.const(math.inf) if up is None else tape.ref(up))
-    nlp = from_tape(tape.arrays([f_ref, *bodies, *lows, *ups]), tape.vars, tape.params, cons,
+    nlp = from_tape(tape.tape([f_ref, *bodies, *lows, *ups]), tape.vars, tape.params, cons,
                     obj, sense)
     nlp.read_scaling(model)
     nlp.compile_s = time.perf_counter() - t0
     return nlp
 
 
-def from_tape(tape: dict[str, np.ndarray], variables: list[VarData], params: list[Any],
+def from_tape(tape: Tape, variables: list[VarData], params: list[Any],
               constraints: list[Any], objective: Any, sense: float) -> CompiledNLP:
     """The NLP of a tape whose outputs are ``f``, the bodies, lower and upper bounds.
 
@@ -436,8 +347,6 @@ def from_tape(tape: dict[str, np.ndarray], variables: list[VarData], params: lis
     (:mod:`avoidopt.nlp.template`); the bounds, which depend on parameters only, from
     the flat SX of their part of the tape.
     """
-    from avoidopt.nlp.template import build_functions
-
     m = len(constraints)
     fns = build_functions(tape, len(variables), len(params), m, sense)
     return CompiledNLP(
@@ -453,8 +362,8 @@ def from_tape(tape: dict[str, np.ndarray], variables: list[VarData], params: lis
     )
 
 
-def bounds_function(tape: dict[str, np.ndarray], m: int) -> ca.Function:
+def bounds_function(tape: Tape, m: int) -> ca.Function:
     """``bounds(p) -> (lbg, ubg)`` from the flat SX of the bound outputs of the tape."""
-    _, p, bounds = assemble(tape, tape["outputs"][1 + m:])
+    _, p, bounds = assemble(tape, tape.outputs[1 + m:])
     lower, upper = (bounds[:m], bounds[m:]) if m else (ca.SX(0, 1), ca.SX(0, 1))
     return ca.Function("bounds", [p], [lower, upper])

@@ -11,24 +11,22 @@ import pyomo.environ as pyo
 
 from avoidopt.errors import InputError, Problem
 from avoidopt.nlp.compile import CompiledNLP
-from avoidopt.nlp.status import ERROR, from_ipopt
+from avoidopt.nlp.status import ERROR, Termination, from_ipopt
 
 DEFAULT_OPTIONS: dict[str, str | int | float] = {
     "tol": 1e-6,
     "max_iter": 500,
     "print_level": 0,
     "sb": "yes",
-    # adaptive (quality-function oracle): 13/12/15/17/25 iterations on the five shipped
-    # scenarios against 15/18/19/21/42 for Ipopt's default monotone strategy and
-    # 16/16/20/20/30 for the loqo oracle (2026-12-13, with the model's user scaling)
+    # each choice below won a sweep with `avoidopt bench` on the shipped scenarios; the
+    # README's "Ipopt options" table has the figures
+    # adaptive barrier (quality-function oracle): fewest iterations
     "mu_strategy": "adaptive",
-    # MUMPS without its own scaling: same iterations, 20-23 % less solve time on all five
-    # shipped scenarios (Ipopt's gradient-based NLP scaling stays on)
+    # MUMPS without its own scaling: same iterations, less time (Ipopt's gradient-based
+    # NLP scaling stays on)
     "mumps_scaling": 0,
     # iterative refinement only when the residual asks for it (Ipopt still refines above
-    # residual_ratio_max): same iterations on all seven shipped scenarios, 10-12 % less
-    # solve time, as each MUMPS back-solve costs about 0.65 ms (hemisphere 49 -> 33 per
-    # solve; avoidopt bench, 2026-12-13)
+    # residual_ratio_max): same iterations, fewer MUMPS back-solves
     "min_refinement_steps": 0,
 }
 """avoidopt's Ipopt defaults (scenario ``solver.ipopt`` overrides them)."""
@@ -41,7 +39,7 @@ class IpoptResult:
     """Outcome of one Ipopt run.
 
     Attributes:
-        status: avoidopt status (``optimal``, ``acceptable``, ``infeasible``, ...).
+        status: Why Ipopt stopped (:class:`~avoidopt.nlp.status.Termination`).
         ipopt_status: Ipopt's return code.
         message: Ipopt's status message.
         iterations: Ipopt iterations.
@@ -54,7 +52,7 @@ class IpoptResult:
         callback_calls: Number of callback invocations by kind.
     """
 
-    status: str
+    status: Termination
     ipopt_status: int
     message: str
     iterations: int

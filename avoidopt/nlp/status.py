@@ -1,17 +1,39 @@
-"""Ipopt return codes mapped to avoidopt's statuses."""
+"""Why Ipopt stopped: its return codes mapped to a :class:`Termination`.
+
+This is one axis of a solve's outcome; whether the plan is safe is the other
+(:class:`avoidopt.solution.Safety`).
+"""
 
 from __future__ import annotations
 
-OPTIMAL = "optimal"
-ACCEPTABLE = "acceptable"
-INFEASIBLE = "infeasible"
-ITERATION_LIMIT = "iteration_limit"
-TIME_LIMIT = "time_limit"
-ERROR = "error"
+from enum import StrEnum
 
-IPOPT_STATUS: dict[int, str] = {
+
+class Termination(StrEnum):
+    """Why the solver stopped (a string: ``Termination.OPTIMAL == "optimal"``)."""
+
+    OPTIMAL = "optimal"
+    ACCEPTABLE = "acceptable"
+    """Converged to the looser ``acceptable_*`` tolerances."""
+    ITERATION_LIMIT = "iteration_limit"
+    TIME_LIMIT = "time_limit"
+    INFEASIBLE = "infeasible"
+    """Locally infeasible (or restoration failed)."""
+    ERROR = "error"
+
+    @property
+    def converged(self) -> bool:
+        """Whether the point satisfies the constraints to the solver's tolerance."""
+        return self in (Termination.OPTIMAL, Termination.ACCEPTABLE)
+
+
+OPTIMAL, ACCEPTABLE = Termination.OPTIMAL, Termination.ACCEPTABLE
+INFEASIBLE, ERROR = Termination.INFEASIBLE, Termination.ERROR
+ITERATION_LIMIT, TIME_LIMIT = Termination.ITERATION_LIMIT, Termination.TIME_LIMIT
+
+IPOPT_STATUS: dict[int, Termination] = {
     0: OPTIMAL,  # Solve_Succeeded
-    1: ACCEPTABLE,  # Solved_To_Acceptable_Level: converged to the looser acceptable_* tolerances
+    1: ACCEPTABLE,  # Solved_To_Acceptable_Level
     2: INFEASIBLE,  # Infeasible_Problem_Detected
     3: ERROR,  # Search_Direction_Becomes_Too_Small
     4: ERROR,  # Diverging_Iterates
@@ -33,6 +55,6 @@ IPOPT_STATUS: dict[int, str] = {
 }
 
 
-def from_ipopt(code: int) -> str:
-    """Our status for an Ipopt return code (``error`` for codes we do not know)."""
+def from_ipopt(code: int) -> Termination:
+    """The termination of an Ipopt return code (``error`` for codes we do not know)."""
     return IPOPT_STATUS.get(int(code), ERROR)

@@ -13,8 +13,7 @@ where blocks overlap).
 
 Compared with one flat SX graph, differentiation costs a few templates instead of the
 whole NLP, and the generated C code is some hundred kB instead of several MB, so gcc
-builds it with optimisation in 3-5 s (on ``hemisphere``: Hessian 1.16 ms in CasADi's
-virtual machine, 0.10 ms compiled). Values agree with the flat graph to rounding.
+builds it with optimisation in seconds. Values agree with the flat graph to rounding.
 """
 
 from __future__ import annotations
@@ -25,9 +24,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from avoidopt.nlp.compile import _KIND_CODES, assemble, leaf_slots
-
-_LIN = _KIND_CODES.index("lin")
+from avoidopt.nlp.tape import LIN, Tape, assemble, leaf_slots
 
 
 @dataclass
@@ -50,10 +47,10 @@ class Template:
     leaves: list[list[int]] = field(default_factory=list)
 
 
-def _blocks(tape: dict[str, np.ndarray], n_rows: int) -> tuple[np.ndarray, np.ndarray]:
+def _blocks(tape: Tape, n_rows: int) -> tuple[np.ndarray, np.ndarray]:
     """Block id of every output row and of every operation (-1: used by no row)."""
-    offsets, args, outputs = tape["offsets"], tape["args"], tape["outputs"]
-    n_ops = len(tape["kind"])
+    offsets, args, outputs = tape.offsets, tape.args, tape.outputs
+    n_ops = tape.n_ops
     parent = list(range(n_rows))
 
     def find(a: int) -> int:
@@ -91,10 +88,10 @@ def _blocks(tape: dict[str, np.ndarray], n_rows: int) -> tuple[np.ndarray, np.nd
     return row_block, op_block
 
 
-def templates(tape: dict[str, np.ndarray], n_rows: int) -> list[Template]:
+def templates(tape: Tape, n_rows: int) -> list[Template]:
     """Group the first ``n_rows`` outputs of the tape into blocks and blocks into templates."""
-    kind, offsets, args = tape["kind"].tolist(), tape["offsets"].tolist(), tape["args"].tolist()
-    coef, function, outputs = tape["coef"].tolist(), tape["function"].tolist(), tape["outputs"]
+    kind, offsets, args = tape.kind.tolist(), tape.offsets.tolist(), tape.args.tolist()
+    coef, function, outputs = tape.coef.tolist(), tape.function.tolist(), tape.outputs
     row_block, op_block = _blocks(tape, n_rows)
     rows_of: dict[int, list[int]] = {}
     for row, b in enumerate(row_block.tolist()):
@@ -123,7 +120,7 @@ def templates(tape: dict[str, np.ndarray], n_rows: int) -> list[Template]:
             lo, hi = offsets[op], offsets[op + 1]
             local_args = tuple(ref(q) for q in args[lo:hi])
             ops.append((kind[op], function[op], local_args,
-                        tuple(coef[lo:hi]) if kind[op] == _LIN else ()))
+                        tuple(coef[lo:hi]) if kind[op] == LIN else ()))
             local[op] = len(local)
         outs = tuple(ref(int(outputs[r])) for r in rows)
         leaf_kinds = tuple((-q - 1) % 3 for q in leaves)
@@ -146,21 +143,20 @@ def _template_sx(t: Template) -> tuple[ca.SX, ca.SX]:
         functions.append(function)
         # inputs become the tape's variables: input k is leaf -(3k + 1)
         args += [a if a >= 0 else 3 * a + 2 for a in local_args]
-        coefs += list(coef) if kind == _LIN else [0.0] * len(local_args)
+        coefs += list(coef) if kind == LIN else [0.0] * len(local_args)
         offsets.append(len(args))
-    mini = {
-        "n_vars": np.array([len(t.leaf_kinds)]), "n_params": np.array([0]),
-        "consts": np.zeros(0), "kind": np.array(kinds, dtype=np.int8),
-        "level": np.array(level, dtype=np.int32), "offsets": np.array(offsets, dtype=np.int64),
-        "args": np.array(args, dtype=np.int64), "coef": np.array(coefs, dtype=float),
-        "function": np.array(functions, dtype=np.int8),
-        "outputs": np.array([a if a >= 0 else 3 * a + 2 for a in t.outputs], dtype=np.int64),
-    }
+    mini = Tape(
+        n_vars=len(t.leaf_kinds), n_params=0, consts=np.zeros(0),
+        kind=np.array(kinds, dtype=np.int8), level=np.array(level, dtype=np.int32),
+        offsets=np.array(offsets, dtype=np.int64), args=np.array(args, dtype=np.int64),
+        coef=np.array(coefs, dtype=float), function=np.array(functions, dtype=np.int8),
+        outputs=np.array([a if a >= 0 else 3 * a + 2 for a in t.outputs], dtype=np.int64),
+    )
     z, _, out = assemble(mini)
     return z, out
 
 
-def build_functions(tape: dict[str, np.ndarray], n_x: int, n_p: int, m: int,
+def build_functions(tape: Tape, n_x: int, n_p: int, m: int,
                     sense: float) -> dict[str, Any]:
     """``fn_f``, ``fn_grad``, ``fn_g``, ``fn_jac``, ``fn_hess`` and their sparsity.
 
@@ -168,9 +164,9 @@ def build_functions(tape: dict[str, np.ndarray], n_x: int, n_p: int, m: int,
     ``m`` of an extended constraint vector, so that its gradient comes out of the
     Jacobian and its Hessian out of the Lagrangian's with multiplier ``sense * sigma``.
     """
-    consts = tape["consts"]
-    outputs = tape["outputs"]
-    ext = {**tape, "outputs": np.concatenate([outputs[1:1 + m], outputs[:1]])}
+    consts = tape.consts
+    outputs = tape.outputs
+    ext = tape.with_outputs(np.concatenate([outputs[1:1 + m], outputs[:1]]))
     n_rows = m + 1
     x, p = ca.MX.sym("x", n_x), ca.MX.sym("p", n_p)
     lam, sigma = ca.MX.sym("lam", m), ca.MX.sym("sigma")

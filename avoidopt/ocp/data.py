@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -68,6 +69,31 @@ class OCPData:
     between_nodes: bool = False
     soft_penalty: float | None = None
     """Exclusions with slack and this L1 penalty (the soft problem); None: hard."""
+
+    VALUE_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"x0", "u0", "x_lb", "x_ub", "u_lb", "u_ub", "xN_lb", "xN_ub", "margin_m"})
+    """Fields that reach the NLP as parameters or variable bounds only."""
+
+    def structure(self) -> dict[str, Any]:
+        """What the transcription turns into expressions (plain JSON data): the NLP's shape.
+
+        Every field but :attr:`VALUE_FIELDS`; of the PVs, their names and atom types and
+        rows (centres, velocities and shape matrices are parameters).
+        """
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            if f.name in self.VALUE_FIELDS:
+                continue
+            value = getattr(self, f.name)
+            if f.name == "pvs":
+                value = [{"name": pv.name, "atoms": [[a.norm, a.rows] for a in pv.atoms]}
+                         for pv in value]
+            elif f.name == "aircraft":
+                value = value.model_dump(mode="json")
+            elif isinstance(value, np.ndarray):
+                value = value.tolist()
+            out[f.name] = value
+        return out
 
     @property
     def t_s(self) -> np.ndarray:

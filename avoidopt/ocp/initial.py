@@ -120,3 +120,49 @@ def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], floa
         v.set_value(eta_w[idx], skip_validation=True)
     for idx, v in m.eta_t.items():
         v.set_value(eta_t[idx], skip_validation=True)
+
+
+def turn_trajectory(data: OCPData, x0: np.ndarray, u0: np.ndarray,
+                    side: int) -> tuple[np.ndarray, np.ndarray]:
+    """The reference with the bank rolled to ``side`` * mu_max at the rate limit.
+
+    A guess that breaks a symmetric head-on approach. Returns ``(x, u)``.
+    """
+    u = np.tile(u0, (data.N, 1))
+    step = data.u_rate[1] * data.dt_s
+    target = side * data.u_ub[1]
+    mu = float(u0[1])
+    for k in range(data.N):
+        mu = float(np.clip(target, mu - step, mu + step))
+        u[k, 1] = mu
+    return simulate_held(data.aircraft, x0, u, data.dt_s, data.integrator), u
+
+
+def _node_indexed(m: pyo.ConcreteModel, comp: Any) -> bool:
+    """Whether the first index of a component is a node or an interval (it moves with a shift)."""
+    if not comp.is_indexed():
+        return False
+    first = next(iter(comp.index_set().subsets()))
+    return any(first is s for s in (m.I, m.K, m.I_u))
+
+
+def shift_values(m: pyo.ConcreteModel, items: list, values: np.ndarray, steps: int) -> np.ndarray:
+    """Values of the variables or constraints ``items`` moved forward by ``steps`` nodes.
+
+    For a component indexed by node or interval, entry ``i`` takes entry ``i + steps``
+    (zero past the end); other entries keep their values. Used for multipliers.
+    """
+    where = {}
+    for n, item in enumerate(items):
+        where[(item.parent_component().local_name, item.index())] = n
+    out = np.zeros_like(values)
+    for n, item in enumerate(items):
+        comp = item.parent_component()
+        if not _node_indexed(m, comp):
+            out[n] = values[n]
+            continue
+        idx = item.index()
+        idx = (idx[0] + steps, *idx[1:]) if isinstance(idx, tuple) else idx + steps
+        src = where.get((comp.local_name, idx))
+        out[n] = values[src] if src is not None else 0.0
+    return out

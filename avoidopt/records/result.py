@@ -11,9 +11,8 @@ import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.ocp.culling import CULLED_REASON
-from avoidopt.problem import AvoidanceProblem, Solution
 from avoidopt.records.io import write_json, write_parquet
-from avoidopt.scenario import scenario_hash
+from avoidopt.solution import Solution
 from avoidopt.verify import certify
 
 SCHEMA_VERSION = 1
@@ -48,35 +47,27 @@ def trajectory_columns(sol: Solution) -> dict[str, list[float]]:
     return cols
 
 
-def _limits(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
+def _limits(sol: Solution) -> dict[str, Any]:
     """The bounds the solve had (its envelope per node), the rate limits, x(t0) and u(t0)."""
-    from avoidopt.ocp.envelope import envelope
-
-    d = problem.data
-    env = envelope(d, sol.x0, sol.u0)
+    ctx, env = sol.context, sol.context.envelope
 
     def rows(a: np.ndarray) -> list[list[float | None]]:
         return [[float(v) if np.isfinite(v) else None for v in r] for r in a]
 
     return {"x0": sol.x0.tolist(), "u0": sol.u0.tolist(), "x_lb": rows(env.x_lb),
             "x_ub": rows(env.x_ub), "u_lb": rows(env.u_lb), "u_ub": rows(env.u_ub),
-            "u_rate_per_s": d.u_rate.tolist(), "gamma_rate_rps": float(d.gamma_rate_rps),
+            "u_rate_per_s": ctx.u_rate_per_s.tolist(), "gamma_rate_rps": float(ctx.gamma_rate_rps),
             "widened": list(env.widened)}
 
 
-def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
-    """The self-describing record of a solve (plain JSON types)."""
-    problem = sol.problem or problem  # a soft fallback's solution belongs to the soft problem
-    sc = problem.scenario
-    nlp = problem.nlp
-    ref = {"t": sol.t_s.tolist(),
-           **{s: sol.x_ref[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
+def _pvs(sol: Solution) -> list[dict[str, Any]]:
+    """Every PV of the scene: in the model or culled, with its smallest node gauge."""
     p = sol.x[:, :3]
     dropped = sol.culling.dropped if sol.culling is not None else ()
     culled = {pv.name: d for pv, d in dropped}
-    every = list(problem.data.pvs) + [pv for pv, _ in dropped]
-    order = {pv.name: n for n, pv in enumerate(problem.scene.pvs)}
-    pvs = []
+    every = list(sol.context.pvs) + [pv for pv, _ in dropped]
+    order = {name: n for n, name in enumerate(sol.context.scene_order)}
+    out = []
     for pv in sorted(every, key=lambda pv: order.get(pv.name, len(order))):
         g = pv.gauge(p, sol.t_s)
         # the gauge is L-Lipschitz: a node at gauge g < 1 is at least (1 - g) / L inside
@@ -87,37 +78,43 @@ def build_record(problem: AvoidanceProblem, sol: Solution) -> dict[str, Any]:
         if pv.name in culled:
             entry["culled"] = {"reason": CULLED_REASON,
                                "distance_lower_bound_m": float(culled[pv.name])}
-        pvs.append(entry)
-    tight = sol.tightening or problem.tightening
-    safety = {**tight.to_record(), "clearance_achieved_m": None}
+        out.append(entry)
+    return out
+
+
+def build_record(sol: Solution) -> dict[str, Any]:
+    """The self-describing record of a solve (plain JSON types), from the solution alone."""
+    ctx = sol.context
+    ref = {"t": sol.t_s.tolist(),
+           **{s: sol.x_ref[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
     record: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
-        "scenario": {"name": sc.label, "source": sc.source, "hash": scenario_hash(sc),
-                     "aircraft": problem.data.aircraft.id},
-        "aircraft": problem.data.aircraft.model_dump(mode="json"),
+        "scenario": {"name": ctx.scenario_name, "source": ctx.scenario_source,
+                     "hash": ctx.scenario_hash, "aircraft": ctx.aircraft.id},
+        "aircraft": ctx.aircraft.model_dump(mode="json"),
         "status": sol.status,
+        "termination": str(sol.termination),
         "solver_message": sol.message,
         "iterations": sol.iterations,
         "objective": sol.objective,
         "init": sol.init,
         "timings": {k: float(v) for k, v in sol.timings.items()},
         "backend": sol.backend,
-        "sizes": {"variables": nlp.n, "constraints": nlp.m, "parameters": len(nlp.params),
-                  "jacobian_nonzeros": len(nlp.jac_rows), "hessian_nonzeros": len(nlp.hess_rows)},
-        "horizon": {"N": problem.data.N, "dt_s": problem.data.dt_s,
-                    "integrator": problem.data.integrator},
+        "sizes": dict(ctx.sizes),
+        "horizon": {"N": ctx.N, "dt_s": ctx.dt_s, "integrator": ctx.integrator},
         "t0_s": sol.t0_s,
-        "limits": _limits(problem, sol),
-        "safety": safety,
+        "limits": _limits(sol),
+        "safety": {**sol.tightening.to_record(), **sol.safety.to_record(),
+                   "clearance_achieved_m": None},
         "units": {"position": "m", "angle": "rad", "speed": "m/s", "time": "s",
                   "throttle": "fraction of T_max(z, V)"},
         "trajectory": trajectory_columns(sol),
         "terminal_input": sol.u_f.tolist(),
         "reference": ref,
-        "prohibited_volumes": pvs,
+        "prohibited_volumes": _pvs(sol),
         "inside_at_start": list(sol.inside),
         "soft": None if sol.slack is None else {
-            "penalty": problem.data.soft_penalty, "slack": sol.slack},
+            "penalty": ctx.soft_penalty, "slack": sol.slack},
         "culling": sol.culling.to_record() if sol.culling is not None else None,
         "duals": {"y": {j: v.tolist() for j, v in sol.y.items()},
                   "eta": {j: v.tolist() for j, v in sol.eta.items()}},

@@ -15,6 +15,7 @@ from scipy.spatial import ConvexHull, QhullError
 from avoidopt.errors import ShapeError
 from avoidopt.shapes.atoms import HalfspaceAtom, InfNormAtom, TwoNormAtom, norm_atom
 from avoidopt.shapes.canonical import CanonicalPV
+from avoidopt.shapes.polar import support
 
 
 def rotation(yaw_rad: float = 0.0, pitch_rad: float = 0.0, roll_rad: float = 0.0) -> np.ndarray:
@@ -221,8 +222,6 @@ class Polytope:
         if self.radius_m is not None:
             return replace(pv, radius_m=self.radius_m)
         # half-diagonal of the bounding box from six support values
-        from avoidopt.shapes.polar import support
-
         try:
             ext = [max(support(pv, e), support(pv, -e)) for e in np.eye(3)]
         except RuntimeError as exc:  # the LP of a numerically degenerate polytope

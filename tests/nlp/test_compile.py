@@ -1,4 +1,5 @@
 import numpy as np
+import pyomo.core.expr as EXPR  # noqa: N812 (Pyomo's own convention)
 import pyomo.environ as pyo
 import pytest
 from scipy.sparse import coo_matrix
@@ -6,6 +7,7 @@ from scipy.sparse import coo_matrix
 import avoidopt
 from avoidopt.errors import CompileError
 from avoidopt.nlp import IPOPT_STATUS, compile_model, from_ipopt, load_into_model, solve_nlp
+from avoidopt.nlp.compile import Recorder
 
 
 def _dense_jac(nlp, x, p):
@@ -167,7 +169,7 @@ def test_nan_in_the_callbacks_is_a_status_not_a_crash():
     problem.model.pv_center["dome", "x"] = float("nan")
     sol = problem.solve(soft_fallback=False)
     assert sol.status == "error" and "nvalid number" in sol.message
-    rec = build_record(problem, sol)
+    rec = build_record(sol)
     assert rec["status"] == "error" and not rec["certificate"]["passed"]
 
 
@@ -186,10 +188,6 @@ def test_exception_in_a_callback_is_a_status(monkeypatch):
 
 
 def test_max_min_and_shared_subexpressions():
-    import pyomo.core.expr as EXPR  # noqa: N812
-
-    from avoidopt.nlp.compile import _Tape
-
     m = pyo.ConcreteModel()
     m.x = pyo.Var([0, 1], bounds=(-3, 3), initialize=0.2)
     m.e = pyo.Expression(expr=pyo.exp(m.x[0]) * m.x[1])
@@ -200,6 +198,6 @@ def test_max_min_and_shared_subexpressions():
     x = np.array([0.3, -1.1])
     g = float(nlp.fn_g(x, nlp.param_values()))
     assert g == pytest.approx(max(0.3, -1.1, 0.5) + min(0.3, 1.1) + np.exp(0.3) * -1.1)
-    tape = _Tape()
+    tape = Recorder()
     tape.ref(m.o.expr)
     assert tape.kind.count("unary") == 1  # exp(x0) * x1 is recorded once, used twice

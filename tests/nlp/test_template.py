@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 
 import avoidopt
-from avoidopt.nlp.compile import assemble
+from avoidopt.nlp.tape import assemble
 from avoidopt.nlp.template import templates
 
 
 def _flat_reference(nlp):
     """f, g, gradient, Jacobian and Lagrangian Hessian straight from the flat SX tape."""
     m = nlp.m
-    x, p, out = assemble(nlp.tape, nlp.tape["outputs"][:1 + m])
+    x, p, out = assemble(nlp.tape, nlp.tape.outputs[:1 + m])
     f, g = nlp.sense * out[0], out[1:]
     lam, sigma = ca.SX.sym("lam", m), ca.SX.sym("sigma")
     J = ca.jacobian(g, x)
@@ -48,7 +48,7 @@ def test_templated_functions_equal_the_flat_graph(name):
 def test_intervals_share_one_template():
     problem = avoidopt.compile("hemisphere")
     nlp, N = problem.nlp, problem.data.N
-    found = templates({**nlp.tape, "outputs": nlp.tape["outputs"][1:1 + nlp.m]}, nlp.m)
+    found = templates(nlp.tape.with_outputs(nlp.tape.outputs[1:1 + nlp.m]), nlp.m)
     names = {id(c): c.parent_component().local_name for c in nlp.constraints}
     by_rows = {}
     for t in found:

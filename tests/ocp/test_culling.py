@@ -65,7 +65,7 @@ def test_terminal_ray_brings_back_a_far_pv(tmp_path):
     assert sol.status == "optimal"
     assert sol.culling.added == ("far-mast",)
     assert "far-mast" in problem.model_pv_names
-    cert = check_record(build_record(problem, sol))
+    cert = check_record(build_record(sol))
     assert cert["passed"] and "far-mast" in cert["terminal_ray"]
 
 

@@ -49,6 +49,6 @@ def test_hostile_start_solves_instead_of_being_infeasible(hostile_start):
     assert sol.status == "optimal"
     assert sol.x[0, 3] == pytest.approx(np.radians(-25.0))
     assert sol.x[-1, 3] >= -1e-6  # back in the terminal envelope: level or climbing
-    rec = build_record(problem, sol)
+    rec = build_record(sol)
     assert rec["limits"]["widened"] == ["gamma", "mu"]
     assert rec["certificate"]["limits"]["passed"] and rec["certificate"]["passed"]

@@ -100,7 +100,7 @@ def test_same_scenario_same_record():
     recs = []
     for _ in range(2):
         problem = avoidopt.compile("polyhedron")
-        recs.append(build_record(problem, problem.solve()))
+        recs.append(build_record(problem.solve()))
     for rec in recs:
         rec.pop("timings")
     assert json.dumps(recs[0], sort_keys=True) == json.dumps(recs[1], sort_keys=True)

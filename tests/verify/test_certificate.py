@@ -69,7 +69,7 @@ def test_between_nodes_safety_keeps_the_polyhedron_corner_out(between_nodes):
     sc = scenario_with(load_scenario("polyhedron"),
                        {"safety": {"between_nodes": between_nodes, "margin_m": 0.0}})
     problem = avoidopt.compile(sc)
-    rec = build_record(problem, problem.solve())
+    rec = build_record(problem.solve())
     assert rec["status"] == "optimal" and rec["certificate"]["nodes"]["tower"]["passed"]
     bn = rec["certificate"]["between_nodes"]
     assert bn["enforced"] is between_nodes

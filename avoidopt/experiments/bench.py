@@ -13,11 +13,17 @@ import time
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
+import yaml
 
-from avoidopt.nlp import DEFAULT_OPTIONS
+from avoidopt._resources import builtin_scenario
+from avoidopt.nlp import DEFAULT_OPTIONS, codegen
+from avoidopt.nlp.cache import default_cache_dir
+from avoidopt.nlp.codegen import LIBRARY
 from avoidopt.problem import AvoidanceProblem
-from avoidopt.scenario import load_scenario, resolve_path
+from avoidopt.scenario import load_scenario, resolve_path, scenario_with, validate_scenario
+from avoidopt.scenario.generate import city_grid
 
 
 def casadi_baseline(problem: AvoidanceProblem, options: dict[str, Any],
@@ -27,8 +33,6 @@ def casadi_baseline(problem: AvoidanceProblem, options: dict[str, Any],
     nlpsol gets the flat SX of the same tape and forms its own derivatives, as it would for
     a hand-written script.
     """
-    import casadi as ca
-
     nlp = problem.nlp
     opts = {k: v for k, v in options.items() if k != "sb"}
     sx = np.ones(nlp.n) if nlp.x_scaling is None else nlp.x_scaling
@@ -109,11 +113,6 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> d
     (``codegen_s``, 0 when the cache had it) and the solves are repeated through it. The
     figures without the ``vm_`` prefix are those of the last backend (``backend``).
     """
-    from avoidopt.nlp import codegen
-    from avoidopt.nlp.cache import LIBRARY, default_cache_dir
-    from avoidopt.problem import structure_key
-    from avoidopt.scenario import scenario_with
-
     path = resolve_path(ref)
     scenario = scenario_with(load_scenario(path), {"solver": {"codegen": False}})
     t = time.perf_counter()
@@ -134,7 +133,7 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> d
     }
     if codegen.compiler() is not None:
         folder = default_cache_dir()
-        key = structure_key(scenario, problem.data.pvs)
+        key = problem.nlp.key
         target = (folder / key / LIBRARY if folder is not None and (folder / key).is_dir()
                   else Path(tempfile.mkdtemp(prefix="avoidopt-")) / LIBRARY)
         t = time.perf_counter()
@@ -154,16 +153,10 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> d
 
 
 def _hemisphere_base() -> dict[str, Any]:
-    import yaml
-
-    from avoidopt._resources import builtin_scenario
-
     return yaml.safe_load(builtin_scenario("hemisphere").read_text(encoding="utf-8"))
 
 
 def _timed_case(data: dict[str, Any], label: str, repeat: int) -> dict[str, Any]:
-    from avoidopt.scenario import validate_scenario
-
     # CasADi's virtual machine throughout, so that every row measures the same backend
     data = {**data, "solver": {**data.get("solver", {}), "codegen": False}}
     t = time.perf_counter()
@@ -194,8 +187,6 @@ def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
     * total PVs 10, 1,000, 10,000: the dome plus a city grid beyond reach, against the dome
       alone.
     """
-    from avoidopt.scenario.generate import city_grid
-
     base = _hemisphere_base()
     dome = base["prohibited_volumes"]
     out: dict[str, list[dict[str, Any]]] = {"reachable": [], "horizon": [], "total": []}

@@ -12,8 +12,10 @@ from typing import Any
 import numpy as np
 
 from avoidopt.aircraft.simulate import fly
-from avoidopt.problem import AvoidanceProblem, Shift, Solution
+from avoidopt.guess import Shift
+from avoidopt.problem import AvoidanceProblem
 from avoidopt.problem import compile as compile_problem
+from avoidopt.solution import Solution
 
 PAPER_TABLE1_S = {("zero", "pretrigger"): 0.78, ("reference", "pretrigger"): 0.24,
                   ("shift", "pretrigger"): 0.26, ("zero", "posttrigger"): 0.75,
@@ -108,7 +110,7 @@ def fig12(scenario: str = "four-cylinders-trap", cycle_s: float = 1.2,
         else:
             shift = problem.solve(x0=x, u0=u0, init=Shift(chain, t0 - chain.t0_s), t0_s=t0,
                                   soft_fallback=False)
-        if shift.status in ("optimal", "acceptable"):
+        if shift.is_feasible:
             chain = shift
         dist = _surface_distance_m(problem, x[:3])
         nearest = min(dist, key=dist.get)

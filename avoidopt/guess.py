@@ -1,0 +1,104 @@
+"""Initial guesses, one type each; :func:`as_guess` reads the scenario's ``init`` spelling.
+
+* :class:`Reference`: the reference trajectory, duals at zero (the default);
+* :class:`Zero`: every variable at zero;
+* :class:`Turn`: the reference with the bank rolled to one side at the rate limit;
+* :class:`FromRecord`: the trajectory of a ``result.json`` record;
+* :class:`Warm`: a previous :class:`~avoidopt.solution.Solution` of the same NLP, with its
+  multipliers (a primal-dual warm start);
+* :class:`Shift`: a previous solution shifted forward by the time elapsed since it
+  (paper Section III.B), optionally with its multipliers.
+
+:func:`avoidopt.records.guess.as_guess` reads the spellings a scenario's ``init`` allows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from avoidopt.solution import Solution
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference trajectory (x(t0) with u(t0) held), duals at zero."""
+
+    label = "reference"
+
+
+@dataclass(frozen=True)
+class Zero:
+    """Every decision variable at zero (Ipopt pushes it inside the bounds)."""
+
+    label = "zero"
+
+
+@dataclass(frozen=True)
+class Turn:
+    """The reference with the bank rolled to ``side`` (+1 right, -1 left) times mu_max."""
+
+    side: int
+
+    def __post_init__(self) -> None:
+        if self.side not in (-1, 1):
+            raise ValueError(f"turn side must be +1 or -1, got {self.side!r}")
+
+    @property
+    def label(self) -> str:
+        """``turn:1`` or ``turn:-1``."""
+        return f"turn:{self.side}"
+
+
+@dataclass(frozen=True)
+class FromRecord:
+    """A trajectory read from a result record (:func:`avoidopt.records.read_guess`).
+
+    Attributes:
+        x: States (N + 1, 6), SI and rad.
+        u: Inputs (N, 3).
+        u_f: Terminal input (3,).
+        source: Where it came from (a path, or ``result``).
+    """
+
+    x: np.ndarray = field(repr=False)
+    u: np.ndarray = field(repr=False)
+    u_f: np.ndarray = field(repr=False)
+    source: str = "result"
+
+    @property
+    def label(self) -> str:
+        """``result:<source>``."""
+        return f"result:{self.source}"
+
+
+@dataclass(frozen=True)
+class Warm:
+    """A previous solution of the same compiled NLP: its point and its multipliers."""
+
+    solution: Solution
+    label = "solution"
+
+
+@dataclass(frozen=True)
+class Shift:
+    """A previous :class:`Solution` shifted forward by ``elapsed_s`` seconds.
+
+    Attributes:
+        solution: A solution of the same compiled problem.
+        elapsed_s: Time since that solution's t0 (s); rounded to whole intervals.
+        duals: Also start Ipopt from the solution's multipliers, shifted the same way.
+    """
+
+    solution: Solution
+    elapsed_s: float
+    duals: bool = False
+
+    def steps(self, dt_s: float) -> int:
+        """Whole intervals elapsed."""
+        return round(self.elapsed_s / dt_s)
+
+
+Guess = Reference | Zero | Turn | FromRecord | Warm | Shift
+"""Any initial guess."""

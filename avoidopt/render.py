@@ -1,0 +1,255 @@
+"""What the command line prints: summaries (JSON) and rich tables of records.
+
+Plain functions of records and rows, so that notebooks can print the same tables.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+
+def rows_table(title: str, rows: list[dict[str, Any]], cols: list[str] | None = None,
+               digits: int = 3) -> Table:
+    """A table of row dicts: floats to ``digits`` places, None as -."""
+    t = Table(title=title)
+    cols = list(rows[0]) if cols is None else cols
+    for c in cols:
+        t.add_column(c)
+    for r in rows:
+        t.add_row(*["-" if r[c] is None else f"{r[c]:.{digits}f}" if isinstance(r[c], float)
+                    else str(r[c]) for c in cols])
+    return t
+
+
+def print_wide(console: Console, table: Table) -> None:
+    """Print a table wide enough not to wrap when piped."""
+    Console(width=None if console.is_terminal else 220).print(table)
+
+
+# ---- solve ----
+
+def solve_summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, Any]:
+    """The JSON summary ``avoidopt solve --json`` prints."""
+    return {
+        "scenario": record["scenario"]["name"],
+        "status": record["status"],
+        "termination": record["termination"],
+        "safety": record["safety"]["verdict"],
+        "iterations": record["iterations"],
+        "objective": record["objective"],
+        "timings": record["timings"],
+        "sizes": record["sizes"],
+        "min_gauge": {pv["name"]: pv["min_gauge"] for pv in record["prohibited_volumes"]},
+        "certificate_passed": record["certificate"]["passed"],
+        "clearance_m": {"asked": record["safety"]["margin_m"],
+                        "achieved": record["certificate"]["clearance"]["achieved_m"],
+                        "pvs": {k: v["min_m"] for k, v in
+                                record["certificate"]["clearance"]["pvs"].items()}},
+        "between_nodes_min_gauge": {k: v["min_gauge"] for k, v in
+                                    record["certificate"]["between_nodes"]["pvs"].items()},
+        "files": {k: str(v) for k, v in paths.items()},
+    }
+
+
+def solve_table(record: dict[str, Any], paths: dict[str, Path]) -> Table:
+    """The table ``avoidopt solve`` prints."""
+    t = Table(title=f"avoidopt solve {record['scenario']['name']}", show_header=False)
+    t.add_row("status", record["status"])
+    if record["status"] != "optimal":
+        t.add_row("message", record["solver_message"])
+    t.add_row("iterations", str(record["iterations"]))
+    t.add_row("objective", f"{record['objective']:.6g}")
+    t.add_row("variables / constraints",
+              f"{record['sizes']['variables']} / {record['sizes']['constraints']}")
+    tm = record["timings"]
+    t.add_row("build / compile / solve (s)",
+              f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}"
+              + (" (C library)" if record.get("backend") == "c" else ""))
+    cl = record["certificate"]["clearance"]
+    for pv in record["prohibited_volumes"]:
+        deep = pv["penetration_m_lower_bound"]
+        c = cl["pvs"][pv["name"]]
+        t.add_row(f"{pv['name']}" + ("" if pv.get("in_model", True) else " (culled)"),
+                  f"min gauge {pv['min_gauge']:.4f}, clearance "
+                  f"{'' if c['exact'] else '>= '}{c['min_m']:.1f} m ({c['where']})" +
+                  (f" (inside by at least {deep:.1f} m)" if deep > 0 else ""))
+    t.add_row("clearance asked / achieved (m)",
+              f"{cl['margin_m']:.1f} / {cl['achieved_m']:.1f}"
+              + ("" if cl["passed"] else " - TOO CLOSE"))
+    bn = record["certificate"]["between_nodes"]
+    t.add_row("certificate (clearance, steady flight, dynamics, limits)",
+              "passed" if record["certificate"]["passed"] else "FAILED")
+    worst = min(bn["pvs"].items(), key=lambda kv: kv[1]["min_gauge"], default=None)
+    if worst is not None:
+        name, w = worst
+        t.add_row("between nodes" + ("" if bn["enforced"] else " (not enforced)"),
+                  f"min gauge {w['min_gauge']:.4f} ({name}, t = {w['t_s']:.2f} s)"
+                  + ("" if bn["passed"] else " - ENTERS"))
+    t.add_row("result", str(paths["result"]))
+    return t
+
+
+# ---- show ----
+
+def model_table(label: str, rows: list[dict[str, Any]]) -> Table:
+    """The table ``avoidopt show`` prints: components and their sizes."""
+    t = Table(title=f"model {label}")
+    for col in ("component", "type", "size"):
+        t.add_column(col)
+    for r in rows:
+        t.add_row(r["component"], r["type"], str(r["size"]))
+    nv = sum(r["size"] for r in rows if r["type"] == "Var")
+    nc = sum(r["size"] for r in rows if r["type"] == "Constraint")
+    t.add_row("total", "Var / Constraint", f"{nv} / {nc}")
+    return t
+
+
+# ---- bench ----
+
+_BENCH_SHORT = {"variables": "n", "constraints": "m", "iterations": "it",
+                "vm_solve_s": "vm_s", "solve_s": "solve_s", "ipopt_share": "in_ipopt",
+                "linsolve_share": "linsolve", "evaluation_share": "evals",
+                "baseline_solve_s": "nlpsol_s", "baseline_iterations": "nlpsol_it",
+                "ratio_to_baseline": "ratio"}
+"""Shorter headings than the JSON keys, so the table fits a terminal."""
+
+
+def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool) -> Table:
+    """The table ``avoidopt bench`` prints."""
+    cols = ["scenario", "variables", "constraints", "iterations", "compile_s", "vm_solve_s",
+            "codegen_s", "backend", "solve_s", "range_s", "ipopt_share", "linsolve_share",
+            "evaluation_share"]
+    if baseline:
+        cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
+    shown = [{**{_BENCH_SHORT.get(k, k): v for k, v in r.items()},
+              "range_s": f"{r['solve_min_s']:.4f}-{r['solve_max_s']:.4f}"} for r in rows]
+    return rows_table(f"avoidopt bench (median of {repeat}; *_s in s, shares of a solve)",
+                      shown, [_BENCH_SHORT.get(c, c) for c in cols], digits=4)
+
+
+# ---- verify ----
+
+def _verify_result_rows(row, cert: dict[str, Any]) -> None:
+    sc = cert.get("scenario")
+    if sc is not None:
+        row("scenario PVs in the record", f"{sc['pvs'] - len(sc['missing_from_record'])} of "
+            f"{sc['pvs']}" + (f"; missing {', '.join(sc['missing_from_record'])}"
+                              if sc["missing_from_record"] else ""),
+            not sc["missing_from_record"])
+        row("initial state and horizon as in the scenario", "",
+            sc["initial_state_matches"] and sc["horizon_matches"])
+    for part in ("nodes", "terminal_ray"):
+        for name, v in cert.get(part, {}).items():
+            row(f"{part.replace('_', ' ')} {name}", f"min gauge {v['min_gauge']:.6f}",
+                v["passed"])
+    cl = cert["clearance"]
+    for name, v in cl["pvs"].items():
+        row(f"clearance {name}", f"{'' if v['exact'] else '>= '}{v['min_m']:.2f} m at "
+            f"{v['where']} (asked {cl['margin_m']:.2f} m)", v["passed"])
+    st = cert["steady"]
+    worst = max(abs(st["gamma_dot_rps"]), abs(st["chi_dot_rps"]), abs(st["V_dot_mps2"]))
+    row("steady terminal flight (Eq. 21)", f"|rates| {worst:.1e}", st["passed"])
+    df = cert["defect"]
+    row("integrator defect", f"{df['max_node_defect_m']:.4f} m (bound "
+        f"{df['bound_m'] if df['bound_m'] is None else round(df['bound_m'], 4)} m)",
+        df["passed"])
+    bn = cert.get("between_nodes")
+    if bn is not None:
+        for name, v in bn["pvs"].items():
+            row(f"between nodes {name}" + ("" if bn["enforced"] else " (not enforced)"),
+                f"min gauge {v['min_gauge']:.6f}", v["passed"])
+    for name, v in cert.get("limits", {}).items():
+        if isinstance(v, dict):
+            row(name.replace("_", " "), f"max violation {v['max_violation']:.2e} "
+                f"{v['where']}", v["passed"])
+
+
+def verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
+    """The table ``avoidopt verify`` prints."""
+    t = Table(title=f"avoidopt verify {label}")
+    for c in ("check", "figure", "result"):
+        t.add_column(c)
+
+    def row(check: str, figure: str, passed: bool) -> None:
+        t.add_row(check, figure, "pass" if passed else "FAIL")
+
+    if episode:
+        for name, v in cert["flown"].items():
+            row(f"flown {name}", f"min gauge {v['min_gauge']:.6f}", v["passed"])
+        for name, v in cert.get("clearance", {}).items():
+            row(f"flown {name} (scenario)", f"distance >= {v['min_m']:.2f} m", v["passed"])
+    else:
+        _verify_result_rows(row, cert)
+    t.add_row("all", "", "PASSED" if cert["passed"] else "FAILED")
+    return t
+
+
+# ---- reproduce ----
+
+REPRODUCE_TITLES = {
+    "table1": "Table 1: forward problem 1.2 s later (hemisphere); paper: C++ on a 2.4 GHz "
+              "iMac, times only (iterations estimated at its 18.5 ms per iteration)",
+    "fig12": "Fig. 12: four-cylinder trap, states along the approach; paper: reference "
+             "fails (500 iterations), the shift chain solves",
+}
+
+
+# ---- batch ----
+
+def batch_table(info: dict[str, Any]) -> Table:
+    """The table ``avoidopt batch`` prints, from its JSON summary."""
+    t = Table(title=f"avoidopt batch {info['campaign']}", show_header=False)
+    t.add_row("cases", f"{info['cases']} ({info['skipped']} already done, "
+                       f"{info['ran']} run now)")
+    t.add_row("statuses", ", ".join(f"{k} {v}" for k, v in sorted(info["statuses"].items())))
+    t.add_row("certificate passed", f"{info['certificate_passed']} of {info['rows']}")
+    t.add_row("throughput", f"{info['cases_per_s']:.2f} cases/s with {info['workers']} "
+                            f"worker(s)" + (f" on {info['scheduler']}" if info["scheduler"]
+                                            else ""))
+    t.add_row("results", info["results"])
+    return t
+
+
+# ---- simulate ----
+
+def episode_summary(record: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The JSON summary ``avoidopt simulate --json`` prints."""
+    iters = [c["iterations"] for c in record["cycles"]]
+    times = [c["solve_s"] for c in record["cycles"]]
+    return {
+        "scenario": record["scenario"]["name"], "init": record["init"],
+        "trigger_time_s": record["trigger_time_s"],
+        "triggers": len(record["triggers"]), "solves": record["solves"],
+        "median_iterations": float(np.median(iters)) if iters else None,
+        "median_solve_s": float(np.median(times)) if times else None,
+        "max_solve_s": max(times, default=None),
+        "min_gauge": record["min_gauge"], "safe": record["safe"],
+        "episode": str(path),
+    }
+
+
+def episode_table(record: dict[str, Any], path: Path) -> Table:
+    """The table ``avoidopt simulate`` prints."""
+    iters = [c["iterations"] for c in record["cycles"]]
+    times = [c["solve_s"] for c in record["cycles"]]
+    t = Table(title=f"avoidopt simulate {record['scenario']['name']}", show_header=False)
+    t.add_row("initialisation", record["init"])
+    trig = record["trigger_time_s"]
+    t.add_row("trigger", "none" if trig is None else
+              f"at {trig:.1f} s ({record['triggers'][0]['mode']}); "
+              f"{len(record['triggers'])} in all")
+    statuses = ", ".join(f"{k} {v}" for k, v in record["solves"]["statuses"].items())
+    t.add_row("solves", f"{record['solves']['count']} ({statuses})")
+    if iters:
+        t.add_row("iterations median / max", f"{np.median(iters):.0f} / {max(iters)}")
+        t.add_row("solve s median / max", f"{np.median(times):.3f} / {max(times):.3f}")
+    for name, g in record["min_gauge_per_pv"].items():
+        t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
+    t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")
+    t.add_row("episode", str(path))
+    return t

@@ -1,0 +1,47 @@
+"""Primal-dual warm starts: a previous solution's multipliers, as they are or shifted."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from avoidopt.nlp import CompiledNLP
+from avoidopt.ocp.initial import shift_values
+from avoidopt.solution import Solution
+
+WARM_START_OPTIONS: dict[str, str | float] = {
+    "warm_start_init_point": "yes",
+    "warm_start_bound_push": 1e-6,
+    "warm_start_bound_frac": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+    "warm_start_slack_bound_frac": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+    "mu_init": 1e-4,
+}
+"""Ipopt options for a primal-dual warm start from a previous solution."""
+
+Multipliers = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""``(mult_g, mult_x_L, mult_x_U)`` in the NLP's order."""
+
+
+def same_nlp(nlp: CompiledNLP, sol: Solution) -> bool:
+    """Whether ``sol`` solved an NLP of ``nlp``'s structure (its point fits ``nlp``)."""
+    return bool(nlp.key) and sol.nlp_key == nlp.key and sol.ipopt.x.shape == (nlp.n,)
+
+
+def multipliers(nlp: CompiledNLP, sol: Solution) -> Multipliers | None:
+    """The multipliers of ``sol`` if it solved an NLP of ``nlp``'s structure, else None."""
+    if not same_nlp(nlp, sol):
+        return None
+    r = sol.ipopt
+    return r.mult_g, r.mult_x_L, r.mult_x_U
+
+
+def shifted_multipliers(model, nlp: CompiledNLP, sol: Solution, steps: int) -> Multipliers | None:
+    """Multipliers of ``sol`` moved forward by ``steps`` nodes (zero past the end)."""
+    warm = multipliers(nlp, sol)
+    if warm is None:
+        return None
+    mult_g, zl, zu = warm
+    return (shift_values(model, nlp.constraints, mult_g, steps),
+            shift_values(model, nlp.variables, zl, steps),
+            shift_values(model, nlp.variables, zu, steps))
