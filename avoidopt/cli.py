@@ -433,10 +433,16 @@ def _terminate(signum: int, _frame: Any) -> None:
     os._exit(code)
 
 
+def _one_line(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> str:
+    return f"warning: {message}\n"
+
+
 def main() -> None:
     """Console-script entry point."""
     import signal
+    import warnings
 
+    warnings.formatwarning = _one_line  # a warning is one line on the command line
     signal.signal(signal.SIGTERM, _terminate)
     signal.signal(signal.SIGINT, _terminate)
     app()

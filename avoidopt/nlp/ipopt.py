@@ -5,13 +5,15 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import cyipopt
 import numpy as np
 import pyomo.environ as pyo
 
 from avoidopt.errors import InputError, Problem
 from avoidopt.nlp.compile import CompiledNLP
+from avoidopt.nlp.library import load_cyipopt
 from avoidopt.nlp.status import ERROR, Termination, from_ipopt
+
+cyipopt = load_cyipopt()  # bound to the Ipopt build $AVOIDOPT_IPOPT chooses
 
 DEFAULT_OPTIONS: dict[str, str | int | float] = {
     "tol": 1e-6,

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
+from avoidopt.nlp.library import build as ipopt_build
 from avoidopt.ocp.culling import CULLED_REASON
 from avoidopt.records.io import write_json, write_parquet
 from avoidopt.solution import Solution
@@ -22,14 +23,18 @@ _PACKAGES = ("avoidopt", "numpy", "scipy", "pyomo", "casadi", "cyipopt-wheels", 
 
 
 def package_versions() -> dict[str, str]:
-    """Versions of Python and the packages the result depends on."""
+    """Versions of Python, the packages the result depends on, and the Ipopt that solved.
+
+    ``ipopt``, ``ipopt_build`` (``casadi`` or ``bundled``) and ``mumps`` come from the
+    banner of the Ipopt cyipopt calls (:mod:`avoidopt.nlp.library`).
+    """
     out = {"python": platform.python_version()}
     for name in _PACKAGES:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[name] = "unknown"
-    return out
+    return {**out, **ipopt_build().to_record()}
 
 
 def trajectory_columns(sol: Solution) -> dict[str, list[float]]:

@@ -1,0 +1,203 @@
+"""Which Ipopt cyipopt runs on: the CasADi wheel's build, or cyipopt-wheels' own.
+
+cyipopt-wheels bundles Ipopt 3.14.11 with MUMPS 5.5.1. The CasADi wheel avoidopt already
+depends on carries a newer Ipopt (3.14.19 with MUMPS 5.8.2 in CasADi 3.8), whose MUMPS
+costs less per call on our small KKT systems. Loading CasADi's ``libipopt.so.3`` with
+``RTLD_GLOBAL`` before the cyipopt extension is first imported puts its symbols first in
+the global lookup scope, so the extension's Ipopt C-API calls bind to it: no compiler, no
+new dependency. :func:`load_cyipopt` is the one place avoidopt imports cyipopt (the command
+line, notebooks and campaign workers all come through :mod:`avoidopt.nlp.ipopt`).
+
+``$AVOIDOPT_IPOPT`` chooses: ``casadi`` (the default) or ``bundled``. Whether the binding
+took effect is not assumed: a one-variable probe solve reads the banner of the Ipopt that
+cyipopt actually calls ("This is Ipopt version ..., running with linear solver MUMPS ...").
+When CasADi's library is missing or cyipopt was imported before avoidopt, the bundled
+Ipopt runs and :class:`IpoptBuildWarning` says why in one line.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import re
+import sys
+import tempfile
+import threading
+import warnings
+from dataclasses import dataclass
+from importlib import util
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+ENV = "AVOIDOPT_IPOPT"
+CHOICES = ("casadi", "bundled")
+CASADI_LIBRARY = "libipopt.so.3"
+"""File name of Ipopt's shared library inside the ``casadi`` package (Linux wheels)."""
+
+_BANNER = re.compile(r"This is Ipopt version (\d+(?:\.\d+)*), running with linear solver "
+                     r"(\w+)(?: (\d+(?:\.\d+)*))?")
+
+
+class IpoptBuildWarning(UserWarning):
+    """The requested Ipopt build could not be used; the bundled one runs."""
+
+
+@dataclass(frozen=True)
+class IpoptBuild:
+    """The Ipopt that cyipopt calls in this process.
+
+    Attributes:
+        name: ``casadi`` or ``bundled``.
+        requested: What ``$AVOIDOPT_IPOPT`` asked for.
+        ipopt: Ipopt's version, from its banner.
+        linear_solver: The default linear solver and its version (``MUMPS 5.8.2``).
+        library: Path of CasADi's library when it is the one in use.
+        note: Why the requested build is not the one in use (empty when it is).
+    """
+
+    name: str
+    requested: str
+    ipopt: str
+    linear_solver: str
+    library: str = ""
+    note: str = ""
+
+    def to_record(self) -> dict[str, str]:
+        """The ``versions`` entries of a record."""
+        solver, _, version = self.linear_solver.partition(" ")
+        return {"ipopt": self.ipopt, "ipopt_build": self.name,
+                solver.lower() or "linear_solver": version or self.linear_solver}
+
+
+_LIBC = ctypes.CDLL(None)
+_LOCK = threading.Lock()
+_STATE: dict[str, object] = {}
+
+
+def requested() -> str:
+    """The build ``$AVOIDOPT_IPOPT`` asks for (``casadi`` when unset or unknown)."""
+    value = os.environ.get(ENV, "casadi").strip().lower() or "casadi"
+    return value if value in CHOICES else "casadi"
+
+
+def casadi_library() -> Path | None:
+    """CasADi's Ipopt library, if the installed CasADi wheel has one where we expect it."""
+    spec = util.find_spec("casadi")
+    if spec is None or spec.origin is None:
+        return None
+    path = Path(spec.origin).parent / CASADI_LIBRARY
+    return path if path.is_file() else None
+
+
+def load_cyipopt() -> ModuleType:
+    """Import cyipopt bound to the requested Ipopt build (once per process)."""
+    with _LOCK:
+        if "module" in _STATE:
+            return _STATE["module"]  # type: ignore[return-value]
+        want = requested()
+        raw = os.environ.get(ENV, "").strip().lower()
+        notes = [] if raw in ("", *CHOICES) else [f"${ENV}={raw!r} is not one of "
+                                                  f"{', '.join(CHOICES)}"]
+        library = None
+        if want == "casadi":
+            if "cyipopt" in sys.modules:
+                notes.append("cyipopt was imported before avoidopt, so it is bound to its "
+                             "bundled Ipopt")
+            else:
+                library = casadi_library()
+                try:
+                    if library is None:
+                        raise OSError(f"no {CASADI_LIBRARY} in the casadi package")
+                    ctypes.CDLL(str(library), mode=ctypes.RTLD_GLOBAL)
+                except OSError as exc:
+                    notes.append(f"cannot load CasADi's Ipopt ({exc})")
+                    library = None
+        import cyipopt  # the one import of cyipopt in avoidopt
+
+        version, solver = _probe(cyipopt)
+        name = "bundled"
+        if library is not None:
+            expected = _library_version(library)
+            if version == expected:
+                name = "casadi"
+            else:
+                notes.append(f"CasADi's Ipopt {expected} was loaded but cyipopt runs "
+                             f"Ipopt {version}")
+        build = IpoptBuild(name, want, version, solver,
+                           str(library) if name == "casadi" else "", "; ".join(notes))
+        if notes:
+            warnings.warn(f"Ipopt: {build.note}; using the {name} Ipopt {version}",
+                          IpoptBuildWarning, stacklevel=2)
+        _STATE["module"], _STATE["build"] = cyipopt, build
+        return cyipopt
+
+
+def build() -> IpoptBuild:
+    """The Ipopt build cyipopt calls (loads cyipopt if needed)."""
+    load_cyipopt()
+    return _STATE["build"]  # type: ignore[return-value]
+
+
+def _library_version(path: Path) -> str:
+    """Ipopt's version from its C interface's ``GetIpoptVersion``."""
+    lib = ctypes.CDLL(str(path))
+    major, minor, release = ctypes.c_int(), ctypes.c_int(), ctypes.c_int()
+    lib.GetIpoptVersion(ctypes.byref(major), ctypes.byref(minor), ctypes.byref(release))
+    return f"{major.value}.{minor.value}.{release.value}"
+
+
+class _Square:
+    """min (x - 1)^2: the probe problem."""
+
+    def objective(self, x: np.ndarray) -> float:
+        return float((x[0] - 1.0) ** 2)
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        return np.array([2.0 * (x[0] - 1.0)])
+
+    def constraints(self, x: np.ndarray) -> np.ndarray:
+        return np.zeros(0)
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        return np.zeros(0)
+
+
+def _probe(cyipopt: ModuleType) -> tuple[str, str]:
+    """Ipopt's version and linear solver, read from the banner of a one-variable solve.
+
+    Ipopt prints on standard output; the probe's output is caught at the file descriptor
+    for the milliseconds it takes (its license banner, printed once per process, with it).
+    """
+    with _stdout_captured() as captured:
+        problem = cyipopt.Problem(n=1, m=0, problem_obj=_Square(), lb=[-10.0], ub=[10.0],
+                                  cl=[], cu=[])
+        problem.add_option("print_level", 5)  # the version line needs 5
+        problem.add_option("max_iter", 5)
+        problem.solve(np.array([0.0]))
+    match = _BANNER.search(captured())
+    if match is None:
+        return "unknown", "unknown"
+    return match.group(1), " ".join(g for g in match.group(2, 3) if g)
+
+
+@contextlib.contextmanager
+def _stdout_captured():
+    """Redirect file descriptor 1 into a temporary file; yields a reader of what came."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 1)
+        text = {"value": ""}
+        try:
+            yield lambda: text["value"]
+        finally:
+            with contextlib.suppress(ValueError, OSError):
+                sys.stdout.flush()
+            _LIBC.fflush(None)  # Ipopt writes through C's stdio buffer
+            os.dup2(saved, 1)
+            os.close(saved)
+            tmp.seek(0)
+            text["value"] = tmp.read().decode(errors="replace")

@@ -1,0 +1,80 @@
+"""cyipopt on CasADi's Ipopt or on its own: chosen, verified, recorded, and equivalent."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from avoidopt.nlp import library
+
+SOLVE = """
+import json, warnings
+warnings.simplefilter("error", UserWarning) if {strict} else None
+{before}
+import avoidopt
+from avoidopt.nlp import library
+from avoidopt.records import build_record
+out = {{"build": library.build().name, "ipopt": library.build().ipopt,
+        "note": library.build().note}}
+for name in ("hemisphere", "urban"):
+    sol = avoidopt.compile(name).solve()
+    out[name] = {{"status": sol.status, "objective": sol.objective, "x": sol.x.tolist(),
+                  "versions": build_record(sol)["versions"]}}
+print(json.dumps(out))
+"""
+
+
+def _run(build: str, before: str = "", strict: bool = True) -> dict:
+    env = {**os.environ, library.ENV: build, "AVOIDOPT_CODEGEN": "off"}
+    code = SOLVE.format(before=before, strict=strict)
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def both():
+    if library.casadi_library() is None:
+        pytest.skip("this CasADi wheel has no Ipopt library")
+    return _run("bundled"), _run("casadi")
+
+
+def test_each_build_is_the_one_that_runs_and_is_recorded(both):
+    bundled, casadi = both
+    assert bundled["build"] == "bundled" and casadi["build"] == "casadi"
+    # the versions are read from the banner of the Ipopt cyipopt called, not assumed
+    assert bundled["ipopt"] != casadi["ipopt"]
+    for run in both:
+        v = run["hemisphere"]["versions"]
+        assert v["ipopt_build"] == run["build"] and v["ipopt"] == run["ipopt"]
+        assert v["mumps"].count(".") == 2
+
+
+def test_both_builds_give_the_same_answer(both):
+    bundled, casadi = both
+    for name in ("hemisphere", "urban"):
+        a, b = bundled[name], casadi[name]
+        assert a["status"] == b["status"] == "optimal"
+        assert a["objective"] == pytest.approx(b["objective"], rel=1e-6)
+        xa, xb = np.array(a["x"]), np.array(b["x"])
+        assert np.abs(xa[:, :3] - xb[:, :3]).max() < 1e-2  # m
+        assert np.abs(xa[:, 3:5] - xb[:, 3:5]).max() < 1e-5  # rad
+        assert np.abs(xa[:, 5] - xb[:, 5]).max() < 1e-3  # m/s
+
+
+def test_cyipopt_imported_first_falls_back_with_a_warning():
+    if library.casadi_library() is None:
+        pytest.skip("this CasADi wheel has no Ipopt library")
+    run = _run("casadi", before="import cyipopt", strict=False)
+    assert run["build"] == "bundled" and "imported before avoidopt" in run["note"]
+    assert run["hemisphere"]["versions"]["ipopt_build"] == "bundled"
+
+
+def test_this_process_reports_its_build():
+    b = library.build()
+    assert b.name in library.CHOICES and b.ipopt.count(".") == 2
+    assert b.linear_solver.startswith("MUMPS")
