@@ -75,7 +75,8 @@ def solve(
                                                 help="Folder for result.json (default "
                                                      "results/<scenario>).")] = None,
     init: Annotated[str | None,
-                    typer.Option(help="reference, zero, or a result.json path.")] = None,
+                    typer.Option(help="reference, separating, zero, turn:1, turn:-1, or a "
+                                      "result.json path.")] = None,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
@@ -84,10 +85,11 @@ def solve(
     def body() -> int:
         import avoidopt
         from avoidopt.records import build_record, write_result
+        from avoidopt.records.guess import NAMED
 
         problem = avoidopt.compile(scenario)
         _warn(problem.scenario)
-        start = init if init in (None, "reference", "zero") else str(Path(init).resolve())
+        start = init if init is None or init in NAMED else str(Path(init).resolve())
         sol = problem.solve(init=start)
         record = build_record(sol)
         paths = write_result(record, outdir or Path("results") / problem.scenario.label)
@@ -161,6 +163,9 @@ def bench(
     repeat: Annotated[int, typer.Option("--repeat", "-k", min=1,
                                         help="Re-solves per scenario (median reported).")] = 5,
     baseline: Annotated[bool, typer.Option(help="Also solve through CasADi's nlpsol.")] = True,
+    ipopt: Annotated[str, typer.Option(help="both: also run on the other Ipopt build (in a "
+                                            "second process); current: this one only.")
+                     ] = "both",
     scaling: Annotated[bool, typer.Option("--scaling",
                                           help="Run the scaling tables (reachable PVs, N, "
                                                "total PVs) instead.")] = False,
@@ -170,8 +175,11 @@ def bench(
     """Compile each scenario once, re-solve it K times, compare with CasADi's nlpsol."""
 
     def body() -> int:
-        from avoidopt.experiments.bench import bench_scenario, scaling_report
+        from avoidopt.experiments.bench import bench_other_build, bench_scenario, scaling_report
 
+        if ipopt not in ("both", "current"):
+            raise InputError([InputProblem("<command line>", "--ipopt",
+                                           f"must be both or current, got {ipopt!r}")])
         if scaling:
             tables = scaling_report(repeat)
             if as_json:
@@ -185,6 +193,8 @@ def bench(
             raise InputError([InputProblem("<command line>", "SCENARIOS",
                                            "give at least one scenario, or --scaling")])
         rows = [bench_scenario(s, repeat, baseline) for s in scenarios]
+        if ipopt == "both":
+            rows += bench_other_build(scenarios, repeat, baseline)
         if as_json:
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK

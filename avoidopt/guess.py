@@ -1,6 +1,7 @@
 """Initial guesses, one type each; :func:`as_guess` reads the scenario's ``init`` spelling.
 
 * :class:`Reference`: the reference trajectory, duals at zero (the default);
+* :class:`Separating`: the reference with the duals that separate its nodes best;
 * :class:`Zero`: every variable at zero;
 * :class:`Turn`: the reference with the bank rolled to one side at the rate limit;
 * :class:`FromRecord`: the trajectory of a ``result.json`` record;
@@ -26,6 +27,17 @@ class Reference:
     """The reference trajectory (x(t0) with u(t0) held), duals at zero."""
 
     label = "reference"
+
+
+@dataclass(frozen=True)
+class Separating:
+    """The reference trajectory with the duals that separate its nodes best (opt-in).
+
+    Each node dual starts at half the polar point that separates the node (or, with
+    chords, the chord's midpoint) from the PV (:func:`avoidopt.ocp.initial.apply_separating_duals`).
+    """
+
+    label = "separating"
 
 
 @dataclass(frozen=True)
@@ -100,5 +112,5 @@ class Shift:
         return round(self.elapsed_s / dt_s)
 
 
-Guess = Reference | Zero | Turn | FromRecord | Warm | Shift
+Guess = Reference | Separating | Zero | Turn | FromRecord | Warm | Shift
 """Any initial guess."""

@@ -23,7 +23,7 @@ import numpy as np
 
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
-from avoidopt.guess import FromRecord, Reference, Shift, Turn, Warm, Zero
+from avoidopt.guess import FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
 from avoidopt.nlp import IpoptResult, load_into_model, solve_nlp
 from avoidopt.nlp.cache import compile_cached, structure_key
 from avoidopt.nlp.codegen import attach_library
@@ -41,7 +41,7 @@ from avoidopt.ocp import (
 )
 from avoidopt.ocp.culling import Culling, cull, near_misses, reach_radius_m
 from avoidopt.ocp.envelope import envelope
-from avoidopt.ocp.initial import turn_trajectory
+from avoidopt.ocp.initial import apply_separating_duals, turn_trajectory
 from avoidopt.ocp.tightening import Tightening, tightening
 from avoidopt.records.guess import as_guess
 from avoidopt.scenario import Scenario, load_scenario
@@ -178,6 +178,9 @@ class AvoidanceProblem:
                 for v, val in zip(self.nlp.variables, guess.solution.ipopt.x, strict=True):
                     v.set_value(float(val), skip_validation=True)
                 return guess.label
+            case Separating():
+                apply_reference(m)
+                apply_separating_duals(m, d)
             case Zero():
                 apply_zero(m)
             case Turn():

@@ -114,19 +114,26 @@ def model_table(label: str, rows: list[dict[str, Any]]) -> Table:
 _BENCH_SHORT = {"variables": "n", "constraints": "m", "iterations": "it",
                 "vm_solve_s": "vm_s", "solve_s": "solve_s", "ipopt_share": "in_ipopt",
                 "linsolve_share": "linsolve", "evaluation_share": "evals",
+                "node_only_solve_s": "nodes_s", "node_only_iterations": "nodes_it",
                 "baseline_solve_s": "nlpsol_s", "baseline_iterations": "nlpsol_it",
-                "ratio_to_baseline": "ratio"}
+                "ratio_to_baseline": "ratio", "handwritten_solve_s": "casadi_s",
+                "handwritten_iterations": "casadi_it", "ratio_to_handwritten": "ratio_hw",
+                "node_only_ratio_to_handwritten": "nodes_ratio_hw"}
 """Shorter headings than the JSON keys, so the table fits a terminal."""
 
 
 def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool) -> Table:
     """The table ``avoidopt bench`` prints."""
-    cols = ["scenario", "variables", "constraints", "iterations", "compile_s", "vm_solve_s",
-            "codegen_s", "backend", "solve_s", "range_s", "ipopt_share", "linsolve_share",
-            "evaluation_share"]
+    cols = ["scenario", "ipopt", "variables", "constraints", "iterations", "compile_s",
+            "vm_solve_s", "codegen_s", "backend", "solve_s", "range_s", "linsolve_share",
+            "evaluation_share", "node_only_solve_s", "node_only_iterations"]
     if baseline:
         cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
-    shown = [{**{_BENCH_SHORT.get(k, k): v for k, v in r.items()},
+        if any("handwritten_solve_s" in r for r in rows):
+            cols += ["handwritten_solve_s", "handwritten_iterations", "ratio_to_handwritten",
+                     "node_only_ratio_to_handwritten"]
+    shown = [{**{_BENCH_SHORT.get(c, c): None for c in cols},
+              **{_BENCH_SHORT.get(k, k): v for k, v in r.items()},
               "range_s": f"{r['solve_min_s']:.4f}-{r['solve_max_s']:.4f}"} for r in rows]
     return rows_table(f"avoidopt bench (median of {repeat}; *_s in s, shares of a solve)",
                       shown, [_BENCH_SHORT.get(c, c) for c in cols], digits=4)

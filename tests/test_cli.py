@@ -156,9 +156,16 @@ def test_debug_shows_traceback(tmp_path):
 
 
 def test_bench_json_same_nlp_as_casadi():
-    res = runner.invoke(app, ["bench", "hemisphere", "--repeat", "1", "--json"])
+    res = runner.invoke(app, ["bench", "hemisphere", "--repeat", "1", "--ipopt", "both",
+                              "--json"])
     assert res.exit_code == 0, res.output
-    (row,) = json.loads(res.stdout)["results"]
+    row, other = json.loads(res.stdout)["results"]
+    # the second row ran on the other Ipopt build, in its own process
+    assert {row["ipopt"].split()[0], other["ipopt"].split()[0]} == {"casadi", "bundled"}
+    assert other["status"] == "optimal" and other["scenario"] == "hemisphere"
+    # the node-only form and the problem written by hand in CasADi, beside ours
+    assert row["node_only_iterations"] > 0 and row["node_only_solve_s"] > 0
+    assert row["handwritten_iterations"] > 0 and row["ratio_to_handwritten"] > 0
     assert row["scenario"] == "hemisphere" and row["status"] == "optimal"
     for key in ("iterations", "compile_s", "solve_s", "solve_min_s", "solve_max_s",
                 "ipopt_share", "baseline_solve_s", "ratio_to_baseline"):

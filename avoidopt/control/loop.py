@@ -241,6 +241,16 @@ class Simulator:
                 guess = Shift(prev, t0_s - prev.t0_s, duals=self.init == "shift-duals")
         # a failed solve is the trigger's signal: no soft fallback inside the loop
         sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s, soft_fallback=False)
+        if isinstance(guess, Shift) and not is_feasible(sol):
+            # a bad guess is not a missing plan: a plan shifted from where the aircraft no
+            # longer is can fail where the reference solves (hostile-pilot probe at 24 s:
+            # 500 iterations from the shift, 18 from the reference)
+            first = sol
+            sol = self.problem.solve(x0=x, u0=u, init="reference", t0_s=t0_s,
+                                     soft_fallback=False)
+            sol.init = f"{first.init} ({first.status}, {first.iterations} it), then reference"
+            sol.timings["shift_solve_s"] = first.timings["solve_s"]
+            sol.timings["solve_s"] += first.timings["solve_s"]  # the cycle spent both
         if keep and is_feasible(sol):
             self.latest = sol
         return sol

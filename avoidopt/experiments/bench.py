@@ -6,8 +6,13 @@ on the same compiled expressions, so the ratio is meaningful on a noisy machine.
 
 from __future__ import annotations
 
+import importlib.util
+import json
+import os
 import re
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -21,6 +26,8 @@ from avoidopt._resources import builtin_scenario
 from avoidopt.nlp import DEFAULT_OPTIONS, codegen
 from avoidopt.nlp.cache import default_cache_dir
 from avoidopt.nlp.codegen import LIBRARY
+from avoidopt.nlp.library import ENV
+from avoidopt.nlp.library import build as ipopt_build
 from avoidopt.problem import AvoidanceProblem
 from avoidopt.scenario import load_scenario, resolve_path, scenario_with, validate_scenario
 from avoidopt.scenario.generate import city_grid
@@ -105,32 +112,15 @@ def _timed_solves(problem: AvoidanceProblem, repeat: int) -> dict[str, Any]:
             "solve_max_s": max(solve_s), "ipopt_share": statistics.median(outside_share)}
 
 
-def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> dict[str, Any]:
-    """Benchmark one scenario; see the module docstring.
-
-    The problem is compiled for CasADi's virtual machine (``compile_s``) and solved
-    ``repeat`` times (``vm_solve_s``); where a C compiler exists the library is then built
-    (``codegen_s``, 0 when the cache had it) and the solves are repeated through it. The
-    figures without the ``vm_`` prefix are those of the last backend (``backend``).
-    """
-    path = resolve_path(ref)
-    scenario = scenario_with(load_scenario(path), {"solver": {"codegen": False}})
+def _compiled(scenario: Any, repeat: int) -> tuple[AvoidanceProblem, dict[str, Any]]:
+    """Compile for the virtual machine, time it; then through the C library where gcc is."""
     t = time.perf_counter()
     problem = AvoidanceProblem(scenario)
-    total_compile_s = time.perf_counter() - t
+    row: dict[str, Any] = {"variables": problem.nlp.n, "constraints": problem.nlp.m,
+                           "build_s": problem.timings["build_s"],
+                           "compile_s": time.perf_counter() - t}
     vm = _timed_solves(problem, repeat)
-    row: dict[str, Any] = {
-        "scenario": Path(path).stem,
-        "variables": problem.nlp.n,
-        "constraints": problem.nlp.m,
-        "build_s": problem.timings["build_s"],
-        "compile_s": total_compile_s,
-        **vm,
-        "vm_solve_s": vm["solve_s"],
-        "codegen_s": None,
-        "backend": "sx",
-        "repeat": repeat,
-    }
+    row.update(vm, vm_solve_s=vm["solve_s"], codegen_s=None, backend="sx")
     if codegen.compiler() is not None:
         folder = default_cache_dir()
         key = problem.nlp.key
@@ -142,14 +132,75 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True) -> d
             row["codegen_s"] = time.perf_counter() - t
             codegen.attach_library(problem.nlp, library)
             row.update(_timed_solves(problem, repeat), backend="c")
+    return problem, row
+
+
+HANDWRITTEN = Path(__file__).resolve().parents[2] / "benchmarks" / "hemisphere_casadi.py"
+"""The Fig. 7 problem written directly in CasADi (in a source checkout, not the package)."""
+
+
+def handwritten_baseline(repeat: int) -> dict[str, Any] | None:
+    """Median solve of ``benchmarks/hemisphere_casadi.py`` (None outside a checkout)."""
+    if not HANDWRITTEN.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location("hemisphere_casadi", HANDWRITTEN)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.solve(repeat)
+
+
+def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True,
+                   node_only: bool = True) -> dict[str, Any]:
+    """Benchmark one scenario; see the module docstring.
+
+    The problem is compiled for CasADi's virtual machine (``compile_s``) and solved
+    ``repeat`` times (``vm_solve_s``); where a C compiler exists the library is then built
+    (``codegen_s``, 0 when the cache had it) and the solves are repeated through it. The
+    figures without the ``vm_`` prefix are those of the last backend (``backend``).
+    ``node_only_*`` are the same figures without the chords between nodes
+    (``safety.between_nodes: false``); for ``hemisphere`` ``handwritten_*`` are those of
+    the problem written directly in CasADi (``benchmarks/hemisphere_casadi.py``).
+    """
+    path = resolve_path(ref)
+    scenario = scenario_with(load_scenario(path), {"solver": {"codegen": False}})
+    build = ipopt_build()
+    problem, compiled = _compiled(scenario, repeat)
+    row: dict[str, Any] = {"scenario": Path(path).stem,
+                           "ipopt": f"{build.name} {build.ipopt}", **compiled, "repeat": repeat}
     row.update(ipopt_breakdown(problem))
+    if node_only and scenario.safety.between_nodes:
+        _, nodes = _compiled(scenario_with(scenario, {"safety": {"between_nodes": False}}),
+                             repeat)
+        row.update(node_only_solve_s=nodes["solve_s"], node_only_iterations=nodes["iterations"])
     if baseline:
         options = {**DEFAULT_OPTIONS, **scenario.solver.ipopt}
         base = casadi_baseline(problem, options, repeat)
         row.update({"baseline_solve_s": base["solve_s"], "baseline_iterations": base["iterations"],
                     "baseline_status": base["status"],
                     "ratio_to_baseline": row["solve_s"] / base["solve_s"]})
+        hand = handwritten_baseline(repeat) if row["scenario"] == "hemisphere" else None
+        if hand is not None:
+            row.update(handwritten_solve_s=hand["solve_s"],
+                       handwritten_iterations=hand["iterations"],
+                       ratio_to_handwritten=row["solve_s"] / hand["solve_s"])
+            if "node_only_solve_s" in row:
+                row["node_only_ratio_to_handwritten"] = row["node_only_solve_s"] / hand["solve_s"]
     return row
+
+
+def bench_other_build(scenarios: list[str], repeat: int, baseline: bool) -> list[dict[str, Any]]:
+    """The same benchmark in a fresh process on the other Ipopt build.
+
+    The binding is per process (:mod:`avoidopt.nlp.library`).
+    """
+    other = "bundled" if ipopt_build().name == "casadi" else "casadi"
+    cmd = [sys.executable, "-m", "avoidopt.cli", "bench", *scenarios, "--repeat", str(repeat),
+           "--ipopt", "current", "--json"] + ([] if baseline else ["--no-baseline"])
+    done = subprocess.run(cmd, env={**os.environ, ENV: other}, capture_output=True, text=True,
+                          check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"bench on the {other} Ipopt failed: {done.stderr.strip()[-500:]}")
+    return json.loads(done.stdout)["results"]
 
 
 def _hemisphere_base() -> dict[str, Any]:

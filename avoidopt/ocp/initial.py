@@ -166,3 +166,59 @@ def shift_values(m: pyo.ConcreteModel, items: list, values: np.ndarray, steps: i
         src = where.get((comp.local_name, idx))
         out[n] = values[src] if src is not None else 0.0
     return out
+
+
+SEPARATING_SCALE = 0.5
+"""Scale of the separating polar points inside the polar set (1: on its boundary). Chosen
+on 56 perturbed copies of the shipped scenarios (README, "Initial duals"): 0.5 had the
+fewest iterations on average; 0.1-0.3 and 1.0 had worse tails."""
+
+
+def apply_separating_duals(m: pyo.ConcreteModel, data: OCPData) -> None:
+    """Node and terminal duals at the polar points that separate the current nodes best.
+
+    For node i and PV j, ``y_ij`` is :data:`SEPARATING_SCALE` times the polar point with
+    ``(p_i - c_j)^T y = gauge`` (Lemma 2): the active atom's
+    :meth:`~avoidopt.shapes.atoms.Atom.polar_point`. With chords, ``y_i`` also has to
+    separate node i + 1: it is taken at the chord's midpoint. ``eta_j`` takes node N's.
+    """
+    N = m.I.last()
+    p = np.array([[m.x[i, s].value for s in ("xc", "yc", "zc")] for i in m.I], dtype=float)
+    for pv in data.pvs:
+        j = pv.name
+        d = p - (pv.center + np.outer(data.t_s, pv.velocity))
+        node_d = d
+        if data.between_nodes:
+            d = np.vstack([0.5 * (d[:-1] + d[1:]), d[-1:]])
+        for i in m.I:
+            w, t = _separating(pv, d[i])
+            if j in m.J_dual:
+                _set_polar(m.y_w, m.y_t, (i, j), w, t)
+        _set_polar(m.eta_w, m.eta_t, (j,), *_separating(pv, node_d[N]))
+
+
+def _separating(pv, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Polar coordinates and atom scales of the best separating polar point of ``d``."""
+    gauges = [float(a.gauge(d)) for a in pv.atoms]
+    k = int(np.argmax(gauges))
+    blocks = [a.polar_block(n, 0).size for n, a in enumerate(pv.atoms)]
+    w = np.zeros(sum(blocks))
+    start = sum(blocks[:k])
+    w[start:start + blocks[k]] = SEPARATING_SCALE * pv.atoms[k].polar_point(d)
+    t = np.zeros(len(pv.atoms))
+    t[k] = SEPARATING_SCALE
+    return w, t
+
+
+def _set_polar(w_var, t_var, head: tuple, w: np.ndarray, t: np.ndarray) -> None:
+    for a, value in enumerate(w.tolist()):
+        w_var[(*head, a)].set_value(value, skip_validation=True)
+    if len(t) > 1:
+        for k, value in enumerate(t.tolist()):
+            t_var[(*head, k)].set_value(value, skip_validation=True)
+
+
+
+
+
+

@@ -10,11 +10,11 @@ import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.errors import Problem, ScenarioError
-from avoidopt.guess import FromRecord, Guess, Reference, Shift, Turn, Warm, Zero
+from avoidopt.guess import FromRecord, Guess, Reference, Separating, Shift, Turn, Warm, Zero
 from avoidopt.solution import Solution
 
-NAMED: dict[str, Guess] = {"reference": Reference(), "zero": Zero(), "turn:1": Turn(1),
-                           "turn:-1": Turn(-1)}
+NAMED: dict[str, Guess] = {"reference": Reference(), "separating": Separating(),
+                           "zero": Zero(), "turn:1": Turn(1), "turn:-1": Turn(-1)}
 """The guesses a scenario's ``init`` names by a word."""
 
 
@@ -47,10 +47,10 @@ def as_guess(init: Any, base: Path | None = None) -> Guess:
     """The guess ``init`` names.
 
     That is a guess, a :class:`~avoidopt.solution.Solution` (a warm start),
-    ``reference``, ``zero``, ``turn:1``, ``turn:-1``, a result record (dict) or the path
-    of one (relative to ``base``, the scenario's folder).
+    ``reference``, ``separating``, ``zero``, ``turn:1``, ``turn:-1``, a result record
+    (dict) or the path of one (relative to ``base``, the scenario's folder).
     """
-    if isinstance(init, Reference | Zero | Turn | FromRecord | Warm | Shift):
+    if isinstance(init, Reference | Separating | Zero | Turn | FromRecord | Warm | Shift):
         return init
     if isinstance(init, Solution):
         return Warm(init)

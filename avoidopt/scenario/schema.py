@@ -551,7 +551,8 @@ class Scenario(Frozen):
     cost: Cost = Field(default_factory=Cost)
     """Cost weights."""
     init: str = "reference"
-    """Initial guess: ``reference``, ``zero``, or a path to a previous ``result.json``."""
+    """Initial guess: ``reference``, ``separating`` (the reference with separating duals),
+    ``zero``, or a path to a previous ``result.json``."""
     solver: Solver = Field(default_factory=Solver)
     """NLP form and Ipopt options."""
     culling: CullingOptions = Field(default_factory=CullingOptions)

@@ -183,6 +183,14 @@ class Atom(ABC):
         """``(A, b)`` with the atom's set ``{d : A d <= b}``; None for a curved atom."""
         return None
 
+    @abstractmethod
+    def polar_point(self, d: np.ndarray) -> np.ndarray:
+        """The polar point that separates the offset ``d`` best (Lemma 2).
+
+        Block coordinates ``w`` (at scale 1) of a ``y = columns(H) w`` with
+        ``d^T y = gauge(d)``.
+        """
+
     def to_record(self) -> dict[str, Any]:
         """JSON form: ``{"norm": ..., "H": [[...], ...]}``."""
         return {"norm": self.norm, "H": self.H.tolist()}
@@ -210,6 +218,12 @@ class TwoNormAtom(Atom):
     def lipschitz(self) -> float:
         """A Lipschitz constant (1/m) of the gauge."""
         return float(np.linalg.norm(self.H, 2))
+
+    def polar_point(self, d: np.ndarray) -> np.ndarray:
+        """``H d / ||H d||``."""
+        hd = self.H @ np.asarray(d, dtype=float)
+        n = float(np.linalg.norm(hd))
+        return hd / n if n > 0 else np.zeros_like(hd)
 
     def polar_block(self, atom: int, start: int) -> PolarBlock:
         """The atom's polar block."""
@@ -247,6 +261,13 @@ class PNormAtom(Atom):
         # ||H d||_p <= ||H d||_1 <= sum_r ||h_r|| ||d||
         return float(self._row_norms().sum())
 
+    def polar_point(self, d: np.ndarray) -> np.ndarray:
+        """Hölder's equality case, split into ``w+, w-``."""
+        hd = self.H @ np.asarray(d, dtype=float)
+        n = float(np.linalg.norm(hd, ord=self.p))
+        w = np.sign(hd) * (np.abs(hd) / n) ** (self.p - 1.0) if n > 0 else np.zeros_like(hd)
+        return np.concatenate([np.maximum(w, 0.0), np.maximum(-w, 0.0)])
+
     def polar_block(self, atom: int, start: int) -> PolarBlock:
         """The atom's polar block."""
         return PNormPolar(atom, start, 2 * self.rows, dual_order(float(self.p)))
@@ -266,6 +287,14 @@ class InfNormAtom(Atom):
     def lipschitz(self) -> float:
         """A Lipschitz constant (1/m) of the gauge."""
         return float(self._row_norms().max())
+
+    def polar_point(self, d: np.ndarray) -> np.ndarray:
+        """One at the largest ``|(H d)_r|``, on the side of its sign."""
+        hd = self.H @ np.asarray(d, dtype=float)
+        w = np.zeros(2 * self.rows)
+        r = int(np.argmax(np.abs(hd)))
+        w[r if hd[r] >= 0 else self.rows + r] = 1.0
+        return w
 
     def polar_block(self, atom: int, start: int) -> PolarBlock:
         """The atom's polar block."""
@@ -291,6 +320,10 @@ class OneNormAtom(Atom):
         """A Lipschitz constant (1/m) of the gauge."""
         return float(self._row_norms().sum())
 
+    def polar_point(self, d: np.ndarray) -> np.ndarray:
+        """``sign(H d)``."""
+        return np.sign(self.H @ np.asarray(d, dtype=float))
+
     def polar_block(self, atom: int, start: int) -> PolarBlock:
         """The atom's polar block."""
         return OneNormPolar(atom, start, self.rows)
@@ -315,6 +348,15 @@ class HalfspaceAtom(Atom):
     def lipschitz(self) -> float:
         """A Lipschitz constant (1/m) of the gauge."""
         return float(self._row_norms().max())
+
+    def polar_point(self, d: np.ndarray) -> np.ndarray:
+        """One at the largest ``(H d)_r`` if it is positive."""
+        hd = self.H @ np.asarray(d, dtype=float)
+        w = np.zeros(self.rows)
+        r = int(np.argmax(hd))
+        if hd[r] > 0:
+            w[r] = 1.0
+        return w
 
     def polar_block(self, atom: int, start: int) -> PolarBlock:
         """The atom's polar block."""

@@ -118,3 +118,33 @@ def test_replan_switches_to_each_newer_feasible_plan(tmp_path):
     assert adopted and len(ep["plans"]) == 1 + len(adopted)
     assert [p["t0_s"] for p in ep["plans"][1:]] == [c["plan_t0_s"] for c in adopted]
     _check_flown_outside(ep)
+
+
+def test_a_failed_shift_is_retried_from_the_reference(monkeypatch):
+    """A shifted plan that Ipopt cannot repair is a bad guess, not a missing plan: the
+    cycle solves again from the reference, and its time counts both solves."""
+    from dataclasses import replace
+
+    import avoidopt
+    from avoidopt.control.loop import Simulator
+    from avoidopt.guess import Shift
+    from avoidopt.nlp import Termination
+
+    problem = avoidopt.compile("hemisphere")
+    sim = Simulator(problem, init="shift")
+    first = sim.solve(problem.x0, problem.u0, 0.0)
+    assert first.is_feasible and sim.latest is first
+    real = problem.solve
+
+    def failing_shift(*args, init=None, **kwargs):
+        sol = real(*args, init=init, **kwargs)
+        if isinstance(init, Shift):  # as if Ipopt had run out of iterations from it
+            sol.termination = Termination.ITERATION_LIMIT
+            sol.safety = replace(sol.safety, safe=False)
+        return sol
+
+    monkeypatch.setattr(problem, "solve", failing_shift)
+    again = sim.solve(first.x[3], first.u[3], 1.2)
+    assert again.is_feasible and again.init.startswith("shift:3 (iteration_limit")
+    assert again.init.endswith("then reference")
+    assert again.timings["solve_s"] > again.timings["shift_solve_s"] > 0.0

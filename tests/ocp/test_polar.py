@@ -18,6 +18,8 @@ import pytest
 
 import avoidopt
 from avoidopt.ocp import build_model, resolve
+from avoidopt.ocp.initial import SEPARATING_SCALE, apply_separating_duals
+from avoidopt.scenario import load_scenario
 from avoidopt.shapes import polar_blocks
 from avoidopt.verify.distance import distances
 from avoidopt.verify.regions import Region, from_scenario
@@ -47,6 +49,7 @@ def case(request, tmp_path_factory):
                     + "\n")
     sc = avoidopt.load_scenario(path)
     m = build_model(resolve(sc))
+    m.source_path = str(path)
     region = from_scenario(str(path))[0][0]
     blocks, G = polar_blocks(sc.pvs[0])
     c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])  # the polar set's centre
@@ -164,3 +167,25 @@ def _direction(region: Region, p: np.ndarray) -> np.ndarray:
         solver=cp.CLARABEL)
     v = p - (region.ref + d.value)
     return v / np.linalg.norm(v)
+
+
+def test_separating_duals_are_polar_points_that_separate(case):
+    """The ``separating`` guess: y_i in the polar set (the model's rows accept it) with
+    y_i.(q_i - c) = SEPARATING_SCALE * gauge(q_i), q_i the chord's midpoint, and an
+    independent support function of the PV of at most 1 (Lemma 2)."""
+    m, region, blocks, G, c, n_t = case
+    data = resolve(load_scenario(m.source_path))
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        p = c + rng.normal(scale=400.0, size=(len(m.I), 3))
+        for i in m.I:
+            for n, s in enumerate(("xc", "yc", "zc")):
+                m.x[i, s].set_value(float(p[i, n]), skip_validation=True)
+        apply_separating_duals(m, data)
+        assert _accepted(m)
+        pv = data.pvs[0]
+        mid = 0.5 * (p[0] + p[1]) if data.between_nodes else p[0]
+        y = np.array([pyo.value(m.y[0, "s", d]) for d in m.D])
+        assert float(y @ (mid - c)) == pytest.approx(SEPARATING_SCALE * float(pv.gauge(mid)),
+                                                     rel=1e-9)
+        assert _support(region, y, c) <= SEPARATING_SCALE + 1e-6

@@ -61,3 +61,13 @@ def test_unknown_norm_is_refused():
         make_atom("two", H)
     with pytest.raises(ValueError, match=">= 1"):
         make_atom("0.5", H)
+
+
+@pytest.mark.parametrize("atom, block_type, gauge", ATOMS, ids=lambda a: type(a).__name__)
+def test_polar_point_attains_the_gauge(atom, block_type, gauge):
+    block = atom.polar_block(0, 0)
+    for d in RNG.normal(scale=300.0, size=(50, 3)):
+        w = atom.polar_point(d)
+        y = block.columns(atom.H) @ w
+        assert float(d @ y) == pytest.approx(float(atom.gauge(d)), rel=1e-9, abs=1e-12)
+        assert block.scale(w) <= 1.0 + 1e-12 and (not block.nonneg or np.all(w >= 0))
