@@ -34,3 +34,10 @@ def test_every_guess_type_solves_and_labels_itself():
     short = FromRecord(first.x[:10], first.u[:9], first.u_f, "short")
     with pytest.raises(ScenarioError, match="has 10 nodes"):
         problem.initialise(short)
+
+
+def test_the_schema_accepts_exactly_the_named_guesses():
+    from avoidopt.records.guess import NAMED
+    from avoidopt.scenario.schema import INIT_NAMES
+
+    assert set(NAMED) == set(INIT_NAMES)

@@ -15,7 +15,7 @@ from avoidopt.solution import Solution
 
 NAMED: dict[str, Guess] = {"reference": Reference(), "separating": Separating(),
                            "zero": Zero(), "turn:1": Turn(1), "turn:-1": Turn(-1)}
-"""The guesses a scenario's ``init`` names by a word."""
+"""The guesses a scenario's ``init`` names by a word (the schema's ``INIT_NAMES``)."""
 
 
 def read_guess(record: dict[str, Any] | str | Path, label: str | None = None) -> FromRecord:

@@ -25,6 +25,10 @@ PositiveVec3 = Annotated[list[Annotated[float, Field(gt=0.0, le=MAX_LENGTH_M)]],
 Length = Annotated[float, Field(gt=0.0, le=MAX_LENGTH_M)]
 
 
+INIT_NAMES = ("reference", "separating", "zero", "turn:1", "turn:-1")
+"""The initial guesses a scenario's ``init`` names by a word (:mod:`avoidopt.guess`)."""
+
+
 class Frozen(BaseModel):
     """Base of every schema model: frozen, no unknown keys, no NaN or infinity."""
 
@@ -551,8 +555,8 @@ class Scenario(Frozen):
     cost: Cost = Field(default_factory=Cost)
     """Cost weights."""
     init: str = "reference"
-    """Initial guess: ``reference``, ``separating`` (the reference with separating duals),
-    ``zero``, or a path to a previous ``result.json``."""
+    """Initial guess: one of :data:`INIT_NAMES` (``separating`` is the reference with the
+    duals that separate its nodes), or a path to a previous ``result.json``."""
     solver: Solver = Field(default_factory=Solver)
     """NLP form and Ipopt options."""
     culling: CullingOptions = Field(default_factory=CullingOptions)
@@ -602,6 +606,7 @@ class Scenario(Frozen):
     @field_validator("init")
     @classmethod
     def _init(cls, v: str) -> str:
-        if v not in ("reference", "zero") and not v.endswith(".json"):
-            raise ValueError("init must be 'reference', 'zero' or a path to a result .json file")
+        if v not in INIT_NAMES and not v.endswith(".json"):
+            raise ValueError(f"init must be one of {', '.join(INIT_NAMES)} or a path to a "
+                             "result .json file")
         return v
