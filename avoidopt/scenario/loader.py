@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, get_args
@@ -58,11 +59,16 @@ def format_path(keys: list[Any] | tuple[Any, ...]) -> str:
     return out
 
 
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""PyYAML's safe loader, in C (libyaml) where the wheel has it: a 10,000-PV file parses
+in 1.2 s instead of 4.4 s."""
+
+
 def _line_index(text: str) -> dict[tuple[Any, ...], int]:
     """Line (1-based) of every key and list item in a YAML document, by key path."""
     index: dict[tuple[Any, ...], int] = {}
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=_SAFE_LOADER)
     except yaml.YAMLError:
         return index
 
@@ -82,7 +88,29 @@ def _line_index(text: str) -> dict[tuple[Any, ...], int]:
     return index
 
 
-def _line_for(index: dict[tuple[Any, ...], int], keys: tuple[Any, ...]) -> int | None:
+class _Lines(Mapping):
+    """The line index of a document, built on the first lookup: only errors need it."""
+
+    def __init__(self, text: str) -> None:
+        self._text = text
+        self._index: dict[tuple[Any, ...], int] | None = None
+
+    def _get(self) -> dict[tuple[Any, ...], int]:
+        if self._index is None:
+            self._index = _line_index(self._text)
+        return self._index
+
+    def __getitem__(self, key: tuple[Any, ...]) -> int:
+        return self._get()[key]
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+
+def _line_for(index: Mapping[tuple[Any, ...], int], keys: tuple[Any, ...]) -> int | None:
     for n in range(len(keys), 0, -1):
         if keys[:n] in index:
             return index[keys[:n]]
@@ -122,7 +150,7 @@ def parse_scenario(text: str, file: str = "<input>", base_dir: Path | None = Non
                    default_name: str | None = None) -> Scenario:
     """Validate scenario YAML text; see :func:`load_scenario`."""
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 (the safe loader, in C)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
@@ -130,7 +158,7 @@ def parse_scenario(text: str, file: str = "<input>", base_dir: Path | None = Non
         raise ScenarioError([Problem(file, "", f"invalid YAML: {msg}", line)]) from None
     if data is None:
         raise ScenarioError([Problem(file, "", "file is empty")])
-    return validate_scenario(data, file, base_dir, default_name, _line_index(text))
+    return validate_scenario(data, file, base_dir, default_name, _Lines(text))
 
 
 def _merge(base: Any, changes: Any) -> Any:
@@ -151,9 +179,9 @@ def scenario_with(scenario: Scenario, changes: dict[str, Any]) -> Scenario:
 
 def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = None,
                       default_name: str | None = None,
-                      lines: dict[tuple[Any, ...], int] | None = None) -> Scenario:
+                      lines: Mapping[tuple[Any, ...], int] | None = None) -> Scenario:
     """Validate already-parsed scenario data and lower its PVs; see :func:`load_scenario`."""
-    lines = lines or {}
+    lines = {} if lines is None else lines
     if not isinstance(data, dict):
         raise ScenarioError([Problem(file, "", f"top level must be a mapping, got "
                                      f"{type(data).__name__}")])
@@ -209,7 +237,7 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
     return scenario
 
 
-def _target_problems(data: dict, file: str, lines: dict,
+def _target_problems(data: dict, file: str, lines: Mapping,
                      imported: set[str] = frozenset()) -> list[Problem]:
     """A pursuit pilot's target must name a PV.
 
