@@ -14,6 +14,7 @@ answer is a :class:`~avoidopt.solution.Solution`.
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -21,32 +22,22 @@ from typing import Any
 
 import numpy as np
 
+from avoidopt import ocp
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
 from avoidopt.guess import FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
 from avoidopt.nlp import IpoptResult, load_into_model, solve_nlp
 from avoidopt.nlp.cache import compile_cached, structure_key
 from avoidopt.nlp.codegen import attach_library
-from avoidopt.ocp import (
-    OCPData,
-    apply_reference,
-    apply_shift,
-    apply_trajectory,
-    apply_zero,
-    build_model,
-    readout,
-    resolve,
-    set_initial_condition,
-    set_pv,
-)
+from avoidopt.ocp import readout
 from avoidopt.ocp.culling import Culling, cull, near_misses, reach_radius_m
 from avoidopt.ocp.envelope import envelope
 from avoidopt.ocp.initial import apply_separating_duals, turn_trajectory
 from avoidopt.ocp.tightening import Tightening, tightening
 from avoidopt.records.guess import as_guess
-from avoidopt.scenario import Scenario, load_scenario
+from avoidopt.scenario import Scenario, load_scenario, scenario_hash
 from avoidopt.soft import solve_soft
-from avoidopt.solution import Safety, Solution, SolveContext, assess
+from avoidopt.solution import Solution, SolveContext, assess
 from avoidopt.warmstart import WARM_START_OPTIONS, multipliers, same_nlp, shifted_multipliers
 
 
@@ -65,7 +56,7 @@ class AvoidanceProblem:
         self.scenario = scenario
         self.soft = soft  # exclusions with slack and an exact penalty
         self._soft: AvoidanceProblem | None = None
-        self.scene: OCPData = resolve(scenario)  # every PV of the scene
+        self.scene: ocp.OCPData = ocp.resolve(scenario)  # every PV of the scene
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
         self._moving = any(pv.is_moving for pv in self.scene.pvs)
@@ -95,18 +86,18 @@ class AvoidanceProblem:
     def _build(self, pvs: tuple) -> None:
         """Build and compile the model holding ``pvs`` (a structure change)."""
         penalty = self.scenario.solver.soft_penalty if self.soft else None
-        self.data: OCPData = replace(self.scene, pvs=tuple(pvs), soft_penalty=penalty)
+        self.data: ocp.OCPData = replace(self.scene, pvs=tuple(pvs), soft_penalty=penalty)
         t = time.perf_counter()
-        self.model = build_model(self.data, name=self.scenario.label)
+        self.model = ocp.build_model(self.data, name=self.scenario.label)
         self._set_condition()
-        apply_reference(self.model)
+        ocp.apply_reference(self.model)
         build_s = time.perf_counter() - t
         self.nlp, self._library = compile_cached(self.model, structure_key(self.data.structure()),
                                                  self.scenario.solver.codegen)
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
     def _set_condition(self) -> None:
-        self.x_ref, self.u_ref = set_initial_condition(self.model, self.data, self.x0, self.u0,
+        self.x_ref, self.u_ref = ocp.set_initial_condition(self.model, self.data, self.x0, self.u0,
                                                        self.envelope,
                                                        self.tightening.clearance_m)
 
@@ -116,6 +107,11 @@ class AvoidanceProblem:
             with contextlib.suppress(OSError, RuntimeError):
                 attach_library(self.nlp, self._library)
             self._library = None
+
+    @functools.cached_property
+    def scenario_hash(self) -> str:
+        """The scenario's hash, once: the scenario is frozen."""
+        return scenario_hash(self.scenario)
 
     @property
     def scene_pvs(self) -> tuple:
@@ -146,7 +142,7 @@ class AvoidanceProblem:
                 moved = tuple(by_name[pv.name].at(self.t0_s) for pv in self.data.pvs)
                 for pv in moved:
                     if pv.is_moving:
-                        set_pv(self.model, pv)
+                        ocp.set_pv(self.model, pv)
                 self.data = replace(self.data, pvs=moved)
         culling = self._cull(self.model_pv_names)
         if {pv.name for pv in culling.kept} - self.model_pv_names:
@@ -172,27 +168,27 @@ class AvoidanceProblem:
             case Shift() if same_nlp(self.nlp, guess.solution) and 0 < guess.steps(d.dt_s) <= d.N:
                 by_var = dict(zip(map(id, self.nlp.variables), guess.solution.ipopt.x,
                                   strict=True))
-                apply_shift(m, d, lambda v: float(by_var.get(id(v), 0.0)), guess.steps(d.dt_s))
+                ocp.apply_shift(m, d, lambda v: float(by_var.get(id(v), 0.0)), guess.steps(d.dt_s))
                 return f"shift:{guess.steps(d.dt_s)}"
             case Warm() if same_nlp(self.nlp, guess.solution):
                 for v, val in zip(self.nlp.variables, guess.solution.ipopt.x, strict=True):
                     v.set_value(float(val), skip_validation=True)
                 return guess.label
             case Separating():
-                apply_reference(m)
+                ocp.apply_reference(m)
                 apply_separating_duals(m, d)
             case Zero():
-                apply_zero(m)
+                ocp.apply_zero(m)
             case Turn():
-                apply_trajectory(m, *turn_trajectory(d, self.x0, self.u0, guess.side))
+                ocp.apply_trajectory(m, *turn_trajectory(d, self.x0, self.u0, guess.side))
             case FromRecord():
                 if guess.x.shape != (d.N + 1, 6):
                     raise ScenarioError([InputProblem(
                         guess.source, "trajectory",
                         f"has {guess.x.shape[0]} nodes, problem has {d.N + 1}")])
-                apply_trajectory(m, guess.x, guess.u, guess.u_f)
+                ocp.apply_trajectory(m, guess.x, guess.u, guess.u_f)
             case _:  # the reference, or a start from another structure
-                apply_reference(m)
+                ocp.apply_reference(m)
                 return Reference.label
         return guess.label
 
@@ -276,18 +272,17 @@ class AvoidanceProblem:
         return sol
 
     def _solution(self, res: IpoptResult, label: str) -> Solution:
-        m, d = self.model, self.data
+        m, d, nlp = self.model, self.data, self.nlp
         x, u, u_f = readout.trajectory(m)
         y, eta = readout.duals(m)
-        slack = readout.slacks(m)
-        safety: Safety = assess(res.status, d.pvs, x, d.t_s, slack)
-        timings = {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s}
-        return Solution(res.status, safety, res.message, res.iterations, res.objective, d.t_s,
-                        x, u, u_f, self.x_ref.copy(), y, eta, label, timings, res,
-                        SolveContext.of(self.scenario, d, self.nlp, self.envelope,
-                                        self.scene), self.tightening, nlp_key=self.nlp.key,
-                        t0_s=self.t0_s, x0=self.x0.copy(), u0=self.u0.copy(),
-                        backend=self.nlp.backend)
+        ctx = SolveContext.of(self.scenario, d, nlp, self.envelope, self.scene,
+                              self.scenario_hash)
+        return Solution(res.status, assess(res.status, d.pvs, x, d.t_s, readout.slacks(m)),
+                        res.message, res.iterations, res.objective, d.t_s, x, u, u_f,
+                        self.x_ref.copy(), y, eta, label,
+                        {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s},
+                        res, ctx, self.tightening, nlp_key=nlp.key, t0_s=self.t0_s,
+                        x0=self.x0.copy(), u0=self.u0.copy(), backend=nlp.backend)
 
 
 def compile(scenario: Scenario | str | Path) -> AvoidanceProblem:  # noqa: A001

@@ -110,11 +110,15 @@ class SolveContext:
 
     @classmethod
     def of(cls, scenario: Scenario, data: OCPData, nlp: CompiledNLP, env: Envelope,
-           scene: OCPData) -> SolveContext:
-        """The context of a solve of ``nlp`` (built from ``data``) in ``scene``."""
+           scene: OCPData, hash_: str | None = None) -> SolveContext:
+        """The context of a solve of ``nlp`` (built from ``data``) in ``scene``.
+
+        ``hash_`` is the scenario's hash if the caller has it (it costs 0.15 s for a
+        10,000-PV scene, too much for every cycle).
+        """
         return cls(
             scenario_name=scenario.label, scenario_source=scenario.source,
-            scenario_hash=scenario_hash(scenario), aircraft=data.aircraft, N=data.N,
+            scenario_hash=hash_ or scenario_hash(scenario), aircraft=data.aircraft, N=data.N,
             dt_s=data.dt_s, integrator=data.integrator,
             sizes={"variables": nlp.n, "constraints": nlp.m, "parameters": len(nlp.params),
                    "jacobian_nonzeros": len(nlp.jac_rows),

@@ -128,6 +128,30 @@ def _segment_min_gauge(pv: CanonicalPV, a: np.ndarray, b: np.ndarray,
     return np.minimum.reduce([g1, g2, g(np.zeros(len(a))), g(np.ones(len(a)))])
 
 
+def _ball_candidates(pvs: list[CanonicalPV], p: np.ndarray, t: np.ndarray, v_N: np.ndarray,
+                     limit: float) -> list[CanonicalPV]:
+    """The PVs whose bounding ball some chord or the terminal ray comes within ``limit`` of.
+
+    All PVs at once (a 10,000-PV scene in milliseconds); the others cannot be near.
+    """
+    C = np.array([pv.center for pv in pvs])
+    W = np.array([pv.velocity for pv in pvs])
+    R = np.array([pv.radius_m for pv in pvs])
+    rel = p[:, None, :] - (C[None] + t[:, None, None] * W[None])  # node x PV x 3
+    a, b = rel[:-1], rel[1:]
+    d = b - a
+    dd = np.einsum("kmi,kmi->km", d, d)
+    lam = np.clip(-np.einsum("kmi,kmi->km", a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    chord = np.linalg.norm(a + lam[..., None] * d, axis=2).min(axis=0)
+    w = v_N[None] - W
+    ww = np.einsum("mi,mi->m", w, w)
+    s = np.where(ww > 0, np.maximum(0.0, -np.einsum("mi,mi->m", rel[-1], w)
+                                    / np.where(ww > 0, ww, 1.0)), 0.0)
+    ray = np.linalg.norm(rel[-1] + s[:, None] * w, axis=1)
+    near = (np.minimum(chord, ray) - R <= limit) | ~np.isfinite(R)
+    return [pv for pv, n in zip(pvs, near.tolist(), strict=True) if n]
+
+
 def near_misses(dropped: tuple[tuple[CanonicalPV, float], ...], x: np.ndarray, t_s: np.ndarray,
                 clearance_m: float, tol_m: float = 1e-6) -> list[str]:
     """Names of left-out PVs that a plan's nodes, chords or terminal ray come near.
@@ -154,7 +178,7 @@ def near_misses(dropped: tuple[tuple[CanonicalPV, float], ...], x: np.ndarray, t
     v_N = V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
     limit = clearance_m + tol_m
     hits = []
-    for pv, _ in dropped:
+    for pv in _ball_candidates([pv for pv, _ in dropped], p, t, v_N, limit):
         rel = p - (pv.center + t[:, None] * pv.velocity)  # offsets in the PV's frame
         near = _segment_distance(rel[:-1], rel[1:]) - pv.radius_m <= limit
         if np.any(near):
