@@ -235,6 +235,8 @@ def episode_summary(record: dict[str, Any], path: Path) -> dict[str, Any]:
         "median_iterations": float(np.median(iters)) if iters else None,
         "median_solve_s": float(np.median(times)) if times else None,
         "max_solve_s": max(times, default=None),
+        "cycle_wall_s": record["cycle_wall_s"], "deadline_s": record["deadline_s"],
+        "deadline_misses": record["deadline_misses"], "probe_misses": record["probe_misses"],
         "min_gauge": record["min_gauge"], "safe": record["safe"],
         "episode": str(path),
     }
@@ -255,6 +257,15 @@ def episode_table(record: dict[str, Any], path: Path) -> Table:
     if iters:
         t.add_row("iterations median / max", f"{np.median(iters):.0f} / {max(iters)}")
         t.add_row("solve s median / max", f"{np.median(times):.3f} / {max(times):.3f}")
+        w = record["cycle_wall_s"]
+        t.add_row("cycle wall s p50 / p95 / max", f"{w['p50']:.3f} / {w['p95']:.3f} / "
+                                                  f"{w['max']:.3f}")
+    dl = record["deadline"]
+    t.add_row(f"deadline ({dl['mode']})",
+              (f"{dl['iterations']} iterations" if dl["mode"] == "iterations"
+               else f"{dl['deadline_s']:.2f} s")
+              + f": {record['deadline_misses']} late solve(s), "
+                f"{record['probe_misses']} late probe(s)")
     for name, g in record["min_gauge_per_pv"].items():
         t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
     t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")

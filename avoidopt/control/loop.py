@@ -136,6 +136,12 @@ class Cycle:
     action: str = ""
     message: str = ""
     """Ipopt's message when the solve did not give a feasible plan."""
+    wall_s: float = 0.0
+    """Wall time (s) of the cycle's solve, set-up and retry included."""
+    late: bool = False
+    """The solve missed the cycle's deadline: its plan is not flown."""
+    adopted: bool = False
+    """Its plan became the plan flown."""
 
     def to_record(self) -> dict[str, Any]:
         """JSON form."""
@@ -173,6 +179,55 @@ def _reachable(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float,
     return [pv for pv in pvs
             if np.linalg.norm(pv.center - p0) - pv.radius_m
             - np.linalg.norm(pv.velocity) * horizon_s <= reach_m]
+
+
+SHIFT_SHARE = 0.5
+"""Share of a cycle's remaining budget a shifted start may use before the reference gets
+the rest (the shifted starts that solve take 14-40 iterations; the failing ones 500)."""
+
+
+@dataclass
+class Budget:
+    """What the solves of one cycle have, together: wall time or Ipopt iterations.
+
+    Attributes:
+        mode: ``wall``, ``iterations`` or ``none`` (``simulation.deadline``).
+        seconds: The deadline (s) after the cycle's first solve starts.
+        iterations: The iteration budget (``iterations`` mode).
+    """
+
+    mode: str
+    seconds: float
+    iterations: int
+    spent_s: float = 0.0
+    spent_iterations: int = 0
+
+    @property
+    def exhausted(self) -> bool:
+        """Nothing left: a solve now would be late."""
+        if self.mode == "iterations":
+            return self.spent_iterations >= self.iterations
+        return self.mode == "wall" and self.spent_s >= self.seconds
+
+    @property
+    def late(self) -> bool:
+        """The solves so far overran the deadline."""
+        if self.mode == "iterations":
+            return self.spent_iterations >= self.iterations
+        return self.spent_s > self.seconds
+
+    def options(self, share: float = 1.0) -> dict[str, Any]:
+        """Ipopt options that stop the next solve when ``share`` of what is left is spent."""
+        if self.mode == "wall":
+            return {"max_wall_time": max(share * (self.seconds - self.spent_s), 1e-3)}
+        if self.mode == "iterations":
+            return {"max_iter": max(int(share * (self.iterations - self.spent_iterations)), 1)}
+        return {}
+
+    def charge(self, wall_s: float, sol: Solution) -> None:
+        """Count a solve's wall time and iterations."""
+        self.spent_s += wall_s
+        self.spent_iterations += sol.iterations
 
 
 class Simulator:
@@ -228,26 +283,42 @@ class Simulator:
                 first = (t_in, pv.name)
         return first
 
-    def solve(self, x: np.ndarray, u: np.ndarray, t0_s: float, keep: bool = True) -> Solution:
+    def budget(self) -> Budget:
+        """A fresh budget for one cycle's solves (``simulation.deadline*``)."""
+        st = self.settings
+        return Budget(st.deadline, st.deadline_time_s, st.deadline_iterations)
+
+    def solve(self, x: np.ndarray, u: np.ndarray, t0_s: float, keep: bool = True,
+              budget: Budget | None = None) -> Solution:
         """One solve from ``x``, ``u`` at ``t0_s``, initialised as configured.
 
-        A feasible solution becomes the start of the next shift unless ``keep`` is false.
+        With a ``budget``, Ipopt is stopped where it runs out and the solve is charged to
+        it. A feasible solution becomes the start of the next shift unless ``keep`` is
+        false.
         """
+        budget = budget or Budget("none", np.inf, 0)
         guess: Any = self.init
         if self.init in ("shift", "shift-duals"):
             prev = self.latest
             guess = "reference"
             if prev is not None and 0.0 < t0_s - prev.t0_s <= self.tf_s:
                 guess = Shift(prev, t0_s - prev.t0_s, duals=self.init == "shift-duals")
-        # a failed solve is the trigger's signal: no soft fallback inside the loop
-        sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s, soft_fallback=False)
-        if isinstance(guess, Shift) and not is_feasible(sol):
+        # a failed solve is the trigger's signal: no soft fallback inside the loop; a
+        # shifted start gets half of what is left, so that the reference still has time
+        start = time.perf_counter()
+        share = SHIFT_SHARE if isinstance(guess, Shift) else 1.0
+        sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s, soft_fallback=False,
+                                 options=budget.options(share))
+        budget.charge(time.perf_counter() - start, sol)
+        if isinstance(guess, Shift) and not is_feasible(sol) and not budget.exhausted:
             # a bad guess is not a missing plan: a plan shifted from where the aircraft no
             # longer is can fail where the reference solves (hostile-pilot probe at 24 s:
             # 500 iterations from the shift, 18 from the reference)
             first = sol
+            start = time.perf_counter()
             sol = self.problem.solve(x0=x, u0=u, init="reference", t0_s=t0_s,
-                                     soft_fallback=False)
+                                     soft_fallback=False, options=budget.options())
+            budget.charge(time.perf_counter() - start, sol)
             sol.init = f"{first.init} ({first.status}, {first.iterations} it), then reference"
             sol.timings["shift_solve_s"] = first.timings["solve_s"]
             sol.timings["solve_s"] += first.timings["solve_s"]  # the cycle spent both
@@ -335,26 +406,41 @@ class Simulator:
                 x_s = fly(self.ac, x, u, t_d)[1][-1]
                 threat = self.time_to_entry(x_s, u, s)
                 tte = None if threat is None else threat[0]
-                sol = self.solve(x_s, u, s)
+                budget = self.budget()
+                sol = self.solve(x_s, u, s, budget=budget)
+                late = budget.late
                 cyc = Cycle(t, s, "pilot", sol.status, sol.iterations, sol.timings["solve_s"],
-                            sol.init, tte, None if threat is None else threat[1])
+                            sol.init, tte, None if threat is None else threat[1],
+                            wall_s=budget.spent_s, late=late)
                 fire = False
                 if tte is not None:
                     if st.trigger.mode == "time_to_entry":
                         fire = tte <= st.trigger.time_to_entry_s
+                    elif budget.exhausted:  # no time to confirm a plan one cycle on
+                        cyc.probe = {"t0_s": s + st.cycle_s, "status": "not run",
+                                     "late": True}
+                        fire = True
                     else:
                         x_p = fly(self.ac, x_s, u, st.cycle_s)[1][-1]
-                        probe = self.solve(x_p, u, s + st.cycle_s, keep=False)
+                        spent = budget.spent_s
+                        probe = self.solve(x_p, u, s + st.cycle_s, keep=False, budget=budget)
                         cyc.probe = {"t0_s": s + st.cycle_s, "status": probe.status,
                                      "iterations": probe.iterations,
-                                     "solve_s": probe.timings["solve_s"], "init": probe.init}
-                        fire = not is_feasible(probe)
+                                     "solve_s": probe.timings["solve_s"], "init": probe.init,
+                                     "wall_s": budget.spent_s - spent, "late": budget.late}
+                        # a late probe is no signal either way: with no plan known to
+                        # exist one cycle on, the plan in hand is taken now
+                        fire = budget.late or not is_feasible(probe)
                 cyc.message = "" if is_feasible(sol) else sol.message
                 cycles.append(cyc)
+                if fire and late and st.deadline != "none":
+                    cyc.action = "trigger due, plan late: the pilot flies on"
+                    fire = False
                 if fire and s < st.duration_s - _EPS_S:
                     x = self._fly_pilot(x, u, t, s)
                     plan = make_plan(sol, self.ac)
                     plans.append(plan)
+                    cyc.adopted = True
                     if self.tracker is not None:
                         self.tracker.reset()
                     triggers.append({"t_s": s, "plan_status": sol.status,
@@ -370,18 +456,24 @@ class Simulator:
             else:  # the override flies the plan
                 t1 = min(t + st.cycle_s, plan.end_s, st.duration_s)
                 if s < plan.end_s - _EPS_S:
-                    sol = self.solve(self.state_on(plan, s), plan.input_at(s), s)
+                    budget = self.budget()
+                    sol = self.solve(self.state_on(plan, s), plan.input_at(s), s, budget=budget)
+                    late = budget.late
                     cyc = Cycle(t, s, "override", sol.status, sol.iterations,
-                                sol.timings["solve_s"], sol.init)
+                                sol.timings["solve_s"], sol.init, wall_s=budget.spent_s,
+                                late=late)
                     if not is_feasible(sol):
                         cyc.action = "failed: kept the plan flown"
                         cyc.message = sol.message
+                    elif late and st.deadline != "none":
+                        cyc.action = "late: kept the plan flown"
                     elif st.replan and s <= t1 + _EPS_S:  # the new plan starts at s
                         x = self._fly_plan(plan, t, s, x)
                         t = s
                         plan = make_plan(sol, self.ac)
                         plans.append(plan)
                         cyc.action = "adopted"
+                        cyc.adopted = True
                         t1 = min(t1, plan.end_s)
                     cycles.append(cyc)
                 x = self._fly_plan(plan, t, t1, x)

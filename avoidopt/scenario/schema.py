@@ -509,6 +509,16 @@ class Simulation(Frozen):
     init: Literal["shift", "shift-duals", "reference", "zero"] = "shift"
     """Initial guess of each solve after the first: a previous solution shifted (with its
     multipliers for ``shift-duals``), the reference, or zero."""
+    deadline: Literal["wall", "iterations", "none"] = "wall"
+    """How a cycle's solves are held to their deadline: ``wall`` stops Ipopt at
+    ``deadline_s`` of wall time (``max_wall_time``); ``iterations`` gives them
+    ``deadline_iterations`` instead, for runs that reproduce on a noisy machine; ``none``
+    only records lateness. A late solve's plan is never flown and a late probe is no
+    last-chance signal."""
+    deadline_s: float | None = Field(None, gt=0.0)
+    """Time (s) a cycle's solves have, all together; default the trigger delay t_d."""
+    deadline_iterations: int = Field(150, ge=1, le=100_000)
+    """Ipopt iterations a cycle's solves have, all together, with ``deadline: iterations``."""
     pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
     """Who flies before the override and after it ends."""
     trigger: Trigger = Field(default_factory=Trigger)
@@ -531,6 +541,11 @@ class Simulation(Frozen):
     def t_d_s(self) -> float:
         """The trigger delay (s)."""
         return self.cycle_s if self.delay_s is None else self.delay_s
+
+    @property
+    def deadline_time_s(self) -> float:
+        """The time (s) a cycle's solves have: ``deadline_s``, default t_d."""
+        return self.t_d_s if self.deadline_s is None else self.deadline_s
 
 
 class Scenario(Frozen):

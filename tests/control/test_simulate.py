@@ -14,8 +14,10 @@ runner = CliRunner()
 
 
 def _scenario_file(tmp_path, name, **simulation):
+    """The shipped scenario with ``simulation`` changes; deadlines count iterations, not
+    wall time, so that an episode is the same on a slow or busy machine."""
     data = yaml.safe_load((ROOT / "scenarios" / f"{name}.yaml").read_text())
-    data.setdefault("simulation", {}).update(simulation)
+    data.setdefault("simulation", {}).update({"deadline": "iterations", **simulation})
     path = tmp_path / f"{name}.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -148,3 +150,30 @@ def test_a_failed_shift_is_retried_from_the_reference(monkeypatch):
     assert again.is_feasible and again.init.startswith("shift:3 (iteration_limit")
     assert again.init.endswith("then reference")
     assert again.timings["solve_s"] > again.timings["shift_solve_s"] > 0.0
+
+
+def test_no_late_plan_is_ever_flown(tmp_path):
+    """With too small a budget most solves are late: none of their plans is flown, no late
+    probe counts as a failure signal, and every miss is counted."""
+    scenario = _scenario_file(tmp_path, "four-cylinders-trap", duration_s=12.0,
+                              deadline_iterations=24)
+    res, ep = _simulate(tmp_path, scenario)
+    cycles = ep["cycles"]
+    assert ep["deadline"] == {"mode": "iterations", "deadline_s": 1.2, "iterations": 24}
+    assert ep["deadline_misses"] == sum(c["late"] for c in cycles) > 0
+    assert not [c for c in cycles if c["adopted"] and c["late"]]
+    assert all(c["iterations"] <= 24 for c in cycles)
+    for c in cycles:
+        if c["late"] and c["action"].startswith("trigger"):
+            assert c["action"] == "trigger due, plan late: the pilot flies on"
+    assert len(ep["plans"]) == sum(c["adopted"] for c in cycles)
+
+
+def test_deadline_none_keeps_every_plan_and_counts_late_ones(tmp_path):
+    scenario = _scenario_file(tmp_path, "four-cylinders-trap", duration_s=12.0,
+                              deadline="none", deadline_s=0.001)
+    res, ep = _simulate(tmp_path, scenario)
+    assert ep["deadline_misses"] == len(ep["cycles"])  # nothing finishes in 1 ms
+    assert ep["trigger_time_s"] is not None and ep["cycles"][0]["iterations"] > 0
+    assert sum(c["adopted"] for c in ep["cycles"]) == len(ep["plans"]) >= 1
+    _check_flown_outside(ep)
