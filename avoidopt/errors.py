@@ -59,3 +59,7 @@ class ShapeError(AvoidoptError, ValueError):
 
 class CompileError(AvoidoptError):
     """A Pyomo expression the NLP compiler does not know how to translate."""
+
+
+class ModelChangedError(AvoidoptError):
+    """A change to a compiled problem's Pyomo model that avoidopt cannot carry out."""

@@ -6,9 +6,8 @@
 >>> solution.status
 'optimal'
 
-This module orchestrates: the model comes from :mod:`avoidopt.ocp`, the compiled NLP and
-its cache from :mod:`avoidopt.nlp`, guesses are :mod:`avoidopt.guess` types and the
-answer is a :class:`~avoidopt.solution.Solution`.
+An orchestrator: the model is :mod:`avoidopt.ocp`'s, the NLP and its cache
+:mod:`avoidopt.nlp`'s, guesses :mod:`avoidopt.guess` types, the answer a ``Solution``.
 """
 
 from __future__ import annotations
@@ -25,6 +24,7 @@ import numpy as np
 from avoidopt import ocp
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
+from avoidopt.extension import ModelWatch
 from avoidopt.guess import FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
 from avoidopt.nlp import IpoptResult, load_into_model, solve_nlp
 from avoidopt.nlp.cache import compile_cached, structure_key
@@ -83,8 +83,10 @@ class AvoidanceProblem:
             return Culling(float("inf"), pvs, ())
         return cull(pvs, self.x0[:3], self.reach_m, self.scene.N * self.scene.dt_s, always)
 
-    def _build(self, pvs: tuple) -> None:
+    def _build(self, pvs: tuple, reason: str = "") -> None:
         """Build and compile the model holding ``pvs`` (a structure change)."""
+        if reason:
+            self.watch.refuse_rebuild(reason)
         penalty = self.scenario.solver.soft_penalty if self.soft else None
         self.data: ocp.OCPData = replace(self.scene, pvs=tuple(pvs), soft_penalty=penalty)
         t = time.perf_counter()
@@ -94,6 +96,7 @@ class AvoidanceProblem:
         build_s = time.perf_counter() - t
         self.nlp, self._library = compile_cached(self.model, structure_key(self.data.structure()),
                                                  self.scenario.solver.codegen)
+        self.watch = ModelWatch(self.model)  # the user's changes to it from now on
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
     def _set_condition(self) -> None:
@@ -147,7 +150,7 @@ class AvoidanceProblem:
         culling = self._cull(self.model_pv_names)
         if {pv.name for pv in culling.kept} - self.model_pv_names:
             self.culling = culling
-            self._build(culling.kept)
+            self._build(culling.kept, "a culled PV coming within reach")
         else:
             self.culling = replace(culling, kept=self.data.pvs,
                                    dropped=tuple((pv, d) for pv, d in culling.dropped
@@ -206,11 +209,15 @@ class AvoidanceProblem:
             soft_fallback: When no safe plan is found, or x(t0) lies inside a PV, solve the
                 soft problem instead (default: the scenario's ``solver.soft_fallback``).
         """
+        nlp = self.watch.sync(self.model, self.nlp, self.envelope)  # the user's changes
+        if nlp is not self.nlp:
+            self.nlp, self._library = nlp, None
         if x0 is not None or u0 is not None or t0_s is not None:
             self.set_state(x0, u0, t0_s)
         self._use_library()
-        if soft_fallback is None:
-            soft_fallback = self.scenario.solver.soft_fallback and not self.soft
+        if soft_fallback is None:  # the soft twin would not have the user's extensions
+            soft_fallback = (self.scenario.solver.soft_fallback and not self.soft
+                             and not self.watch.extensions)
         inside = tuple(pv.name for pv in self.data.pvs if pv.gauge(self.x0[:3]) < 1.0)
         if inside and soft_fallback:  # detected before solving: no safe plan exists
             return self._solve_soft(options, f"x(t0) inside {', '.join(inside)}", inside)
@@ -267,7 +274,7 @@ class AvoidanceProblem:
             added += hits
             self.culling = replace(self._cull(self.model_pv_names | set(hits)),
                                    added=tuple(added))
-            self._build(self.culling.kept)
+            self._build(self.culling.kept, f"the plan coming near culled {', '.join(hits)}")
         sol.culling = self.culling
         return sol
 

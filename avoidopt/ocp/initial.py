@@ -13,10 +13,16 @@ from avoidopt.aircraft.simulate import simulate_held, trim
 from avoidopt.ocp.data import OCPData
 
 
+def _guess(v: Any, value: float) -> None:
+    """Set a variable's starting value; a variable the user fixed keeps its value."""
+    if not v.fixed:
+        v.set_value(value, skip_validation=True)
+
+
 def _zero_duals(m: pyo.ConcreteModel) -> None:
     for var in (m.y_w, m.eta_w, m.y_t, m.eta_t):
         for v in var.values():
-            v.set_value(0.0, skip_validation=True)
+            _guess(v, 0.0)
 
 
 def apply_reference(m: pyo.ConcreteModel) -> None:
@@ -24,19 +30,19 @@ def apply_reference(m: pyo.ConcreteModel) -> None:
     N = m.I.last()
     for i in m.I:
         for s in STATE_NAMES:
-            m.x[i, s].set_value(m.x_ref[i, s].value, skip_validation=True)
+            _guess(m.x[i, s], m.x_ref[i, s].value)
     for k in m.K:
         for c in INPUT_NAMES:
-            m.u[k, c].set_value(m.u_ref[k, c].value, skip_validation=True)
+            _guess(m.u[k, c], m.u_ref[k, c].value)
     for c in INPUT_NAMES:
-        m.u_f[c].set_value(m.u_ref[N - 1, c].value, skip_validation=True)
+        _guess(m.u_f[c], m.u_ref[N - 1, c].value)
     _zero_duals(m)
 
 
 def apply_zero(m: pyo.ConcreteModel) -> None:
     """Zero initialisation: every decision variable at zero (Ipopt pushes it inside the bounds)."""
     for var in m.component_data_objects(pyo.Var, active=True):
-        var.set_value(0.0, skip_validation=True)
+        _guess(var, 0.0)
 
 
 def apply_trajectory(m: pyo.ConcreteModel, x: np.ndarray, u: np.ndarray,
@@ -46,13 +52,13 @@ def apply_trajectory(m: pyo.ConcreteModel, x: np.ndarray, u: np.ndarray,
     u = np.asarray(u, float)
     for i in m.I:
         for n, s in enumerate(STATE_NAMES):
-            m.x[i, s].set_value(float(x[i, n]), skip_validation=True)
+            _guess(m.x[i, s], float(x[i, n]))
     for k in m.K:
         for n, c in enumerate(INPUT_NAMES):
-            m.u[k, c].set_value(float(u[k, n]), skip_validation=True)
+            _guess(m.u[k, c], float(u[k, n]))
     uf = u[-1] if u_f is None else np.asarray(u_f, float)
     for n, c in enumerate(INPUT_NAMES):
-        m.u_f[c].set_value(float(uf[n]), skip_validation=True)
+        _guess(m.u_f[c], float(uf[n]))
     _zero_duals(m)
 
 
@@ -113,13 +119,13 @@ def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], floa
     # nodes along it) with the same clearance, and so every chord between them; the old
     # y_N need not separate the first new node
     for (i, j, a), v in m.y_w.items():
-        v.set_value(y_w[i + k, j, a] if i + k < N else eta_w[j, a], skip_validation=True)
+        _guess(v, y_w[i + k, j, a] if i + k < N else eta_w[j, a])
     for (i, j, kk), v in m.y_t.items():
-        v.set_value(y_t[i + k, j, kk] if i + k < N else eta_t[j, kk], skip_validation=True)
+        _guess(v, y_t[i + k, j, kk] if i + k < N else eta_t[j, kk])
     for idx, v in m.eta_w.items():
-        v.set_value(eta_w[idx], skip_validation=True)
+        _guess(v, eta_w[idx])
     for idx, v in m.eta_t.items():
-        v.set_value(eta_t[idx], skip_validation=True)
+        _guess(v, eta_t[idx])
 
 
 def turn_trajectory(data: OCPData, x0: np.ndarray, u0: np.ndarray,
@@ -212,10 +218,10 @@ def _separating(pv, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _set_polar(w_var, t_var, head: tuple, w: np.ndarray, t: np.ndarray) -> None:
     for a, value in enumerate(w.tolist()):
-        w_var[(*head, a)].set_value(value, skip_validation=True)
+        _guess(w_var[(*head, a)], value)
     if len(t) > 1:
         for k, value in enumerate(t.tolist()):
-            t_var[(*head, k)].set_value(value, skip_validation=True)
+            _guess(t_var[(*head, k)], value)
 
 
 

@@ -1,0 +1,73 @@
+"""A Pyomo user's changes to problem.model are compiled into the next solve or refused."""
+
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+
+import avoidopt
+from avoidopt.errors import ModelChangedError
+from avoidopt.scenario import load_scenario, scenario_with
+
+
+@pytest.fixture()
+def problem():
+    return avoidopt.compile("hemisphere")
+
+
+def test_an_added_constraint_is_honoured_and_a_deactivated_one_dropped(problem):
+    free = problem.solve()
+    assert free.is_optimal and free.x[-1, 2] < 290.0  # ends lower without the floor
+    m = problem.model
+    m.end_alt = pyo.Constraint(expr=m.x[50, "zc"] >= 300)
+    floor = problem.solve()
+    assert floor.is_optimal and floor.x[-1, 2] >= 300.0 - 1e-4
+    assert problem.watch.extensions == ("added constraint end_alt",)
+    assert pyo.value(m.x[50, "zc"]) >= 300.0 - 1e-4  # loaded back into the model too
+    m.end_alt.deactivate()
+    again = problem.solve()
+    assert again.x[-1, 2] == pytest.approx(free.x[-1, 2], abs=1e-3)
+
+
+def test_a_changed_objective_and_a_fixed_variable_are_honoured(problem):
+    m = problem.model
+    base = problem.solve()
+    m.cost.expr = m.cost.expr + 50.0 * (m.x[50, "yc"] / 1e3 - 0.5) ** 2
+    pulled = problem.solve()
+    assert abs(pulled.x[-1, 1] - 500.0) < abs(base.x[-1, 1] - 500.0)
+    m.u[5, "mu"].fix(0.0)
+    fixed = problem.solve()
+    assert fixed.u[5, 1] == 0.0 and "fixed u[5,mu]" in problem.watch.extensions
+    m.u[5, "mu"].unfix()
+    problem.solve()
+    assert "freed u[5,mu]" in problem.watch.extensions
+
+
+def test_changed_envelope_bounds_are_refused_with_the_variable_named(problem):
+    problem.model.x[10, "zc"].setlb(200.0)
+    with pytest.raises(ModelChangedError, match=r"bounds of x\[10,zc\].*add a constraint"):
+        problem.solve()
+
+
+def test_a_rebuild_of_an_extended_model_is_refused():
+    sc = scenario_with(load_scenario("hemisphere"), {"prohibited_volumes": [
+        {"name": "dome", "kind": "hemisphere", "center_m": [1500.0, 150.0, 0.0],
+         "radius_m": 250.0},
+        {"name": "far", "kind": "box", "center_m": [12000.0, 0.0, 300.0],
+         "size_m": [200.0, 200.0, 600.0]}]})
+    problem = avoidopt.compile(sc)
+    assert [pv.name for pv in problem.data.pvs] == ["dome"]  # "far" is culled
+    problem.model.end_alt = pyo.Constraint(expr=problem.model.x[50, "zc"] >= 300)
+    assert problem.solve().x[-1, 2] >= 300.0 - 1e-4
+    near = problem.x0.copy()
+    near[0] = 10000.0  # now "far" is within reach: the model must be rebuilt
+    with pytest.raises(ModelChangedError, match="extended .*added constraint end_alt.*culling"):
+        problem.solve(x0=near)
+
+
+def test_an_extended_problem_has_no_soft_fallback(problem):
+    problem.model.end_alt = pyo.Constraint(expr=problem.model.x[50, "zc"] >= 300)
+    inside = problem.x0.copy()
+    inside[:3] = [1450.0, 150.0, 150.0]  # inside the dome: no safe plan
+    sol = problem.solve(x0=inside)
+    assert not sol.is_feasible and sol.slack is None  # the hard outcome, no soft problem
+    assert np.all(np.isfinite(sol.x))
