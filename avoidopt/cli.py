@@ -322,6 +322,10 @@ def batch(
                                                        "processes.")] = None,
     limit: Annotated[int | None, typer.Option(min=1, help="Run at most this many new "
                                                           "cases.")] = None,
+    summary_table: Annotated[bool, typer.Option("--summary",
+                                                help="Also print the answer per grid "
+                                                     "point: success rates with 95 % "
+                                                     "intervals, solve-time tails.")] = False,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
@@ -338,6 +342,7 @@ def batch(
         )
 
         from avoidopt.campaign import load_campaign, run_campaign
+        from avoidopt.campaign.summary import summarise
 
         campaign = load_campaign(campaign_file)
         folder = outdir or Path("results") / campaign.label
@@ -366,10 +371,16 @@ def batch(
                 "certificate_passed": passed, "wall_s": summary.wall_s,
                 "cases_per_s": summary.throughput, "workers": workers,
                 "scheduler": scheduler, "results": str(summary.results)}
+        groups = summarise(summary.rows, list(campaign.spec.grid)) if summary_table else None
+        if groups is not None:
+            info["summary"] = groups
         if as_json:
             print(json.dumps(info, indent=1))
         else:
             out.print(render.batch_table(info))
+            if groups:
+                render.print_wide(out, render.rows_table(
+                    f"{campaign.label}: per grid point (95 % Wilson intervals)", groups))
         return EXIT_OK
 
     _run(debug, body)

@@ -18,6 +18,8 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from avoidopt.campaign.spec import Campaign, changes_for
 from avoidopt.errors import AvoidoptError, Problem, ScenarioError
 from avoidopt.records.io import write_json, write_parquet
@@ -45,8 +47,41 @@ def problem_key(scenario: Any) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def run_case(base_path: str, params: dict[str, Any], index: int, key: str) -> dict[str, Any]:
-    """Solve one case in this process; never raises (failures are the row's status)."""
+def episode_row(scenario: Any) -> dict[str, Any]:
+    """Fly one closed-loop episode of ``scenario``: the row of a ``mode: simulate`` case.
+
+    ``solve_s_*`` are percentiles of the wall times of each cycle's solves (its probe
+    included), ``cycle_wall_s`` the times themselves;
+    ``min_clearance_m`` is the verifier's lower bound on the flown samples' distance from
+    the PVs (below zero: inside); ``certificate_passed`` its flown-path check.
+    """
+    # imported in the worker, on first use: the driver process needs none of them
+    from avoidopt.control import simulate
+    from avoidopt.problem import AvoidanceProblem
+    from avoidopt.records.episode import build_episode_record
+    from avoidopt.verify import check_episode, flown_clearance_m
+
+    rec = build_episode_record(simulate(AvoidanceProblem(scenario)))
+    cycles = rec["cycles"]
+    wall = [c["wall_s"] + (c["probe"] or {}).get("wall_s", 0.0) for c in cycles]
+    iterations = [c["iterations"] for c in cycles] + [
+        c["probe"]["iterations"] for c in cycles if c["probe"] and "iterations" in c["probe"]]
+    return {"status": "safe" if rec["safe"] else "unsafe", "safe": bool(rec["safe"]),
+            "trigger_time_s": rec["trigger_time_s"], "solves": len(cycles),
+            "deadline_misses": rec["deadline_misses"], "probe_misses": rec["probe_misses"],
+            "solve_s_p50": float(np.percentile(wall, 50)) if wall else None,
+            "solve_s_p95": float(np.percentile(wall, 95)) if wall else None,
+            "solve_s_max": max(wall, default=None),
+            "iterations_max": max(iterations, default=None),
+            "min_gauge": rec["min_gauge"]["min_gauge"] if rec["min_gauge"] else None,
+            "min_clearance_m": flown_clearance_m(rec),
+            "cycle_wall_s": [round(w, 6) for w in wall],
+            "certificate_passed": bool(check_episode(rec)["passed"])}
+
+
+def run_case(base_path: str, params: dict[str, Any], index: int, key: str,
+             mode: str = "solve") -> dict[str, Any]:
+    """Run one case in this process; never raises (failures are the row's status)."""
     # imported in the worker, on first use: the driver process needs none of them
     from avoidopt.ocp import resolve
     from avoidopt.problem import AvoidanceProblem
@@ -64,6 +99,10 @@ def run_case(base_path: str, params: dict[str, Any], index: int, key: str) -> di
         src = Path(base.source)
         sc = validate_scenario(data, base.source, src.parent if src.is_file() else None,
                                base.label)
+        if mode == "simulate":
+            row.update(episode_row(sc))
+            row["wall_s"] = time.perf_counter() - t
+            return row
         # a problem object re-solves from a new initial state and input through parameters;
         # anything else in the scenario (PVs, options, bounds) needs its own object
         skey = problem_key(sc)
@@ -166,7 +205,7 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
         if progress is not None:
             progress(row)
 
-    args = [(campaign.base_path, c.params, c.index, c.key) for c in todo]
+    args = [(campaign.base_path, c.params, c.index, c.key, campaign.spec.mode) for c in todo]
     if scheduler is not None:
         _run_dask(args, workers, scheduler, finish)
     elif workers <= 1:

@@ -25,7 +25,7 @@ import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
@@ -54,6 +54,9 @@ class Samples(Frozen):
     """Seed of the generator (numpy's default), so the campaign is reproducible."""
     fields: dict[FieldPath, Uniform] = Field(default_factory=dict)
     """Field -> distribution."""
+    shared: bool = False
+    """The same draws at every grid point (paired cases: a grid over ``simulation.init``
+    then compares initialisations on the same encounters); default fresh draws each."""
 
 
 class CampaignSpec(Frozen):
@@ -67,6 +70,8 @@ class CampaignSpec(Frozen):
     """Field -> values; every combination is a case."""
     samples: Samples = Field(default_factory=Samples)
     """Random draws per grid point."""
+    mode: Literal["solve", "simulate"] = "solve"
+    """``solve``: one solve per case; ``simulate``: one closed-loop episode per case."""
 
     @field_validator("grid")
     @classmethod
@@ -122,11 +127,14 @@ def expand(spec: CampaignSpec) -> tuple[Case, ...]:
     """All cases: the grid's product, each with ``samples.count`` seeded draws."""
     keys = list(spec.grid)
     rng = np.random.default_rng(spec.samples.seed)
+    shared = [{k: _draw(rng, d) for k, d in spec.samples.fields.items()}
+              for _ in range(spec.samples.count)] if spec.samples.shared else None
     cases = []
     for combo in itertools.product(*(spec.grid[k] for k in keys)):
-        for _ in range(spec.samples.count):
+        for n in range(spec.samples.count):
             params = dict(zip(keys, combo, strict=True))
-            params.update({k: _draw(rng, d) for k, d in spec.samples.fields.items()})
+            params.update(shared[n] if shared is not None else
+                          {k: _draw(rng, d) for k, d in spec.samples.fields.items()})
             cases.append(Case(len(cases), params))
     return tuple(cases)
 

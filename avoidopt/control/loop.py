@@ -25,8 +25,9 @@ import numpy as np
 from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.pilot import make_pilot
 from avoidopt.control.tracking import FeedbackTracker
-from avoidopt.guess import Shift
+from avoidopt.guess import Reference, Shift, Turn
 from avoidopt.problem import AvoidanceProblem
+from avoidopt.records.guess import as_guess
 from avoidopt.scenario.schema import Simulation
 from avoidopt.shapes import CanonicalPV
 from avoidopt.solution import Solution
@@ -181,9 +182,14 @@ def _reachable(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float,
             - np.linalg.norm(pv.velocity) * horizon_s <= reach_m]
 
 
-SHIFT_SHARE = 0.5
-"""Share of a cycle's remaining budget a shifted start may use before the reference gets
-the rest (the shifted starts that solve take 14-40 iterations; the failing ones 500)."""
+FIRST_SHARE = 0.5
+"""Share of a cycle's budget the configured guess may use before the fallbacks get the
+rest (the shifted starts that solve take 14-40 iterations; the failing ones 500)."""
+
+FALLBACK_GUESSES = (Reference(), Turn(1), Turn(-1))
+"""Tried in turn after the configured guess fails. Measured on randomised four-cylinder
+traps: where the reference and the shift end infeasible (94-1958 iterations), a turn
+either way solves in 17-101."""
 
 
 @dataclass
@@ -288,40 +294,45 @@ class Simulator:
         st = self.settings
         return Budget(st.deadline, st.deadline_time_s, st.deadline_iterations)
 
+    def _first_guess(self, t0_s: float) -> Any:
+        """The configured guess: the latest feasible plan shifted, or ``init`` by name."""
+        if self.init in ("shift", "shift-duals"):
+            prev = self.latest
+            if prev is not None and 0.0 < t0_s - prev.t0_s <= self.tf_s:
+                return Shift(prev, t0_s - prev.t0_s, duals=self.init == "shift-duals")
+            return Reference()
+        return as_guess(self.init)
+
     def solve(self, x: np.ndarray, u: np.ndarray, t0_s: float, keep: bool = True,
               budget: Budget | None = None) -> Solution:
-        """One solve from ``x``, ``u`` at ``t0_s``, initialised as configured.
+        """One solve from ``x``, ``u`` at ``t0_s``: the configured guess, then fallbacks.
 
-        With a ``budget``, Ipopt is stopped where it runs out and the solve is charged to
-        it. A feasible solution becomes the start of the next shift unless ``keep`` is
+        A guess that fails is a bad guess, not a missing plan: the next of
+        :data:`FALLBACK_GUESSES` is tried while the ``budget`` lasts. The first guess may
+        use :data:`FIRST_SHARE` of it, each later one an equal part of what is left. The
+        returned solution's ``init`` lists every guess tried, and its ``solve_s`` is their
+        total. A feasible solution becomes the start of the next shift unless ``keep`` is
         false.
         """
         budget = budget or Budget("none", np.inf, 0)
-        guess: Any = self.init
-        if self.init in ("shift", "shift-duals"):
-            prev = self.latest
-            guess = "reference"
-            if prev is not None and 0.0 < t0_s - prev.t0_s <= self.tf_s:
-                guess = Shift(prev, t0_s - prev.t0_s, duals=self.init == "shift-duals")
-        # a failed solve is the trigger's signal: no soft fallback inside the loop; a
-        # shifted start gets half of what is left, so that the reference still has time
-        start = time.perf_counter()
-        share = SHIFT_SHARE if isinstance(guess, Shift) else 1.0
-        sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s, soft_fallback=False,
-                                 options=budget.options(share))
-        budget.charge(time.perf_counter() - start, sol)
-        if isinstance(guess, Shift) and not is_feasible(sol) and not budget.exhausted:
-            # a bad guess is not a missing plan: a plan shifted from where the aircraft no
-            # longer is can fail where the reference solves (hostile-pilot probe at 24 s:
-            # 500 iterations from the shift, 18 from the reference)
-            first = sol
+        first = self._first_guess(t0_s)
+        guesses = [first] + [g for g in FALLBACK_GUESSES if g != first]
+        tried: list[str] = []
+        spent = 0.0
+        for n, guess in enumerate(guesses):
+            share = FIRST_SHARE if n == 0 else 1.0 / (len(guesses) - n)
             start = time.perf_counter()
-            sol = self.problem.solve(x0=x, u0=u, init="reference", t0_s=t0_s,
-                                     soft_fallback=False, options=budget.options())
+            # a failed solve is the trigger's signal: no soft fallback inside the loop
+            sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s, soft_fallback=False,
+                                     options=budget.options(share))
             budget.charge(time.perf_counter() - start, sol)
-            sol.init = f"{first.init} ({first.status}, {first.iterations} it), then reference"
-            sol.timings["shift_solve_s"] = first.timings["solve_s"]
-            sol.timings["solve_s"] += first.timings["solve_s"]  # the cycle spent both
+            spent += sol.timings["solve_s"]
+            if is_feasible(sol) or budget.exhausted or n == len(guesses) - 1:
+                break
+            tried.append(f"{sol.init} ({sol.status}, {sol.iterations} it)")
+        if tried:
+            sol.init = ", then ".join([*tried, sol.init])
+            sol.timings["solve_s"] = spent  # the cycle spent them all
         if keep and is_feasible(sol):
             self.latest = sol
         return sol

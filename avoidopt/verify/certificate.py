@@ -208,6 +208,19 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
     return cert
 
 
+def flown_clearance_m(record: dict[str, Any]) -> float | None:
+    """Lower bound (m) on the distance of an episode's flown samples from its recorded PVs.
+
+    Below zero: a sample is inside a PV by at least that much. None without PVs.
+    """
+    f = record["flown"]
+    t = np.asarray(f["t"], float)
+    p = np.column_stack([f["xc"], f["yc"], f["zc"]])
+    out = [float(np.min(r.excess(r.offsets(p, t))))
+           for r in (rg.from_record(pv) for pv in record["prohibited_volumes"])]
+    return min(out, default=None)
+
+
 def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None = None
                   ) -> dict[str, Any]:
     """The flown samples of an ``episode.json`` against every recorded PV.

@@ -104,3 +104,50 @@ def test_an_output_folder_belongs_to_one_campaign(tmp_path):
     other = load_campaign(_campaign(tmp_path, grid={"initial_state.chi_deg": [5.0]}))
     with pytest.raises(ScenarioError, match="not this one"):
         run_campaign(other, out)
+
+
+def test_shared_samples_pair_the_grid_points():
+    spec = CampaignSpec(base="hemisphere", grid={"simulation.init": ["zero", "shift"]},
+                        samples={"count": 3, "seed": 1, "shared": True,
+                                 "fields": {"initial_state.yc_m": {"uniform": [-9, 9]}}})
+    cases = expand(spec)
+    draws = [c.params["initial_state.yc_m"] for c in cases]
+    assert draws[:3] == draws[3:] and len(set(draws)) == 3
+    assert len({c.key for c in cases}) == 6
+
+
+def test_episode_campaign_rows_and_summary(tmp_path):
+    """mode: simulate: each case one closed-loop episode; the summary per initialisation."""
+    path = _campaign(tmp_path, name="episodes", mode="simulate",
+                     base=str(ROOT / "scenarios" / "four-cylinders-trap.yaml"),
+                     grid={"simulation.init": ["reference", "shift"],
+                           "simulation.duration_s": [6.0],
+                           "simulation.deadline": ["iterations"]},
+                     samples={"count": 1, "seed": 5, "shared": True,
+                              "fields": {"initial_state.yc_m": {"uniform": [-30.0, 30.0]}}})
+    res = runner.invoke(app, ["batch", str(path), "-o", str(tmp_path / "out"), "--summary",
+                              "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.stdout)
+    rows = pd.read_parquet(tmp_path / "out" / "results.parquet").to_dict("records")
+    assert len(rows) == 2
+    for r in rows:
+        # 6 s is too short to reach the trap: safe whatever the solves did
+        assert r["status"] == "safe" and r["safe"] and r["certificate_passed"]
+        assert r["solves"] == 5 and 0 <= r["deadline_misses"] <= r["solves"]
+        assert r["solve_s_p50"] <= r["solve_s_p95"] <= r["solve_s_max"]
+        assert 0 < r["iterations_max"] <= 150  # the iteration budget of a cycle
+        assert r["min_clearance_m"] > 0.0 and r["min_gauge"] > 1.0
+    groups = {g["simulation.init"]: g for g in info["summary"]}
+    assert set(groups) == {"reference", "shift"}
+    assert all(g["cases"] == 1 and g["safe_rate"] == 1.0 for g in groups.values())
+    for g in groups.values():
+        assert 0.0 < g["cycle_s_p50"] <= g["cycle_s_p95"] <= g["solve_s_max"]
+
+
+def test_wilson_interval():
+    from avoidopt.campaign.summary import wilson
+
+    lo, hi = wilson(45, 50)
+    assert 0.78 < lo < 0.80 and 0.95 < hi < 0.97  # 0.786-0.956 by the textbook formula
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == 1.0

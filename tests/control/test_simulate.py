@@ -124,7 +124,8 @@ def test_replan_switches_to_each_newer_feasible_plan(tmp_path):
 
 def test_a_failed_shift_is_retried_from_the_reference(monkeypatch):
     """A shifted plan that Ipopt cannot repair is a bad guess, not a missing plan: the
-    cycle solves again from the reference, and its time counts both solves."""
+    cycle solves again from the reference (the first fallback), and its time counts both
+    solves."""
     from dataclasses import replace
 
     import avoidopt
@@ -145,11 +146,18 @@ def test_a_failed_shift_is_retried_from_the_reference(monkeypatch):
             sol.safety = replace(sol.safety, safe=False)
         return sol
 
-    monkeypatch.setattr(problem, "solve", failing_shift)
+    times = []
+
+    def timed(*args, **kwargs):
+        sol = failing_shift(*args, **kwargs)
+        times.append(sol.timings["solve_s"])
+        return sol
+
+    monkeypatch.setattr(problem, "solve", timed)
     again = sim.solve(first.x[3], first.u[3], 1.2)
     assert again.is_feasible and again.init.startswith("shift:3 (iteration_limit")
-    assert again.init.endswith("then reference")
-    assert again.timings["solve_s"] > again.timings["shift_solve_s"] > 0.0
+    assert again.init.endswith("then reference") and len(times) == 2
+    assert again.timings["solve_s"] == pytest.approx(sum(times))  # the cycle spent both
 
 
 def test_no_late_plan_is_ever_flown(tmp_path):
@@ -177,3 +185,24 @@ def test_deadline_none_keeps_every_plan_and_counts_late_ones(tmp_path):
     assert ep["trigger_time_s"] is not None and ep["cycles"][0]["iterations"] > 0
     assert sum(c["adopted"] for c in ep["cycles"]) == len(ep["plans"]) >= 1
     _check_flown_outside(ep)
+
+
+def test_a_trap_the_reference_cannot_solve_is_solved_by_a_turn():
+    """One of the randomised traps (trap-encounters, case 63, rounded): from the reference
+    Ipopt ends infeasible, yet a plan exists; the fallback guesses find it."""
+    from avoidopt.control.loop import Simulator
+    from avoidopt.scenario import load_scenario, scenario_with
+
+    cyl = [([1722.4, 32.3], 249.3), ([1375.6, 679.6], 183.2), ([1379.6, -672.1], 243.8),
+           ([2787.3, 317.5], 287.2)]
+    sc = scenario_with(load_scenario("four-cylinders-trap"), {
+        "initial_state": {"yc_m": 71.5, "chi_deg": 4.0, "V_mps": 120.6},
+        "prohibited_volumes": [{"name": n, "kind": "cylinder", "center_xy_m": c, "radius_m": r}
+                               for n, (c, r) in zip(("ahead", "left", "right", "beyond"),
+                                                    cyl, strict=True)]})
+    import avoidopt
+
+    problem = avoidopt.compile(sc)
+    assert not problem.solve(init="reference", soft_fallback=False).is_feasible
+    sol = Simulator(problem, init="reference").solve(problem.x0, problem.u0, 0.0)
+    assert sol.is_feasible and sol.init.startswith("reference (") and "turn:" in sol.init

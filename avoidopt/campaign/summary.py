@@ -1,0 +1,82 @@
+"""A campaign's answer per grid point: success rates with intervals, solve-time tails."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+Z95 = 1.959963984540054
+"""The standard normal's 97.5 % quantile: two-sided 95 % intervals."""
+
+
+def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    return lo, 1.0 if successes == n else min(1.0, centre + half)
+
+
+def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any]]:
+    """One row per combination of the ``grid`` fields' values.
+
+    For episodes (``mode: simulate``): cases, safe ones with a 95 % Wilson interval,
+    triggered ones, deadline misses per cycle, p50 and p95 over all cycles of the cycles'
+    solve wall times and their max, the largest iteration count and the smallest
+    clearance. For single solves: cases, certificate passes with their interval, and
+    solve-time p95 and max.
+    """
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(str(r.get(f"param:{k}")) for k in grid), []).append(r)
+    out = []
+    for key, rs in groups.items():
+        n = len(rs)
+        row: dict[str, Any] = dict(zip(grid, key, strict=True))
+        if "safe" in rs[0]:
+            safe = sum(bool(r.get("safe")) for r in rs)
+            lo, hi = wilson(safe, n)
+            solves = sum(int(r.get("solves") or 0) for r in rs)
+            misses = sum(int(r.get("deadline_misses") or 0) for r in rs)
+            walls = [w for r in rs for w in _cycle_walls(r)]
+            row.update(cases=n, safe=safe, safe_rate=safe / n, safe_ci95=f"{lo:.3f}-{hi:.3f}",
+                       triggered=sum(r.get("trigger_time_s") is not None for r in rs),
+                       cycles=solves, deadline_miss_rate=misses / solves if solves else None,
+                       cycle_s_p50=float(np.percentile(walls, 50)) if walls else None,
+                       cycle_s_p95=float(np.percentile(walls, 95)) if walls else None,
+                       solve_s_max=max((r["solve_s_max"] for r in rs
+                                        if r.get("solve_s_max") is not None), default=None),
+                       iterations_max=max((r["iterations_max"] for r in rs
+                                           if r.get("iterations_max") is not None),
+                                          default=None),
+                       min_clearance_m=min((r["min_clearance_m"] for r in rs
+                                            if r.get("min_clearance_m") is not None),
+                                           default=None))
+        else:
+            passed = sum(bool(r.get("certificate_passed")) for r in rs)
+            lo, hi = wilson(passed, n)
+            row.update(cases=n, certified=passed, certified_ci95=f"{lo:.3f}-{hi:.3f}",
+                       solve_s_p95=_pooled(rs, "solve_s", 95),
+                       solve_s_max=max((r["solve_s"] for r in rs
+                                        if r.get("solve_s") is not None), default=None))
+        out.append(row)
+    return out
+
+
+def _cycle_walls(row: dict[str, Any]) -> list[float]:
+    """A row's cycle wall times (s), stored as JSON text in Parquet."""
+    value = row.get("cycle_wall_s")
+    if isinstance(value, str):
+        value = json.loads(value)
+    return [float(w) for w in value or []]
+
+
+def _pooled(rows: list[dict[str, Any]], key: str, q: float) -> float | None:
+    values = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.percentile(values, q)) if values else None
