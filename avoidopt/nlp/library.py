@@ -117,9 +117,16 @@ def load_cyipopt() -> ModuleType:
                     library = None
         import cyipopt  # the one import of cyipopt in avoidopt
 
-        version, solver = _probe(cyipopt)
+        try:
+            version, solver = _probe(cyipopt)
+        except Exception as exc:  # noqa: BLE001 (e.g. no standard output, as in a daemon)
+            version, solver = "unknown", f"unknown ({type(exc).__name__}: {exc})"
+        if version == "unknown":
+            notes.append(f"the Ipopt in use could not be checked ({solver})")
         name = "bundled"
-        if library is not None:
+        if library is not None and version == "unknown":
+            name = "casadi"  # loaded first; not verified (said in the note)
+        elif library is not None:
             expected = _library_version(library)
             if version == expected:
                 name = "casadi"
