@@ -151,3 +151,16 @@ def test_wilson_interval():
     lo, hi = wilson(45, 50)
     assert 0.78 < lo < 0.80 and 0.95 < hi < 0.97  # 0.786-0.956 by the textbook formula
     assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == 1.0
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "scenarios" / "campaigns").glob("*.yaml")),
+                         ids=lambda p: p.stem)
+def test_shipped_campaigns_load_and_their_cases_validate(path):
+    from avoidopt.scenario import load_scenario, validate_scenario
+
+    campaign = load_campaign(path)
+    assert campaign.cases
+    base = load_scenario(campaign.base_path)
+    for case in campaign.cases[:3]:  # the first cases are valid scenarios
+        data = changes_for(case.params, base.model_dump(mode="json", exclude_none=True))
+        validate_scenario(data, base.source, None, base.label)
