@@ -42,13 +42,14 @@ class ModelWatch:
     def sync(self, model: pyo.ConcreteModel, nlp: CompiledNLP, env: Envelope) -> CompiledNLP:
         """The NLP to solve ``model`` with: ``nlp``, or a new one if the model was changed."""
         _check_bounds(model, env)
-        found = changes(self.signature, signature(model))
+        now = signature(model)
+        found = changes(self.signature, now)
         if not found:
             return nlp
         # compiled as the user left it; no cache entry (the key would not know the change)
         fresh = compile_model(model)
         fresh.key = f"extended-{next(_EXTENDED)}"
-        self.signature = signature(model)
+        self.signature = now
         self.extensions += tuple(found)
         return fresh
 

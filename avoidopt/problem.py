@@ -78,10 +78,10 @@ class AvoidanceProblem:
                                       self.scenario.culling.margin_m + self.tightening.clearance_m)
 
     def _cull(self, always: frozenset[str]) -> Culling:
-        pvs = self.scene_pvs
         if not self.scenario.culling.enabled:
-            return Culling(float("inf"), pvs, ())
-        return cull(pvs, self.x0[:3], self.reach_m, self.scene.N * self.scene.dt_s, always)
+            return Culling(float("inf"), self.scene_pvs, ())
+        return cull(self.scene_pvs, self.x0[:3], self.reach_m, self.scene.N * self.scene.dt_s,
+                    always)
 
     def _build(self, pvs: tuple, reason: str = "") -> None:
         """Build and compile the model holding ``pvs`` (a structure change)."""
@@ -100,9 +100,8 @@ class AvoidanceProblem:
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
     def _set_condition(self) -> None:
-        self.x_ref, self.u_ref = ocp.set_initial_condition(self.model, self.data, self.x0, self.u0,
-                                                       self.envelope,
-                                                       self.tightening.clearance_m)
+        self.x_ref, self.u_ref = ocp.set_initial_condition(
+            self.model, self.data, self.x0, self.u0, self.envelope, self.tightening.clearance_m)
 
     def _use_library(self) -> None:
         """Switch to the C library once its background build has put it in place."""
@@ -164,15 +163,13 @@ class AvoidanceProblem:
         path. A :class:`Warm` or :class:`Shift` of another NLP structure falls back to
         the reference.
         """
-        source = Path(self.scenario.source)
-        guess = as_guess(init, source.parent if source.is_file() else None)
-        m, d = self.model, self.data
+        guess, (m, d) = as_guess(init, self.scenario.source), (self.model, self.data)
         match guess:
-            case Shift() if same_nlp(self.nlp, guess.solution) and 0 < guess.steps(d.dt_s) <= d.N:
-                by_var = dict(zip(map(id, self.nlp.variables), guess.solution.ipopt.x,
-                                  strict=True))
-                ocp.apply_shift(m, d, lambda v: float(by_var.get(id(v), 0.0)), guess.steps(d.dt_s))
-                return f"shift:{guess.steps(d.dt_s)}"
+            case Shift() if (same_nlp(self.nlp, guess.solution)
+                             and 0 < (k := guess.steps(d.dt_s)) <= d.N):
+                by_var = dict(zip(map(id, self.nlp.variables), guess.solution.ipopt.x, strict=True))
+                ocp.apply_shift(m, d, lambda v: float(by_var.get(id(v), 0.0)), k)
+                return f"shift:{k}"
             case Warm() if same_nlp(self.nlp, guess.solution):
                 for v, val in zip(self.nlp.variables, guess.solution.ipopt.x, strict=True):
                     v.set_value(float(val), skip_validation=True)
@@ -209,8 +206,7 @@ class AvoidanceProblem:
             soft_fallback: When no safe plan is found, or x(t0) lies inside a PV, solve the
                 soft problem instead (default: the scenario's ``solver.soft_fallback``).
         """
-        nlp = self.watch.sync(self.model, self.nlp, self.envelope)  # the user's changes
-        if nlp is not self.nlp:
+        if (nlp := self.watch.sync(self.model, self.nlp, self.envelope)) is not self.nlp:
             self.nlp, self._library = nlp, None
         if x0 is not None or u0 is not None or t0_s is not None:
             self.set_state(x0, u0, t0_s)
@@ -246,17 +242,18 @@ class AvoidanceProblem:
 
         Near: a node, a chord or the terminal ray within the clearance of the PV.
         """
-        init = self.scenario.init if init is None else init
+        guess = as_guess(self.scenario.init if init is None else init, self.scenario.source)
         opts = self._options(options)
         added: list[str] = list(self.culling.added)
         while True:  # ends: every round moves at least one culled PV into the model
-            label = self.initialise(init)
+            label = self.initialise(guess)
+            applied = label != Reference.label  # else it fell back to the reference
             warm = None
-            if label == Warm.label:
-                warm = multipliers(self.nlp, init.solution if isinstance(init, Warm) else init)
-            elif label.startswith("shift:") and init.duals:
-                warm = shifted_multipliers(self.model, self.nlp, init.solution,
-                                           init.steps(self.data.dt_s))
+            if applied and isinstance(guess, Warm):
+                warm = multipliers(self.nlp, guess.solution)
+            elif applied and isinstance(guess, Shift) and guess.duals:
+                warm = shifted_multipliers(self.model, self.nlp, guess.solution,
+                                           guess.steps(self.data.dt_s))
             if warm is None:
                 res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
             else:  # primal-dual warm start from a solution of the same compiled NLP

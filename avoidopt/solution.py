@@ -19,7 +19,7 @@ from avoidopt.ocp.culling import Culling
 from avoidopt.ocp.data import OCPData
 from avoidopt.ocp.envelope import Envelope
 from avoidopt.ocp.tightening import Tightening
-from avoidopt.scenario import Scenario, scenario_hash
+from avoidopt.scenario import Scenario
 from avoidopt.shapes import CanonicalPV
 
 SLACK_TOL = 1e-6
@@ -110,15 +110,15 @@ class SolveContext:
 
     @classmethod
     def of(cls, scenario: Scenario, data: OCPData, nlp: CompiledNLP, env: Envelope,
-           scene: OCPData, hash_: str | None = None) -> SolveContext:
+           scene: OCPData, hash_: str) -> SolveContext:
         """The context of a solve of ``nlp`` (built from ``data``) in ``scene``.
 
-        ``hash_`` is the scenario's hash if the caller has it (it costs 0.15 s for a
-        10,000-PV scene, too much for every cycle).
+        ``hash_`` is the scenario's hash, computed once by the caller (it costs 0.15 s
+        for a 10,000-PV scene, too much for every cycle).
         """
         return cls(
             scenario_name=scenario.label, scenario_source=scenario.source,
-            scenario_hash=hash_ or scenario_hash(scenario), aircraft=data.aircraft, N=data.N,
+            scenario_hash=hash_, aircraft=data.aircraft, N=data.N,
             dt_s=data.dt_s, integrator=data.integrator,
             sizes={"variables": nlp.n, "constraints": nlp.m, "parameters": len(nlp.params),
                    "jacobian_nonzeros": len(nlp.jac_rows),

@@ -58,12 +58,12 @@ def episode_row(scenario: Any) -> dict[str, Any]:
     # imported in the worker, on first use: the driver process needs none of them
     from avoidopt.control import simulate
     from avoidopt.problem import AvoidanceProblem
-    from avoidopt.records.episode import build_episode_record
+    from avoidopt.records.episode import build_episode_record, cycle_walls
     from avoidopt.verify import check_episode, flown_clearance_m
 
     rec = build_episode_record(simulate(AvoidanceProblem(scenario)))
     cycles = rec["cycles"]
-    wall = [c["wall_s"] + (c["probe"] or {}).get("wall_s", 0.0) for c in cycles]
+    wall = cycle_walls(cycles)
     iterations = [c["iterations"] for c in cycles] + [
         c["probe"]["iterations"] for c in cycles if c["probe"] and "iterations" in c["probe"]]
     return {"status": "safe" if rec["safe"] else "unsafe", "safe": bool(rec["safe"]),

@@ -11,6 +11,7 @@ import pyomo.environ as pyo
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.aircraft.simulate import simulate_held, trim
 from avoidopt.ocp.data import OCPData
+from avoidopt.shapes import polar_blocks
 
 
 def _guess(v: Any, value: float) -> None:
@@ -196,21 +197,20 @@ def apply_separating_duals(m: pyo.ConcreteModel, data: OCPData) -> None:
         node_d = d
         if data.between_nodes:
             d = np.vstack([0.5 * (d[:-1] + d[1:]), d[-1:]])
+        blocks, _ = polar_blocks(pv)
         for i in m.I:
-            w, t = _separating(pv, d[i])
+            w, t = _separating(pv, blocks, d[i])
             if j in m.J_dual:
                 _set_polar(m.y_w, m.y_t, (i, j), w, t)
-        _set_polar(m.eta_w, m.eta_t, (j,), *_separating(pv, node_d[N]))
+        _set_polar(m.eta_w, m.eta_t, (j,), *_separating(pv, blocks, node_d[N]))
 
 
-def _separating(pv, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _separating(pv, blocks: list, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Polar coordinates and atom scales of the best separating polar point of ``d``."""
-    gauges = [float(a.gauge(d)) for a in pv.atoms]
-    k = int(np.argmax(gauges))
-    blocks = [a.polar_block(n, 0).size for n, a in enumerate(pv.atoms)]
-    w = np.zeros(sum(blocks))
-    start = sum(blocks[:k])
-    w[start:start + blocks[k]] = SEPARATING_SCALE * pv.atoms[k].polar_point(d)
+    k = int(np.argmax([float(a.gauge(d)) for a in pv.atoms]))
+    w = np.zeros(sum(b.size for b in blocks))
+    w[blocks[k].start:blocks[k].start + blocks[k].size] = (
+        SEPARATING_SCALE * pv.atoms[k].polar_point(d))
     t = np.zeros(len(pv.atoms))
     t[k] = SEPARATING_SCALE
     return w, t

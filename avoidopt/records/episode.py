@@ -26,9 +26,14 @@ def flown_gauges(episode: Episode) -> dict[str, dict[str, float]]:
     return out
 
 
-def cycle_wall_stats(episode: Episode) -> dict[str, float | None]:
-    """p50, p95 and max (s) of the wall time of each cycle's solves, probe included."""
-    wall = [c.wall_s + (c.probe or {}).get("wall_s", 0.0) for c in episode.cycles]
+def cycle_walls(cycles: list[dict[str, Any]]) -> list[float]:
+    """Wall time (s) of each cycle's solves, probe included, from the record's cycles."""
+    return [c["wall_s"] + (c["probe"] or {}).get("wall_s", 0.0) for c in cycles]
+
+
+def cycle_wall_stats(cycles: list[dict[str, Any]]) -> dict[str, float | None]:
+    """p50, p95 and max (s) of :func:`cycle_walls`."""
+    wall = cycle_walls(cycles)
     if not wall:
         return {"p50": None, "p95": None, "max": None}
     return {"p50": float(np.percentile(wall, 50)), "p95": float(np.percentile(wall, 95)),
@@ -56,6 +61,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
     for c in episode.cycles:
         statuses[c.status] = statuses.get(c.status, 0) + 1
     st = episode.settings
+    cycles = [c.to_record() for c in episode.cycles]
     return {
         "schema_version": SCHEMA_VERSION,
         "kind": "episode",
@@ -76,7 +82,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "tracking": {"mode": episode.settings.tracking.mode,
                      "max_error_m": float(err.max()) if err.size else None,
                      "rms_error_m": float(np.sqrt(np.mean(err**2))) if err.size else None},
-        "cycles": [c.to_record() for c in episode.cycles],
+        "cycles": cycles,
         "solves": {"count": len(episode.cycles), "statuses": statuses},
         "deadline": {"mode": st.deadline, "deadline_s": st.deadline_time_s,
                      "iterations": st.deadline_iterations if st.deadline == "iterations"
@@ -84,7 +90,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "deadline_s": st.deadline_time_s,
         "deadline_misses": sum(1 for c in episode.cycles if c.late),
         "probe_misses": sum(1 for c in episode.cycles if c.probe and c.probe.get("late")),
-        "cycle_wall_s": cycle_wall_stats(episode),
+        "cycle_wall_s": cycle_wall_stats(cycles),
         "plans": [{"t0_s": pl.start_s, "status": pl.sol.status,
                    "nodes": {s: pl.nodes[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
                   for pl in episode.plans],

@@ -43,12 +43,12 @@ def read_guess(record: dict[str, Any] | str | Path, label: str | None = None) ->
     return FromRecord(x, u, u_f, label)
 
 
-def as_guess(init: Any, base: Path | None = None) -> Guess:
+def as_guess(init: Any, source: str | Path | None = None) -> Guess:
     """The guess ``init`` names.
 
     That is a guess, a :class:`~avoidopt.solution.Solution` (a warm start),
     ``reference``, ``separating``, ``zero``, ``turn:1``, ``turn:-1``, a result record
-    (dict) or the path of one (relative to ``base``, the scenario's folder).
+    (dict) or the path of one (relative to the folder of ``source``, the scenario file).
     """
     if isinstance(init, Reference | Separating | Zero | Turn | FromRecord | Warm | Shift):
         return init
@@ -59,6 +59,6 @@ def as_guess(init: Any, base: Path | None = None) -> Guess:
     if isinstance(init, dict):
         return read_guess(init)
     path = Path(init)
-    if not path.is_absolute() and base is not None:
-        path = base / path
+    if not path.is_absolute() and source is not None and Path(source).is_file():
+        path = Path(source).parent / path
     return read_guess(path)
