@@ -85,3 +85,59 @@ def test_culling_off_keeps_everything():
            "radius_m": 100.0}
     problem = avoidopt.compile(_scene([far], culling={"enabled": False}))
     assert "far-ball" in problem.model_pv_names
+
+
+def test_no_near_pv_is_missed_in_scenes_nobody_designed():
+    """Random scenes of 40 PVs (balls of every norm, boxes, finite and infinite cylinders,
+    a third moving) and random straight plans: every PV that a densely sampled node, chord
+    or terminal-ray point comes within the clearance of is reported by ``near_misses``
+    (its cheap all-PV prefilter included)."""
+    from dataclasses import replace
+
+    from avoidopt.ocp.culling import near_misses
+    from avoidopt.shapes import Box, rotation
+
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(40):
+        pvs = []
+        for k in range(40):
+            c = rng.uniform([-3000, -3000, 0], [6000, 3000, 800])
+            kind = k % 4
+            size = rng.uniform(50, 400, 3)
+            if kind == 0:
+                p = float(rng.choice([1.0, 2.0, 3.0, np.inf]))
+                shape = NormBall(c, size, p, rotation(*rng.uniform(-1, 1, 3)))
+            elif kind == 1:
+                shape = Box(c, size, rotation(rng.uniform(-1, 1)))
+            elif kind == 2:
+                shape = Cylinder(c[:2], size[0])
+            else:
+                shape = Cylinder(c[:2], size[0], 0.0, size[1] + 100.0)
+            pv = shape.canonical(f"p{k}")
+            if rng.random() < 0.3:
+                pv = replace(pv, velocity=rng.uniform(-100, 100, 3))
+            pvs.append(pv)
+        t = np.linspace(0.0, 20.0, 51)
+        chi, gam, V = rng.uniform(-0.5, 0.5), rng.uniform(-0.1, 0.1), rng.uniform(100, 200)
+        x = np.zeros((51, 6))
+        x[:, 0] = V * t * np.cos(chi)
+        x[:, 1] = V * t * np.sin(chi) + rng.uniform(-500, 500)
+        x[:, 2] = 300 + V * t * np.sin(gam)
+        x[:, 3:] = gam, chi, V
+        clearance = 25.0
+        hits = set(near_misses(tuple((pv, 0.0) for pv in pvs), x, t, clearance))
+        lam = np.linspace(0.0, 1.0, 21)
+        ts = (t[:-1, None] + lam * np.diff(t)[:, None]).ravel()
+        ps = (x[:-1, None, :3] + lam[:, None] * np.diff(x[:, :3], axis=0)[:, None]).reshape(-1, 3)
+        v_N = V * np.array([np.cos(gam) * np.cos(chi), np.cos(gam) * np.sin(chi), np.sin(gam)])
+        for pv in pvs:
+            # chord samples at their own times; the ray in the PV's frame, out to 100 km
+            near = np.any(pv.distance_lower_bound_m(ps - ts[:, None] * pv.velocity) <= clearance)
+            s = np.geomspace(1.0, 1e5, 400)
+            ray = x[-1, :3] + s[:, None] * (v_N - pv.velocity)
+            near |= np.any(pv.distance_lower_bound_m(ray, t[-1]) <= clearance)
+            if near:
+                checked += 1
+                assert pv.name in hits, pv.name
+    assert checked >= 40  # the scenes do come near PVs (53 of 1600 here)
