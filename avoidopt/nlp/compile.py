@@ -11,6 +11,7 @@ gradient, the sparse constraint Jacobian and the lower triangle of the Lagrangia
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -41,6 +42,9 @@ _KINDS = [
     (EXPR.Expr_ifExpression, "if"),
     (EXPR.MaxExpression, "max"),
     (EXPR.MinExpression, "min"),
+    (EXPR.InequalityExpression, "le"),
+    (EXPR.RangedExpression, "range"),
+    (EXPR.EqualityExpression, "eq"),
     (NamedExpressionData, "named"),
 ]
 
@@ -154,6 +158,12 @@ class Recorder:
             if name not in UNARY:
                 raise CompileError(f"unsupported function {name!r} in expression")
             return self.emit("unary", (refs[0],), name)
+        if kind == "le":
+            return self.emit("lt" if node.strict else "le", tuple(refs))
+        if kind == "range":  # lo <= body <= up, each side strict or not
+            lo_ok = self.emit("lt" if node.strict[0] else "le", (refs[0], refs[1]))
+            up_ok = self.emit("lt" if node.strict[1] else "le", (refs[1], refs[2]))
+            return self.emit("mul", (lo_ok, up_ok))
         if kind in ("max", "min"):
             out = refs[0]
             for r in refs[1:]:
@@ -310,33 +320,94 @@ class CompiledNLP:
         return np.asarray(lbg).ravel(), np.asarray(ubg).ravel()
 
 
-def compile_model(model: pyo.ConcreteModel) -> CompiledNLP:
+def compile_model(model: pyo.ConcreteModel, feasibility: bool = False) -> CompiledNLP:
     """Compile the active objective and constraints of ``model``.
 
+    Args:
+        model: A Pyomo model (or block) with one active objective.
+        feasibility: Accept a model without an active objective (minimise 0).
+
     Raises:
-        CompileError: For an unsupported expression, no or several active objectives.
+        CompileError: For an unsupported expression (naming the component it is in), no or
+            several active objectives, or a component that has no smooth form (integer
+            variables, SOS constraints, logical constraints, an undiscretised derivative).
     """
     t0 = time.perf_counter()
+    refuse_nonsmooth(model)
     tape = Recorder()
     objectives = list(model.component_data_objects(pyo.Objective, active=True))
-    if len(objectives) != 1:
-        raise CompileError(f"model must have exactly one active objective, has {len(objectives)}")
-    obj = objectives[0]
-    sense = 1.0 if obj.sense == pyo.minimize else -1.0
-    f_ref = tape.ref(obj.expr)
+    if len(objectives) > 1 or (not objectives and not feasibility):
+        names = ", ".join(o.name for o in objectives[:3])
+        raise CompileError(f"model {model.name} must have exactly one active objective, has "
+                           f"{len(objectives)}{': ' + names if names else ''}")
+    obj = objectives[0] if objectives else None
+    sense = 1.0 if obj is None or obj.sense == pyo.minimize else -1.0
+    f_ref = _named(obj, tape.ref, obj.expr) if obj is not None else tape.const(0.0)
     cons, bodies, lows, ups = [], [], [], []
     for con in model.component_data_objects(pyo.Constraint, active=True):
         body, lo, up = con.body, con.lower, con.upper
+        if _unbounded(lo) and _unbounded(up):
+            continue  # -inf <= body <= inf constrains nothing
         tape.keep.extend((body, lo, up))
         cons.append(con)
-        bodies.append(tape.ref(body))
-        lows.append(tape.const(-math.inf) if lo is None else tape.ref(lo))
-        ups.append(tape.const(math.inf) if up is None else tape.ref(up))
+        bodies.append(_named(con, tape.ref, body))
+        lows.append(tape.const(-math.inf) if lo is None else _named(con, tape.ref, lo))
+        ups.append(tape.const(math.inf) if up is None else _named(con, tape.ref, up))
+    discrete = [v for v in tape.vars if not v.is_continuous()]
+    if discrete:
+        raise CompileError(f"{discrete[0].name} is a {discrete[0].domain} variable "
+                           f"({len(discrete)} discrete in all): Ipopt solves continuous "
+                           "models only (relax it, or use a MIP/MINLP solver)")
     nlp = from_tape(tape.tape([f_ref, *bodies, *lows, *ups]), tape.vars, tape.params, cons,
                     obj, sense)
     nlp.read_scaling(model)
     nlp.compile_s = time.perf_counter() - t0
     return nlp
+
+
+def _unbounded(bound: Any) -> bool:
+    """Whether a constraint bound is absent or a constant infinity."""
+    if bound is None:
+        return True
+    if type(bound) in native_numeric_types or bound.is_constant():
+        return math.isinf(float(pyo.value(bound)))
+    return False
+
+
+def _named(component: Any, ref: Any, expr: Any) -> int:
+    """``ref(expr)``, a :class:`CompileError` naming ``component`` if it cannot be recorded."""
+    try:
+        return ref(expr)
+    except CompileError as exc:
+        raise CompileError(f"{component.name}: {exc}") from None
+
+
+def refuse_nonsmooth(model: pyo.Block) -> None:
+    """Raise :class:`CompileError` for an active component Ipopt cannot solve.
+
+    SOS and logical constraints, disjunctions (``pyomo.gdp``) and derivatives that were
+    never discretised (``pyomo.dae``) have no smooth form an NLP could carry; solving
+    without them would silently answer another problem.
+    """
+    ctypes: list[tuple[Any, str]] = [
+        (pyo.SOSConstraint, "an SOS constraint: Ipopt has no SOS; use a MIP solver"),
+        (pyo.LogicalConstraint, "a logical constraint: transform it (core.logical_to_linear) "
+         "and use a MIP solver"),
+    ]
+    if "pyomo.gdp" in sys.modules:
+        from pyomo.gdp import Disjunct, Disjunction  # loaded already: the model uses it
+
+        reason = "a disjunction: transform it (gdp.bigm or gdp.hull) and use a MIP solver"
+        ctypes += [(Disjunction, reason), (Disjunct, reason)]
+    if "pyomo.dae" in sys.modules:
+        from pyomo.dae import DerivativeVar  # loaded already: the model uses it
+
+        ctypes.append((DerivativeVar, "a derivative that was not discretised: apply "
+                       "TransformationFactory('dae.collocation') or 'dae.finite_difference' "
+                       "first"))
+    for ctype, reason in ctypes:
+        for component in model.component_objects(ctype, active=True, descend_into=True):
+            raise CompileError(f"{component.name} is {reason}")
 
 
 def from_tape(tape: Tape, variables: list[VarData], params: list[Any],

@@ -15,7 +15,8 @@ from dataclasses import dataclass, fields, replace
 import casadi as ca
 import numpy as np
 
-KIND_CODES = ("lin", "mul", "div", "pow", "abs", "unary", "if", "max", "min")
+KIND_CODES = ("lin", "mul", "div", "pow", "abs", "unary", "if", "max", "min", "le", "lt",
+              "eq")
 """Operation kinds, by their code in :attr:`Tape.kind`."""
 LIN = KIND_CODES.index("lin")
 
@@ -27,7 +28,8 @@ UNARY = {
 }
 """Unary functions, by their code in :attr:`Tape.function` (the order of this dict)."""
 BINARY = {"mul": ca.times, "div": ca.rdivide, "pow": ca.power, "max": ca.fmax,
-          "min": ca.fmin}
+          "min": ca.fmin, "le": ca.le, "lt": ca.lt, "eq": ca.eq}
+"""Binary operations; the comparisons (in an ``Expr_if`` condition) are 1 or 0."""
 
 
 @dataclass(frozen=True)
