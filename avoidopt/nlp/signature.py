@@ -6,7 +6,7 @@ changes the NLP, and solving the old one would silently ignore it. :func:`signat
 records the identity of every active objective, constraint and named expression and of
 their expressions, and the fixed variables; :func:`changes` says in words what differs.
 (Parameter values and variable bounds are read at every solve: changing them needs no
-recompilation.) It costs about 1 ms per 1,000 rows.
+recompilation.) It costs about 1 ms per 1,000 rows and variables.
 """
 
 from __future__ import annotations
@@ -19,30 +19,43 @@ import pyomo.environ as pyo
 
 @dataclass(frozen=True)
 class Signature:
-    """A model's structure: its components and their expressions, keyed by name.
+    """A model's structure: its components and their expressions.
 
-    The objects themselves are held (compared by identity), so that a replaced
-    expression cannot be mistaken for a freed one whose ``id`` was reused.
+    Keyed by ``id``; the objects themselves are held (first in each entry), so that no id
+    is reused while the signature lives and a replaced expression cannot be mistaken for
+    a freed one. Names are looked up only to report a change.
     """
 
-    objectives: dict[str, tuple[Any, ...]]
-    constraints: dict[str, tuple[Any, ...]]
-    expressions: dict[str, tuple[Any, ...]]
+    objectives: dict[int, tuple[Any, ...]]
+    constraints: dict[int, tuple[Any, ...]]
+    expressions: dict[int, tuple[Any, ...]]
     variables: int
-    fixed: frozenset[str]
+    fixed: dict[int, Any]
 
 
 def signature(model: pyo.ConcreteModel) -> Signature:
     """The structure of ``model`` now."""
-    objectives = {o.name: (o, o.expr, int(o.sense))
+    objectives = {id(o): (o, o.expr, int(o.sense))
                   for o in model.component_data_objects(pyo.Objective, active=True)}
-    constraints = {c.name: (c, c.expr)
+    constraints = {id(c): (c, _expression(c))
                    for c in model.component_data_objects(pyo.Constraint, active=True)}
-    expressions = {e.name: (e, e.expr)
+    expressions = {id(e): (e, e.expr)
                    for e in model.component_data_objects(pyo.Expression, active=True)}
     variables = list(model.component_data_objects(pyo.Var))
     return Signature(objectives, constraints, expressions, len(variables),
-                     frozenset(v.name for v in variables if v.fixed))
+                     {id(v): v for v in variables if v.fixed})
+
+
+def _expression(con: Any) -> Any:
+    """A constraint's expression (``None`` for a row of a compiled matrix block).
+
+    Rows of a ``pyomo.repn.beta.matrix`` block have no expression object; they are
+    compared by identity only.
+    """
+    try:
+        return con.expr
+    except AttributeError:
+        return None
 
 
 def _names(names: list[str], limit: int = 3) -> str:
@@ -64,10 +77,13 @@ def changes(old: Signature, new: Signature) -> list[str]:
     for label, a, b in (("objective", old.objectives, new.objectives),
                         ("constraint", old.constraints, new.constraints),
                         ("expression", old.expressions, new.expressions)):
-        added = [n for n in b if n not in a]
-        removed = [n for n in a if n not in b]
-        changed = [n for n in b if n in a
-                   and any(x is not y for x, y in zip(a[n], b[n], strict=True))]
+        if a.keys() == b.keys() and all(
+                x is y for k in b for x, y in zip(a[k], b[k], strict=True)):
+            continue
+        added = [b[k][0].name for k in b if k not in a]
+        removed = [a[k][0].name for k in a if k not in b]
+        changed = [b[k][0].name for k in b if k in a
+                   and any(x is not y for x, y in zip(a[k], b[k], strict=True))]
         if added:
             out.append(f"added {label} {_names(added)}")
         if removed:
@@ -76,10 +92,11 @@ def changes(old: Signature, new: Signature) -> list[str]:
             out.append(f"changed {label} {_names(changed)}")
     if new.variables != old.variables:
         out.append(f"{new.variables - old.variables:+d} variables")
-    if new.fixed != old.fixed:
-        now, before = new.fixed - old.fixed, old.fixed - new.fixed
+    if new.fixed.keys() != old.fixed.keys():
+        now = [v.name for k, v in new.fixed.items() if k not in old.fixed]
+        before = [v.name for k, v in old.fixed.items() if k not in new.fixed]
         if now:
-            out.append(f"fixed {_names(list(now))}")
+            out.append(f"fixed {_names(now)}")
         if before:
-            out.append(f"freed {_names(list(before))}")
+            out.append(f"freed {_names(before)}")
     return out
