@@ -4,8 +4,10 @@ Direct multiple shooting over a 3-DOF point-mass model, prohibited volumes handl
 dual variables in their polar sets, a terminal ray condition for infinite-horizon safety,
 Ipopt through cyipopt.
 
-The heavy parts (Pyomo, CasADi, cyipopt) are imported on first use, so that the command
-line answers bad input at once.
+The heavy parts (Pyomo's modelling layer, CasADi, cyipopt) are imported on first use, so
+that the command line answers bad input at once. Importing avoidopt registers its compiler
+as a Pyomo solver, ``pyo.SolverFactory("avoidopt")`` (:mod:`avoidopt.pyomo_solver`; this
+loads ``pyomo.opt`` only, about 50 ms).
 """
 
 from __future__ import annotations
@@ -34,3 +36,13 @@ def __getattr__(name: str) -> Any:
 
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'avoidopt' has no attribute {name!r}")
+
+
+def _register_pyomo_solver() -> None:
+    """Make ``pyo.SolverFactory("avoidopt")`` available."""
+    from avoidopt.pyomo_solver import register
+
+    register()
+
+
+_register_pyomo_solver()

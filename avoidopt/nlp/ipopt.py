@@ -150,6 +150,7 @@ def solve_nlp(
     mult_x_L: np.ndarray | None = None,
     mult_x_U: np.ndarray | None = None,
     option_source: str = "<options>",
+    defaults: dict[str, str | int | float] | None = None,
 ) -> IpoptResult:
     """Solve the compiled NLP with the current Pyomo parameter values.
 
@@ -161,6 +162,7 @@ def solve_nlp(
         mult_x_L: Initial lower-bound multipliers.
         mult_x_U: Initial upper-bound multipliers.
         option_source: File named in errors about bad options.
+        defaults: Options under ``options`` (default :data:`DEFAULT_OPTIONS`).
 
     Raises:
         InputError: For an Ipopt option it rejects.
@@ -176,7 +178,7 @@ def solve_nlp(
         lb=np.clip(lbx, -_INF, _INF), ub=np.clip(ubx, -_INF, _INF),
         cl=np.clip(lbg, -_INF, _INF), cu=np.clip(ubg, -_INF, _INF),
     )
-    merged = {**DEFAULT_OPTIONS, **(options or {})}
+    merged = {**(DEFAULT_OPTIONS if defaults is None else defaults), **(options or {})}
     if nlp.x_scaling is not None and "nlp_scaling_method" not in (options or {}):
         # the model's scaling_factor suffix, as Pyomo's own Ipopt interface would pass it
         problem.set_problem_scaling(obj_scaling=nlp.obj_scaling, x_scaling=nlp.x_scaling,
