@@ -169,6 +169,10 @@ def bench(
     scaling: Annotated[bool, typer.Option("--scaling",
                                           help="Run the scaling tables (reachable PVs, N, "
                                                "total PVs) instead.")] = False,
+    pyomo: Annotated[bool, typer.Option("--pyomo",
+                                        help="Benchmark SolverFactory('avoidopt') on a "
+                                             "generic Pyomo model (1,000 and 10,000 "
+                                             "constraints) instead.")] = False,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
@@ -180,6 +184,17 @@ def bench(
         if ipopt not in ("both", "current"):
             raise InputError([InputProblem("<command line>", "--ipopt",
                                            f"must be both or current, got {ipopt!r}")])
+        if pyomo:
+            from avoidopt.experiments.pyomo_bench import pyomo_report
+
+            rows = pyomo_report(repeat=repeat)
+            if as_json:
+                print(json.dumps({"pyomo": rows}, indent=1))
+            else:
+                render.print_wide(out, render.rows_table(
+                    f"SolverFactory('avoidopt'): compile, solve, re-solve (median of {repeat}; "
+                    "baseline: Pyomo's NL writer)", rows))
+            return EXIT_OK
         if scaling:
             tables = scaling_report(repeat)
             if as_json:
