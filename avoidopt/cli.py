@@ -384,7 +384,7 @@ def batch(
         info = {"campaign": campaign.label, "cases": summary.total, "skipped": summary.skipped,
                 "ran": summary.ran, "rows": len(summary.rows), "statuses": statuses,
                 "certificate_passed": passed, "wall_s": summary.wall_s,
-                "cases_per_s": summary.throughput, "workers": workers,
+                "cases_per_s": summary.throughput, "workers": summary.workers,
                 "scheduler": scheduler, "results": str(summary.results)}
         groups = summarise(summary.rows, list(campaign.spec.grid)) if summary_table else None
         if groups is not None:

@@ -63,3 +63,11 @@ class CompileError(AvoidoptError):
 
 class ModelChangedError(AvoidoptError):
     """A change to a compiled problem's Pyomo model that avoidopt cannot carry out."""
+
+
+class CampaignError(AvoidoptError):
+    """A campaign run that cannot go on.
+
+    No scheduler or worker answered, or its first cases all failed the same way (the rest
+    would too).
+    """

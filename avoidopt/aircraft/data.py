@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -84,31 +85,38 @@ def builtin_aircraft_ids() -> list[str]:
     return sorted(p.stem for p in data_dir("models").glob("*.yaml"))
 
 
-def load_aircraft(ref: str, base_dir: Path | None = None) -> AircraftData:
-    """Load an aircraft by built-in id (``b767-300``) or by path to a YAML file.
+def load_aircraft(ref: str | dict[str, Any],
+                  base_dir: Path | None = None) -> AircraftData:
+    """Load an aircraft by built-in id (``b767-300``), by path to a YAML file, or from data.
 
     Args:
-        ref: Built-in id, or a file path (relative paths are taken from ``base_dir``).
+        ref: Built-in id, a file path (relative paths are taken from ``base_dir``), or the
+            aircraft data itself (a mapping, as an aircraft YAML file holds it).
         base_dir: Folder that relative file paths are resolved against.
 
     Raises:
         AircraftError: Unknown id, unreadable file or invalid data.
     """
-    path = data_dir("models") / f"{ref}.yaml"
-    if not path.is_file():
-        candidate = Path(ref)
-        if not candidate.is_absolute() and base_dir is not None:
-            candidate = base_dir / candidate
-        if not (candidate.suffix in (".yaml", ".yml") and candidate.is_file()):
-            known = ", ".join(builtin_aircraft_ids())
-            raise AircraftError(
-                [Problem(str(ref), "", f"unknown aircraft {ref!r} (built-in: {known})")]
-            )
-        path = candidate
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as exc:
-        raise AircraftError([Problem(str(path), "", f"cannot read aircraft file: {exc}")]) from exc
+    if isinstance(ref, dict):
+        raw: Any = ref
+        path = Path("<aircraft data>")
+    else:
+        path = data_dir("models") / f"{ref}.yaml"
+        if not path.is_file():
+            candidate = Path(ref)
+            if not candidate.is_absolute() and base_dir is not None:
+                candidate = base_dir / candidate
+            if not (candidate.suffix in (".yaml", ".yml") and candidate.is_file()):
+                known = ", ".join(builtin_aircraft_ids())
+                raise AircraftError(
+                    [Problem(str(ref), "", f"unknown aircraft {ref!r} (built-in: {known})")]
+                )
+            path = candidate
+        try:
+            raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except (OSError, yaml.YAMLError) as exc:
+            raise AircraftError([Problem(str(path), "", f"cannot read aircraft file: {exc}")]
+                                ) from exc
     try:
         return AircraftData.model_validate(raw)
     except ValidationError as exc:

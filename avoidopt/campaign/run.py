@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from avoidopt.campaign.spec import Campaign, changes_for
-from avoidopt.errors import AvoidoptError, Problem, ScenarioError
+from avoidopt.errors import AvoidoptError, CampaignError, Problem, ScenarioError
 from avoidopt.records.io import write_json, write_parquet
 
 _BASES: dict[str, Any] = {}
@@ -79,26 +80,53 @@ def episode_row(scenario: Any) -> dict[str, Any]:
             "certificate_passed": bool(check_episode(rec)["passed"])}
 
 
-def run_case(base_path: str, params: dict[str, Any], index: int, key: str,
+@dataclass(frozen=True)
+class Base:
+    """A campaign's base scenario as tasks carry it: data with every file inlined.
+
+    Workers of a cluster share no files with the client, so a task never holds a path
+    (:func:`avoidopt.scenario.portable`).
+
+    Attributes:
+        data: The validated scenario, aircraft and GeoJSON footprints inlined.
+        source: The file it came from (named in problems, never read).
+        label: Its name.
+    """
+
+    data: dict[str, Any]
+    source: str
+    label: str
+
+    @classmethod
+    def load(cls, path: str) -> Base:
+        """Read and validate the base scenario at ``path`` (or a built-in name)."""
+        from avoidopt.scenario import load_scenario, portable
+
+        sc = load_scenario(path)
+        return cls(portable(sc), sc.source, sc.label)
+
+
+def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
              mode: str = "solve") -> dict[str, Any]:
-    """Run one case in this process; never raises (failures are the row's status)."""
+    """Run one case in this process; never raises (failures are the row's status).
+
+    ``base`` is a :class:`Base`, or a path (read in this process, once).
+    """
     # imported in the worker, on first use: the driver process needs none of them
     from avoidopt.ocp import resolve
     from avoidopt.problem import AvoidanceProblem
     from avoidopt.records import build_record
-    from avoidopt.scenario import load_scenario, validate_scenario
+    from avoidopt.scenario import validate_scenario
 
     t = time.perf_counter()
     row: dict[str, Any] = {"case": index, "key": key,
                            **{f"param:{k}": _encode(v) for k, v in params.items()}}
     try:
-        if base_path not in _BASES:
-            _BASES[base_path] = load_scenario(base_path)
-        base = _BASES[base_path]
-        data = changes_for(params, base.model_dump(mode="json", exclude_none=True))
-        src = Path(base.source)
-        sc = validate_scenario(data, base.source, src.parent if src.is_file() else None,
-                               base.label)
+        if isinstance(base, str):
+            if base not in _BASES:
+                _BASES[base] = Base.load(base)
+            base = _BASES[base]
+        sc = validate_scenario(changes_for(params, base.data), base.source, None, base.label)
         if mode == "simulate":
             row.update(episode_row(sc))
             row["wall_s"] = time.perf_counter() - t
@@ -146,6 +174,8 @@ class Summary:
     wall_s: float
     rows: list[dict[str, Any]]
     results: Path
+    workers: int = 1
+    """Worker processes that ran the cases (a cluster's, as its scheduler counts them)."""
 
     @property
     def throughput(self) -> float:
@@ -205,26 +235,73 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
         if progress is not None:
             progress(row)
 
-    args = [(campaign.base_path, c.params, c.index, c.key, campaign.spec.mode) for c in todo]
+    base = Base.load(campaign.base_path)  # a bad base scenario stops here, before any task
+    args = [(c.params, c.index, c.key, campaign.spec.mode) for c in todo]
+    streak = FailFast(parts, min(FAIL_FAST, len(args)))
     if scheduler is not None:
-        _run_dask(args, workers, scheduler, finish)
+        used = _run_dask(base, args, workers, scheduler, finish, streak)
     elif workers <= 1:
+        used = 1
         for a in args:
-            finish(run_case(*a))
+            row = run_case(base, *a)
+            finish(row)
+            streak.check(row)
     else:
+        used = workers
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(run_case, *a) for a in args]
-            for fut in as_completed(futures):
-                finish(fut.result())
+            futures = [pool.submit(run_case, base, *a) for a in args]
+            try:
+                for fut in as_completed(futures):
+                    row = fut.result()
+                    finish(row)
+                    streak.check(row)
+            except CampaignError:
+                for f in futures:
+                    f.cancel()
+                raise
     wall = time.perf_counter() - t
     rows = _gather(outdir)
     return Summary(len(campaign.cases), skipped, len(todo), wall, rows,
-                   outdir / "results.parquet")
+                   outdir / "results.parquet", used)
 
 
-def _run_dask(args: list[tuple], workers: int, scheduler: str,
-              finish: Callable[[dict[str, Any]], None]) -> None:
-    """Cases as Dask tasks, on a ``LocalCluster`` (``local``) or a running scheduler."""
+FAIL_FAST = 3
+"""A run stops when its first this many finished cases all failed the same way."""
+
+
+class FailFast:
+    """Stops a run whose first cases all fail with one message (numbers aside).
+
+    Their rows are removed again, so that a run after the fix does not skip them.
+    """
+
+    def __init__(self, parts: Path, first: int) -> None:
+        self.parts, self.first = parts, first
+        self.seen: list[dict[str, Any]] = []
+
+    def check(self, row: dict[str, Any]) -> None:
+        """Take a finished row; raise :class:`CampaignError` when the streak is complete."""
+        if self.first < 1 or len(self.seen) >= self.first:
+            return
+        self.seen.append(row)
+        if len(self.seen) < self.first:
+            return
+        failed = all(r["status"] in ("input_error", "error") for r in self.seen)
+        messages = {re.sub(r"[-+]?\d[\d.e+-]*", "#", str(r.get("message"))) for r in self.seen}
+        if failed and len(messages) == 1:
+            for r in self.seen:
+                (self.parts / f"{r['key']}.parquet").unlink(missing_ok=True)
+            raise CampaignError(f"stopped: the first {self.first} cases all failed the same "
+                                 f"way ({self.seen[0]['status']}): {self.seen[0]['message']}")
+
+
+def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
+              finish: Callable[[dict[str, Any]], None], streak: FailFast) -> int:
+    """Cases as Dask tasks, on a ``LocalCluster`` (``local``) or a running scheduler.
+
+    The base scenario goes to every worker once (scattered); returns the number of
+    workers the scheduler had when the tasks were submitted.
+    """
     from dask.distributed import Client, LocalCluster
     from dask.distributed import as_completed as dask_completed
 
@@ -234,12 +311,33 @@ def _run_dask(args: list[tuple], workers: int, scheduler: str,
                                dashboard_address=None)
         client = Client(cluster)
     else:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=WORKER_WAIT_S)
+        except OSError as exc:
+            raise CampaignError(f"cannot reach Dask scheduler {scheduler}: {exc}") from None
     try:
-        futures = [client.submit(run_case, *a, pure=False) for a in args]
-        for fut in dask_completed(futures):
-            finish(fut.result())
+        try:
+            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+        except TimeoutError:
+            raise CampaignError(f"no worker joined Dask scheduler {scheduler} in "
+                                 f"{WORKER_WAIT_S:.0f} s") from None
+        count = len(client.scheduler_info()["workers"])
+        shared = client.scatter(base, broadcast=True)
+        futures = [client.submit(run_case, shared, *a, pure=False) for a in args]
+        try:
+            for fut in dask_completed(futures):
+                row = fut.result()
+                finish(row)
+                streak.check(row)
+        except CampaignError:
+            client.cancel(futures)
+            raise
+        return count
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+WORKER_WAIT_S = 60.0
+"""How long a run waits for a scheduler to answer and for its first worker."""

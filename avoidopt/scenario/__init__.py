@@ -3,6 +3,7 @@
 from avoidopt.scenario.loader import (
     load_scenario,
     parse_scenario,
+    portable,
     resolve_path,
     scenario_hash,
     scenario_with,
@@ -14,6 +15,7 @@ __all__ = [
     "Scenario",
     "load_scenario",
     "parse_scenario",
+    "portable",
     "resolve_path",
     "scenario_hash",
     "scenario_with",

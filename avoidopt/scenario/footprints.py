@@ -110,7 +110,8 @@ def _prisms(spec: FootprintImport, where: str, file: str, base_dir: Path | None,
     if not path.is_absolute() and base_dir is not None:
         path = base_dir / path
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = spec.geojson if spec.geojson is not None else json.loads(
+            path.read_text(encoding="utf-8"))
     except OSError as exc:
         return [], [Problem(file, f"{where}.file", f"cannot read {path}: {exc.strerror}")], []
     except ValueError as exc:

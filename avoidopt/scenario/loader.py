@@ -198,7 +198,8 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
         scenario = None
     aircraft: AircraftData | None = None
     try:
-        aircraft = load_aircraft(str(data.get("aircraft", "b767-300")), base_dir)
+        ref = data.get("aircraft", "b767-300")
+        aircraft = load_aircraft(ref if isinstance(ref, dict) else str(ref), base_dir)
     except AircraftError as exc:
         problems += [Problem(file, "aircraft", p.message if not p.path else str(p),
                              _line_for(lines, ("aircraft",))) for p in exc.problems]
@@ -255,6 +256,31 @@ def _target_problems(data: dict, file: str, lines: Mapping,
         return []
     keys = ("simulation", "pilot", "target")
     return [Problem(file, format_path(keys), f"no PV named {target!r}", _line_for(lines, keys))]
+
+
+def portable(scenario: Scenario) -> dict[str, Any]:
+    """The scenario as data that validates anywhere: every file it references inlined.
+
+    A Dask worker on another machine shares no files with the client: the aircraft model
+    is carried as data and each footprint import's GeoJSON as ``geojson``, so that
+    ``validate_scenario(portable(sc), sc.source)`` gives the same scenario with no file
+    read. (``init``, a previous ``result.json``, stays a path: campaigns do not read it.)
+    """
+    data = scenario.model_dump(mode="json", exclude_none=True)
+    data["aircraft"] = scenario.aircraft_data.model_dump(mode="json")
+    src = Path(scenario.source)
+    base_dir = src.parent if src.is_file() else None
+    for i, imp in enumerate(data.get("footprints", [])):
+        if "geojson" in imp:
+            continue
+        path = Path(imp["file"])
+        path = base_dir / path if not path.is_absolute() and base_dir is not None else path
+        try:
+            imp["geojson"] = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ScenarioError([Problem(scenario.source, f"footprints[{i}].file",
+                                         f"cannot read {path}: {exc}")]) from None
+    return data
 
 
 def scenario_hash(scenario: Scenario) -> str:

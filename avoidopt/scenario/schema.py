@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
@@ -378,7 +378,10 @@ class FootprintImport(Frozen):
 
     file: str
     """GeoJSON file (FeatureCollection of Polygon / MultiPolygon features), relative to the
-    scenario."""
+    scenario; its stem names the PVs whose feature has no name."""
+    geojson: dict[str, Any] | None = None
+    """The FeatureCollection itself: when given, ``file`` is not read, only named (a
+    scenario made portable carries its footprints this way)."""
     height_property: str = "height"
     """Feature property holding the building height (m)."""
     base_property: str | None = None
@@ -555,8 +558,9 @@ class Scenario(Frozen):
     """Scenario name; default the file stem."""
     description: str = ""
     """Free text."""
-    aircraft: str = "b767-300"
-    """Built-in aircraft id or path to an aircraft YAML file (relative to the scenario)."""
+    aircraft: str | dict[str, Any] = "b767-300"
+    """Built-in aircraft id, path to an aircraft YAML file (relative to the scenario), or
+    the aircraft data itself (a mapping, as the file would hold it)."""
     initial_state: InitialState
     """State x(t0)."""
     initial_input: InitialInput = Field(default_factory=InitialInput)

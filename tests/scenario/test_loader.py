@@ -5,8 +5,14 @@ import pytest
 
 from avoidopt.errors import ScenarioError
 from avoidopt.ocp import resolve
-from avoidopt.scenario import load_scenario, parse_scenario, scenario_hash
-from tests.conftest import SCENARIOS
+from avoidopt.scenario import (
+    load_scenario,
+    parse_scenario,
+    portable,
+    scenario_hash,
+    validate_scenario,
+)
+from tests.conftest import ROOT, SCENARIOS
 
 GOOD = textwrap.dedent("""\
     initial_state:
@@ -164,3 +170,18 @@ def test_readme_example_scenario_is_valid():
     assert "l-block" in {pv.name for pv in sc.pvs}
     assert {pv.kind for pv in sc.pvs} >= {"hemisphere", "box", "cylinder", "finite_cylinder",
                                            "ball", "ellipsoid", "polytope", "prism"}
+
+
+def test_portable_scenario_validates_with_no_file_and_is_the_same(tmp_path, monkeypatch):
+    sc = load_scenario(ROOT / "scenarios" / "city-block.yaml")
+    data = portable(sc)
+    assert isinstance(data["aircraft"], dict) and "features" in data["footprints"][0]["geojson"]
+    monkeypatch.chdir(tmp_path)
+    again = validate_scenario(data, sc.source, None, sc.label)
+    assert [pv.name for pv in again.pvs] == [pv.name for pv in sc.pvs]
+    assert all(np.array_equal(a.center, b.center) for a, b in zip(again.pvs, sc.pvs, strict=True))
+    assert again.aircraft_data == sc.aircraft_data
+    bad = {**data, "aircraft": {**data["aircraft"], "mass_kg": "heavy"}}
+    with pytest.raises(ScenarioError) as exc:
+        validate_scenario(bad, "inline.yaml")
+    assert any(p.path == "aircraft" and "mass_kg" in p.message for p in exc.value.problems)
