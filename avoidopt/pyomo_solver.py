@@ -1,9 +1,9 @@
 """avoidopt's compiler as a Pyomo solver: ``pyo.SolverFactory('avoidopt')``.
 
 Any continuous Pyomo model (LP, QP, NLP; blocks, ``Expression``, mutable ``Param``, fixed
-variables, a ``pyomo.dae`` model after discretisation) is compiled to CasADi derivatives
-(:mod:`avoidopt.nlp.compile`) and solved by Ipopt through cyipopt: no ASL library, no
-``ipopt`` executable. It follows Pyomo's solver conventions::
+variables, a ``pyomo.dae`` model after discretisation, ``pyomo.kernel`` blocks) is
+compiled to CasADi derivatives (:mod:`avoidopt.nlp.compile`) and solved by Ipopt through
+cyipopt: no ASL library, no ``ipopt`` executable. It follows Pyomo's solver conventions::
 
     opt = pyo.SolverFactory("avoidopt")
     results = opt.solve(model, tee=False, options={"tol": 1e-8}, timelimit=10)
@@ -171,9 +171,6 @@ class AvoidoptSolver:
         from avoidopt.nlp import compile_model  # first use: CasADi loads here
         from avoidopt.nlp.signature import changes, signature
 
-        if model.__class__.__module__.startswith("pyomo.core.kernel"):
-            raise ValueError(f"solver 'avoidopt' takes pyomo.environ models; {model.name!r} "
-                             "is a pyomo.kernel block")
         now = signature(model)
         if model is not self._model or changes(self._signature, now):
             self._nlp = compile_model(model, feasibility=True)
@@ -197,7 +194,7 @@ class AvoidoptSolver:
                 accepted, nothing to do.
 
         Raises:
-            ValueError: No model, or a ``pyomo.kernel`` block.
+            ValueError: No model.
             avoidopt.errors.CompileError: A component that has no smooth form (integer
                 variables, SOS, logical constraints, undiscretised derivatives) or an
                 unsupported expression, named.
@@ -223,16 +220,30 @@ class AvoidoptSolver:
         results = _results(model, nlp, result)
         tc = results.solver.termination_condition
         if tc in _SOLUTION_STATUS:  # Ipopt has a point worth loading
-            if load_solutions:
-                if results.solver.status == SolverStatus.warning:
-                    _LOG.warning("Loading a solution with termination condition %s into "
-                                 "model %s: %s", tc, model.name, result.message)
+            kernel = _is_kernel(model)
+            if load_solutions and results.solver.status == SolverStatus.warning:
+                _LOG.warning("Loading a solution with termination condition %s into model "
+                             "%s: %s", tc, model.name, result.message)
+            if load_solutions and not kernel:
                 _load(model, nlp, result)
             else:
-                soln, results._smap = _solution(nlp, result, tc, symbolic_solver_labels)
-                results.solution.insert(soln)
+                soln, smap = _solution(nlp, result, tc, symbolic_solver_labels)
+                if kernel:  # pyomo.kernel reads the map from the solution itself
+                    soln.symbol_map, soln.default_variable_value = smap, None
+                if load_solutions:
+                    model.load_solution(soln)
+                else:
+                    results.solution.insert(soln)
+                    results._smap = smap
         results.solver.wallclock_time = time.perf_counter() - t0
         return results
+
+
+def _is_kernel(model: Any) -> bool:
+    """Whether ``model`` is a ``pyomo.kernel`` block (it loads solutions its own way)."""
+    from pyomo.core.kernel.block import IBlock
+
+    return isinstance(model, IBlock)
 
 
 def _shown(tee: bool) -> Any:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pyomo.environ as pyo
 import pytest
+from pyomo.core.kernel.block import IBlock
 from pyomo.opt import SolverStatus, TerminationCondition
 
 import avoidopt  # noqa: F401 (registers the solver)
@@ -31,13 +32,13 @@ from pyomo.solvers.tests.models.base import all_models  # noqa: E402
 DATA = Path(__file__).parent / "data" / "pyomo_models"
 TC = TerminationCondition
 CONTINUOUS = {"linear", "quadratic_objective", "quadratic_constraint"}
-MODELS = sorted(name for name, cls in all_models().items()
-                if cls.capabilities <= CONTINUOUS and not name.endswith("_kernel"))
+MODELS = sorted(name for name, cls in all_models().items() if cls.capabilities <= CONTINUOUS)
 
 
 def test_every_continuous_pyomo_test_model_is_covered():
-    # the suite this file runs: a Pyomo upgrade that adds a model shows up here
-    assert len(MODELS) >= 21
+    # the suite this file runs (pyomo.environ models and their pyomo.kernel twins): a
+    # Pyomo upgrade that adds a model shows up here
+    assert len(MODELS) >= 40
     assert {"LP_simple", "LP_duals_maximize", "LP_unbounded", "LP_infeasible1",
             "QCP_simple", "QP_simple", "LP_unused_vars", "LP_trivial_constraints"} <= set(MODELS)
 
@@ -58,7 +59,11 @@ def test_pyomo_test_model(name, symbolic):
         assert case.solve_should_fail
         return
     assert tc == TC.optimal and results.solver.status == SolverStatus.ok
-    case.model.solutions.load_from(results, default_variable_value=opt.default_variable_value())
+    if isinstance(case.model, IBlock):  # as Pyomo's writer tests load each kind
+        case.model.load_solution(results.Solution)
+    else:
+        case.model.solutions.load_from(results,
+                                       default_variable_value=opt.default_variable_value())
     ok, message = case.validate_current_solution(suffixes=case.test_suffixes,
                                                  exclude_suffixes={})
     assert ok, message
@@ -215,14 +220,30 @@ def test_an_unsupported_expression_names_its_constraint():
         pyo.SolverFactory("avoidopt").solve(m)
 
 
-def test_kernel_models_and_other_formats_are_refused():
+def test_kernel_blocks_load_and_resolve():
     import pyomo.kernel as pmo
 
     b = pmo.block()
-    b.x = pmo.variable()
-    b.o = pmo.objective(b.x ** 2)
-    with pytest.raises(ValueError, match="pyomo.kernel"):
-        pyo.SolverFactory("avoidopt").solve(b)
+    b.x = pmo.variable(lb=0)
+    b.p = pmo.parameter(2.0)
+    b.e = pmo.expression((b.x - b.p) ** 2)
+    b.o = pmo.objective(b.e)
+    b.c = pmo.constraint(b.x <= 1)
+    b.dual = pmo.suffix(direction=pmo.suffix.IMPORT)
+    opt = pyo.SolverFactory("avoidopt")
+    assert opt.solve(b).solver.termination_condition == TC.optimal
+    # min (x - 2)^2, x <= 1: x = 1, d(obj*)/d(ub) = 2 (x - 2) = -2
+    assert b.x.value == pytest.approx(1, abs=1e-6) and b.dual[b.c] == pytest.approx(-2, abs=1e-5)
+    nlp = opt._nlp
+    b.p.value = 0.5
+    opt.solve(b)
+    assert b.x.value == pytest.approx(0.5, abs=1e-6) and opt._nlp is nlp
+    b.c.ub = 0.3  # a kernel constraint's bound is part of its structure
+    opt.solve(b)
+    assert b.x.value == pytest.approx(0.3, abs=1e-6) and opt._nlp is not nlp
+
+
+def test_other_formats_are_refused():
     # Pyomo's factory logs a constructor's error and returns an unavailable stand-in
     assert not pyo.SolverFactory("avoidopt", solver_io="nl").available(exception_flag=False)
     assert pyo.SolverFactory("avoidopt").available()

@@ -24,6 +24,7 @@ from pyomo.core.base.expression import NamedExpressionData
 from pyomo.core.base.param import ParamData
 from pyomo.core.base.var import VarData
 from pyomo.core.expr.numvalue import native_numeric_types
+from pyomo.core.kernel.parameter import IParameter
 
 from avoidopt.errors import CompileError
 from avoidopt.nlp.tape import KIND_CODES, UNARY, Tape, assemble
@@ -95,12 +96,16 @@ class Recorder:
     def leaf(self, node) -> int:
         """Reference of a variable, parameter or constant leaf."""
         param = (node, self.param_index, self.params, 2)
-        if isinstance(node, VarData):
+        if node.is_variable_type():  # a VarData, or a pyomo.kernel variable
             return self._intern(*param) if node.fixed else self._intern(
                 node, self.var_index, self.vars, 1)
-        if isinstance(node, ParamData) and node.parent_component().mutable:
+        if isinstance(node, ParamData):
+            if node.parent_component().mutable:
+                return self._intern(*param)
+            return self.const(float(pyo.value(node)))
+        if isinstance(node, IParameter):  # a pyomo.kernel parameter: always mutable
             return self._intern(*param)
-        if node.is_constant() or isinstance(node, ParamData):
+        if node.is_constant():
             return self.const(float(pyo.value(node)))
         raise CompileError(f"unsupported leaf {node!r} of type {type(node).__name__}")
 
@@ -126,6 +131,9 @@ class Recorder:
     def _kind_of(self, node) -> str:
         kind = self.dispatch.get(type(node))
         if kind is None:
+            if node.is_named_expression_type():  # also pyomo.kernel's expressions
+                self.dispatch[type(node)] = "named"
+                return "named"
             for base, k in _KINDS:
                 if isinstance(node, base):
                     kind = k

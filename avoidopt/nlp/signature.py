@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import pyomo.environ as pyo
+from pyomo.core.base.constraint import ConstraintData
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,7 @@ def signature(model: pyo.ConcreteModel) -> Signature:
     """The structure of ``model`` now."""
     objectives = {id(o): (o, o.expr, int(o.sense))
                   for o in model.component_data_objects(pyo.Objective, active=True)}
-    constraints = {id(c): (c, _expression(c))
+    constraints = {id(c): (c, *_expression(c))
                    for c in model.component_data_objects(pyo.Constraint, active=True)}
     expressions = {id(e): (e, e.expr)
                    for e in model.component_data_objects(pyo.Expression, active=True)}
@@ -46,16 +47,19 @@ def signature(model: pyo.ConcreteModel) -> Signature:
                      {id(v): v for v in variables if v.fixed})
 
 
-def _expression(con: Any) -> Any:
-    """A constraint's expression (``None`` for a row of a compiled matrix block).
+def _expression(con: Any) -> tuple[Any, ...]:
+    """The objects a constraint's expression is made of, compared by identity.
 
-    Rows of a ``pyomo.repn.beta.matrix`` block have no expression object; they are
-    compared by identity only.
+    ``expr`` for a ``pyomo.environ`` constraint; body and bounds for a ``pyomo.kernel``
+    one (whose ``expr`` is built anew at each call); nothing for a row of a
+    ``pyomo.repn.beta.matrix`` block (compared as the row itself).
     """
-    try:
-        return con.expr
-    except AttributeError:
-        return None
+    if isinstance(con, ConstraintData):
+        try:
+            return (con.expr,)
+        except AttributeError:
+            return ()
+    return (con.body, con.lower, con.upper)
 
 
 def _names(names: list[str], limit: int = 3) -> str:
