@@ -86,6 +86,11 @@ QUIET = {"print_level": 0, "sb": "yes"}
 """The options under the user's: Ipopt's own defaults otherwise (``tol`` 1e-8, monotone
 barrier, ``max_iter`` 3000), as with Pyomo's ``ipopt`` solver, not avoidopt's tuned set."""
 
+NOTHING_TO_DO = frozenset({"warmstart", "keepfiles", "report_timing", "logfile", "solnfile",
+                           "suffixes", "solver_io", "io_options"})
+"""``solve`` keywords of Pyomo's solvers that mean nothing here: the variables' values are
+always the initial point, no file is written, declared IMPORT suffixes are always filled."""
+
 FEASIBILITY_TOL = 1e-6
 """Constraint violation accepted when every variable is fixed (nothing for Ipopt to do)."""
 
@@ -180,7 +185,7 @@ class AvoidoptSolver:
     # ---- solve ----
     def solve(self, model: Any = None, *, tee: bool = False, load_solutions: bool = True,
               options: dict[str, Any] | None = None, timelimit: float | None = None,
-              symbolic_solver_labels: bool = False, **ignored: Any) -> SolverResults:
+              symbolic_solver_labels: bool = False, **other: Any) -> SolverResults:
         """Solve ``model`` (or the instance set with :meth:`set_instance`).
 
         Args:
@@ -190,11 +195,11 @@ class AvoidoptSolver:
             options: Ipopt options for this solve (on top of :attr:`options`).
             timelimit: Wall-clock limit in seconds (Ipopt's ``max_wall_time``).
             symbolic_solver_labels: Label the results by component name.
-            **ignored: Other Pyomo keywords (``warmstart``, ``keepfiles``, ``report_timing``):
-                accepted, nothing to do.
+            **other: Pyomo's other ``solve`` keywords (:data:`NOTHING_TO_DO`): accepted,
+                nothing to do here.
 
         Raises:
-            ValueError: No model.
+            ValueError: No model, or a keyword Pyomo's solvers do not take (a typo).
             avoidopt.errors.CompileError: A component that has no smooth form (integer
                 variables, SOS, logical constraints, undiscretised derivatives) or an
                 unsupported expression, named.
@@ -202,6 +207,10 @@ class AvoidoptSolver:
         """
         from avoidopt.nlp import solve_nlp  # first use: cyipopt loads here
 
+        unknown = sorted(set(other) - NOTHING_TO_DO)
+        if unknown:
+            raise ValueError(f"solver 'avoidopt' passed unrecognized keywords: "
+                             f"{', '.join(unknown)}")
         model = self._model if model is None else model
         if model is None:
             raise ValueError("solve() needs a model, or set_instance(model) first")

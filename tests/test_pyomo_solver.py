@@ -179,6 +179,12 @@ def test_tee_shows_ipopt_log_through_sys_stdout(capsys):
     assert capsys.readouterr().out == ""
 
 
+def test_a_mistyped_keyword_is_refused():
+    with pytest.raises(ValueError, match="unrecognized keywords: tea"):
+        pyo.SolverFactory("avoidopt").solve(_box(), tea=True)
+    pyo.SolverFactory("avoidopt").solve(_box(), warmstart=True, keepfiles=False)
+
+
 def test_a_bad_option_is_refused_by_name():
     with pytest.raises(InputError, match="no_such_option"):
         pyo.SolverFactory("avoidopt").solve(_box(), options={"no_such_option": 1})
