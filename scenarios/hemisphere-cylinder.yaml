@@ -1,5 +1,7 @@
 # Paper Fig. 8: the hemisphere case plus an infinite-height cylinder placed on the projected
-# path (terminal ray) of the hemisphere-only solution, 800 m beyond its final point. The
+# path (terminal ray) of the hemisphere-only solution, 800 m beyond its final point (of the
+# solution with the default cost, airspeed deviations in hm/s: it ends at (2468, 316) m
+# heading 14.6 deg; with them in m/s it ends at (2586, 159) m heading 11.0 deg). The
 # terminal ray condition must now steer the end state so that its straight-line extension
 # passes beside the cylinder.
 name: hemisphere-cylinder
@@ -21,5 +23,5 @@ prohibited_volumes:
     radius_m: 250.0
   - name: mast
     kind: cylinder          # no height_m: infinite height
-    center_xy_m: [3365.0, 378.0]
+    center_xy_m: [3242.0, 518.0]
     radius_m: 150.0

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 import avoidopt
@@ -88,4 +89,8 @@ def test_shift_with_multipliers_reaches_the_same_optimum():
     first = problem.solve()
     dual = problem.solve(x0=first.x[3], u0=first.u[3], init=Shift(first, 1.2, duals=True))
     assert dual.status == "optimal" and dual.init == "shift:3"
-    assert dual.objective == pytest.approx(ref.objective, rel=1e-6)
+    # the same optimum: the same trajectory (to a millimetre), and the same cost to Ipopt's
+    # stopping tolerance (tol 1e-6; the cost is about 0.04, so a relative bound would ask
+    # for more than the solver promises)
+    assert np.abs(np.asarray(dual.x)[:, :3] - np.asarray(ref.x)[:, :3]).max() < 1e-3
+    assert dual.objective == pytest.approx(ref.objective, abs=1e-6)

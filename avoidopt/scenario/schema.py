@@ -152,8 +152,11 @@ class Cost(Frozen):
     """Stage input weights (diagonal, order alpha, mu, throttle)."""
     position_unit_m: Length = 1000.0
     """Length unit of position deviations in the cost (m); the paper uses km."""
-    speed_unit_mps: float = Field(1.0, gt=0.0)
-    """Unit of airspeed deviations in the cost (m/s)."""
+    speed_unit_mps: float = Field(100.0, gt=0.0)
+    """Unit of airspeed deviations in the cost (m/s). The paper states km and rad only;
+    100 m/s beside 1 km lets the plan trade airspeed for height as the paper's Fig. 7
+    climb over the dome does (1 m/s keeps V within 0.1 m/s and skirts its shoulder; 1 km/s
+    makes airspeed free and costs the urban scene 32 iterations instead of 19)."""
 
 
 class Solver(Frozen):

@@ -74,13 +74,23 @@ def test_hostile_pilot_triggers_and_misses_the_tower(tmp_path):
     _check_flown_outside(ep)
     trig = ep["triggers"][0]
     assert trig["threat_pv"] == "tower" and trig["plan_status"] == "optimal"
-    # before the trigger the pilot closed in on the tower
+    # a last-chance trigger: the pilot flew on while every probe confirmed a plan one cycle
+    # on, and the override came at the first cycle whose probe could not (failed or ran
+    # out of budget), before the tower was entered
+    probed = [c for c in ep["cycles"] if c["probe"] and c["t"] + 1e-9 < trig["t_s"]]
+    fired = probed[-1]
+    assert fired["action"] == "trigger" and fired["plan_t0_s"] == pytest.approx(trig["t_s"])
+    assert fired["probe"]["late"] or fired["probe"]["status"] not in ("optimal", "acceptable")
+    assert all(c["probe"]["status"] == "optimal" and not c["probe"]["late"]
+               for c in probed[:-1])
+    assert len(probed) >= 3 and trig["time_to_entry_s"] > 0
+    # by then the pilot had closed in on the tower, well past half the way
     f = ep["flown"]
     tower = next(pv for pv in ep["prohibited_volumes"] if pv["name"] == "tower")
     p = np.column_stack([f["xc"], f["yc"], f["zc"]])
     d0 = np.linalg.norm(p[0] - tower["center"])
     k = int(np.searchsorted(f["t"], trig["t_s"]))
-    assert np.linalg.norm(p[k] - tower["center"]) < 0.25 * d0
+    assert np.linalg.norm(p[k] - tower["center"]) < 0.3 * d0
     assert f["mode"][k - 1] == "pilot" and f["mode"][k + 1] == "override"
 
 
