@@ -286,17 +286,33 @@ def reproduce(
 
 @app.command()
 def plot(
-    record_file: Annotated[Path, typer.Argument(help="A result.json or episode.json.")],
+    record_file: Annotated[Path, typer.Argument(help="A result.json or episode.json, or a "
+                                                     "campaign's results.parquet.")],
     output: Annotated[Path | None, typer.Option("-o", "--output",
                                                 help="Image file (default: figure.png beside "
                                                      "the record).")] = None,
+    by: Annotated[str, typer.Option(help="Campaign figures: the grid field to group "
+                                         "episodes by.")] = "simulation.init",
     debug: Debug = False,
 ) -> None:
-    """Draw the paper-style figure of a result or episode record."""
+    """Draw the paper-style figure of a record, or an encounter campaign's figure."""
 
     def body() -> int:
         from avoidopt.plot import plot_record
 
+        if record_file.suffix == ".parquet":
+            from avoidopt.plot.campaign import plot_campaign
+
+            path = output or record_file.with_name("campaign.png")
+            try:
+                plot_campaign(record_file, path, by)
+            except OSError as exc:
+                raise InputError([InputProblem(str(record_file), "", f"cannot read: {exc}")]
+                                 ) from None
+            except (KeyError, ValueError) as exc:
+                raise InputError([InputProblem(str(record_file), "", str(exc))]) from None
+            out.print(f"wrote {path}", markup=False, highlight=False)
+            return EXIT_OK
         record = _read_record(record_file)
         path = output or record_file.with_name("figure.png")
         try:

@@ -69,6 +69,7 @@ def episode_row(scenario: Any) -> dict[str, Any]:
         c["probe"]["iterations"] for c in cycles if c["probe"] and "iterations" in c["probe"]]
     return {"status": "safe" if rec["safe"] else "unsafe", "safe": bool(rec["safe"]),
             "trigger_time_s": rec["trigger_time_s"], "solves": len(cycles),
+            "deadline_s": rec["deadline_s"],
             "deadline_misses": rec["deadline_misses"], "probe_misses": rec["probe_misses"],
             "solve_s_p50": float(np.percentile(wall, 50)) if wall else None,
             "solve_s_p95": float(np.percentile(wall, 95)) if wall else None,

@@ -44,7 +44,7 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
             lo, hi = wilson(safe, n)
             solves = sum(int(r.get("solves") or 0) for r in rs)
             misses = sum(int(r.get("deadline_misses") or 0) for r in rs)
-            walls = [w for r in rs for w in _cycle_walls(r)]
+            walls = [w for r in rs for w in cycle_walls(r)]
             row.update(cases=n, safe=safe, safe_rate=safe / n, safe_ci95=f"{lo:.3f}-{hi:.3f}",
                        triggered=sum(r.get("trigger_time_s") is not None for r in rs),
                        cycles=solves, deadline_miss_rate=misses / solves if solves else None,
@@ -69,7 +69,7 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
     return out
 
 
-def _cycle_walls(row: dict[str, Any]) -> list[float]:
+def cycle_walls(row: dict[str, Any]) -> list[float]:
     """A row's cycle wall times (s), stored as JSON text in Parquet."""
     value = row.get("cycle_wall_s")
     if isinstance(value, str):

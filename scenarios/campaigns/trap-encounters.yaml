@@ -9,7 +9,7 @@ grid:
   simulation.init: [zero, reference, shift, shift-duals]
   simulation.duration_s: [24.0]
 samples:
-  count: 50
+  count: 200
   seed: 12
   shared: true
   fields:
