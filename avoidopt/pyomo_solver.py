@@ -173,6 +173,7 @@ class AvoidoptSolver:
 
     def _compiled(self, model: Any) -> Any:
         """The compiled NLP of ``model``: the kept one unless its structure changed."""
+        from avoidopt.errors import CompileError
         from avoidopt.nlp import compile_model  # first use: CasADi loads here
         from avoidopt.nlp.signature import changes, signature
 
@@ -180,6 +181,11 @@ class AvoidoptSolver:
         if model is not self._model or changes(self._signature, now):
             self._nlp = compile_model(model, feasibility=True)
             self._model, self._signature = model, now
+        else:  # a domain changed since the compile would be relaxed silently
+            discrete = [v for v in self._nlp.variables if not v.is_continuous()]
+            if discrete:
+                raise CompileError(f"{discrete[0].name} is a {discrete[0].domain} variable: "
+                                   "Ipopt solves continuous models only")
         return self._nlp
 
     # ---- solve ----

@@ -130,6 +130,9 @@ def test_persistent_resolve_reuses_the_compiled_model():
     m.extra.deactivate()
     opt.solve()
     assert m.y.value == pytest.approx(1.0, abs=1e-6)
+    m.y.domain = pyo.Integers  # no structural change, but no longer an NLP
+    with pytest.raises(CompileError, match="y is a Integers variable"):
+        opt.solve()
 
 
 def test_fixed_variables_are_parameters_and_keep_their_values():
