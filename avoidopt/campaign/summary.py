@@ -74,7 +74,7 @@ def cycle_walls(row: dict[str, Any]) -> list[float]:
     value = row.get("cycle_wall_s")
     if isinstance(value, str):
         value = json.loads(value)
-    return [float(w) for w in value or []]
+    return [] if value is None else [float(w) for w in value]  # a list, or pandas' array
 
 
 def _pooled(rows: list[dict[str, Any]], key: str, q: float) -> float | None:

@@ -60,7 +60,8 @@ def campaign_figure(rows: list[dict[str, Any]], field: str = "simulation.init",
         if clear:
             ax_hist.hist(clear, bins=20, histtype="step", color=f"C{k}", label=name)
     ax_safe.set_xticks(range(len(names)), names)
-    ax_safe.set_ylim(min(0.5, ax_safe.get_ylim()[0]), 1.02)
+    lows = [wilson(sum(bool(r.get("safe")) for r in rs), len(rs))[0] for rs in groups.values()]
+    ax_safe.set_ylim(max(0.0, min(lows) - 0.05), 1.02)
     ax_safe.set_ylabel("safe episodes (95 % Wilson interval)")
     ax_safe.set_xlabel(field)
     ax_cdf.set_xscale("log")

@@ -143,6 +143,21 @@ def test_episode_campaign_rows_and_summary(tmp_path):
     assert all(g["cases"] == 1 and g["safe_rate"] == 1.0 for g in groups.values())
     for g in groups.values():
         assert 0.0 < g["cycle_s_p50"] <= g["cycle_s_p95"] <= g["solve_s_max"]
+    # the campaign figure from the same rows: one safe-share point, one CDF and one
+    # clearance histogram per initialisation
+    res = runner.invoke(app, ["plot", str(tmp_path / "out" / "results.parquet")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "out" / "campaign.png").stat().st_size > 10_000
+    from avoidopt.plot.campaign import campaign_figure
+
+    fig = campaign_figure(rows)
+    safe_ax, cdf_ax, hist_ax = fig.axes
+    assert [t.get_text() for t in safe_ax.get_xticklabels()] == ["reference", "shift"]
+    cdfs = [line for line in cdf_ax.get_lines() if len(line.get_xdata()) > 2]
+    assert len(cdfs) == 2 and all(line.get_ydata()[-1] == 1.0 for line in cdfs)
+    assert len(hist_ax.patches) == 2
+    with pytest.raises(ValueError, match="episode rows"):
+        campaign_figure([{"status": "optimal"}])
 
 
 def test_wilson_interval():
