@@ -83,11 +83,14 @@ def solve(
     """Solve one scenario and write OUTDIR/result.json and OUTDIR/trajectory.parquet."""
 
     def body() -> int:
+        from avoidopt.scenario import load_scenario
+
+        sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
         import avoidopt
         from avoidopt.records import build_record, write_result
         from avoidopt.records.guess import NAMED
 
-        problem = avoidopt.compile(scenario)
+        problem = avoidopt.compile(sc)
         _warn(problem.scenario)
         start = init if init is None or init in NAMED else str(Path(init).resolve())
         sol = problem.solve(init=start)
@@ -109,11 +112,12 @@ def validate(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = Fals
     """Load and check a scenario; report what it holds."""
 
     def body() -> int:
-        from avoidopt.ocp import resolve
         from avoidopt.scenario import load_scenario
 
-        sc = load_scenario(scenario)
+        sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
         _warn(sc)
+        from avoidopt.ocp import resolve
+
         data = resolve(sc)
         info = {"scenario": sc.label, "file": sc.source, "aircraft": data.aircraft.id,
                 "N": data.N, "tf_s": data.N * data.dt_s, "integrator": data.integrator,
@@ -135,12 +139,13 @@ def show(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -
     """Build the Pyomo model and summarise it: sizes per block."""
 
     def body() -> int:
+        from avoidopt.scenario import load_scenario
+
+        sc = load_scenario(scenario)  # bad input is answered before Pyomo loads
         import pyomo.environ as pyo
 
         from avoidopt.ocp import build_model, resolve
-        from avoidopt.scenario import load_scenario
 
-        sc = load_scenario(scenario)
         m = build_model(resolve(sc), name=sc.label)
         rows = []
         for kind in (pyo.Var, pyo.Constraint, pyo.Expression, pyo.Param):
@@ -231,10 +236,10 @@ def verify(
     """Re-check a record on its own: clearance, steady flight, dynamics, bounds, rates."""
 
     def body() -> int:
+        label = str(record_file)
+        record = _read_record(record_file)  # read before the verifier (cvxpy) loads
         from avoidopt.verify import certify, check_episode
 
-        label = str(record_file)
-        record = _read_record(record_file)
         episode = record.get("kind") == "episode"
         try:
             cert = (check_episode(record, scenario=scenario) if episode
@@ -298,9 +303,10 @@ def plot(
     """Draw the paper-style figure of a record, or an encounter campaign's figure."""
 
     def body() -> int:
-        from avoidopt.plot import plot_record
-
         if record_file.suffix == ".parquet":
+            if not record_file.is_file():  # answered before matplotlib loads
+                raise InputError([InputProblem(str(record_file), "", "cannot read: no such "
+                                               "file")])
             from avoidopt.plot.campaign import plot_campaign
 
             path = output or record_file.with_name("campaign.png")
@@ -313,7 +319,9 @@ def plot(
                 raise InputError([InputProblem(str(record_file), "", str(exc))]) from None
             out.print(f"wrote {path}", markup=False, highlight=False)
             return EXIT_OK
-        record = _read_record(record_file)
+        record = _read_record(record_file)  # read before matplotlib loads
+        from avoidopt.plot import plot_record
+
         path = output or record_file.with_name("figure.png")
         try:
             plot_record(record, path)
@@ -438,15 +446,18 @@ def simulate(
     def body() -> int:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-        import avoidopt
-        from avoidopt.control import simulate as run_episode
-        from avoidopt.records.episode import build_episode_record, write_episode
+        from avoidopt.scenario import load_scenario
 
         if init is not None and init not in _SIM_INITS:
             raise InputError([InputProblem("<command line>", "--init",
                                            f"must be one of {', '.join(_SIM_INITS)}, "
                                            f"got {init!r}")])
-        problem = avoidopt.compile(scenario)
+        sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
+        import avoidopt
+        from avoidopt.control import simulate as run_episode
+        from avoidopt.records.episode import build_episode_record, write_episode
+
+        problem = avoidopt.compile(sc)
         _warn(problem.scenario)
         duration = problem.scenario.simulation.duration_s
         with Progress(TextColumn("simulating {task.description}"), BarColumn(),

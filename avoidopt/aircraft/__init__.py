@@ -1,8 +1,17 @@
-"""Aircraft: ISA atmosphere, aerodynamics, thrust and the 3-DOF equations of motion."""
+"""Aircraft: ISA atmosphere, aerodynamics, thrust and the 3-DOF equations of motion.
+
+The simulation helpers (``trim``, ``simulate_held``: SciPy's root finder) load on first
+use, so that reading a scenario's aircraft data imports no SciPy.
+"""
+
+from __future__ import annotations
+
+from typing import Any
 
 from avoidopt.aircraft.data import AircraftData, builtin_aircraft_ids, load_aircraft
 from avoidopt.aircraft.dynamics import INPUT_NAMES, INTEGRATORS, STATE_NAMES, f, step
-from avoidopt.aircraft.simulate import simulate_held, trim, trim_level
+
+_SIMULATE = ("simulate_held", "trim", "trim_level")
 
 __all__ = [
     "AircraftData",
@@ -17,3 +26,11 @@ __all__ = [
     "trim",
     "trim_level",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SIMULATE:
+        from avoidopt.aircraft import simulate
+
+        return getattr(simulate, name)
+    raise AttributeError(f"module 'avoidopt.aircraft' has no attribute {name!r}")

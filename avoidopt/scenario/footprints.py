@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from avoidopt.errors import Problem, ShapeError
 from avoidopt.scenario.schema import FootprintImport
@@ -50,6 +49,9 @@ def _polygons(geometry: Any) -> list[list[list[float]]]:
 
 def _convex_footprint(ring: np.ndarray) -> tuple[np.ndarray, bool]:
     """The ring's vertices in hull order, and whether the ring was convex."""
+    # SciPy on first use: reading a scenario imports none of it
+    from scipy.spatial import ConvexHull, QhullError
+
     if len(ring) > 1 and np.allclose(ring[0], ring[-1]):
         ring = ring[:-1]
     if len(ring) < 3:

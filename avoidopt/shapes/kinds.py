@@ -9,8 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.optimize import linprog
-from scipy.spatial import ConvexHull, QhullError
 
 from avoidopt.errors import ShapeError
 from avoidopt.shapes.atoms import HalfspaceAtom, InfNormAtom, TwoNormAtom, norm_atom
@@ -114,6 +112,9 @@ class Cylinder:
 
 def chebyshev_center(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
     """Centre and radius (m) of the largest ball in ``A p <= b`` (radius <= 0: no interior)."""
+    # SciPy on first use: reading a scenario imports none of it
+    from scipy.optimize import linprog
+
     norms = np.linalg.norm(A, axis=1)
     c = np.array([0, 0, 0, -1.0])
     res = linprog(c, A_ub=np.hstack([A, norms[:, None]]), b_ub=b,
@@ -178,6 +179,9 @@ class Polytope:
     @classmethod
     def from_vertices(cls, vertices_m, rotation=None, kind: str = "polytope") -> Polytope:
         """Convex hull of ``vertices_m`` (n x 3, m); every vertex must be on the hull."""
+        # SciPy on first use: reading a scenario imports none of it
+        from scipy.spatial import ConvexHull, QhullError
+
         V = np.asarray(vertices_m, dtype=float)
         if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] < 4:
             raise ShapeError(f"vertices must be (n >= 4) x 3, got shape {V.shape}")

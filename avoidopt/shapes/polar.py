@@ -12,7 +12,6 @@ These are the small convex programs behind Lemma 2 and Proposition 1 of the pape
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linprog, minimize, minimize_scalar
 
 from avoidopt.shapes.atoms import PolarBlock
 from avoidopt.shapes.canonical import CanonicalPV
@@ -33,6 +32,9 @@ def polar_blocks(pv: CanonicalPV) -> tuple[list[PolarBlock], np.ndarray]:
 
 def support(pv: CanonicalPV, y: np.ndarray) -> float:
     """Support function of the PV about its centre, ``sup { y^T d : d in C }`` (inf: unbounded)."""
+    # SciPy on first use: reading a scenario imports none of it
+    from scipy.optimize import linprog, minimize
+
     y = np.asarray(y, dtype=float).reshape(3)
     atoms = pv.atoms
     if len(atoms) == 1 and atoms[0].H.shape[0] == 3:
@@ -84,6 +86,9 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
         The optimal value (>= 1 certifies that ``d`` is outside the interior, or that the
         ray from ``d`` along ``v`` never enters it) and a maximiser ``y`` (1/m).
     """
+    # SciPy on first use: reading a scenario imports none of it
+    from scipy.optimize import linprog, minimize
+
     d = np.asarray(d, dtype=float).reshape(3)
     blocks, G = polar_blocks(pv)
     K = len(blocks)
@@ -188,6 +193,9 @@ def ray_min_gauge(pv: CanonicalPV, d: np.ndarray, v: np.ndarray, horizon: float 
     The gauge along a ray is convex in ``beta``: a geometric grid brackets the minimum,
     a bounded scalar search refines it.
     """
+    # SciPy on first use: reading a scenario imports none of it
+    from scipy.optimize import minimize_scalar
+
     d = np.asarray(d, dtype=float).reshape(3)
     v = np.asarray(v, dtype=float).reshape(3)
 
