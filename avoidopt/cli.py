@@ -184,11 +184,15 @@ def bench(
     """Compile each scenario once, re-solve it K times, compare with CasADi's nlpsol."""
 
     def body() -> int:
-        from avoidopt.experiments.bench import bench_other_build, bench_scenario, scaling_report
+        from avoidopt.scenario import load_scenario
 
         if ipopt not in ("both", "current"):
             raise InputError([InputProblem("<command line>", "--ipopt",
                                            f"must be both or current, got {ipopt!r}")])
+        for s in scenarios or []:  # bad input is answered before CasADi and cyipopt load
+            load_scenario(s)
+        from avoidopt.experiments.bench import bench_other_build, bench_scenario, scaling_report
+
         if pyomo:
             from avoidopt.experiments.pyomo_bench import pyomo_report
 
