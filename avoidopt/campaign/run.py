@@ -231,31 +231,30 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
         todo = todo[:limit]
     t = time.perf_counter()
 
-    def finish(row: dict[str, Any]) -> None:
-        write_parquet(parts / f"{row['key']}.parquet", {k: [v] for k, v in row.items()})
-        if progress is not None:
-            progress(row)
-
     base = Base.load(campaign.base_path)  # a bad base scenario stops here, before any task
     args = [(c.params, c.index, c.key, campaign.spec.mode) for c in todo]
     streak = FailFast(parts, min(FAIL_FAST, len(args)))
+
+    def finish(row: dict[str, Any]) -> None:
+        """Write a finished row; raise :class:`CampaignError` if the run must stop."""
+        write_parquet(parts / f"{row['key']}.parquet", {k: [v] for k, v in row.items()})
+        if progress is not None:
+            progress(row)
+        streak.check(row)
+
     if scheduler is not None:
-        used = _run_dask(base, args, workers, scheduler, finish, streak)
+        used = _run_dask(base, args, workers, scheduler, finish)
     elif workers <= 1:
         used = 1
         for a in args:
-            row = run_case(base, *a)
-            finish(row)
-            streak.check(row)
+            finish(run_case(base, *a))
     else:
         used = workers
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
             futures = [pool.submit(run_case, base, *a) for a in args]
             try:
                 for fut in as_completed(futures):
-                    row = fut.result()
-                    finish(row)
-                    streak.check(row)
+                    finish(fut.result())
             except CampaignError:
                 for f in futures:
                     f.cancel()
@@ -297,7 +296,7 @@ class FailFast:
 
 
 def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
-              finish: Callable[[dict[str, Any]], None], streak: FailFast) -> int:
+              finish: Callable[[dict[str, Any]], None]) -> int:
     """Cases as Dask tasks, on a ``LocalCluster`` (``local``) or a running scheduler.
 
     The base scenario goes to every worker once (scattered); returns the number of
@@ -327,9 +326,7 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
         futures = [client.submit(run_case, shared, *a, pure=False) for a in args]
         try:
             for fut in dask_completed(futures):
-                row = fut.result()
-                finish(row)
-                streak.check(row)
+                finish(fut.result())
         except CampaignError:
             client.cancel(futures)
             raise

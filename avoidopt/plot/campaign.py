@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from avoidopt.campaign.summary import cycle_walls, wilson
+from avoidopt.plot.figures import pyplot
 
 
 def _groups(rows: list[dict[str, Any]], field: str) -> dict[str, list[dict[str, Any]]]:
@@ -29,13 +30,7 @@ def _groups(rows: list[dict[str, Any]], field: str) -> dict[str, list[dict[str, 
 def campaign_figure(rows: list[dict[str, Any]], field: str = "simulation.init",
                     deadline_s: float | None = None, title: str = "") -> Any:
     """A matplotlib figure of episode rows (``mode: simulate``), grouped by ``field``."""
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline",
-                                                  "widget", "ipympl"):
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     if not rows or "safe" not in rows[0]:
         raise ValueError("not episode rows: campaign_figure needs a mode: simulate campaign")
     groups = _groups(rows, field)
@@ -44,10 +39,12 @@ def campaign_figure(rows: list[dict[str, Any]], field: str = "simulation.init",
     fig, (ax_safe, ax_cdf, ax_hist) = plt.subplots(1, 3, figsize=(16, 4.8),
                                                    layout="constrained")
     names = list(groups)
+    lows = []
     for k, name in enumerate(names):
         rs = groups[name]
         safe = sum(bool(r.get("safe")) for r in rs)
         lo, hi = wilson(safe, len(rs))
+        lows.append(lo)
         p = safe / len(rs)
         ax_safe.errorbar([k], [p], yerr=[[p - lo], [hi - p]], fmt="o", capsize=6, color=f"C{k}")
         ax_safe.annotate(f"{safe}/{len(rs)}", (k, p), textcoords="offset points",
@@ -60,7 +57,6 @@ def campaign_figure(rows: list[dict[str, Any]], field: str = "simulation.init",
         if clear:
             ax_hist.hist(clear, bins=20, histtype="step", color=f"C{k}", label=name)
     ax_safe.set_xticks(range(len(names)), names)
-    lows = [wilson(sum(bool(r.get("safe")) for r in rs), len(rs))[0] for rs in groups.values()]
     ax_safe.set_ylim(max(0.0, min(lows) - 0.05), 1.02)
     ax_safe.set_ylabel("safe episodes (95 % Wilson interval)")
     ax_safe.set_xlabel(field)
@@ -90,7 +86,5 @@ def plot_campaign(results: str | Path, output: str | Path, field: str = "simulat
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    pyplot().close(fig)
     return output

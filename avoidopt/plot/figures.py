@@ -26,7 +26,8 @@ _STATE_INDEX = {"xc": 0, "yc": 1, "zc": 2, "gamma": 3, "chi": 4, "V": 5}
 _INPUT_INDEX = {"alpha": 0, "mu": 1, "throttle": 2}
 
 
-def _figure():
+def pyplot() -> Any:
+    """``matplotlib.pyplot``, on the Agg backend unless a notebook's is in use."""
     import matplotlib
 
     if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline",
@@ -34,6 +35,11 @@ def _figure():
         matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _figure():
+    plt = pyplot()
     fig = plt.figure(figsize=(17, 8), layout="constrained")
     # room for the 3-D view's z label before the first panel
     grid = fig.add_gridspec(3, 6, width_ratios=[1.2, 1.2, 0.25, 1, 1, 1])

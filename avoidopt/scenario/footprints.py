@@ -105,12 +105,16 @@ def footprint_prisms(spec: FootprintImport, base_dir: Path | None
     return [(name, xy, base, h) for name, xy, base, h, _ in prisms]
 
 
+def geojson_path(file: str, base_dir: Path | None) -> Path:
+    """Where a footprint import's ``file`` is: relative paths are from ``base_dir``."""
+    path = Path(file)
+    return base_dir / path if not path.is_absolute() and base_dir is not None else path
+
+
 def _prisms(spec: FootprintImport, where: str, file: str, base_dir: Path | None,
             taken: set[str]) -> tuple[list, list[Problem], list[Problem]]:
     """Convex footprints of one import: ``(name, xy, base, height, key path)`` each."""
-    path = Path(spec.file)
-    if not path.is_absolute() and base_dir is not None:
-        path = base_dir / path
+    path = geojson_path(spec.file, base_dir)
     try:
         data = spec.geojson if spec.geojson is not None else json.loads(
             path.read_text(encoding="utf-8"))

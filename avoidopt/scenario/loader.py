@@ -20,7 +20,7 @@ from pydantic import ValidationError
 from avoidopt._resources import builtin_scenario
 from avoidopt.aircraft.data import AircraftData, load_aircraft
 from avoidopt.errors import AircraftError, Problem, ScenarioError, ShapeError
-from avoidopt.scenario.footprints import import_footprints
+from avoidopt.scenario.footprints import geojson_path, import_footprints
 from avoidopt.scenario.schema import PilotSpec, PVSpec, Scenario
 
 
@@ -273,8 +273,7 @@ def portable(scenario: Scenario) -> dict[str, Any]:
     for i, imp in enumerate(data.get("footprints", [])):
         if "geojson" in imp:
             continue
-        path = Path(imp["file"])
-        path = base_dir / path if not path.is_absolute() and base_dir is not None else path
+        path = geojson_path(imp["file"], base_dir)
         try:
             imp["geojson"] = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
