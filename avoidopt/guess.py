@@ -106,6 +106,9 @@ class Shift:
     solution: Solution
     elapsed_s: float
     duals: bool = False
+    by_name: dict[str, float] | None = None
+    """The solution's values by variable name, to start a model of another structure
+    that names its variables alike (the soft twin; its extra slacks start at zero)."""
 
     def steps(self, dt_s: float) -> int:
         """Whole intervals elapsed."""

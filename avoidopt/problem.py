@@ -40,6 +40,10 @@ from avoidopt.soft import solve_soft
 from avoidopt.solution import Solution, SolveContext, assess
 from avoidopt.warmstart import WARM_START_OPTIONS, multipliers, same_nlp, shifted_multipliers
 
+LIBRARY_WAIT_S = 300.0
+"""Longest wait (s) for a background build of the C library
+(:meth:`AvoidanceProblem.wait_for_library`)."""
+
 
 class AvoidanceProblem:
     """A scenario compiled once: Pyomo model plus compiled NLP, re-solvable with new data.
@@ -110,6 +114,20 @@ class AvoidanceProblem:
                 attach_library(self.nlp, self._library)
             self._library = None
 
+    def wait_for_library(self, timeout_s: float = LIBRARY_WAIT_S) -> None:
+        """Wait until the C library being built in the background is in use.
+
+        For a loop held to deadlines: its solves are then timed on the library, not on
+        CasADi's virtual machine beside a running compiler. Gives up after ``timeout_s``
+        or when the build ends without a library.
+        """
+        library = self._library
+        end = time.monotonic() + timeout_s
+        while (library is not None and not library.is_file()
+               and (library.parent / ".building").exists() and time.monotonic() < end):
+            time.sleep(0.05)
+        self._use_library()
+
     @functools.cached_property
     def scenario_hash(self) -> str:
         """The scenario's hash, once: the scenario is frozen."""
@@ -170,6 +188,11 @@ class AvoidanceProblem:
                 by_var = dict(zip(map(id, self.nlp.variables), guess.solution.ipopt.x, strict=True))
                 ocp.apply_shift(m, d, lambda v: float(by_var.get(id(v), 0.0)), k)
                 return f"shift:{k}"
+            case Shift(by_name=dict() as by_name) if 0 < (k := guess.steps(d.dt_s)) <= d.N:
+                ocp.apply_shift(m, d, lambda v: float(by_name.get(v.name, 0.0)), k)
+                for v in (*m.s_node.values(), *m.s_ray.values()):
+                    v.set_value(0.0)
+                return f"shift:{k}"
             case Warm() if same_nlp(self.nlp, guess.solution):
                 for v, val in zip(self.nlp.variables, guess.solution.ipopt.x, strict=True):
                     v.set_value(float(val), skip_validation=True)
@@ -224,12 +247,35 @@ class AvoidanceProblem:
             return self._solve_soft(options, f"hard solve ended {sol.status}", inside, sol)
         return sol
 
-    def _solve_soft(self, options: dict[str, Any] | None, why: str, inside: tuple[str, ...],
-                    hard: Solution | None = None) -> Solution:
+    @property
+    def soft_twin(self) -> AvoidanceProblem:
+        """The soft problem of the same scenario (built on first use)."""
         if self._soft is None:
             self._soft = AvoidanceProblem(self.scenario, soft=True)
-        self._soft.set_state(self.x0, self.u0, self.t0_s)
-        return solve_soft(self._soft, options, why, inside, hard)
+        return self._soft
+
+    def solve_least_penetration(self, x0: np.ndarray, u0: np.ndarray, t0_s: float,
+                                init: Any, options: dict[str, Any] | None = None) -> Solution:
+        """Solve the soft problem from ``x0``, ``u0`` at ``t0_s`` and guess ``init`` only.
+
+        Its answer is definite where the hard problem's is not: converged with every slack
+        within :data:`~avoidopt.solution.SLACK_TOL`, a plan exists (status ``optimal``);
+        converged with a larger slack, the least penetration from this guess is that slack
+        (status ``infeasible``). Ipopt proves the hard problem infeasible in hundreds of
+        iterations, when at all; this takes tens.
+        """
+        twin = self.soft_twin
+        if isinstance(init, Shift) and same_nlp(self.nlp, init.solution):
+            names = [v.name for v in self.nlp.variables]
+            init = replace(init, by_name=dict(zip(names, init.solution.ipopt.x.tolist(),
+                                                  strict=True)))
+        twin.set_state(x0, u0, t0_s)
+        return twin.solve(init=init, options=options, soft_fallback=False)
+
+    def _solve_soft(self, options: dict[str, Any] | None, why: str, inside: tuple[str, ...],
+                    hard: Solution | None = None) -> Solution:
+        self.soft_twin.set_state(self.x0, self.u0, self.t0_s)
+        return solve_soft(self.soft_twin, options, why, inside, hard)
 
     def _options(self, options: dict[str, Any] | None) -> dict[str, Any]:
         opts = dict(self.scenario.solver.ipopt)

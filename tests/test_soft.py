@@ -54,3 +54,24 @@ def test_unavoidable_tower_gives_the_least_bad_manoeuvre():
     pv = rec["prohibited_volumes"][0]
     assert 0.1 < pv["min_gauge"] < 1.0
     assert 0.0 < pv["penetration_m_lower_bound"] < 150.0 * 0.9
+
+
+def test_least_penetration_from_a_shift_finds_the_hard_plan(dome):
+    """Where a plan exists, the soft problem started from a shifted hard solution (its
+    values carried over by variable name) converges to it: slacks within tolerance and
+    the same trajectory as the hard solve from the same start (the penalty is exact)."""
+    from avoidopt.guess import Shift
+    from avoidopt.solution import SLACK_TOL
+
+    problem = avoidopt.compile(dome)
+    first = problem.solve()
+    x1, u1 = first.x[3], first.u[3]
+    soft = problem.solve_least_penetration(x1, u1, 1.2, Shift(first, 1.2))
+    hard = problem.solve(x0=x1, u0=u1, t0_s=1.2, init=Shift(first, 1.2))
+    assert soft.init == hard.init == "shift:3"
+    assert soft.is_feasible and soft.status == "optimal"
+    assert max(soft.slack.values()) <= SLACK_TOL
+    assert abs(soft.x - hard.x).max(axis=0)[:3].max() < 1.0  # m
+    # the same optimum, up to what slacks within their tolerance can buy: 1e-6 of gauge
+    # on each of the hundreds of exclusion rows, at their multipliers
+    assert soft.objective == pytest.approx(hard.objective, abs=1e-3)
