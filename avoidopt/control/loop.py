@@ -6,7 +6,10 @@ predicted ``t_d`` ahead (``s = t + t_d``) so that its plan is ready when it is n
 The threat test flies the reference (the pilot's input held) from that state for one
 horizon. The trigger fires at ``s`` when there is a threat and either the reference
 enters a PV within a threshold (``time_to_entry``) or the solve from the state one cycle
-further on fails (``last_chance``: the last moment an avoidance plan is known to exist).
+further on finds no plan (``last_chance``: the last moment an avoidance plan is known to
+exist). That probe (:meth:`Simulator.probe`) asks the hard problem briefly, then the
+least-penetration problem, whose "no" comes in tens of iterations where the hard
+problem's seldom comes before the deadline.
 After the trigger the aircraft flies the plan (perfect tracking of its nodes; between
 nodes the true equations of motion under the plan's inputs) to its end, then the pilot
 has control again. Solves carry on every cycle after the trigger; a failed one never
@@ -191,6 +194,11 @@ FALLBACK_GUESSES = (Reference(), Turn(1), Turn(-1))
 traps: where the reference and the shift end infeasible (94-1958 iterations), a turn
 either way solves in 17-101."""
 
+PROBE_HARD_ITERATIONS = 40
+"""Iterations the soft probe gives the hard problem from the shifted plan first. Where
+the plan in hand still works one cycle on, the shift from it converged in 17 to 33 over a
+sample of the trap campaign; where it does not, it ran to hundreds without an answer."""
+
 
 @dataclass
 class Budget:
@@ -260,6 +268,10 @@ class Simulator:
         self.tracker = (FeedbackTracker(self.track, self.data)
                         if self.track.mode == "feedback" else None)
         self.latest: Solution | None = None  # newest feasible solve, for shift starts
+        # compiled now, not inside the first deadlines
+        problem.wait_for_library()
+        if self.settings.trigger.mode == "last_chance" and self.settings.trigger.probe == "soft":
+            problem.soft_twin.wait_for_library()
 
     # --- pieces -------------------------------------------------------------------
 
@@ -294,13 +306,17 @@ class Simulator:
         st = self.settings
         return Budget(st.deadline, st.deadline_time_s, st.deadline_iterations)
 
+    def _shifted(self, t0_s: float, duals: bool = False) -> Shift | None:
+        """The latest feasible plan shifted to ``t0_s``, if it reaches that far."""
+        prev = self.latest
+        if prev is not None and 0.0 < t0_s - prev.t0_s <= self.tf_s:
+            return Shift(prev, t0_s - prev.t0_s, duals=duals)
+        return None
+
     def _first_guess(self, t0_s: float) -> Any:
         """The configured guess: the latest feasible plan shifted, or ``init`` by name."""
         if self.init in ("shift", "shift-duals"):
-            prev = self.latest
-            if prev is not None and 0.0 < t0_s - prev.t0_s <= self.tf_s:
-                return Shift(prev, t0_s - prev.t0_s, duals=self.init == "shift-duals")
-            return Reference()
+            return self._shifted(t0_s, duals=self.init == "shift-duals") or Reference()
         return as_guess(self.init)
 
     def solve(self, x: np.ndarray, u: np.ndarray, t0_s: float, keep: bool = True,
@@ -335,6 +351,45 @@ class Simulator:
             sol.timings["solve_s"] = spent  # the cycle spent them all
         if keep and is_feasible(sol):
             self.latest = sol
+        return sol
+
+    def probe(self, x: np.ndarray, u: np.ndarray, t0_s: float, budget: Budget) -> Solution:
+        """Whether a plan exists from ``x``, ``u`` at ``t0_s``: the last-chance probe.
+
+        ``trigger.probe: hard`` is :meth:`solve`. ``soft`` first gives the hard problem
+        :data:`PROBE_HARD_ITERATIONS` from the plan in hand shifted one cycle on, whatever
+        the ``init`` (a quick yes where that plan still works; the configured guess when
+        there is none), then solves the least-penetration problem from each of
+        :data:`FALLBACK_GUESSES` until one finds a plan; each converged "no" is a local
+        minimum of penetration above :data:`~avoidopt.solution.SLACK_TOL`. Every solve
+        stops at its share of the ``budget``. Returns the solution that found a plan, or
+        the last one, its ``init`` listing every start tried and its ``solve_s`` their
+        total.
+        """
+        if self.settings.trigger.probe == "hard":
+            return self.solve(x, u, t0_s, keep=False, budget=budget)
+        tried: list[str] = []
+        spent = 0.0
+        steps = (None, *FALLBACK_GUESSES)
+        for n, guess in enumerate(steps):
+            options = budget.options(1.0 / (len(steps) - n))
+            start = time.perf_counter()
+            if guess is None:
+                options["max_iter"] = min(options.get("max_iter", PROBE_HARD_ITERATIONS),
+                                          PROBE_HARD_ITERATIONS)
+                first = self._shifted(t0_s) or self._first_guess(t0_s)
+                sol = self.problem.solve(x0=x, u0=u, init=first, t0_s=t0_s,
+                                         soft_fallback=False, options=options)
+            else:
+                sol = self.problem.solve_least_penetration(x, u, t0_s, guess, options)
+            budget.charge(time.perf_counter() - start, sol)
+            spent += sol.timings["solve_s"]
+            label = sol.init if guess is None else f"soft {sol.init}"
+            if is_feasible(sol) or budget.exhausted or n == len(steps) - 1:
+                sol.init = ", then ".join([*tried, label])
+                break
+            tried.append(f"{label} ({sol.status}, {sol.iterations} it)")
+        sol.timings["solve_s"] = spent
         return sol
 
     def _limit(self, u: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
@@ -434,11 +489,13 @@ class Simulator:
                     else:
                         x_p = fly(self.ac, x_s, u, st.cycle_s)[1][-1]
                         spent = budget.spent_s
-                        probe = self.solve(x_p, u, s + st.cycle_s, keep=False, budget=budget)
-                        cyc.probe = {"t0_s": s + st.cycle_s, "status": probe.status,
-                                     "iterations": probe.iterations,
+                        probe = self.probe(x_p, u, s + st.cycle_s, budget)
+                        cyc.probe = {"t0_s": s + st.cycle_s, "kind": st.trigger.probe,
+                                     "status": probe.status, "iterations": probe.iterations,
                                      "solve_s": probe.timings["solve_s"], "init": probe.init,
                                      "wall_s": budget.spent_s - spent, "late": budget.late}
+                        if probe.slack:  # the soft problem's least penetration (gauge)
+                            cyc.probe["penetration"] = max(probe.slack.values())
                         # a late probe is no signal either way: with no plan known to
                         # exist one cycle on, the plan in hand is taken now
                         fire = budget.late or not is_feasible(probe)

@@ -473,11 +473,17 @@ class Trigger(Frozen):
     """When the override takes control from the pilot."""
 
     mode: Literal["last_chance", "time_to_entry"] = "last_chance"
-    """``last_chance``: when the solve from the state one cycle further ahead fails, i.e.
+    """``last_chance``: when the probe from the state one cycle further ahead finds no plan, i.e.
     at the last cycle from which an avoidance plan is known to exist; ``time_to_entry``:
     when the reference enters a PV within ``time_to_entry_s``."""
     time_to_entry_s: float = Field(8.0, gt=0.0)
     """Threshold (s) on the time to PV entry along the reference (``time_to_entry``)."""
+    probe: Literal["soft", "hard"] = "soft"
+    """How ``last_chance`` asks whether a plan exists one cycle further ahead. ``soft``:
+    the hard problem briefly from the plan in hand shifted, then the least-penetration
+    problem from the reference and both turns, whose "no" takes tens of iterations;
+    ``hard``: the hard problem from every guess in turn, like the cycle's own solve,
+    which seldom proves infeasibility before the deadline and so fires on the deadline."""
 
 
 class Tracking(Frozen):

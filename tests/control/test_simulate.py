@@ -216,3 +216,25 @@ def test_a_trap_the_reference_cannot_solve_is_solved_by_a_turn():
     assert not problem.solve(init="reference", soft_fallback=False).is_feasible
     sol = Simulator(problem, init="reference").solve(problem.x0, problem.u0, 0.0)
     assert sol.is_feasible and sol.init.startswith("reference (") and "turn:" in sol.init
+
+
+def test_the_soft_probe_answers_no_before_the_deadline(tmp_path):
+    """At the trigger, the state one cycle on has no plan. The soft probe says so from
+    every start, each a converged least penetration above the slack tolerance, well
+    inside the budget; the hard probe spends the budget and fires on it. Both fire at the
+    same cycle."""
+    fired = {}
+    for kind in ("soft", "hard"):
+        (tmp_path / kind).mkdir()
+        scenario = _scenario_file(tmp_path / kind, "four-cylinders-trap", duration_s=6.0,
+                                  deadline_iterations=500, trigger={"probe": kind})
+        _, ep = _simulate(tmp_path / kind, scenario)
+        fired[kind] = next(c for c in ep["cycles"] if c["action"] == "trigger")
+        _check_flown_outside(ep)
+    soft, hard = fired["soft"]["probe"], fired["hard"]["probe"]
+    assert fired["soft"]["plan_t0_s"] == pytest.approx(fired["hard"]["plan_t0_s"])
+    assert soft["kind"] == "soft" and not soft["late"] and soft["status"] == "infeasible"
+    assert soft["penetration"] > 1e-6
+    for start in ("soft reference (infeasible", "soft turn:1 (infeasible", "soft turn:-1"):
+        assert start in soft["init"]
+    assert hard["kind"] == "hard" and hard["late"]
