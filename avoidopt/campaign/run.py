@@ -51,8 +51,10 @@ def problem_key(scenario: Any) -> str:
 def episode_row(scenario: Any) -> dict[str, Any]:
     """Fly one closed-loop episode of ``scenario``: the row of a ``mode: simulate`` case.
 
-    ``solve_s_*`` are percentiles of the wall times of each cycle's solves (its probe
-    included), ``cycle_wall_s`` the times themselves;
+    ``solve_s_*`` are percentiles of the wall times of each cycle's own solve (retries
+    included: when its plan was ready), ``cycle_s_*`` the same with the last-chance probe
+    added (all a cycle computes before its deadline); ``solve_wall_s`` and
+    ``cycle_wall_s`` are the times themselves.
     ``min_clearance_m`` is the verifier's lower bound on the flown samples' distance from
     the PVs (below zero: inside); ``certificate_passed`` its flown-path check.
     """
@@ -65,20 +67,28 @@ def episode_row(scenario: Any) -> dict[str, Any]:
     rec = build_episode_record(simulate(AvoidanceProblem(scenario)))
     cycles = rec["cycles"]
     wall = cycle_walls(cycles)
+    solve = [c["wall_s"] for c in cycles]
     iterations = [c["iterations"] for c in cycles] + [
         c["probe"]["iterations"] for c in cycles if c["probe"] and "iterations" in c["probe"]]
     return {"status": "safe" if rec["safe"] else "unsafe", "safe": bool(rec["safe"]),
             "trigger_time_s": rec["trigger_time_s"], "solves": len(cycles),
             "deadline_s": rec["deadline_s"],
             "deadline_misses": rec["deadline_misses"], "probe_misses": rec["probe_misses"],
-            "solve_s_p50": float(np.percentile(wall, 50)) if wall else None,
-            "solve_s_p95": float(np.percentile(wall, 95)) if wall else None,
-            "solve_s_max": max(wall, default=None),
+            **_tails("solve_s", solve), **_tails("cycle_s", wall),
             "iterations_max": max(iterations, default=None),
             "min_gauge": rec["min_gauge"]["min_gauge"] if rec["min_gauge"] else None,
             "min_clearance_m": flown_clearance_m(rec),
+            "solve_wall_s": [round(w, 6) for w in solve],
             "cycle_wall_s": [round(w, 6) for w in wall],
             "certificate_passed": bool(check_episode(rec)["passed"])}
+
+
+def _tails(name: str, times: list[float]) -> dict[str, float | None]:
+    """``name``'s p50, p95 and max (s) of ``times``."""
+    if not times:
+        return {f"{name}_p50": None, f"{name}_p95": None, f"{name}_max": None}
+    return {f"{name}_p50": float(np.percentile(times, 50)),
+            f"{name}_p95": float(np.percentile(times, 95)), f"{name}_max": max(times)}
 
 
 @dataclass(frozen=True)

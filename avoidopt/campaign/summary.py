@@ -27,10 +27,10 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
     """One row per combination of the ``grid`` fields' values.
 
     For episodes (``mode: simulate``): cases, safe ones with a 95 % Wilson interval,
-    triggered ones, deadline misses per cycle, p50 and p95 over all cycles of the cycles'
-    solve wall times and their max, the largest iteration count and the smallest
-    clearance. For single solves: cases, certificate passes with their interval, and
-    solve-time p95 and max.
+    triggered ones, deadline misses per cycle, p50, p95 and max over all cycles of the
+    cycles' solve wall times (``solve_s``) and of the same with the probe (``cycle_s``),
+    the largest iteration count and the smallest clearance. For single solves: cases,
+    certificate passes with their interval, and solve-time p95 and max.
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
@@ -45,13 +45,16 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
             solves = sum(int(r.get("solves") or 0) for r in rs)
             misses = sum(int(r.get("deadline_misses") or 0) for r in rs)
             walls = [w for r in rs for w in cycle_walls(r)]
+            solve = [w for r in rs for w in cycle_walls(r, "solve_wall_s")]
             row.update(cases=n, safe=safe, safe_rate=safe / n, safe_ci95=f"{lo:.3f}-{hi:.3f}",
                        triggered=sum(r.get("trigger_time_s") is not None for r in rs),
                        cycles=solves, deadline_miss_rate=misses / solves if solves else None,
+                       solve_s_p50=float(np.percentile(solve, 50)) if solve else None,
+                       solve_s_p95=float(np.percentile(solve, 95)) if solve else None,
+                       solve_s_max=max(solve, default=None),
                        cycle_s_p50=float(np.percentile(walls, 50)) if walls else None,
                        cycle_s_p95=float(np.percentile(walls, 95)) if walls else None,
-                       solve_s_max=max((r["solve_s_max"] for r in rs
-                                        if r.get("solve_s_max") is not None), default=None),
+                       cycle_s_max=max(walls, default=None),
                        iterations_max=max((r["iterations_max"] for r in rs
                                            if r.get("iterations_max") is not None),
                                           default=None),
@@ -69,9 +72,9 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
     return out
 
 
-def cycle_walls(row: dict[str, Any]) -> list[float]:
-    """A row's cycle wall times (s), stored as JSON text in Parquet."""
-    value = row.get("cycle_wall_s")
+def cycle_walls(row: dict[str, Any], key: str = "cycle_wall_s") -> list[float]:
+    """A row's cycle wall times (s), probe included (``solve_wall_s``: without it)."""
+    value = row.get(key)  # a list, JSON text in Parquet, or pandas' array
     if isinstance(value, str):
         value = json.loads(value)
     return [] if value is None else [float(w) for w in value]  # a list, or pandas' array

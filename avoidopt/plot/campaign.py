@@ -3,8 +3,8 @@
 One panel each, per group of a grid field (``simulation.init`` by default):
 
 * the share of safe episodes with its 95 % Wilson interval;
-* the empirical CDF of every cycle's solve wall time (its probe included) on a log axis,
-  with the deadline, so that the tail, not the median, is what the eye meets;
+* the empirical CDFs of every cycle's solve wall time and of the same with its probe, on
+  a log axis, with the deadline, so that the tail, not the median, is what the eye meets;
 * the histogram of each episode's smallest clearance from the PVs (the verifier's lower
   bound on the flown samples' distance; below zero: inside).
 """
@@ -49,10 +49,12 @@ def campaign_figure(rows: list[dict[str, Any]], field: str = "simulation.init",
         ax_safe.errorbar([k], [p], yerr=[[p - lo], [hi - p]], fmt="o", capsize=6, color=f"C{k}")
         ax_safe.annotate(f"{safe}/{len(rs)}", (k, p), textcoords="offset points",
                          xytext=(8, -4))
-        walls = np.sort([w for r in rs for w in cycle_walls(r)])
-        if walls.size:
-            ax_cdf.step(walls, np.arange(1, walls.size + 1) / walls.size, where="post",
-                        color=f"C{k}", label=f"{name} (p95 {np.percentile(walls, 95):.2f} s)")
+        for key, style, what in (("cycle_wall_s", "-", "cycle"), ("solve_wall_s", ":", "solve")):
+            walls = np.sort([w for r in rs for w in cycle_walls(r, key)])
+            if walls.size:
+                ax_cdf.step(walls, np.arange(1, walls.size + 1) / walls.size, where="post",
+                            color=f"C{k}", ls=style,
+                            label=f"{name} {what} (p95 {np.percentile(walls, 95):.2f} s)")
         clear = [r["min_clearance_m"] for r in rs if r.get("min_clearance_m") is not None]
         if clear:
             ax_hist.hist(clear, bins=20, histtype="step", color=f"C{k}", label=name)
@@ -61,7 +63,7 @@ def campaign_figure(rows: list[dict[str, Any]], field: str = "simulation.init",
     ax_safe.set_ylabel("safe episodes (95 % Wilson interval)")
     ax_safe.set_xlabel(field)
     ax_cdf.set_xscale("log")
-    ax_cdf.set_xlabel("cycle solve wall time (s), probe included")
+    ax_cdf.set_xlabel("wall time (s): the cycle's solve (dotted), with its probe (solid)")
     ax_cdf.set_ylabel("share of cycles")
     ax_cdf.axhline(0.95, color="0.7", lw=0.8, ls=":")
     if deadline_s is not None:

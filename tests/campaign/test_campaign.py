@@ -136,13 +136,18 @@ def test_episode_campaign_rows_and_summary(tmp_path):
         assert r["status"] == "safe" and r["safe"] and r["certificate_passed"]
         assert r["solves"] == 5 and 0 <= r["deadline_misses"] <= r["solves"]
         assert r["solve_s_p50"] <= r["solve_s_p95"] <= r["solve_s_max"]
+        assert r["cycle_s_p50"] <= r["cycle_s_p95"] <= r["cycle_s_max"]
+        # a cycle's time is its solve's plus its probe's
+        assert all(c >= s for c, s in zip(r["cycle_wall_s"], r["solve_wall_s"], strict=True))
+        assert r["solve_s_max"] == pytest.approx(max(r["solve_wall_s"]))
         assert 0 < r["iterations_max"] <= 150  # the iteration budget of a cycle
         assert r["min_clearance_m"] > 0.0 and r["min_gauge"] > 1.0
     groups = {g["simulation.init"]: g for g in info["summary"]}
     assert set(groups) == {"reference", "shift"}
     assert all(g["cases"] == 1 and g["safe_rate"] == 1.0 for g in groups.values())
     for g in groups.values():
-        assert 0.0 < g["cycle_s_p50"] <= g["cycle_s_p95"] <= g["solve_s_max"]
+        assert 0.0 < g["cycle_s_p50"] <= g["cycle_s_p95"] <= g["cycle_s_max"]
+        assert 0.0 < g["solve_s_p50"] <= g["solve_s_p95"] <= g["solve_s_max"] <= g["cycle_s_max"]
     # the campaign figure from the same rows: one safe-share point, one CDF and one
     # clearance histogram per initialisation
     res = runner.invoke(app, ["plot", str(tmp_path / "out" / "results.parquet")])
@@ -154,7 +159,8 @@ def test_episode_campaign_rows_and_summary(tmp_path):
     safe_ax, cdf_ax, hist_ax = fig.axes
     assert [t.get_text() for t in safe_ax.get_xticklabels()] == ["reference", "shift"]
     cdfs = [line for line in cdf_ax.get_lines() if len(line.get_xdata()) > 2]
-    assert len(cdfs) == 2 and all(line.get_ydata()[-1] == 1.0 for line in cdfs)
+    # per initialisation: the cycles' solves and the same with their probes
+    assert len(cdfs) == 4 and all(line.get_ydata()[-1] == 1.0 for line in cdfs)
     assert len(hist_ax.patches) == 2
     with pytest.raises(ValueError, match="episode rows"):
         campaign_figure([{"status": "optimal"}])
