@@ -19,9 +19,8 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from avoidopt.campaign.spec import Campaign, changes_for
+from avoidopt.campaign.summary import tails
 from avoidopt.errors import AvoidoptError, CampaignError, Problem, ScenarioError
 from avoidopt.records.io import write_json, write_parquet
 
@@ -74,21 +73,13 @@ def episode_row(scenario: Any) -> dict[str, Any]:
             "trigger_time_s": rec["trigger_time_s"], "solves": len(cycles),
             "deadline_s": rec["deadline_s"],
             "deadline_misses": rec["deadline_misses"], "probe_misses": rec["probe_misses"],
-            **_tails("solve_s", solve), **_tails("cycle_s", wall),
+            **tails("solve_s", solve), **tails("cycle_s", wall),
             "iterations_max": max(iterations, default=None),
             "min_gauge": rec["min_gauge"]["min_gauge"] if rec["min_gauge"] else None,
             "min_clearance_m": flown_clearance_m(rec),
             "solve_wall_s": [round(w, 6) for w in solve],
             "cycle_wall_s": [round(w, 6) for w in wall],
             "certificate_passed": bool(check_episode(rec)["passed"])}
-
-
-def _tails(name: str, times: list[float]) -> dict[str, float | None]:
-    """``name``'s p50, p95 and max (s) of ``times``."""
-    if not times:
-        return {f"{name}_p50": None, f"{name}_p95": None, f"{name}_max": None}
-    return {f"{name}_p50": float(np.percentile(times, 50)),
-            f"{name}_p95": float(np.percentile(times, 95)), f"{name}_max": max(times)}
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,14 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
     return lo, 1.0 if successes == n else min(1.0, centre + half)
 
 
+def tails(name: str, times: list[float]) -> dict[str, float | None]:
+    """``name_p50``, ``name_p95`` and ``name_max`` of ``times`` (s; None if there are none)."""
+    if not times:
+        return {f"{name}_p50": None, f"{name}_p95": None, f"{name}_max": None}
+    return {f"{name}_p50": float(np.percentile(times, 50)),
+            f"{name}_p95": float(np.percentile(times, 95)), f"{name}_max": max(times)}
+
+
 def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any]]:
     """One row per combination of the ``grid`` fields' values.
 
@@ -49,12 +57,7 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
             row.update(cases=n, safe=safe, safe_rate=safe / n, safe_ci95=f"{lo:.3f}-{hi:.3f}",
                        triggered=sum(r.get("trigger_time_s") is not None for r in rs),
                        cycles=solves, deadline_miss_rate=misses / solves if solves else None,
-                       solve_s_p50=float(np.percentile(solve, 50)) if solve else None,
-                       solve_s_p95=float(np.percentile(solve, 95)) if solve else None,
-                       solve_s_max=max(solve, default=None),
-                       cycle_s_p50=float(np.percentile(walls, 50)) if walls else None,
-                       cycle_s_p95=float(np.percentile(walls, 95)) if walls else None,
-                       cycle_s_max=max(walls, default=None),
+                       **tails("solve_s", solve), **tails("cycle_s", walls),
                        iterations_max=max((r["iterations_max"] for r in rs
                                            if r.get("iterations_max") is not None),
                                           default=None),

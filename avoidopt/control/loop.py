@@ -333,22 +333,14 @@ class Simulator:
         budget = budget or Budget("none", np.inf, 0)
         first = self._first_guess(t0_s)
         guesses = [first] + [g for g in FALLBACK_GUESSES if g != first]
-        tried: list[str] = []
-        spent = 0.0
-        for n, guess in enumerate(guesses):
-            share = FIRST_SHARE if n == 0 else 1.0 / (len(guesses) - n)
-            start = time.perf_counter()
+
+        def hard(guess: Any) -> Callable[[dict[str, Any]], Solution]:
             # a failed solve is the trigger's signal: no soft fallback inside the loop
-            sol = self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s, soft_fallback=False,
-                                     options=budget.options(share))
-            budget.charge(time.perf_counter() - start, sol)
-            spent += sol.timings["solve_s"]
-            if is_feasible(sol) or budget.exhausted or n == len(guesses) - 1:
-                break
-            tried.append(f"{sol.init} ({sol.status}, {sol.iterations} it)")
-        if tried:
-            sol.init = ", then ".join([*tried, sol.init])
-            sol.timings["solve_s"] = spent  # the cycle spent them all
+            return lambda options: self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s,
+                                                      soft_fallback=False, options=options)
+
+        sol = self._in_turn([(FIRST_SHARE if n == 0 else 1.0 / (len(guesses) - n), "", hard(g))
+                             for n, g in enumerate(guesses)], budget)
         if keep and is_feasible(sol):
             self.latest = sol
         return sol
@@ -362,33 +354,47 @@ class Simulator:
         there is none), then solves the least-penetration problem from each of
         :data:`FALLBACK_GUESSES` until one finds a plan; each converged "no" is a local
         minimum of penetration above :data:`~avoidopt.solution.SLACK_TOL`. Every solve
-        stops at its share of the ``budget``. Returns the solution that found a plan, or
-        the last one, its ``init`` listing every start tried and its ``solve_s`` their
-        total.
+        stops at an equal share of what is left of the ``budget``. Returns the solution
+        that found a plan, or the last one, as :meth:`_in_turn` does.
         """
         if self.settings.trigger.probe == "hard":
             return self.solve(x, u, t0_s, keep=False, budget=budget)
+        first = self._shifted(t0_s) or self._first_guess(t0_s)
+
+        def shifted(options: dict[str, Any]) -> Solution:
+            options["max_iter"] = min(options.get("max_iter", PROBE_HARD_ITERATIONS),
+                                      PROBE_HARD_ITERATIONS)
+            return self.problem.solve(x0=x, u0=u, init=first, t0_s=t0_s, soft_fallback=False,
+                                      options=options)
+
+        def soft(guess: Any) -> Callable[[dict[str, Any]], Solution]:
+            return lambda options: self.problem.solve_least_penetration(x, u, t0_s, guess,
+                                                                        options)
+
+        steps = [("", shifted)] + [("soft ", soft(g)) for g in FALLBACK_GUESSES]
+        return self._in_turn([(1.0 / (len(steps) - n), prefix, attempt)
+                              for n, (prefix, attempt) in enumerate(steps)], budget)
+
+    def _in_turn(self, attempts: list[tuple[float, str, Callable[[dict[str, Any]], Solution]]],
+                 budget: Budget) -> Solution:
+        """Run ``attempts`` in turn until one finds a plan or the ``budget`` is spent.
+
+        Each is (its share of what is left of the budget, a label prefix, the solve given
+        Ipopt options). The returned solution's ``init`` lists every start tried, and its
+        ``solve_s`` is their total: the cycle spent them all.
+        """
         tried: list[str] = []
         spent = 0.0
-        steps = (None, *FALLBACK_GUESSES)
-        for n, guess in enumerate(steps):
-            options = budget.options(1.0 / (len(steps) - n))
+        for n, (share, prefix, attempt) in enumerate(attempts):
             start = time.perf_counter()
-            if guess is None:
-                options["max_iter"] = min(options.get("max_iter", PROBE_HARD_ITERATIONS),
-                                          PROBE_HARD_ITERATIONS)
-                first = self._shifted(t0_s) or self._first_guess(t0_s)
-                sol = self.problem.solve(x0=x, u0=u, init=first, t0_s=t0_s,
-                                         soft_fallback=False, options=options)
-            else:
-                sol = self.problem.solve_least_penetration(x, u, t0_s, guess, options)
+            sol = attempt(budget.options(share))
             budget.charge(time.perf_counter() - start, sol)
             spent += sol.timings["solve_s"]
-            label = sol.init if guess is None else f"soft {sol.init}"
-            if is_feasible(sol) or budget.exhausted or n == len(steps) - 1:
-                sol.init = ", then ".join([*tried, label])
+            label = prefix + sol.init
+            if is_feasible(sol) or budget.exhausted or n == len(attempts) - 1:
                 break
             tried.append(f"{label} ({sol.status}, {sol.iterations} it)")
+        sol.init = ", then ".join([*tried, label])
         sol.timings["solve_s"] = spent
         return sol
 
