@@ -182,6 +182,9 @@ class AvoidanceProblem:
         the reference.
         """
         guess, (m, d) = as_guess(init, self.scenario.source), (self.model, self.data)
+        if (isinstance(guess, Shift) and guess.by_name is None
+                and not same_nlp(self.nlp, guess.solution)):
+            guess = replace(guess, by_name=self._values_by_name(guess.solution))
         match guess:
             case Shift() if (same_nlp(self.nlp, guess.solution)
                              and 0 < (k := guess.steps(d.dt_s)) <= d.N):
@@ -266,11 +269,20 @@ class AvoidanceProblem:
         """
         twin = self.soft_twin
         if isinstance(init, Shift) and same_nlp(self.nlp, init.solution):
-            names = [v.name for v in self.nlp.variables]
-            init = replace(init, by_name=dict(zip(names, init.solution.ipopt.x.tolist(),
-                                                  strict=True)))
+            init = replace(init, by_name=self._values_by_name(init.solution))
         twin.set_state(x0, u0, t0_s)
         return twin.solve(init=init, options=options, soft_fallback=False)
+
+    def _values_by_name(self, sol: Solution) -> dict[str, float] | None:
+        """The point of ``sol`` by variable name, if it solved this problem or its soft twin.
+
+        Their variables are named alike; the twin adds the slacks.
+        """
+        for p in (self, self._soft):
+            if p is not None and same_nlp(p.nlp, sol):
+                return dict(zip((v.name for v in p.nlp.variables), sol.ipopt.x.tolist(),
+                                strict=True))
+        return None
 
     def _solve_soft(self, options: dict[str, Any] | None, why: str, inside: tuple[str, ...],
                     hard: Solution | None = None) -> Solution:
