@@ -53,7 +53,8 @@ def episode_row(scenario: Any) -> dict[str, Any]:
     ``solve_s_*`` are percentiles of the wall times of each cycle's own solve (retries
     included: when its plan was ready), ``cycle_s_*`` the same with the last-chance probe
     added (all a cycle computes before its deadline); ``solve_wall_s`` and
-    ``cycle_wall_s`` are the times themselves.
+    ``cycle_wall_s`` are the times themselves. ``trigger_plan`` says what the first
+    trigger flew: the cycle's own solve or the previous probe's plan, and its status.
     ``min_clearance_m`` is the verifier's lower bound on the flown samples' distance from
     the PVs (below zero: inside); ``certificate_passed`` its flown-path check.
     """
@@ -70,7 +71,10 @@ def episode_row(scenario: Any) -> dict[str, Any]:
     iterations = [c["iterations"] for c in cycles] + [
         c["probe"]["iterations"] for c in cycles if c["probe"] and "iterations" in c["probe"]]
     return {"status": "safe" if rec["safe"] else "unsafe", "safe": bool(rec["safe"]),
-            "trigger_time_s": rec["trigger_time_s"], "solves": len(cycles),
+            "trigger_time_s": rec["trigger_time_s"],
+            "trigger_plan": next((f'{t["plan_from"]}: {t["plan_status"]}'
+                                  for t in rec["triggers"]), None),
+            "solves": len(cycles),
             "deadline_s": rec["deadline_s"],
             "deadline_misses": rec["deadline_misses"], "probe_misses": rec["probe_misses"],
             **tails("solve_s", solve), **tails("cycle_s", wall),

@@ -13,7 +13,8 @@ problem's seldom comes before the deadline.
 After the trigger the aircraft flies the plan (perfect tracking of its nodes; between
 nodes the true equations of motion under the plan's inputs) to its end, then the pilot
 has control again. Solves carry on every cycle after the trigger; a failed one never
-replaces the plan being flown.
+replaces the plan being flown, and the first plan found replaces one flown without a
+plan (the least penetration).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.pilot import make_pilot
 from avoidopt.control.tracking import FeedbackTracker
 from avoidopt.guess import Reference, Shift, Turn
+from avoidopt.nlp import Termination
 from avoidopt.problem import AvoidanceProblem
 from avoidopt.records.guess import as_guess
 from avoidopt.scenario.schema import Simulation
@@ -41,6 +43,15 @@ _EPS_S = 1e-9
 def is_feasible(sol: Solution | None) -> bool:
     """Whether a solve produced a plan that can be flown."""
     return sol is not None and sol.is_feasible
+
+
+def is_answer(sol: Solution) -> bool:
+    """Whether a solve ended with a definite answer.
+
+    A plan, the soft problem's converged least penetration, or Ipopt's converged local
+    infeasibility of the hard problem.
+    """
+    return sol.termination.converged or sol.termination == Termination.INFEASIBLE
 
 
 @dataclass
@@ -143,7 +154,8 @@ class Cycle:
     wall_s: float = 0.0
     """Wall time (s) of the cycle's solve, set-up and retry included."""
     late: bool = False
-    """The solve missed the cycle's deadline: its plan is not flown."""
+    """The cycle's solve had no answer (a plan, or a converged "no") before its deadline:
+    nothing it found is flown."""
     adopted: bool = False
     """Its plan became the plan flown."""
 
@@ -185,14 +197,31 @@ def _reachable(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float,
             - np.linalg.norm(pv.velocity) * horizon_s <= reach_m]
 
 
-FIRST_SHARE = 0.5
+FIRST_SHARE = 0.25
 """Share of a cycle's budget the configured guess may use before the fallbacks get the
-rest (the shifted starts that solve take 14-40 iterations; the failing ones 500)."""
+rest. Over 21 trap episodes the shifted starts that solved took 9-17 iterations and the
+zero starts 19-107 (most under 50, 5-7 ms each); the failing ones run to hundreds. Where
+no plan exists each soft fallback needs 0.2-0.3 s for its "no": with 40 % of 1.2 s
+spent on the configured guess, the first one often ran out of its share."""
+
+FIRST_FALLBACK_SHARE = 0.5
+"""Share of what is left that the first fallback may use (the others split the rest
+equally): its converged "no" is the cycle's definite answer, the later ones look for a
+plan or a smaller penetration."""
 
 FALLBACK_GUESSES = (Reference(), Turn(1), Turn(-1))
 """Tried in turn after the configured guess fails. Measured on randomised four-cylinder
 traps: where the reference and the shift end infeasible (94-1958 iterations), a turn
-either way solves in 17-101."""
+either way solves in 17-101. On 111 states of 21 trap episodes where the configured
+guess failed, the least-penetration problem from these starts found a plan in the same
+64 states as the hard problem (objectives within 0.002), in 20 iterations (median; at
+most 48, 0.24 s) against 15 (at most 410, 4.6 s); in the other 47 it converged to a
+"no" in 31-38 iterations (at most 109, 0.56 s) where the hard problem ran on for 200
+(up to the 1,000 allowed, 23 s)."""
+
+READY_STATE_TOL = np.array([1e-2, 1e-2, 1e-2, 1e-5, 1e-5, 1e-3])
+"""How close (m, m, m, rad, rad, m/s) a cycle's predicted state must be to the start of
+the plan the previous cycle's probe found for that plan to count as found from it."""
 
 PROBE_HARD_ITERATIONS = 40
 """Iterations the soft probe gives the hard problem from the shifted plan first. Where
@@ -215,6 +244,9 @@ class Budget:
     iterations: int
     spent_s: float = 0.0
     spent_iterations: int = 0
+    answered: bool = False
+    """The latest run of solves had its answer, a plan or a converged "no", before the
+    deadline (:meth:`Simulator._in_turn`)."""
 
     @property
     def exhausted(self) -> bool:
@@ -229,6 +261,11 @@ class Budget:
         if self.mode == "iterations":
             return self.spent_iterations >= self.iterations
         return self.spent_s > self.seconds
+
+    @property
+    def missed(self) -> bool:
+        """The latest run of solves has no answer from before the deadline."""
+        return not self.answered
 
     def options(self, share: float = 1.0) -> dict[str, Any]:
         """Ipopt options that stop the next solve when ``share`` of what is left is spent."""
@@ -268,9 +305,12 @@ class Simulator:
         self.tracker = (FeedbackTracker(self.track, self.data)
                         if self.track.mode == "feedback" else None)
         self.latest: Solution | None = None  # newest feasible solve, for shift starts
+        self.ready: Solution | None = None  # the plan the last cycle's probe found in time
         # compiled now, not inside the first deadlines
         problem.wait_for_library()
-        if self.settings.trigger.mode == "last_chance" and self.settings.trigger.probe == "soft":
+        st = self.settings
+        if st.fallback == "soft" or (st.trigger.mode == "last_chance"
+                                     and st.trigger.probe == "soft"):
             problem.soft_twin.wait_for_library()
 
     # --- pieces -------------------------------------------------------------------
@@ -319,28 +359,41 @@ class Simulator:
             return self._shifted(t0_s, duals=self.init == "shift-duals") or Reference()
         return as_guess(self.init)
 
+    def _hard(self, x: np.ndarray, u: np.ndarray, t0_s: float,
+              guess: Any) -> Callable[[dict[str, Any]], Solution]:
+        # the loop decides what a failed solve means: no soft fallback inside the solve
+        return lambda options: self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s,
+                                                  soft_fallback=False, options=options)
+
+    def _soft(self, x: np.ndarray, u: np.ndarray, t0_s: float,
+              guess: Any) -> Callable[[dict[str, Any]], Solution]:
+        return lambda options: self.problem.solve_least_penetration(x, u, t0_s, guess, options)
+
     def solve(self, x: np.ndarray, u: np.ndarray, t0_s: float, keep: bool = True,
               budget: Budget | None = None) -> Solution:
         """One solve from ``x``, ``u`` at ``t0_s``: the configured guess, then fallbacks.
 
         A guess that fails is a bad guess, not a missing plan: the next of
-        :data:`FALLBACK_GUESSES` is tried while the ``budget`` lasts. The first guess may
-        use :data:`FIRST_SHARE` of it, each later one an equal part of what is left. The
-        returned solution's ``init`` lists every guess tried, and its ``solve_s`` is their
-        total. A feasible solution becomes the start of the next shift unless ``keep`` is
-        false.
+        :data:`FALLBACK_GUESSES` is tried while the ``budget`` lasts, on the
+        least-penetration problem (``simulation.fallback: soft``, whose converged "no"
+        is a definite answer with the plan of least penetration) or on the hard one. The
+        first guess may use :data:`FIRST_SHARE` of the budget, the first fallback
+        :data:`FIRST_FALLBACK_SHARE` of what is left, each later one an equal part of what
+        is left. The returned solution's ``init`` lists every start tried, and its
+        ``solve_s`` is their total. A feasible solution becomes the start of the
+        next shift unless ``keep`` is false.
         """
         budget = budget or Budget("none", np.inf, 0)
         first = self._first_guess(t0_s)
-        guesses = [first] + [g for g in FALLBACK_GUESSES if g != first]
-
-        def hard(guess: Any) -> Callable[[dict[str, Any]], Solution]:
-            # a failed solve is the trigger's signal: no soft fallback inside the loop
-            return lambda options: self.problem.solve(x0=x, u0=u, init=guess, t0_s=t0_s,
-                                                      soft_fallback=False, options=options)
-
-        sol = self._in_turn([(FIRST_SHARE if n == 0 else 1.0 / (len(guesses) - n), "", hard(g))
-                             for n, g in enumerate(guesses)], budget)
+        if self.settings.fallback == "soft":
+            rest = [("soft ", self._soft(x, u, t0_s, g)) for g in FALLBACK_GUESSES]
+        else:
+            rest = [("", self._hard(x, u, t0_s, g)) for g in FALLBACK_GUESSES if g != first]
+        shares = [FIRST_SHARE] + [FIRST_FALLBACK_SHARE if n == 0 and len(rest) > 1
+                                  else 1.0 / (len(rest) - n) for n in range(len(rest))]
+        attempts = [("", self._hard(x, u, t0_s, first)), *rest]
+        sol = self._in_turn([(share, prefix, attempt) for share, (prefix, attempt)
+                             in zip(shares, attempts, strict=True)], budget)
         if keep and is_feasible(sol):
             self.latest = sol
         return sol
@@ -359,19 +412,15 @@ class Simulator:
         """
         if self.settings.trigger.probe == "hard":
             return self.solve(x, u, t0_s, keep=False, budget=budget)
-        first = self._shifted(t0_s) or self._first_guess(t0_s)
+        hard = self._hard(x, u, t0_s, self._shifted(t0_s) or self._first_guess(t0_s))
 
         def shifted(options: dict[str, Any]) -> Solution:
             options["max_iter"] = min(options.get("max_iter", PROBE_HARD_ITERATIONS),
                                       PROBE_HARD_ITERATIONS)
-            return self.problem.solve(x0=x, u0=u, init=first, t0_s=t0_s, soft_fallback=False,
-                                      options=options)
+            return hard(options)
 
-        def soft(guess: Any) -> Callable[[dict[str, Any]], Solution]:
-            return lambda options: self.problem.solve_least_penetration(x, u, t0_s, guess,
-                                                                        options)
-
-        steps = [("", shifted)] + [("soft ", soft(g)) for g in FALLBACK_GUESSES]
+        steps = [("", shifted)] + [("soft ", self._soft(x, u, t0_s, g))
+                                   for g in FALLBACK_GUESSES]
         return self._in_turn([(1.0 / (len(steps) - n), prefix, attempt)
                               for n, (prefix, attempt) in enumerate(steps)], budget)
 
@@ -380,22 +429,50 @@ class Simulator:
         """Run ``attempts`` in turn until one finds a plan or the ``budget`` is spent.
 
         Each is (its share of what is left of the budget, a label prefix, the solve given
-        Ipopt options). The returned solution's ``init`` lists every start tried, and its
-        ``solve_s`` is their total: the cycle spent them all.
+        Ipopt options). Returns the plan found, else the converged "no" of least
+        penetration (the soft problem's), else the last solution. Its ``init`` lists every
+        start tried (with ``; kept ...`` when the one returned is not the last), and its
+        ``solve_s`` is their total: the cycle spent them all. ``budget.answered`` says
+        whether the solution returned, if a plan or a converged "no", came before the
+        deadline.
         """
         tried: list[str] = []
         spent = 0.0
+        # the answer so far, ranked: before the deadline, a plan, least penetration
+        best: tuple[tuple[bool, bool, float], Solution, str] | None = None
         for n, (share, prefix, attempt) in enumerate(attempts):
             start = time.perf_counter()
             sol = attempt(budget.options(share))
             budget.charge(time.perf_counter() - start, sol)
             spent += sol.timings["solve_s"]
             label = prefix + sol.init
+            if is_answer(sol):
+                depth = max(sol.slack.values()) if sol.slack else 0.0 if sol.is_feasible else np.inf
+                rank = (budget.late, not is_feasible(sol), depth)
+                if best is None or rank < best[0]:
+                    best = (rank, sol, label)
             if is_feasible(sol) or budget.exhausted or n == len(attempts) - 1:
                 break
             tried.append(f"{label} ({sol.status}, {sol.iterations} it)")
+        budget.answered = best is not None and not best[0][0]
+        if best is not None and best[1] is not sol:
+            label = f"{label} ({sol.status}, {sol.iterations} it); kept {best[2]}"
+            sol = best[1]
         sol.init = ", then ".join([*tried, label])
         sol.timings["solve_s"] = spent
+        return sol
+
+    def _ready_at(self, x: np.ndarray, u: np.ndarray, t0_s: float) -> Solution | None:
+        """The plan the last cycle's probe found, if it starts from ``x``, ``u`` at ``t0_s``.
+
+        The probe solved this cycle's problem one cycle early, from the state it
+        predicted; that plan was ready before its deadline. It starts here when the pilot
+        held the input and nothing unmodelled moved the aircraft.
+        """
+        sol = self.ready
+        if (sol is None or abs(sol.t0_s - t0_s) > 1e-6 or not np.array_equal(sol.u0, u)
+                or np.any(np.abs(sol.x0 - x) > READY_STATE_TOL)):
+            return None
         return sol
 
     def _limit(self, u: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
@@ -480,7 +557,8 @@ class Simulator:
                 tte = None if threat is None else threat[0]
                 budget = self.budget()
                 sol = self.solve(x_s, u, s, budget=budget)
-                late = budget.late
+                late = budget.missed
+                ready, self.ready = self._ready_at(x_s, u, s), None
                 cyc = Cycle(t, s, "pilot", sol.status, sol.iterations, sol.timings["solve_s"],
                             sol.init, tte, None if threat is None else threat[1],
                             wall_s=budget.spent_s, late=late)
@@ -488,6 +566,10 @@ class Simulator:
                 if tte is not None:
                     if st.trigger.mode == "time_to_entry":
                         fire = tte <= st.trigger.time_to_entry_s
+                    elif not late and not is_feasible(sol):  # a "no" now: nothing to wait for
+                        cyc.probe = {"t0_s": s + st.cycle_s, "status": "not run",
+                                     "late": False, "why": "no plan from this cycle's state"}
+                        fire = True
                     elif budget.exhausted:  # no time to confirm a plan one cycle on
                         cyc.probe = {"t0_s": s + st.cycle_s, "status": "not run",
                                      "late": True}
@@ -499,28 +581,37 @@ class Simulator:
                         cyc.probe = {"t0_s": s + st.cycle_s, "kind": st.trigger.probe,
                                      "status": probe.status, "iterations": probe.iterations,
                                      "solve_s": probe.timings["solve_s"], "init": probe.init,
-                                     "wall_s": budget.spent_s - spent, "late": budget.late}
+                                     "wall_s": budget.spent_s - spent, "late": budget.missed}
                         if probe.slack:  # the soft problem's least penetration (gauge)
                             cyc.probe["penetration"] = max(probe.slack.values())
                         # a late probe is no signal either way: with no plan known to
                         # exist one cycle on, the plan in hand is taken now
-                        fire = budget.late or not is_feasible(probe)
+                        fire = budget.missed or not is_feasible(probe)
+                        if not fire:  # ready for the next cycle, if its state is this one
+                            self.ready = probe
                 cyc.message = "" if is_feasible(sol) else sol.message
                 cycles.append(cyc)
-                if fire and late and st.deadline != "none":
+                enforced = late and st.deadline != "none"
+                flown = sol
+                if fire and (enforced or not is_feasible(sol)) and ready is not None:
+                    flown = ready
+                elif fire and enforced:
                     cyc.action = "trigger due, plan late: the pilot flies on"
                     fire = False
                 if fire and s < st.duration_s - _EPS_S:
                     x = self._fly_pilot(x, u, t, s)
-                    plan = make_plan(sol, self.ac)
+                    plan = make_plan(flown, self.ac)
                     plans.append(plan)
                     cyc.adopted = True
                     if self.tracker is not None:
                         self.tracker.reset()
-                    triggers.append({"t_s": s, "plan_status": sol.status,
+                    triggers.append({"t_s": s, "plan_status": flown.status,
+                                     "plan_from": "solve" if flown is sol else "probe",
                                      "time_to_entry_s": tte, "threat_pv": cyc.threat_pv,
                                      "mode": st.trigger.mode})
-                    cyc.action = "trigger" if is_feasible(sol) else "trigger without a plan"
+                    cyc.action = ("trigger" if flown is sol and is_feasible(sol)
+                                  else "trigger without a plan" if flown is sol
+                                  else "trigger: the plan the last cycle's probe found")
                     t = s
                 else:
                     t1 = min(t + st.cycle_s, st.duration_s)
@@ -532,7 +623,7 @@ class Simulator:
                 if s < plan.end_s - _EPS_S:
                     budget = self.budget()
                     sol = self.solve(self.state_on(plan, s), plan.input_at(s), s, budget=budget)
-                    late = budget.late
+                    late = budget.missed
                     cyc = Cycle(t, s, "override", sol.status, sol.iterations,
                                 sol.timings["solve_s"], sol.init, wall_s=budget.spent_s,
                                 late=late)
@@ -541,12 +632,13 @@ class Simulator:
                         cyc.message = sol.message
                     elif late and st.deadline != "none":
                         cyc.action = "late: kept the plan flown"
-                    elif st.replan and s <= t1 + _EPS_S:  # the new plan starts at s
+                    elif (st.replan or not is_feasible(plan.sol)) and s <= t1 + _EPS_S:
+                        # the new plan starts at s; a plan replaces a least penetration
+                        cyc.action = "adopted" if st.replan else "adopted: a plan at last"
                         x = self._fly_plan(plan, t, s, x)
                         t = s
                         plan = make_plan(sol, self.ac)
                         plans.append(plan)
-                        cyc.action = "adopted"
                         cyc.adopted = True
                         t1 = min(t1, plan.end_s)
                     cycles.append(cyc)

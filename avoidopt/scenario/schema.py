@@ -482,8 +482,9 @@ class Trigger(Frozen):
     """How ``last_chance`` asks whether a plan exists one cycle further ahead. ``soft``:
     the hard problem briefly from the plan in hand shifted, then the least-penetration
     problem from the reference and both turns, whose "no" takes tens of iterations;
-    ``hard``: the hard problem from every guess in turn, like the cycle's own solve,
-    which seldom proves infeasibility before the deadline and so fires on the deadline."""
+    ``hard``: the cycle's own solve (``fallback``) one cycle further ahead; with
+    ``fallback: hard`` it seldom proves infeasibility before the deadline and so fires on
+    the deadline."""
 
 
 class Tracking(Frozen):
@@ -531,13 +532,20 @@ class Simulation(Frozen):
     """Time (s) a cycle's solves have, all together; default the trigger delay t_d."""
     deadline_iterations: int = Field(150, ge=1, le=100_000)
     """Ipopt iterations a cycle's solves have, all together, with ``deadline: iterations``."""
+    fallback: Literal["soft", "hard"] = "soft"
+    """What a cycle's solve tries after its configured guess fails. ``soft``: the
+    least-penetration problem from the reference and both turns, which finds a plan
+    wherever those hard starts do and otherwise converges to a definite "no" (with the
+    plan of least penetration) in tens of iterations; ``hard``: the hard problem from
+    each of them, which where no plan exists runs to the deadline."""
     pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
     """Who flies before the override and after it ends."""
     trigger: Trigger = Field(default_factory=Trigger)
     """When the override fires."""
     replan: bool = False
     """After the trigger, switch to each newer feasible plan (receding horizon) instead of
-    flying the triggering plan to its end, as the paper does."""
+    flying the triggering plan to its end, as the paper does. A plan flown without a
+    plan (the least penetration) gives way to the first feasible one either way."""
     sample_s: float = Field(0.05, gt=0.0, le=1.0)
     """Spacing (s) of the recorded flown path."""
     tracking: Tracking = Field(default_factory=Tracking)

@@ -132,10 +132,12 @@ def test_replan_switches_to_each_newer_feasible_plan(tmp_path):
     _check_flown_outside(ep)
 
 
-def test_a_failed_shift_is_retried_from_the_reference(monkeypatch):
+@pytest.mark.parametrize("fallback", ["soft", "hard"])
+def test_a_failed_shift_is_retried_from_the_reference(monkeypatch, fallback):
     """A shifted plan that Ipopt cannot repair is a bad guess, not a missing plan: the
-    cycle solves again from the reference (the first fallback), and its time counts both
-    solves."""
+    cycle solves again from the reference (the first fallback; on the least-penetration
+    problem by default), and its time counts both solves. The plan found by the soft
+    problem starts the next shift of the hard one."""
     from dataclasses import replace
 
     import avoidopt
@@ -144,30 +146,37 @@ def test_a_failed_shift_is_retried_from_the_reference(monkeypatch):
     from avoidopt.nlp import Termination
 
     problem = avoidopt.compile("hemisphere")
-    sim = Simulator(problem, init="shift")
+    settings = problem.scenario.simulation.model_copy(update={"fallback": fallback})
+    sim = Simulator(problem, settings, init="shift")
     first = sim.solve(problem.x0, problem.u0, 0.0)
     assert first.is_feasible and sim.latest is first
-    real = problem.solve
+    real, real_soft = problem.solve, problem.solve_least_penetration
+    times = []
 
     def failing_shift(*args, init=None, **kwargs):
         sol = real(*args, init=init, **kwargs)
         if isinstance(init, Shift):  # as if Ipopt had run out of iterations from it
             sol.termination = Termination.ITERATION_LIMIT
             sol.safety = replace(sol.safety, safe=False)
-        return sol
-
-    times = []
-
-    def timed(*args, **kwargs):
-        sol = failing_shift(*args, **kwargs)
         times.append(sol.timings["solve_s"])
         return sol
 
-    monkeypatch.setattr(problem, "solve", timed)
+    def soft(*args, **kwargs):
+        sol = real_soft(*args, **kwargs)
+        times.append(sol.timings["solve_s"])
+        return sol
+
+    monkeypatch.setattr(problem, "solve", failing_shift)
+    monkeypatch.setattr(problem, "solve_least_penetration", soft)
     again = sim.solve(first.x[3], first.u[3], 1.2)
     assert again.is_feasible and again.init.startswith("shift:3 (iteration_limit")
-    assert again.init.endswith("then reference") and len(times) == 2
+    start = "soft reference" if fallback == "soft" else "reference"
+    assert again.init.endswith(f"then {start}") and len(times) == 2
     assert again.timings["solve_s"] == pytest.approx(sum(times))  # the cycle spent both
+    assert sim.latest is again
+    monkeypatch.setattr(problem, "solve", real)
+    third = sim.solve(again.x[3], again.u[3], 2.4)
+    assert third.is_feasible and third.init == "shift:3"
 
 
 def test_no_late_plan_is_ever_flown(tmp_path):
@@ -197,9 +206,11 @@ def test_deadline_none_keeps_every_plan_and_counts_late_ones(tmp_path):
     _check_flown_outside(ep)
 
 
-def test_a_trap_the_reference_cannot_solve_is_solved_by_a_turn():
+@pytest.mark.parametrize("fallback", ["soft", "hard"])
+def test_a_trap_the_reference_cannot_solve_is_solved_by_a_fallback(fallback):
     """One of the randomised traps (trap-encounters, case 63, rounded): from the reference
-    Ipopt ends infeasible, yet a plan exists; the fallback guesses find it."""
+    the hard problem fails, yet a plan exists. The least-penetration problem finds it from
+    the same reference; the hard fallbacks need a turn."""
     from avoidopt.control.loop import Simulator
     from avoidopt.scenario import load_scenario, scenario_with
 
@@ -214,20 +225,26 @@ def test_a_trap_the_reference_cannot_solve_is_solved_by_a_turn():
 
     problem = avoidopt.compile(sc)
     assert not problem.solve(init="reference", soft_fallback=False).is_feasible
-    sol = Simulator(problem, init="reference").solve(problem.x0, problem.u0, 0.0)
-    assert sol.is_feasible and sol.init.startswith("reference (") and "turn:" in sol.init
+    settings = problem.scenario.simulation.model_copy(update={"fallback": fallback})
+    sol = Simulator(problem, settings, init="reference").solve(problem.x0, problem.u0, 0.0)
+    assert sol.is_feasible and sol.init.startswith("reference (")
+    if fallback == "soft":
+        assert sol.init.endswith("then soft reference") and max(sol.slack.values()) <= 1e-6
+    else:
+        assert "turn:" in sol.init and sol.slack is None
 
 
 def test_the_soft_probe_answers_no_before_the_deadline(tmp_path):
     """At the trigger, the state one cycle on has no plan. The soft probe says so from
     every start, each a converged least penetration above the slack tolerance, well
-    inside the budget; the hard probe spends the budget and fires on it. Both fire at the
-    same cycle."""
+    inside the budget; the hard probe with hard fallbacks spends the budget and fires on
+    it. Both fire at the same cycle."""
     fired = {}
     for kind in ("soft", "hard"):
         (tmp_path / kind).mkdir()
         scenario = _scenario_file(tmp_path / kind, "four-cylinders-trap", duration_s=6.0,
-                                  deadline_iterations=500, trigger={"probe": kind})
+                                  deadline_iterations=500, trigger={"probe": kind},
+                                  fallback=kind)
         _, ep = _simulate(tmp_path / kind, scenario)
         fired[kind] = next(c for c in ep["cycles"] if c["action"] == "trigger")
         _check_flown_outside(ep)
@@ -238,3 +255,90 @@ def test_the_soft_probe_answers_no_before_the_deadline(tmp_path):
     for start in ("soft reference (infeasible", "soft turn:1 (infeasible", "soft turn:-1"):
         assert start in soft["init"]
     assert hard["kind"] == "hard" and hard["late"]
+
+
+def _trap_130(tmp_path, **simulation):
+    """Trap 130 of trap-encounters (rounded): from the first cycle no plan keeps the
+    clearance around every cylinder."""
+    data = yaml.safe_load((ROOT / "scenarios" / "four-cylinders-trap.yaml").read_text())
+    cyl = [([1456.9, -38.8], 211.6), ([1460.2, 455.9], 235.4), ([1595.2, -674.3], 249.8),
+           ([2845.9, 143.8], 249.0)]
+    for pv, (c, r) in zip(data["prohibited_volumes"], cyl, strict=True):
+        pv.update(center_xy_m=c, radius_m=r)
+    data["initial_state"].update(yc_m=-52.2, chi_deg=3.4, V_mps=139.3)
+    data.setdefault("simulation", {}).update(
+        {"deadline": "iterations", "deadline_iterations": 300, "duration_s": 6.0,
+         **simulation})
+    path = tmp_path / "trap-130.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("fallback", ["soft", "hard"])
+def test_with_no_plan_the_first_cycle_flies_the_least_penetration(tmp_path, fallback):
+    """Where no plan exists, the soft fallbacks say so inside the first cycle's budget and
+    the override flies their plan of least penetration at once; the hard fallbacks spend
+    the budget without an answer, and the pilot flies on into the trap."""
+    _, ep = _simulate(tmp_path, _trap_130(tmp_path, fallback=fallback))
+    first = ep["cycles"][0]
+    if fallback == "hard":
+        assert first["late"] and first["action"] == "trigger due, plan late: the pilot flies on"
+        return
+    assert not first["late"] and first["action"] == "trigger without a plan"
+    assert first["status"] == "infeasible" and "soft reference (infeasible" in first["init"]
+    assert first["probe"]["status"] == "not run" and not first["probe"]["late"]
+    trigger = ep["triggers"][0]
+    assert trigger["t_s"] == pytest.approx(1.2) and trigger["plan_from"] == "solve"
+    assert trigger["plan_status"] == "infeasible"
+    plan = ep["plans"][0]
+    assert plan["t0_s"] == pytest.approx(1.2)
+
+
+def test_a_late_trigger_cycle_flies_the_plan_its_probe_found(tmp_path, monkeypatch):
+    """The cycle before the trigger probed the trigger cycle's state and found a plan
+    before its deadline. When the trigger cycle's own solve comes late, that plan is
+    flown (it starts from the same state); without it the pilot would fly on."""
+    import avoidopt
+    from avoidopt.control.loop import Simulator
+    from avoidopt.records.episode import build_episode_record
+    from avoidopt.scenario import load_scenario
+
+    problem = avoidopt.compile(load_scenario(_scenario_file(
+        tmp_path, "four-cylinders-trap", duration_s=6.0, deadline_iterations=500)))
+    fired = Simulator(problem).run()
+    s = fired.trigger_time_s
+    assert s is not None and fired.triggers[0]["plan_from"] == "solve"
+
+    def run(ready: bool):
+        sim = Simulator(problem)
+        solve = sim.solve
+
+        def late_at_trigger(x, u, t0_s, keep=True, budget=None):
+            sol = solve(x, u, t0_s, keep=keep, budget=budget)
+            if abs(t0_s - s) < 1e-9 and budget is not None:
+                budget.answered = False  # as if it had come after the deadline
+            return sol
+
+        monkeypatch.setattr(sim, "solve", late_at_trigger)
+        if not ready:
+            monkeypatch.setattr(sim, "_ready_at", lambda *args: None)
+        return sim.run()
+
+    ep = run(ready=True)
+    cyc = next(c for c in ep.cycles if abs(c.plan_t0_s - s) < 1e-9)
+    assert cyc.late and cyc.adopted
+    assert cyc.action == "trigger: the plan the last cycle's probe found"
+    assert ep.trigger_time_s == pytest.approx(s) and ep.triggers[0]["plan_from"] == "probe"
+    plan = ep.plans[0]
+    assert plan.sol.is_feasible and plan.start_s == pytest.approx(s)
+    before = ep.cycles[ep.cycles.index(cyc) - 1]
+    assert before.probe["status"] == "optimal" and not before.probe["late"]
+    assert before.probe["t0_s"] == pytest.approx(s)
+    flown = np.array(ep.flown.x)
+    at_s = flown[np.argmin(np.abs(np.array(ep.flown.t) - s))]
+    assert np.allclose(at_s, plan.nodes[0], atol=1e-2)
+    _check_flown_outside(json.loads(json.dumps(build_episode_record(ep), default=float)))
+
+    ep = run(ready=False)
+    cyc = next(c for c in ep.cycles if abs(c.plan_t0_s - s) < 1e-9)
+    assert cyc.action == "trigger due, plan late: the pilot flies on" and not cyc.adopted
