@@ -9,7 +9,11 @@ enters a PV within a threshold (``time_to_entry``) or the solve from the state o
 further on finds no plan (``last_chance``: the last moment an avoidance plan is known to
 exist). That probe (:meth:`Simulator.probe`) asks the hard problem briefly, then the
 least-penetration problem, whose "no" comes in tens of iterations where the hard
-problem's seldom comes before the deadline.
+problem's seldom comes before the deadline. The cycle's own solve falls back on the same
+least-penetration problem (:meth:`Simulator.solve`): when it answers "no" under a threat
+the trigger fires at once and the override flies the plan of least penetration; when it
+is late, or says "no", the plan the previous cycle's probe found from this very state is
+flown instead, if there is one.
 After the trigger the aircraft flies the plan (perfect tracking of its nodes; between
 nodes the true equations of motion under the plan's inputs) to its end, then the pilot
 has control again. Solves carry on every cycle after the trigger; a failed one never
@@ -447,7 +451,10 @@ class Simulator:
             spent += sol.timings["solve_s"]
             label = prefix + sol.init
             if is_answer(sol):
-                depth = max(sol.slack.values()) if sol.slack else 0.0 if sol.is_feasible else np.inf
+                if sol.slack:  # the soft problem's least penetration (gauge)
+                    depth = max(sol.slack.values())
+                else:  # a hard plan, or Ipopt's local infeasibility
+                    depth = 0.0 if is_feasible(sol) else np.inf
                 rank = (budget.late, not is_feasible(sol), depth)
                 if best is None or rank < best[0]:
                     best = (rank, sol, label)

@@ -534,18 +534,20 @@ class Simulation(Frozen):
     """Ipopt iterations a cycle's solves have, all together, with ``deadline: iterations``."""
     fallback: Literal["soft", "hard"] = "soft"
     """What a cycle's solve tries after its configured guess fails. ``soft``: the
-    least-penetration problem from the reference and both turns, which finds a plan
-    wherever those hard starts do and otherwise converges to a definite "no" (with the
-    plan of least penetration) in tens of iterations; ``hard``: the hard problem from
-    each of them, which where no plan exists runs to the deadline."""
+    least-penetration problem from the reference and both turns, which on sampled trap
+    states found a plan wherever those hard starts did and otherwise converged to a
+    definite "no" (with the plan of least penetration) in tens of iterations; ``hard``:
+    the hard problem from each of them, which where no plan exists runs to the
+    deadline."""
     pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
     """Who flies before the override and after it ends."""
     trigger: Trigger = Field(default_factory=Trigger)
     """When the override fires."""
     replan: bool = False
     """After the trigger, switch to each newer feasible plan (receding horizon) instead of
-    flying the triggering plan to its end, as the paper does. A plan flown without a
-    plan (the least penetration) gives way to the first feasible one either way."""
+    flying the triggering plan to its end, as the paper does. A plan of least
+    penetration, flown when no plan was found, gives way to the first feasible plan
+    either way."""
     sample_s: float = Field(0.05, gt=0.0, le=1.0)
     """Spacing (s) of the recorded flown path."""
     tracking: Tracking = Field(default_factory=Tracking)

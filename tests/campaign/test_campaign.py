@@ -142,6 +142,9 @@ def test_episode_campaign_rows_and_summary(tmp_path):
         assert r["solve_s_max"] == pytest.approx(max(r["solve_wall_s"]))
         assert 0 < r["iterations_max"] <= 150  # the iteration budget of a cycle
         assert r["min_clearance_m"] > 0.0 and r["min_gauge"] > 1.0
+        # what the first trigger flew: the cycle's own plan, here always found
+        triggered = not pd.isna(r["trigger_time_s"])
+        assert r["trigger_plan"] == ("solve: optimal" if triggered else None)
     groups = {g["simulation.init"]: g for g in info["summary"]}
     assert set(groups) == {"reference", "shift"}
     assert all(g["cases"] == 1 and g["safe_rate"] == 1.0 for g in groups.values())
