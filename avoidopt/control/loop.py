@@ -380,8 +380,11 @@ class Simulator:
         A guess that fails is a bad guess, not a missing plan: the next of
         :data:`FALLBACK_GUESSES` is tried while the ``budget`` lasts, on the
         least-penetration problem (``simulation.fallback: soft``, whose converged "no"
-        is a definite answer with the plan of least penetration) or on the hard one. The
-        first guess may use :data:`FIRST_SHARE` of the budget, the first fallback
+        is a definite answer with the plan of least penetration) or on the hard one.
+        With ``shift`` and no plan to shift (the first cycle) the soft fallbacks come
+        first: from the same reference they find the plans the hard problem finds, and
+        where there is none their "no" gets the whole budget.
+        The first guess may use :data:`FIRST_SHARE` of the budget, the first fallback
         :data:`FIRST_FALLBACK_SHARE` of what is left, each later one an equal part of what
         is left. The returned solution's ``init`` lists every start tried, and its
         ``solve_s`` is their total. A feasible solution becomes the start of the
@@ -389,13 +392,18 @@ class Simulator:
         """
         budget = budget or Budget("none", np.inf, 0)
         first = self._first_guess(t0_s)
+        configured = [("", self._hard(x, u, t0_s, first))]
         if self.settings.fallback == "soft":
-            rest = [("soft ", self._soft(x, u, t0_s, g)) for g in FALLBACK_GUESSES]
+            if self.init in ("shift", "shift-duals") and not isinstance(first, Shift):
+                configured = []  # nothing to shift: the fallbacks start from the reference
+            fallbacks = [("soft ", self._soft(x, u, t0_s, g)) for g in FALLBACK_GUESSES]
         else:
-            rest = [("", self._hard(x, u, t0_s, g)) for g in FALLBACK_GUESSES if g != first]
-        shares = [FIRST_SHARE] + [FIRST_FALLBACK_SHARE if n == 0 and len(rest) > 1
-                                  else 1.0 / (len(rest) - n) for n in range(len(rest))]
-        attempts = [("", self._hard(x, u, t0_s, first)), *rest]
+            fallbacks = [("", self._hard(x, u, t0_s, g)) for g in FALLBACK_GUESSES
+                         if g != first]
+        shares = [FIRST_SHARE] * len(configured) + [
+            FIRST_FALLBACK_SHARE if n == 0 and len(fallbacks) > 1 else 1.0 / (len(fallbacks) - n)
+            for n in range(len(fallbacks))]
+        attempts = configured + fallbacks
         sol = self._in_turn([(share, prefix, attempt) for share, (prefix, attempt)
                              in zip(shares, attempts, strict=True)], budget)
         if keep and is_feasible(sol):

@@ -139,7 +139,8 @@ def test_episode_campaign_rows_and_summary(tmp_path):
         assert r["cycle_s_p50"] <= r["cycle_s_p95"] <= r["cycle_s_max"]
         # a cycle's time is its solve's plus its probe's
         assert all(c >= s for c, s in zip(r["cycle_wall_s"], r["solve_wall_s"], strict=True))
-        assert r["solve_s_max"] == pytest.approx(max(r["solve_wall_s"]))
+        # the listed times are rounded to the microsecond
+        assert r["solve_s_max"] == pytest.approx(max(r["solve_wall_s"]), rel=0, abs=5e-7)
         assert 0 < r["iterations_max"] <= 150  # the iteration budget of a cycle
         assert r["min_clearance_m"] > 0.0 and r["min_gauge"] > 1.0
         # what the first trigger flew: the cycle's own plan, here always found
