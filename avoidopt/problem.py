@@ -60,6 +60,7 @@ class AvoidanceProblem:
         self.scenario = scenario
         self.soft = soft  # exclusions with slack and an exact penalty
         self._soft: AvoidanceProblem | None = None
+        self._hard: AvoidanceProblem | None = None  # the hard problem of a soft twin
         self.scene: ocp.OCPData = ocp.resolve(scenario)  # every PV of the scene
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
@@ -255,6 +256,7 @@ class AvoidanceProblem:
         """The soft problem of the same scenario (built on first use)."""
         if self._soft is None:
             self._soft = AvoidanceProblem(self.scenario, soft=True)
+            self._soft._hard = self
         return self._soft
 
     def solve_least_penetration(self, x0: np.ndarray, u0: np.ndarray, t0_s: float,
@@ -268,17 +270,16 @@ class AvoidanceProblem:
         iterations, when at all; this takes tens.
         """
         twin = self.soft_twin
-        if isinstance(init, Shift) and same_nlp(self.nlp, init.solution):
-            init = replace(init, by_name=self._values_by_name(init.solution))
         twin.set_state(x0, u0, t0_s)
         return twin.solve(init=init, options=options, soft_fallback=False)
 
     def _values_by_name(self, sol: Solution) -> dict[str, float] | None:
-        """The point of ``sol`` by variable name, if it solved this problem or its soft twin.
+        """The point of ``sol`` by variable name, if it solved a problem of this family.
 
-        Their variables are named alike; the twin adds the slacks.
+        The family is this problem, its soft twin and (for a twin) its hard problem. Their
+        variables are named alike; the twin adds the slacks.
         """
-        for p in (self, self._soft):
+        for p in (self, self._soft, self._hard):
             if p is not None and same_nlp(p.nlp, sol):
                 return dict(zip((v.name for v in p.nlp.variables), sol.ipopt.x.tolist(),
                                 strict=True))

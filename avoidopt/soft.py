@@ -44,7 +44,7 @@ def solve_soft(sub: SoftProblem, options: dict[str, Any] | None, why: str,
             break
     sol.inside = inside
     if sol.termination.converged and not sol.safety.safe:
-        worst = max(sol.slack.values(), default=0.0)
+        worst = sol.safety.largest_slack
         sol.safety = replace(sol.safety, reason=why)
         sol.message = (f"no safe plan ({why}): least penetration found by the soft "
                        f"problem, largest slack {worst:.3g}; Ipopt: {sol.message}")

@@ -45,6 +45,11 @@ class Safety:
     penetration_m: dict[str, float] = field(default_factory=dict)
 
     @property
+    def largest_slack(self) -> float:
+        """Largest exclusion slack over the PVs (gauge units); 0 without slacks (hard)."""
+        return largest_slack(self.slack)
+
+    @property
     def verdict(self) -> str:
         """``safe`` or ``no_safe_plan``."""
         return "safe" if self.safe else "no_safe_plan"
@@ -53,6 +58,11 @@ class Safety:
         """JSON form."""
         return {"verdict": self.verdict, "reason": self.reason, "slack": self.slack,
                 "penetration_m": self.penetration_m}
+
+
+def largest_slack(slack: dict[str, float] | None) -> float:
+    """Largest of the per-PV exclusion slacks (gauge units); 0 when there are none."""
+    return max(slack.values(), default=0.0) if slack else 0.0
 
 
 def assess(termination: Termination, pvs: tuple[CanonicalPV, ...], x: np.ndarray,
@@ -66,7 +76,7 @@ def assess(termination: Termination, pvs: tuple[CanonicalPV, ...], x: np.ndarray
         g = float(np.min(pv.gauge(x[:, :3], t_s)))
         if g < 1.0:
             penetration[pv.name] = (1.0 - g) / pv.lipschitz
-    worst = max(slack.values(), default=0.0) if slack else 0.0
+    worst = largest_slack(slack)
     if not termination.converged:
         return Safety(False, reason or f"the solve ended {termination}", slack, penetration)
     if worst > SLACK_TOL:

@@ -266,11 +266,6 @@ class Budget:
             return self.spent_iterations >= self.iterations
         return self.spent_s > self.seconds
 
-    @property
-    def missed(self) -> bool:
-        """The latest run of solves has no answer from before the deadline."""
-        return not self.answered
-
     def options(self, share: float = 1.0) -> dict[str, Any]:
         """Ipopt options that stop the next solve when ``share`` of what is left is spent."""
         if self.mode == "wall":
@@ -460,7 +455,7 @@ class Simulator:
             label = prefix + sol.init
             if is_answer(sol):
                 if sol.slack:  # the soft problem's least penetration (gauge)
-                    depth = max(sol.slack.values())
+                    depth = sol.safety.largest_slack
                 else:  # a hard plan, or Ipopt's local infeasibility
                     depth = 0.0 if is_feasible(sol) else np.inf
                 rank = (budget.late, not is_feasible(sol), depth)
@@ -572,7 +567,7 @@ class Simulator:
                 tte = None if threat is None else threat[0]
                 budget = self.budget()
                 sol = self.solve(x_s, u, s, budget=budget)
-                late = budget.missed
+                late = not budget.answered
                 ready, self.ready = self._ready_at(x_s, u, s), None
                 cyc = Cycle(t, s, "pilot", sol.status, sol.iterations, sol.timings["solve_s"],
                             sol.init, tte, None if threat is None else threat[1],
@@ -596,12 +591,12 @@ class Simulator:
                         cyc.probe = {"t0_s": s + st.cycle_s, "kind": st.trigger.probe,
                                      "status": probe.status, "iterations": probe.iterations,
                                      "solve_s": probe.timings["solve_s"], "init": probe.init,
-                                     "wall_s": budget.spent_s - spent, "late": budget.missed}
+                                     "wall_s": budget.spent_s - spent, "late": not budget.answered}
                         if probe.slack:  # the soft problem's least penetration (gauge)
-                            cyc.probe["penetration"] = max(probe.slack.values())
+                            cyc.probe["penetration"] = probe.safety.largest_slack
                         # a late probe is no signal either way: with no plan known to
                         # exist one cycle on, the plan in hand is taken now
-                        fire = budget.missed or not is_feasible(probe)
+                        fire = not budget.answered or not is_feasible(probe)
                         if not fire:  # ready for the next cycle, if its state is this one
                             self.ready = probe
                 cyc.message = "" if is_feasible(sol) else sol.message
@@ -638,7 +633,7 @@ class Simulator:
                 if s < plan.end_s - _EPS_S:
                     budget = self.budget()
                     sol = self.solve(self.state_on(plan, s), plan.input_at(s), s, budget=budget)
-                    late = budget.missed
+                    late = not budget.answered
                     cyc = Cycle(t, s, "override", sol.status, sol.iterations,
                                 sol.timings["solve_s"], sol.init, wall_s=budget.spent_s,
                                 late=late)
