@@ -64,12 +64,29 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
-def write_parquet(path: Path, columns: dict[str, list[float]]) -> None:
+def write_parquet(path: Path, columns: dict[str, list[Any]]) -> None:
     """Write a columnar table (Parquet), atomically."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table(columns)
+    table = pa.Table.from_arrays([_arrow_column(v) for v in columns.values()],
+                                 names=list(columns))
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
+def _arrow_column(values: list[Any]) -> Any:
+    """One Parquet column; a column of floats goes straight from its buffer.
+
+    ``pyarrow.array`` imports pandas on first use (0.2-0.3 s) to check whether it was
+    handed a pandas object; trajectories and flown paths are float columns only, so a
+    ``solve`` or ``simulate`` writes its tables without loading pandas.
+    """
+    import numpy as np
+    import pyarrow as pa
+
+    if values and all(type(v) is float for v in values):
+        floats = np.ascontiguousarray(values, dtype=np.float64)
+        return pa.Array.from_buffers(pa.float64(), len(floats), [None, pa.py_buffer(floats)])
+    return pa.array(values)

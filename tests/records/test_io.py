@@ -104,3 +104,34 @@ def test_same_scenario_same_record():
     for rec in recs:
         rec.pop("timings")
     assert json.dumps(recs[0], sort_keys=True) == json.dumps(recs[1], sort_keys=True)
+
+
+def test_parquet_round_trip_keeps_values_and_types(tmp_path):
+    import math
+
+    import pyarrow.parquet as pq
+
+    from avoidopt.records import write_parquet
+
+    cols = {"t": [0.0, 0.5, float("nan")], "n": [1, 2, 3], "s": ["a", None, "c"],
+            "mixed": [1.0, None, 2.0], "ok": [True, False, True]}
+    write_parquet(tmp_path / "x.parquet", cols)
+    back = pq.read_table(tmp_path / "x.parquet")
+    assert back.column_names == list(cols)
+    assert str(back.schema.field("t").type) == "double"
+    t = back.column("t").to_pylist()
+    assert t[:2] == [0.0, 0.5] and math.isnan(t[2])
+    for name in ("n", "s", "mixed", "ok"):
+        assert back.column(name).to_pylist() == cols[name]
+
+
+def test_a_float_table_is_written_without_loading_pandas(tmp_path):
+    """A fresh ``solve`` writes its trajectory without paying pandas' import."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from avoidopt.records import write_parquet; "
+            f"write_parquet(__import__('pathlib').Path({str(tmp_path / 'x.parquet')!r}), "
+            "{'t': [0.0, 1.0], 'x': [2.0, 3.0]}); print('pandas' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
