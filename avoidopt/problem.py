@@ -38,7 +38,13 @@ from avoidopt.records.guess import as_guess
 from avoidopt.scenario import Scenario, load_scenario, scenario_hash
 from avoidopt.soft import solve_soft
 from avoidopt.solution import Solution, SolveContext, assess
-from avoidopt.warmstart import WARM_START_OPTIONS, multipliers, same_nlp, shifted_multipliers
+from avoidopt.warmstart import (
+    SHIFTED_WARM_START_OPTIONS,
+    WARM_START_OPTIONS,
+    multipliers,
+    same_nlp,
+    shifted_multipliers,
+)
 
 LIBRARY_WAIT_S = 300.0
 """Longest wait (s) for a background build of the C library
@@ -307,17 +313,18 @@ class AvoidanceProblem:
         while True:  # ends: every round moves at least one culled PV into the model
             label = self.initialise(guess)
             applied = label != Reference.label  # else it fell back to the reference
-            warm = None
+            warm, warm_options = None, WARM_START_OPTIONS
             if applied and isinstance(guess, Warm):
                 warm = multipliers(self.nlp, guess.solution)
             elif applied and isinstance(guess, Shift) and guess.duals:
                 warm = shifted_multipliers(self.model, self.nlp, guess.solution,
                                            guess.steps(self.data.dt_s))
+                warm_options = SHIFTED_WARM_START_OPTIONS
             if warm is None:
                 res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
             else:  # primal-dual warm start from a solution of the same compiled NLP
                 mult_g, zl, zu = warm
-                res = solve_nlp(self.nlp, options={**WARM_START_OPTIONS, **opts},
+                res = solve_nlp(self.nlp, options={**warm_options, **opts},
                                 mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
                                 option_source=self.scenario.source)
             load_into_model(self.model, self.nlp, res)

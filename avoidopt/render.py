@@ -264,8 +264,10 @@ def episode_table(record: dict[str, Any], path: Path) -> Table:
     t.add_row(f"deadline ({dl['mode']})",
               (f"{dl['iterations']} iterations" if dl["mode"] == "iterations"
                else f"{dl['deadline_s']:.2f} s")
-              + f": {record['deadline_misses']} late solve(s), "
-                f"{record['probe_misses']} late probe(s)")
+              + f": {record['deadline_misses']} late solve(s)"
+              + (f" ({record['deadline_misses_starved']} with the CPU under half the time)"
+                 if record.get("deadline_misses_starved") else "")
+              + f", {record['probe_misses']} late probe(s)")
     for name, g in record["min_gauge_per_pv"].items():
         t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
     t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")

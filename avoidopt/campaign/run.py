@@ -53,15 +53,18 @@ def episode_row(scenario: Any) -> dict[str, Any]:
     ``solve_s_*`` are percentiles of the wall times of each cycle's own solve (retries
     included: when its plan was ready), ``cycle_s_*`` the same with the last-chance probe
     added (all a cycle computes before its deadline); ``solve_wall_s`` and
-    ``cycle_wall_s`` are the times themselves. ``trigger_plan`` says what the first
-    trigger flew: the cycle's own solve or the previous probe's plan, and its status.
+    ``cycle_wall_s`` are the times themselves, ``cycle_cpu_s`` the CPU time the process
+    had in them; ``deadline_misses_starved`` counts the misses in which it had the
+    processor for less than half the wall time (the machine's doing). ``trigger_plan``
+    says what the first trigger flew: the cycle's own solve or the previous probe's plan,
+    and its status.
     ``min_clearance_m`` is the verifier's lower bound on the flown samples' distance from
     the PVs (below zero: inside); ``certificate_passed`` its flown-path check.
     """
     # imported in the worker, on first use: the driver process needs none of them
     from avoidopt.control import simulate
     from avoidopt.problem import AvoidanceProblem
-    from avoidopt.records.episode import build_episode_record, cycle_walls
+    from avoidopt.records.episode import build_episode_record, cycle_cpus, cycle_walls
     from avoidopt.verify import check_episode, flown_clearance_m
 
     rec = build_episode_record(simulate(AvoidanceProblem(scenario)))
@@ -76,13 +79,16 @@ def episode_row(scenario: Any) -> dict[str, Any]:
                                   for t in rec["triggers"]), None),
             "solves": len(cycles),
             "deadline_s": rec["deadline_s"],
-            "deadline_misses": rec["deadline_misses"], "probe_misses": rec["probe_misses"],
+            "deadline_misses": rec["deadline_misses"],
+            "deadline_misses_starved": rec["deadline_misses_starved"],
+            "probe_misses": rec["probe_misses"],
             **tails("solve_s", solve), **tails("cycle_s", wall),
             "iterations_max": max(iterations, default=None),
             "min_gauge": rec["min_gauge"]["min_gauge"] if rec["min_gauge"] else None,
             "min_clearance_m": flown_clearance_m(rec),
             "solve_wall_s": [round(w, 6) for w in solve],
             "cycle_wall_s": [round(w, 6) for w in wall],
+            "cycle_cpu_s": [round(w, 6) for w in cycle_cpus(cycles)],
             "certificate_passed": bool(check_episode(rec)["passed"])}
 
 

@@ -35,7 +35,8 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
     """One row per combination of the ``grid`` fields' values.
 
     For episodes (``mode: simulate``): cases, safe ones with a 95 % Wilson interval,
-    triggered ones, deadline misses per cycle, p50, p95 and max over all cycles of the
+    triggered ones, deadline misses (all, those with the processor for less than half
+    their wall time, and per cycle), p50, p95 and max over all cycles of the
     cycles' solve wall times (``solve_s``) and of the same with the probe (``cycle_s``),
     the largest iteration count and the smallest clearance. For single solves: cases,
     certificate passes with their interval, and solve-time p95 and max.
@@ -56,7 +57,10 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
             solve = [w for r in rs for w in cycle_walls(r, "solve_wall_s")]
             row.update(cases=n, safe=safe, safe_rate=safe / n, safe_ci95=f"{lo:.3f}-{hi:.3f}",
                        triggered=sum(r.get("trigger_time_s") is not None for r in rs),
-                       cycles=solves, deadline_miss_rate=misses / solves if solves else None,
+                       cycles=solves, deadline_misses=misses,
+                       deadline_misses_starved=sum(int(r.get("deadline_misses_starved") or 0)
+                                                   for r in rs),
+                       deadline_miss_rate=misses / solves if solves else None,
                        **tails("solve_s", solve), **tails("cycle_s", walls),
                        iterations_max=max((r["iterations_max"] for r in rs
                                            if r.get("iterations_max") is not None),

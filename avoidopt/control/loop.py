@@ -157,6 +157,9 @@ class Cycle:
     """Ipopt's message when the solve did not give a feasible plan."""
     wall_s: float = 0.0
     """Wall time (s) of the cycle's solve, set-up and retry included."""
+    cpu_s: float = 0.0
+    """CPU time (s) the process had in that wall time: well below ``wall_s``, the machine
+    gave the processor to something else (the cycle's lateness is then not the solve's)."""
     late: bool = False
     """The cycle's solve had no answer (a plan, or a converged "no") before its deadline:
     nothing it found is flown."""
@@ -247,6 +250,7 @@ class Budget:
     seconds: float
     iterations: int
     spent_s: float = 0.0
+    spent_cpu_s: float = 0.0
     spent_iterations: int = 0
     answered: bool = False
     """The latest run of solves had its answer, a plan or a converged "no", before the
@@ -274,9 +278,10 @@ class Budget:
             return {"max_iter": max(int(share * (self.iterations - self.spent_iterations)), 1)}
         return {}
 
-    def charge(self, wall_s: float, sol: Solution) -> None:
-        """Count a solve's wall time and iterations."""
+    def charge(self, wall_s: float, sol: Solution, cpu_s: float = 0.0) -> None:
+        """Count a solve's wall time, the process's CPU time in it, and its iterations."""
         self.spent_s += wall_s
+        self.spent_cpu_s += cpu_s
         self.spent_iterations += sol.iterations
 
 
@@ -448,9 +453,9 @@ class Simulator:
         # the answer so far, ranked: before the deadline, a plan, least penetration
         best: tuple[tuple[bool, bool, float], Solution, str] | None = None
         for n, (share, prefix, attempt) in enumerate(attempts):
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             sol = attempt(budget.options(share))
-            budget.charge(time.perf_counter() - start, sol)
+            budget.charge(time.perf_counter() - start, sol, time.process_time() - cpu)
             spent += sol.timings["solve_s"]
             label = prefix + sol.init
             if is_answer(sol):
@@ -571,7 +576,7 @@ class Simulator:
                 ready, self.ready = self._ready_at(x_s, u, s), None
                 cyc = Cycle(t, s, "pilot", sol.status, sol.iterations, sol.timings["solve_s"],
                             sol.init, tte, None if threat is None else threat[1],
-                            wall_s=budget.spent_s, late=late)
+                            wall_s=budget.spent_s, cpu_s=budget.spent_cpu_s, late=late)
                 fire = False
                 if tte is not None:
                     if st.trigger.mode == "time_to_entry":
@@ -586,12 +591,13 @@ class Simulator:
                         fire = True
                     else:
                         x_p = fly(self.ac, x_s, u, st.cycle_s)[1][-1]
-                        spent = budget.spent_s
+                        spent, cpu = budget.spent_s, budget.spent_cpu_s
                         probe = self.probe(x_p, u, s + st.cycle_s, budget)
                         cyc.probe = {"t0_s": s + st.cycle_s, "kind": st.trigger.probe,
                                      "status": probe.status, "iterations": probe.iterations,
                                      "solve_s": probe.timings["solve_s"], "init": probe.init,
-                                     "wall_s": budget.spent_s - spent, "late": not budget.answered}
+                                     "wall_s": budget.spent_s - spent,
+                                     "cpu_s": budget.spent_cpu_s - cpu, "late": not budget.answered}
                         if probe.slack:  # the soft problem's least penetration (gauge)
                             cyc.probe["penetration"] = probe.safety.largest_slack
                         # a late probe is no signal either way: with no plan known to
@@ -636,7 +642,7 @@ class Simulator:
                     late = not budget.answered
                     cyc = Cycle(t, s, "override", sol.status, sol.iterations,
                                 sol.timings["solve_s"], sol.init, wall_s=budget.spent_s,
-                                late=late)
+                                cpu_s=budget.spent_cpu_s, late=late)
                     if not is_feasible(sol):
                         cyc.action = "failed: kept the plan flown"
                         cyc.message = sol.message

@@ -31,6 +31,23 @@ def cycle_walls(cycles: list[dict[str, Any]]) -> list[float]:
     return [c["wall_s"] + (c["probe"] or {}).get("wall_s", 0.0) for c in cycles]
 
 
+STARVED_SHARE = 0.5
+"""A late cycle whose process was on a CPU for less than this share of the cycle's wall
+time came late because the machine ran something else (on a virtual machine, the host
+took the processor), not because its solves needed longer than the deadline."""
+
+
+def starved(cycle: dict[str, Any]) -> bool:
+    """Whether a late cycle record had the processor for less than :data:`STARVED_SHARE`."""
+    return bool(cycle["late"]) and cycle.get("cpu_s", cycle["wall_s"]) < (
+        STARVED_SHARE * cycle["wall_s"])
+
+
+def cycle_cpus(cycles: list[dict[str, Any]]) -> list[float]:
+    """CPU time (s) the process had in each cycle's solves, probe included."""
+    return [c.get("cpu_s", 0.0) + (c["probe"] or {}).get("cpu_s", 0.0) for c in cycles]
+
+
 def cycle_wall_stats(cycles: list[dict[str, Any]]) -> dict[str, float | None]:
     """p50, p95 and max (s) of :func:`cycle_walls`."""
     wall = cycle_walls(cycles)
@@ -89,6 +106,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
                      else None},
         "deadline_s": st.deadline_time_s,
         "deadline_misses": sum(1 for c in episode.cycles if c.late),
+        "deadline_misses_starved": sum(1 for c in cycles if starved(c)),
         "probe_misses": sum(1 for c in episode.cycles if c.probe and c.probe.get("late")),
         "cycle_wall_s": cycle_wall_stats(cycles),
         "plans": [{"t0_s": pl.start_s, "status": pl.sol.status,

@@ -137,6 +137,9 @@ def test_episode_campaign_rows_and_summary(tmp_path):
         assert r["solves"] == 5 and 0 <= r["deadline_misses"] <= r["solves"]
         assert r["solve_s_p50"] <= r["solve_s_p95"] <= r["solve_s_max"]
         assert r["cycle_s_p50"] <= r["cycle_s_p95"] <= r["cycle_s_max"]
+        # the process's CPU time in each cycle, and no miss counted starved that was not one
+        assert len(r["cycle_cpu_s"]) == r["solves"] and min(r["cycle_cpu_s"]) > 0.0
+        assert 0 <= r["deadline_misses_starved"] <= r["deadline_misses"]
         # a cycle's time is its solve's plus its probe's
         assert all(c >= s for c, s in zip(r["cycle_wall_s"], r["solve_wall_s"], strict=True))
         # the listed times are rounded to the microsecond
@@ -150,6 +153,7 @@ def test_episode_campaign_rows_and_summary(tmp_path):
     assert set(groups) == {"reference", "shift"}
     assert all(g["cases"] == 1 and g["safe_rate"] == 1.0 for g in groups.values())
     for g in groups.values():
+        assert 0 <= g["deadline_misses_starved"] <= g["deadline_misses"]
         assert 0.0 < g["cycle_s_p50"] <= g["cycle_s_p95"] <= g["cycle_s_max"]
         assert 0.0 < g["solve_s_p50"] <= g["solve_s_p95"] <= g["solve_s_max"] <= g["cycle_s_max"]
     # the campaign figure from the same rows: one safe-share point, one CDF and one

@@ -342,3 +342,38 @@ def test_a_late_trigger_cycle_flies_the_plan_its_probe_found(tmp_path, monkeypat
     ep = run(ready=False)
     cyc = next(c for c in ep.cycles if abs(c.plan_t0_s - s) < 1e-9)
     assert cyc.action == "trigger due, plan late: the pilot flies on" and not cyc.adopted
+
+
+def test_a_cycle_that_lost_the_processor_is_counted_as_starved(tmp_path, monkeypatch):
+    """A solve that waits (here: sleeps, as when the host takes the CPU) past the wall
+    deadline is late, and its record shows it had the processor for a fraction of the
+    time; a cycle that computed all along is not starved."""
+    import time
+
+    import avoidopt
+    from avoidopt.control.loop import Simulator
+    from avoidopt.records.episode import build_episode_record, starved
+    from avoidopt.scenario import load_scenario
+
+    problem = avoidopt.compile(load_scenario(_scenario_file(
+        tmp_path, "four-cylinders-trap", duration_s=2.4, deadline="wall", deadline_s=1.2)))
+    calls: list[int] = []
+
+    def slow_first(solve):
+        def wrapped(*args, **kwargs):
+            if not calls:
+                time.sleep(1.3)
+            calls.append(1)
+            return solve(*args, **kwargs)
+        return wrapped
+
+    for name in ("solve", "solve_least_penetration"):  # whichever the first cycle runs
+        monkeypatch.setattr(problem, name, slow_first(getattr(problem, name)))
+    rec = build_episode_record(Simulator(problem).run())
+    first = rec["cycles"][0]
+    assert first["late"] and not first["adopted"]
+    assert first["wall_s"] > 1.3 and first["cpu_s"] < 0.5 * first["wall_s"]
+    assert starved(first) and rec["deadline_misses_starved"] >= 1
+    assert rec["deadline_misses_starved"] <= rec["deadline_misses"]
+    busy = {**first, "cpu_s": first["wall_s"]}  # the same cycle, had it computed all along
+    assert not starved(busy) and not starved({**first, "late": False})
