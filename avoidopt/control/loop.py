@@ -158,8 +158,10 @@ class Cycle:
     wall_s: float = 0.0
     """Wall time (s) of the cycle's solve, set-up and retry included."""
     cpu_s: float = 0.0
-    """CPU time (s) the process had in that wall time: well below ``wall_s``, the machine
-    gave the processor to something else (the cycle's lateness is then not the solve's)."""
+    """CPU time (s) the process had in that wall time, all its threads together: well
+    below ``wall_s``, the machine gave the processor to something else (the cycle's
+    lateness is then not the solve's). A Dask worker running several tasks at once in
+    threads over-counts it."""
     late: bool = False
     """The cycle's solve had no answer (a plan, or a converged "no") before its deadline:
     nothing it found is flown."""
