@@ -30,6 +30,11 @@ DEFAULT_OPTIONS: dict[str, str | int | float] = {
     # iterative refinement only when the residual asks for it (Ipopt still refines above
     # residual_ratio_max): same iterations, fewer MUMPS back-solves
     "min_refinement_steps": 0,
+    # MUMPS's approximate minimum degree ordering with quasi-dense rows (QAMD) instead of
+    # its automatic choice: with airspeed in hm/s in the cost, 5 fewer iterations on
+    # hemisphere-cylinder (22 against 27), the same on the other shipped scenarios and
+    # on 30 trap episodes
+    "mumps_pivot_order": 6,
 }
 """avoidopt's Ipopt defaults (scenario ``solver.ipopt`` overrides them)."""
 
