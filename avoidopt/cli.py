@@ -422,8 +422,8 @@ def batch(
         else:
             out.print(render.batch_table(info))
             if groups:
-                render.print_wide(out, render.rows_table(
-                    f"{campaign.label}: per grid point (95 % Wilson intervals)", groups))
+                render.print_wide(out, render.campaign_summary_table(
+                    f"{campaign.label}: per grid point (95 % Wilson intervals; s)", groups))
         return EXIT_OK
 
     _run(debug, body)

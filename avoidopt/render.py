@@ -139,6 +139,32 @@ def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool) -> Tabl
                       shown, [_BENCH_SHORT.get(c, c) for c in cols], digits=4)
 
 
+# ---- batch ----
+
+_SUMMARY_SHORT = {"safe_rate": "safe_share", "safe_ci95": "safe_ci95", "triggered": "trig",
+                  "deadline_misses": "late", "deadline_misses_starved": "starved",
+                  "deadline_miss_rate": "late_share", "solve_s_p50": "solve_p50",
+                  "solve_s_p95": "solve_p95", "solve_s_max": "solve_max",
+                  "cycle_s_p50": "cycle_p50", "cycle_s_p95": "cycle_p95",
+                  "cycle_s_max": "cycle_max", "iterations_max": "it_max",
+                  "min_clearance_m": "clear_m", "certified_ci95": "cert_ci95"}
+"""Shorter headings than the summary's keys (times in s), so the table fits a terminal."""
+
+
+def campaign_summary_table(title: str, groups: list[dict[str, Any]]) -> Table:
+    """The per-grid-point table ``avoidopt batch --summary`` prints.
+
+    A grid field is headed by its last dotted part (``init`` for ``simulation.init``)
+    unless two fields share it.
+    """
+    keys = list(groups[0])
+    tails = [k.rsplit(".", 1)[-1] for k in keys]
+    short = {k: (t if "." in k and tails.count(t) == 1 else _SUMMARY_SHORT.get(k, k))
+             for k, t in zip(keys, tails, strict=True)}
+    return rows_table(title, [{short[k]: v for k, v in g.items()} for g in groups],
+                      [short[k] for k in keys])
+
+
 # ---- verify ----
 
 def _verify_result_rows(row, cert: dict[str, Any]) -> None:

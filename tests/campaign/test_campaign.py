@@ -193,3 +193,22 @@ def test_shipped_campaigns_load_and_their_cases_validate(path):
     for case in campaign.cases[:3]:  # the first cases are valid scenarios
         data = changes_for(case.params, base.model_dump(mode="json", exclude_none=True))
         validate_scenario(data, base.source, None, base.label)
+
+
+def test_the_summary_table_has_short_headings_that_stay_distinct():
+    from rich.console import Console
+
+    from avoidopt.render import campaign_summary_table
+
+    groups = [{"simulation.init": "shift", "tracking.init": "x", "simulation.duration_s": 6.0,
+               "cases": 2, "safe": 2, "deadline_misses": 1, "deadline_misses_starved": 0,
+               "solve_s_p95": 0.25, "min_clearance_m": None}]
+    table = campaign_summary_table("t", groups)
+    heads = [c.header for c in table.columns]
+    # a grid field by its last part unless another shares it; the counts by short names
+    assert heads == ["simulation.init", "tracking.init", "duration_s", "cases", "safe", "late",
+                     "starved", "solve_p95", "clear_m"]
+    console = Console(width=200, record=True)
+    console.print(table)
+    text = console.export_text()
+    assert "0.250" in text and "-" in text  # floats to 3 places, None as -
