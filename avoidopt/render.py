@@ -141,7 +141,7 @@ def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool) -> Tabl
 
 # ---- batch ----
 
-_SUMMARY_SHORT = {"safe_rate": "safe_share", "safe_ci95": "safe_ci95", "triggered": "trig",
+_SUMMARY_SHORT = {"safe_rate": "safe_share", "triggered": "trig",
                   "deadline_misses": "late", "deadline_misses_starved": "starved",
                   "deadline_miss_rate": "late_share", "solve_s_p50": "solve_p50",
                   "solve_s_p95": "solve_p95", "solve_s_max": "solve_max",

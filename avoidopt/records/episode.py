@@ -26,9 +26,14 @@ def flown_gauges(episode: Episode) -> dict[str, dict[str, float]]:
     return out
 
 
+def _with_probe(cycles: list[dict[str, Any]], key: str) -> list[float]:
+    """Each cycle record's ``key`` time (s) plus its probe's."""
+    return [c.get(key, 0.0) + (c["probe"] or {}).get(key, 0.0) for c in cycles]
+
+
 def cycle_walls(cycles: list[dict[str, Any]]) -> list[float]:
     """Wall time (s) of each cycle's solves, probe included, from the record's cycles."""
-    return [c["wall_s"] + (c["probe"] or {}).get("wall_s", 0.0) for c in cycles]
+    return _with_probe(cycles, "wall_s")
 
 
 STARVED_SHARE = 0.5
@@ -45,7 +50,7 @@ def starved(cycle: dict[str, Any]) -> bool:
 
 def cycle_cpus(cycles: list[dict[str, Any]]) -> list[float]:
     """CPU time (s) the process had in each cycle's solves, probe included."""
-    return [c.get("cpu_s", 0.0) + (c["probe"] or {}).get("cpu_s", 0.0) for c in cycles]
+    return _with_probe(cycles, "cpu_s")
 
 
 def cycle_wall_stats(cycles: list[dict[str, Any]]) -> dict[str, float | None]:
