@@ -46,3 +46,13 @@ def _register_pyomo_solver() -> None:
 
 
 _register_pyomo_solver()
+
+
+def _defer_scipy_stats() -> None:
+    """Leave ``scipy.stats`` to its first use (:mod:`avoidopt._deps`)."""
+    from avoidopt._deps import defer_pyomo_scipy_hook
+
+    defer_pyomo_scipy_hook()
+
+
+_defer_scipy_stats()

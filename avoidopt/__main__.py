@@ -1,5 +1,5 @@
 """``python -m avoidopt`` runs the command line."""
 
-from avoidopt.cli import main
+from avoidopt.launch import main
 
 main()

@@ -86,15 +86,21 @@ def solve(
         from avoidopt.scenario import load_scenario
 
         sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
-        import avoidopt
-        from avoidopt.records import build_record, write_result
-        from avoidopt.records.guess import NAMED
+        from avoidopt.verify.service import claim
 
-        problem = avoidopt.compile(sc)
-        _warn(problem.scenario)
-        start = init if init is None or init in NAMED else str(Path(init).resolve())
-        sol = problem.solve(init=start)
-        record = build_record(sol)
+        with claim() as certifier:  # imports the verifier while this process solves
+            import avoidopt
+            from avoidopt.records import build_record, write_result
+            from avoidopt.records.guess import NAMED
+
+            problem = avoidopt.compile(sc)
+            _warn(problem.scenario)
+            start = init if init is None or init in NAMED else str(Path(init).resolve())
+            sol = problem.solve(init=start)
+            record = build_record(sol, certifier)
+        if certifier.note and debug:
+            err.print(f"note: certificate computed in this process: {certifier.note}",
+                      markup=False, highlight=False)
         paths = write_result(record, outdir or Path("results") / problem.scenario.label)
         if as_json:
             print(json.dumps(render.solve_summary(record, paths), indent=1))
@@ -526,6 +532,9 @@ def main() -> None:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     else:
         code = 0
+    from avoidopt.verify.service import discard
+
+    discard()
     for stream in (sys.stdout, sys.stderr):
         stream.flush()
     logging.shutdown()

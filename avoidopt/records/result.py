@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import platform
+from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,6 @@ from avoidopt.nlp.library import build as ipopt_build
 from avoidopt.ocp.culling import CULLED_REASON
 from avoidopt.records.io import write_json, write_parquet
 from avoidopt.solution import Solution
-from avoidopt.verify import certify
 
 SCHEMA_VERSION = 1
 """Version of the result record layout."""
@@ -87,8 +87,14 @@ def _pvs(sol: Solution) -> list[dict[str, Any]]:
     return out
 
 
-def build_record(sol: Solution) -> dict[str, Any]:
-    """The self-describing record of a solve (plain JSON types), from the solution alone."""
+def build_record(sol: Solution,
+                 certifier: Callable[[dict[str, Any]], dict[str, Any]] | None = None
+                 ) -> dict[str, Any]:
+    """The self-describing record of a solve (plain JSON types), from the solution alone.
+
+    ``certifier`` computes its certificate from the record: :func:`avoidopt.verify.certify`
+    (the default) or a :class:`avoidopt.verify.service.Certifier` (in a second process).
+    """
     ctx = sol.context
     ref = {"t": sol.t_s.tolist(),
            **{s: sol.x_ref[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
@@ -125,7 +131,9 @@ def build_record(sol: Solution) -> dict[str, Any]:
                   "eta": {j: v.tolist() for j, v in sol.eta.items()}},
         "versions": package_versions(),
     }
-    record["certificate"] = certify(record)
+    if certifier is None:
+        from avoidopt.verify import certify as certifier
+    record["certificate"] = certifier(record)
     record["safety"]["clearance_achieved_m"] = record["certificate"]["clearance"]["achieved_m"]
     return record
 

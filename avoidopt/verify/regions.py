@@ -23,9 +23,6 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
-from avoidopt.scenario import load_scenario  # the input layer only, not the optimiser
-from avoidopt.scenario.footprints import footprint_prisms
-
 Part = tuple[str, float, np.ndarray] | tuple[str, np.ndarray, np.ndarray]
 
 
@@ -222,6 +219,10 @@ def from_scenario(path: str) -> tuple[list[Region], Any]:
     The scenario is read by avoidopt's loader (validation and file handling only); the
     regions are built here from its PV descriptions and footprint polygons.
     """
+    # the input layer only, not the optimiser; loaded here, as a record needs none of it
+    from avoidopt.scenario import load_scenario
+    from avoidopt.scenario.footprints import footprint_prisms
+
     sc = load_scenario(path)
     regions = []
     for i, spec in enumerate(sc.prohibited_volumes):

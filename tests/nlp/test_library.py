@@ -78,3 +78,30 @@ def test_this_process_reports_its_build():
     b = library.build()
     assert b.name in library.CHOICES and b.ipopt.count(".") == 2
     assert b.linear_solver.startswith("MUMPS")
+
+
+LAZY_SCIPY = """
+import json, sys
+import avoidopt
+from avoidopt.nlp import library
+library.load_cyipopt()
+before = "scipy.stats" in sys.modules
+sol = avoidopt.compile("hemisphere").solve()
+after_solve = "scipy.stats" in sys.modules
+from pyomo.common.dependencies import scipy, scipy_available
+print(json.dumps({"scipy": "scipy" in sys.modules, "before": before, "after_solve": after_solve,
+                  "status": sol.status, "available": bool(scipy_available),
+                  "cdf": float(scipy.stats.norm.cdf(0.0))}))
+"""
+
+
+def test_loading_cyipopt_leaves_scipy_stats_to_pyomos_first_use():
+    env = {**os.environ, "AVOIDOPT_CODEGEN": "off"}
+    done = subprocess.run([sys.executable, "-c", LAZY_SCIPY], env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    run = json.loads(done.stdout.strip().splitlines()[-1])
+    assert run["scipy"] and not run["before"] and not run["after_solve"]
+    assert run["status"] == "optimal"
+    # Pyomo's deferred scipy resolves on first use, its submodules with it
+    assert run["available"] and run["cdf"] == 0.5

@@ -1,0 +1,151 @@
+"""The certificate of a record computed in a second process, started ahead of the solve.
+
+A fresh ``avoidopt solve`` spends most of its time importing: cvxpy for the verifier
+(about 1 s here, with the ``scipy.stats`` it imports), and Pyomo, CasADi and cyipopt for
+the optimiser. :class:`Certifier` starts ``python -m avoidopt.verify.service`` at once;
+that process imports the verifier while this one imports the optimiser and solves, then
+reads one record (JSON) on its standard input and writes :func:`~avoidopt.verify.certify`'s
+certificate (JSON) on its standard output. The second process never imports the optimiser
+(:data:`OPTIMISER_MODULES`), so the certificate it computes shares not even a process
+with the plan it checks.
+
+``avoidopt solve`` starts it first thing (:func:`start_early`, from
+:mod:`avoidopt.launch`), before the command line's own imports; :func:`claim` hands it out.
+
+Nothing is lost when the second process cannot answer (it failed to start, died, timed
+out or wrote something unreadable): the certificate is computed here instead, the same
+function on the same record, and :attr:`Certifier.note` says why.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from typing import Any
+
+TIMEOUT_S = 300.0
+"""How long (s) the second process may take to import and certify before this one does."""
+
+OPTIMISER_MODULES = ("avoidopt.ocp", "avoidopt.nlp", "avoidopt.problem", "casadi",
+                     "cyipopt", "pyomo.environ")
+"""Modules the second process must not have imported (it reports any it has)."""
+
+
+class Certifier:
+    """A verifier in a second process, importing while this one solves.
+
+    Use as a context manager (the process is ended on leaving) and call it once, with the
+    record, as :func:`~avoidopt.verify.certify` is called.
+    """
+
+    def __init__(self) -> None:
+        self.note = ""
+        self.process = "second"
+        try:
+            self._proc: subprocess.Popen[bytes] | None = subprocess.Popen(
+                [sys.executable, "-m", "avoidopt.verify.service"], stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        except OSError as exc:
+            self._proc, self.note = None, f"second process did not start ({exc})"
+
+    def __enter__(self) -> Certifier:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """End the second process if it still runs."""
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.kill()
+            self._proc.wait()
+        self._proc = None
+
+    def __call__(self, record: dict[str, Any], tol: float | None = None) -> dict[str, Any]:
+        """The certificate of ``record``: from the second process, else from this one.
+
+        ``tol``: the gauge tolerance (default :data:`~avoidopt.verify.gauge.GAUGE_TOL`).
+        """
+        if tol is None:
+            from avoidopt.verify.gauge import GAUGE_TOL
+
+            tol = GAUGE_TOL
+        cert = self._remote(record, tol) if self._proc is not None else None
+        if cert is None:
+            from avoidopt.verify import certify
+
+            self.process = "same"
+            return certify(record, tol)
+        return cert
+
+    def _remote(self, record: dict[str, Any], tol: float) -> dict[str, Any] | None:
+        proc, self._proc = self._proc, None
+        assert proc is not None
+        try:
+            out, err = proc.communicate(json.dumps({"record": record, "tol": tol}).encode(),
+                                        timeout=TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            self.note = f"second process took over {TIMEOUT_S:g} s"
+            return None
+        except OSError as exc:  # it died before reading the record
+            proc.kill()
+            proc.wait()
+            self.note = f"second process gone ({exc})"
+            return None
+        if proc.returncode != 0:
+            tail = err.decode(errors="replace").strip().splitlines()[-1:] or [""]
+            self.note = f"second process exited {proc.returncode} ({tail[0][:200]})"
+            return None
+        try:
+            answer = json.loads(out)
+            cert, imported = answer["certificate"], answer["optimiser_modules"]
+        except (ValueError, KeyError, TypeError) as exc:
+            self.note = f"second process answered unreadably ({exc})"
+            return None
+        if imported:
+            self.note = f"second process imported the optimiser ({', '.join(imported)})"
+            return None
+        return cert
+
+
+_EARLY: list[Certifier] = []
+
+
+def start_early() -> None:
+    """Start a :class:`Certifier` now, for :func:`claim` to hand out later."""
+    if not _EARLY:
+        _EARLY.append(Certifier())
+
+
+def claim() -> Certifier:
+    """The certifier :func:`start_early` started, else a new one."""
+    return _EARLY.pop() if _EARLY else Certifier()
+
+
+def discard() -> None:
+    """End an early certifier nobody claimed (help, bad input)."""
+    while _EARLY:
+        _EARLY.pop().close()
+
+
+def main() -> int:
+    """Import the verifier, read ``{"record", "tol"}`` on stdin, write the certificate."""
+    from avoidopt.verify import certify  # imports cvxpy: the reason this process exists
+
+    request = json.loads(sys.stdin.buffer.read())
+    cert = certify(request["record"], float(request["tol"]))
+    imported = [m for m in OPTIMISER_MODULES if m in sys.modules]
+    sys.stdout.write(json.dumps({"certificate": cert, "optimiser_modules": imported}))
+    sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    code = main()
+    # the answer is out: end without tearing down cvxpy and scipy (0.2-0.3 s), for which
+    # the waiting process would wait
+    os._exit(code)
