@@ -215,7 +215,10 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
                                         _line_for(lines, keys + ("name",))))
             names[name] = i
             try:
-                pv = replace(spec.shape().canonical(name), velocity=np.asarray(spec.velocity_mps))
+                pv = spec.shape().canonical(name)
+                velocity = np.asarray(spec.velocity_mps, dtype=float)
+                if np.any(velocity != 0.0):  # NaN too: replace() rejects it
+                    pv = replace(pv, velocity=velocity)
                 pvs.append(pv)
             except (ShapeError, ValueError) as exc:
                 problems.append(Problem(file, format_path(keys), str(exc), _line_for(lines, keys)))

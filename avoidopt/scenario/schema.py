@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -226,7 +227,8 @@ class _Rotated(Frozen):
 
     def rotation(self) -> np.ndarray:
         """Body-to-world rotation matrix."""
-        return rotation(*np.radians([self.yaw_deg, self.pitch_deg, self.roll_deg]))
+        return rotation(math.radians(self.yaw_deg), math.radians(self.pitch_deg),
+                        math.radians(self.roll_deg))
 
 
 class HemisphereSpec(_PVBase):

@@ -148,10 +148,12 @@ class Atom(ABC):
     """The atom's name in records and YAML: ``"1"``, ``"2"``, ``"inf"``, ``"halfspace"``."""
 
     def __post_init__(self) -> None:
-        H = np.atleast_2d(np.asarray(self.H, dtype=float))
+        H = np.asarray(self.H, dtype=float)
+        if H.ndim < 2:  # np.atleast_2d, without its cost per call
+            H = H.reshape(1, -1)
         if H.ndim != 2 or H.shape[1] != 3 or H.shape[0] < 1:
             raise ValueError(f"atom H must be (rows x 3), got shape {H.shape}")
-        if not np.all(np.isfinite(H)):
+        if not np.isfinite(H).all():
             raise ValueError("atom H has non-finite entries")
         H.setflags(write=False)
         object.__setattr__(self, "H", H)

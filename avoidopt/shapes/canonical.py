@@ -47,7 +47,7 @@ class CanonicalPV:
     def __post_init__(self) -> None:
         for attr in ("center", "velocity"):
             v = np.asarray(getattr(self, attr), dtype=float).reshape(3)
-            if not np.all(np.isfinite(v)):
+            if not np.isfinite(v).all():
                 raise ValueError(f"PV {self.name!r}: {attr} has non-finite entries")
             v.setflags(write=False)
             object.__setattr__(self, attr, v)

@@ -6,6 +6,7 @@ Lengths are in m, angles in rad. Rotations are yaw (about z), pitch (about y), r
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -18,18 +19,18 @@ from avoidopt.shapes.polar import support
 
 def rotation(yaw_rad: float = 0.0, pitch_rad: float = 0.0, roll_rad: float = 0.0) -> np.ndarray:
     """Body-to-world rotation matrix ``Rz(yaw) Ry(pitch) Rx(roll)``."""
-    cy, sy = np.cos(yaw_rad), np.sin(yaw_rad)
-    cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
-    cr, sr = np.cos(roll_rad), np.sin(roll_rad)
-    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    return Rz @ Ry @ Rx
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    # Rz(yaw) @ Ry(pitch) @ Rx(roll), multiplied out (scalars: numpy costs more per call)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
 
 
 def _positive(name: str, values: np.ndarray) -> np.ndarray:
     values = np.asarray(values, dtype=float)
-    if not np.all(np.isfinite(values)) or np.any(values <= 0):
+    if not np.isfinite(values).all() or (values <= 0).any():
         raise ShapeError(f"{name} must be finite and > 0, got {values.tolist()}")
     return values
 

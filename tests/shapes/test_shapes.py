@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from hypothesis import given
 from hypothesis import strategies as st
 
 from avoidopt.errors import ShapeError
@@ -115,3 +116,17 @@ def test_infinite_cylinder_is_unbounded_upwards():
 def test_bad_shapes_are_rejected(build, match):
     with pytest.raises(ShapeError, match=match):
         build()
+
+
+@given(angles, angles, angles)
+def test_rotation_is_yaw_after_pitch_after_roll(yaw, pitch, roll):
+    def about(axis, a):
+        c, s = np.cos(a), np.sin(a)
+        i, j = [k for k in range(3) if k != axis]
+        R = np.eye(3)
+        R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+        return R if axis != 1 else R.T  # about y the sine terms swap
+    expected = about(2, yaw) @ about(1, pitch) @ about(0, roll)
+    R = rotation(yaw, pitch, roll)
+    assert np.allclose(R, expected, atol=1e-14)
+    assert np.allclose(R @ R.T, np.eye(3), atol=1e-14)
