@@ -7,13 +7,15 @@ that process imports the verifier while this one imports the optimiser and solve
 reads one record (JSON) on its standard input and writes :func:`~avoidopt.verify.certify`'s
 certificate (JSON) on its standard output. The second process never imports the optimiser
 (:data:`OPTIMISER_MODULES`), so the certificate it computes shares not even a process
-with the plan it checks.
+with the plan it checks. It imports this process's avoidopt, not one in the working
+folder (``python -P``, this package's folder first on ``PYTHONPATH``), and says which.
 
 ``avoidopt solve`` starts it first thing (:func:`start_early`, from
 :mod:`avoidopt.launch`), before the command line's own imports; :func:`claim` hands it out.
 
 Nothing is lost when the second process cannot answer (it failed to start, died, timed
-out or wrote something unreadable): the certificate is computed here instead, the same
+out, wrote something unreadable, imported the optimiser or another avoidopt): the
+certificate is computed here instead, the same
 function on the same record, and :attr:`Certifier.note` says why.
 """
 
@@ -23,10 +25,14 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 from typing import Any
 
 TIMEOUT_S = 300.0
 """How long (s) the second process may take to import and certify before this one does."""
+
+_ROOT = Path(__file__).resolve().parents[2]
+"""The folder that holds this ``avoidopt`` package: the second process imports the same."""
 
 OPTIMISER_MODULES = ("avoidopt.ocp", "avoidopt.nlp", "avoidopt.problem", "casadi",
                      "cyipopt", "pyomo.environ")
@@ -43,10 +49,13 @@ class Certifier:
     def __init__(self) -> None:
         self.note = ""
         self.process = "second"
+        # this process's avoidopt, not one the working folder happens to hold (-P)
+        path = os.pathsep.join(p for p in (str(_ROOT), os.environ.get("PYTHONPATH", "")) if p)
         try:
             self._proc: subprocess.Popen[bytes] | None = subprocess.Popen(
-                [sys.executable, "-m", "avoidopt.verify.service"], stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                [sys.executable, "-P", "-m", "avoidopt.verify.service"],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                env={**os.environ, "PYTHONPATH": path})
         except OSError as exc:
             self._proc, self.note = None, f"second process did not start ({exc})"
 
@@ -103,8 +112,12 @@ class Certifier:
         try:
             answer = json.loads(out)
             cert, imported = answer["certificate"], answer["optimiser_modules"]
+            package = answer["package"]
         except (ValueError, KeyError, TypeError) as exc:
             self.note = f"second process answered unreadably ({exc})"
+            return None
+        if package != str(Path(__file__).resolve().parent):
+            self.note = f"second process ran another avoidopt ({package})"
             return None
         if imported:
             self.note = f"second process imported the optimiser ({', '.join(imported)})"
@@ -139,7 +152,9 @@ def main() -> int:
     request = json.loads(sys.stdin.buffer.read())
     cert = certify(request["record"], float(request["tol"]))
     imported = [m for m in OPTIMISER_MODULES if m in sys.modules]
-    sys.stdout.write(json.dumps({"certificate": cert, "optimiser_modules": imported}))
+    package = str(Path(sys.modules["avoidopt.verify"].__file__).resolve().parent)
+    sys.stdout.write(json.dumps({"certificate": cert, "optimiser_modules": imported,
+                                 "package": package}))
     sys.stdout.flush()
     return 0
 

@@ -74,3 +74,24 @@ def test_an_unclaimed_early_certifier_is_ended():
     proc = service._EARLY[0]._proc
     service.discard()
     assert not service._EARLY and proc.poll() is not None
+
+
+def test_an_avoidopt_in_the_working_folder_does_not_certify(solved, tmp_path, monkeypatch):
+    # a folder holding a package named avoidopt whose "verifier" passes everything
+    fake = tmp_path / "avoidopt" / "verify"
+    fake.mkdir(parents=True)
+    (tmp_path / "avoidopt" / "__init__.py").write_text("")
+    (fake / "__init__.py").write_text("")
+    (fake / "service.py").write_text(
+        'import json, sys\nsys.stdin.read()\nprint(json.dumps({"certificate": {"passed": True},'
+        ' "optimiser_modules": [], "package": "x"}))\n')
+    _, _, rec = solved("hemisphere")
+    bad = copy.deepcopy({k: v for k, v in rec.items() if k != "certificate"})
+    dome = next(pv for pv in bad["prohibited_volumes"] if pv["name"] == "dome")
+    for axis, value in zip(("xc", "yc", "zc"), dome["center"], strict=True):
+        bad["trajectory"][axis][25] = float(value)
+    monkeypatch.chdir(tmp_path)
+    with service.Certifier() as certifier:
+        cert = certifier(bad)
+    assert certifier.process == "second" and certifier.note == ""
+    assert not cert["passed"]
