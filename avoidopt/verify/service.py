@@ -48,7 +48,7 @@ class Certifier:
 
     def __init__(self) -> None:
         self.note = ""
-        self.process = "second"
+        """Why the certificate was computed in this process (empty: it was not)."""
         # this process's avoidopt, not one the working folder happens to hold (-P)
         path = os.pathsep.join(p for p in (str(_ROOT), os.environ.get("PYTHONPATH", "")) if p)
         try:
@@ -58,6 +58,11 @@ class Certifier:
                 env={**os.environ, "PYTHONPATH": path})
         except OSError as exc:
             self._proc, self.note = None, f"second process did not start ({exc})"
+
+    @property
+    def process(self) -> str:
+        """Which process computes the certificate: ``second``, or ``same`` after a failure."""
+        return "same" if self.note else "second"
 
     def __enter__(self) -> Certifier:
         return self
@@ -85,7 +90,6 @@ class Certifier:
         if cert is None:
             from avoidopt.verify import certify
 
-            self.process = "same"
             return certify(record, tol)
         return cert
 
@@ -95,15 +99,12 @@ class Certifier:
         try:
             out, err = proc.communicate(json.dumps({"record": record, "tol": tol}).encode(),
                                         timeout=TIMEOUT_S)
-        except subprocess.TimeoutExpired:
+        except (subprocess.TimeoutExpired, OSError) as exc:  # too slow, or died before reading
             proc.kill()
             proc.wait()
-            self.note = f"second process took over {TIMEOUT_S:g} s"
-            return None
-        except OSError as exc:  # it died before reading the record
-            proc.kill()
-            proc.wait()
-            self.note = f"second process gone ({exc})"
+            self.note = (f"second process took over {TIMEOUT_S:g} s"
+                         if isinstance(exc, subprocess.TimeoutExpired)
+                         else f"second process gone ({exc})")
             return None
         if proc.returncode != 0:
             tail = err.decode(errors="replace").strip().splitlines()[-1:] or [""]

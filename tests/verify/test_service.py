@@ -24,6 +24,16 @@ def _same(a, b) -> bool:
     return bool(np.isclose(a, b, rtol=1e-9, atol=1e-4, equal_nan=True))
 
 
+def _node_in_the_dome(solved) -> dict:
+    """Hemisphere's record, uncertified, with node 25 moved to the dome's centre."""
+    _, _, rec = solved("hemisphere")
+    bad = copy.deepcopy({k: v for k, v in rec.items() if k != "certificate"})
+    dome = next(pv for pv in bad["prohibited_volumes"] if pv["name"] == "dome")
+    for axis, value in zip(("xc", "yc", "zc"), dome["center"], strict=True):
+        bad["trajectory"][axis][25] = float(value)
+    return bad
+
+
 def test_the_second_process_gives_the_certificate_this_one_would(solved):
     _, _, rec = solved("hemisphere-cylinder")
     record = {k: v for k, v in rec.items() if k != "certificate"}
@@ -35,12 +45,7 @@ def test_the_second_process_gives_the_certificate_this_one_would(solved):
 
 
 def test_the_second_process_rejects_what_this_one_rejects(solved):
-    _, _, rec = solved("hemisphere")
-    bad = copy.deepcopy({k: v for k, v in rec.items() if k != "certificate"})
-    dome = next(pv for pv in bad["prohibited_volumes"] if pv["name"] == "dome")
-    centre = np.asarray(dome["center"], float)
-    for axis, value in zip(("xc", "yc", "zc"), centre, strict=True):
-        bad["trajectory"][axis][25] = float(value)  # a node at the dome's centre
+    bad = _node_in_the_dome(solved)
     with service.Certifier() as certifier:
         cert = certifier(bad)
     assert certifier.process == "second"
@@ -85,11 +90,7 @@ def test_an_avoidopt_in_the_working_folder_does_not_certify(solved, tmp_path, mo
     (fake / "service.py").write_text(
         'import json, sys\nsys.stdin.read()\nprint(json.dumps({"certificate": {"passed": True},'
         ' "optimiser_modules": [], "package": "x"}))\n')
-    _, _, rec = solved("hemisphere")
-    bad = copy.deepcopy({k: v for k, v in rec.items() if k != "certificate"})
-    dome = next(pv for pv in bad["prohibited_volumes"] if pv["name"] == "dome")
-    for axis, value in zip(("xc", "yc", "zc"), dome["center"], strict=True):
-        bad["trajectory"][axis][25] = float(value)
+    bad = _node_in_the_dome(solved)
     monkeypatch.chdir(tmp_path)
     with service.Certifier() as certifier:
         cert = certifier(bad)
