@@ -30,6 +30,11 @@ DEFECT_SAFETY = 1.5
 """Factor on the largest sampled integrator defect (the certificate checks the real one)."""
 DEFECT_SAMPLES = 3000
 """Random states and inputs at which the integrator defect is sampled (plus the corners)."""
+REFERENCE_STEPS = 8
+"""RK4 steps of the reference integration of one interval. On the trap's envelope the
+sampled bound is 0.0810188200 m with 32 steps and 0.0810188126 m with 8 (7e-9 m apart), in
+19 ms instead of 72: a new envelope (a bound widened by a plan's input at its limit) is
+sampled inside the cycle whose solve it is."""
 BOX_GRID = (("z", 100.0), ("gamma", 0.01), ("V", 5.0), ("alpha", 0.005), ("mu", 0.01),
             ("throttle", 0.01))
 """Grid (m, rad, m/s, rad, rad, 1) widened bounds of the sampled box go out to."""
@@ -112,9 +117,8 @@ def _defect(ac: AircraftData, dt_s: float, method: str, box: tuple[tuple[float, 
 
     coarse = step(rhs, x, u, dt_s, method)
     fine = x
-    n_sub = 32
-    for _ in range(n_sub):
-        fine = step(rhs, fine, u, dt_s / n_sub, "rk4")
+    for _ in range(REFERENCE_STEPS):
+        fine = step(rhs, fine, u, dt_s / REFERENCE_STEPS, "rk4")
     err = np.sqrt(sum((np.asarray(coarse[i]) - np.asarray(fine[i])) ** 2 for i in range(3)))
     return DEFECT_SAFETY * float(np.max(err))
 
@@ -122,7 +126,7 @@ def _defect(ac: AircraftData, dt_s: float, method: str, box: tuple[tuple[float, 
 def defect_bound_m(ac: AircraftData, dt_s: float, method: str, env: Envelope) -> float:
     """Bound (m) on the position defect of one integrator step over the envelope.
 
-    The integrator's end point after one interval is compared with a 32-step RK4
+    The integrator's end point after one interval is compared with a ``REFERENCE_STEPS``-step RK4
     integration of the same interval, at the corners of the envelope's box of altitude,
     flight-path angle, airspeed and inputs and at ``DEFECT_SAMPLES`` random points in it;
     the largest distance times ``DEFECT_SAFETY``. (The heading does not change the
