@@ -23,8 +23,11 @@ plan (the least penetration).
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,6 +45,27 @@ from avoidopt.shapes import CanonicalPV
 from avoidopt.solution import Solution
 
 _EPS_S = 1e-9
+
+
+@contextlib.contextmanager
+def settled_heap() -> Iterator[None]:
+    """Keep what exists now out of the cyclic garbage collector's full passes.
+
+    A full (generation 2) collection walks every tracked object: with the Pyomo models
+    of a trap episode that took 40-70 ms and landed inside a cycle's solves at random.
+    Collected once here and frozen (:func:`gc.freeze`), the models are skipped; what
+    the episode allocates is collected as usual. Unfrozen at the end. Does nothing when
+    the caller has frozen objects already (theirs are not ours to unfreeze).
+    """
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def is_feasible(sol: Solution | None) -> bool:
@@ -213,6 +237,11 @@ zero starts 19-107 (most under 50, 5-7 ms each); the failing ones run to hundred
 no plan exists each soft fallback needs 0.2-0.3 s for its "no": with 40 % of 1.2 s
 spent on the configured guess, the first one often ran out of its share."""
 
+RESERVE_WINDOW = 20
+"""Solves over which :meth:`Simulator.reserve_s` takes its largest figures."""
+RESERVE_DEFAULT_S = (0.02, 0.01)
+"""Time outside Ipopt and time of one iteration (s) assumed before any solve was timed."""
+
 FIRST_FALLBACK_SHARE = 0.5
 """Share of what is left that the first fallback may use (the others split the rest
 equally): its converged "no" is the cycle's definite answer, the later ones look for a
@@ -251,6 +280,10 @@ class Budget:
     mode: str
     seconds: float
     iterations: int
+    reserve_s: float = 0.0
+    """Wall time (s) each solve keeps back from Ipopt's limit for its work outside Ipopt
+    (setting the state and guess, reading the result) and Ipopt's last iteration, which
+    may end after the limit (:meth:`Simulator.reserve_s`)."""
     spent_s: float = 0.0
     spent_cpu_s: float = 0.0
     spent_iterations: int = 0
@@ -275,7 +308,8 @@ class Budget:
     def options(self, share: float = 1.0) -> dict[str, Any]:
         """Ipopt options that stop the next solve when ``share`` of what is left is spent."""
         if self.mode == "wall":
-            return {"max_wall_time": max(share * (self.seconds - self.spent_s), 1e-3)}
+            left = share * (self.seconds - self.spent_s) - self.reserve_s
+            return {"max_wall_time": max(left, 1e-3)}
         if self.mode == "iterations":
             return {"max_iter": max(int(share * (self.iterations - self.spent_iterations)), 1)}
         return {}
@@ -311,6 +345,9 @@ class Simulator:
         self.tracker = (FeedbackTracker(self.track, self.data)
                         if self.track.mode == "feedback" else None)
         self.latest: Solution | None = None  # newest feasible solve, for shift starts
+        # the latest solves' time outside Ipopt and time per iteration (s)
+        self._outside_s: deque[float] = deque(maxlen=RESERVE_WINDOW)
+        self._iteration_s: deque[float] = deque(maxlen=RESERVE_WINDOW)
         self.ready: Solution | None = None  # the plan the last cycle's probe found in time
         # compiled now, not inside the first deadlines
         problem.wait_for_library()
@@ -350,7 +387,25 @@ class Simulator:
     def budget(self) -> Budget:
         """A fresh budget for one cycle's solves (``simulation.deadline*``)."""
         st = self.settings
-        return Budget(st.deadline, st.deadline_time_s, st.deadline_iterations)
+        return Budget(st.deadline, st.deadline_time_s, st.deadline_iterations,
+                      reserve_s=self.reserve_s() if st.deadline == "wall" else 0.0)
+
+    def reserve_s(self) -> float:
+        """What a solve needs (s) beside Ipopt's limit.
+
+        The largest time outside Ipopt plus the largest time per iteration over the last
+        :data:`RESERVE_WINDOW` solves.
+        """
+        outside = max(self._outside_s, default=RESERVE_DEFAULT_S[0])
+        iteration = max(self._iteration_s, default=RESERVE_DEFAULT_S[1])
+        return outside + iteration
+
+    def _timed(self, wall_s: float, sol: Solution) -> None:
+        """Note a solve's wall time beside Ipopt's for :meth:`reserve_s`."""
+        ipopt_s = sol.timings.get("solve_s", 0.0)
+        self._outside_s.append(max(wall_s - ipopt_s, 0.0))
+        if sol.iterations > 0:
+            self._iteration_s.append(ipopt_s / sol.iterations)
 
     def _shifted(self, t0_s: float, duals: bool = False) -> Shift | None:
         """The latest feasible plan shifted to ``t0_s``, if it reaches that far."""
@@ -457,7 +512,9 @@ class Simulator:
         for n, (share, prefix, attempt) in enumerate(attempts):
             start, cpu = time.perf_counter(), time.process_time()
             sol = attempt(budget.options(share))
-            budget.charge(time.perf_counter() - start, sol, time.process_time() - cpu)
+            wall_s = time.perf_counter() - start
+            budget.charge(wall_s, sol, time.process_time() - cpu)
+            self._timed(wall_s, sol)
             spent += sol.timings["solve_s"]
             label = prefix + sol.init
             if is_answer(sol):
@@ -556,6 +613,10 @@ class Simulator:
 
     def run(self) -> Episode:
         """Simulate ``settings.duration_s`` seconds."""
+        with settled_heap():
+            return self._run()
+
+    def _run(self) -> Episode:
         st = self.settings
         wall = time.perf_counter()
         self.flown = Flown()

@@ -377,3 +377,61 @@ def test_a_cycle_that_lost_the_processor_is_counted_as_starved(tmp_path, monkeyp
     assert rec["deadline_misses_starved"] <= rec["deadline_misses"]
     busy = {**first, "cpu_s": first["wall_s"]}  # the same cycle, had it computed all along
     assert not starved(busy) and not starved({**first, "late": False})
+
+
+def test_an_episode_freezes_the_heap_it_found_and_unfreezes_it():
+    """Inside an episode what existed before it is out of the collector's full passes;
+    afterwards it is not; objects a caller froze stay frozen."""
+    import gc
+
+    from avoidopt.control.loop import settled_heap
+
+    assert gc.get_freeze_count() == 0
+    with settled_heap():
+        assert gc.get_freeze_count() > 0
+    assert gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        frozen = gc.get_freeze_count()
+        with settled_heap():
+            assert gc.get_freeze_count() == frozen
+        assert gc.get_freeze_count() == frozen
+    finally:
+        gc.unfreeze()
+
+
+def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch):
+    """Ipopt's wall limit of each solve is its share of what is left of the deadline less
+    the reserve: the largest time outside Ipopt and per iteration of the solves before."""
+    import time
+
+    import avoidopt
+    from avoidopt.control.loop import FIRST_SHARE, RESERVE_DEFAULT_S, Simulator
+
+    problem = avoidopt.compile("hemisphere")
+    sim = Simulator(problem, init="reference")
+    real = problem.solve
+    seen = []
+
+    def timed(*args, options=None, **kwargs):
+        start = time.perf_counter()
+        sol = real(*args, options=options, **kwargs)
+        seen.append((options["max_wall_time"], time.perf_counter() - start, sol))
+        return sol
+
+    monkeypatch.setattr(problem, "solve", timed)
+    assert sim.reserve_s() == pytest.approx(sum(RESERVE_DEFAULT_S))
+    budget = sim.budget()
+    assert budget.reserve_s == pytest.approx(sum(RESERVE_DEFAULT_S))
+    sim.solve(problem.x0, problem.u0, 0.0, budget=budget)
+    limit, wall, sol = seen[0]
+    assert limit == pytest.approx(FIRST_SHARE * budget.seconds - sum(RESERVE_DEFAULT_S))
+    outside = wall - sol.timings["solve_s"]
+    assert 0.0 < outside < wall
+    # the loop's own clock is a little wider than this wrapper's
+    assert sim.reserve_s() == pytest.approx(outside + sol.timings["solve_s"] / sol.iterations,
+                                            abs=2e-3)
+    reserve = sim.reserve_s()
+    budget = sim.budget()
+    sim.solve(sol.x[3], sol.u[3], 1.2, budget=budget)
+    assert seen[1][0] == pytest.approx(FIRST_SHARE * budget.seconds - reserve)
