@@ -241,6 +241,10 @@ RESERVE_WINDOW = 20
 """Solves over which :meth:`Simulator.reserve_s` takes its largest figures."""
 RESERVE_DEFAULT_S = (0.02, 0.01)
 """Time outside Ipopt and time of one iteration (s) assumed before any solve was timed."""
+RESERVE_MAX_SHARE = 0.1
+"""Largest share of the deadline the reserve takes. A solve that rebuilt its model (a
+culled PV came within reach) spent seconds outside Ipopt once; uncapped, the next
+:data:`RESERVE_WINDOW` solves would have no time at all."""
 
 FIRST_FALLBACK_SHARE = 0.5
 """Share of what is left that the first fallback may use (the others split the rest
@@ -394,11 +398,11 @@ class Simulator:
         """What a solve needs (s) beside Ipopt's limit.
 
         The largest time outside Ipopt plus the largest time per iteration over the last
-        :data:`RESERVE_WINDOW` solves.
+        :data:`RESERVE_WINDOW` solves, at most :data:`RESERVE_MAX_SHARE` of the deadline.
         """
         outside = max(self._outside_s, default=RESERVE_DEFAULT_S[0])
         iteration = max(self._iteration_s, default=RESERVE_DEFAULT_S[1])
-        return outside + iteration
+        return min(outside + iteration, RESERVE_MAX_SHARE * self.settings.deadline_time_s)
 
     def _timed(self, wall_s: float, sol: Solution) -> None:
         """Note a solve's wall time beside Ipopt's for :meth:`reserve_s`."""

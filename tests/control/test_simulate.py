@@ -406,7 +406,12 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch):
     import time
 
     import avoidopt
-    from avoidopt.control.loop import FIRST_SHARE, RESERVE_DEFAULT_S, Simulator
+    from avoidopt.control.loop import (
+        FIRST_SHARE,
+        RESERVE_DEFAULT_S,
+        RESERVE_MAX_SHARE,
+        Simulator,
+    )
 
     problem = avoidopt.compile("hemisphere")
     sim = Simulator(problem, init="reference")
@@ -435,3 +440,6 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch):
     budget = sim.budget()
     sim.solve(sol.x[3], sol.u[3], 1.2, budget=budget)
     assert seen[1][0] == pytest.approx(FIRST_SHARE * budget.seconds - reserve)
+    # a solve that spent seconds outside Ipopt (a rebuild) leaves the next ones time
+    sim._timed(5.0 + sol.timings["solve_s"], sol)
+    assert sim.reserve_s() == pytest.approx(RESERVE_MAX_SHARE * budget.seconds)
