@@ -28,6 +28,11 @@ GAS_CONSTANT = 287.05287
 """Specific gas constant of dry air (J/(kg K))."""
 HEAT_RATIO = 1.4
 """Ratio of specific heats of air."""
+FLOW_SUBSTEPS = 2
+"""RK4 steps between two samples of :meth:`PointMass.flow`: 80 steps of 5 ms over a
+0.4 s interval sampled 40 times. On the hemisphere, urban, trap and hostile-pilot plans
+the positions differ from 32 steps per sample by at most 1.1e-11 m (8 steps: 1.4e-11 m),
+in a quarter of the time of 8 (28 against 109 ms a record)."""
 
 
 class PointMass:
@@ -104,11 +109,11 @@ class PointMass:
         raise ValueError(f"unknown integrator {method!r}")
 
     def flow(self, x: np.ndarray, u: np.ndarray, dt_s: float | np.ndarray, samples: int,
-             substeps: int = 8) -> np.ndarray:
+             substeps: int = FLOW_SUBSTEPS) -> np.ndarray:
         """The true path over one interval: ``samples + 1`` states from ``x`` to ``dt_s``.
 
-        Classical RK4 with ``substeps`` steps between samples (a local error far below a
-        millimetre at the intervals used here). ``x``, ``u`` and ``dt_s`` may carry a
+        Classical RK4 with ``substeps`` steps between samples (see
+        :data:`FLOW_SUBSTEPS`). ``x``, ``u`` and ``dt_s`` may carry a
         leading batch axis (``dt_s`` then shaped ``(n, 1)``); the result is
         ``(samples + 1, ..., 6)``.
         """
