@@ -148,6 +148,9 @@ def discard() -> None:
 
 def main() -> int:
     """Import the verifier, read ``{"record", "tol"}`` on stdin, write the certificate."""
+    from avoidopt._deps import defer_scipy_stats
+
+    defer_scipy_stats()
     from avoidopt.verify import certify  # imports cvxpy: the reason this process exists
 
     request = json.loads(sys.stdin.buffer.read())

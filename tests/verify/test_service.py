@@ -96,3 +96,27 @@ def test_an_avoidopt_in_the_working_folder_does_not_certify(solved, tmp_path, mo
         cert = certifier(bad)
     assert certifier.process == "second" and certifier.note == ""
     assert not cert["passed"]
+
+
+def test_cvxpy_imports_without_scipy_stats_and_stats_still_works():
+    """In the verifier's process cvxpy's import leaves ``scipy.stats`` a stand-in; what is
+    then asked of it (cvxpy's ``entropy``, a distribution) comes from the real module."""
+    code = (
+        "import sys, math\n"
+        "from avoidopt._deps import defer_scipy_stats\n"
+        "defer_scipy_stats()\n"
+        "import cvxpy\n"
+        "from avoidopt.verify import certify\n"
+        "assert 'scipy.stats._distn_infrastructure' not in sys.modules\n"
+        "q = sys.modules['cvxpy.atoms.quantum_rel_entr']\n"
+        "assert abs(q.entropy([0.5, 0.5]) - math.log(2)) < 1e-12\n"
+        "assert 'scipy.stats._distn_infrastructure' in sys.modules\n"
+        "from scipy.stats import norm\n"
+        "import scipy, scipy.stats\n"
+        "assert norm.cdf(0.0) == 0.5 and scipy.stats is sys.modules['scipy.stats']\n"
+        "assert type(scipy.stats).__name__ == 'module' and scipy.stats.norm is norm\n"
+        "print('ok')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"
