@@ -297,10 +297,10 @@ class Budget:
 
     @property
     def exhausted(self) -> bool:
-        """Nothing left: a solve now would be late."""
+        """Nothing left: a solve now would be late (less than its reserve is left)."""
         if self.mode == "iterations":
             return self.spent_iterations >= self.iterations
-        return self.mode == "wall" and self.spent_s >= self.seconds
+        return self.mode == "wall" and self.spent_s + self.reserve_s >= self.seconds
 
     @property
     def late(self) -> bool:

@@ -443,3 +443,13 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch):
     # a solve that spent seconds outside Ipopt (a rebuild) leaves the next ones time
     sim._timed(5.0 + sol.timings["solve_s"], sol)
     assert sim.reserve_s() == pytest.approx(RESERVE_MAX_SHARE * budget.seconds)
+
+
+def test_no_solve_starts_with_less_than_its_reserve_left():
+    from avoidopt.control.loop import Budget
+
+    budget = Budget("wall", 1.2, 0, reserve_s=0.05, spent_s=1.1)
+    assert not budget.exhausted and not budget.late
+    assert budget.options()["max_wall_time"] == pytest.approx(0.05)
+    budget.spent_s = 1.16  # 40 ms left, 50 ms needed beside Ipopt
+    assert budget.exhausted and not budget.late
