@@ -1,14 +1,15 @@
 """The certificate of a record computed in a second process, started ahead of the solve.
 
 A fresh ``avoidopt solve`` spends most of its time importing: cvxpy for the verifier
-(about 1 s here, with the ``scipy.stats`` it imports), and Pyomo, CasADi and cyipopt for
-the optimiser. :class:`Certifier` starts ``python -m avoidopt.verify.service`` at once;
-that process imports the verifier while this one imports the optimiser and solves, then
-reads one record (JSON) on its standard input and writes :func:`~avoidopt.verify.certify`'s
-certificate (JSON) on its standard output. The second process never imports the optimiser
-(:data:`OPTIMISER_MODULES`), so the certificate it computes shares not even a process
-with the plan it checks. It imports this process's avoidopt, not one in the working
-folder (``python -P``, this package's folder first on ``PYTHONPATH``), and says which.
+(about 0.8 s here with cvxpy 1.9.4, which no longer imports ``scipy.stats``), and
+Pyomo, CasADi and cyipopt for the optimiser. :class:`Certifier` starts
+``python -m avoidopt.verify.service`` at once; that process imports the verifier while
+this one imports the optimiser and solves, then reads one record (JSON) on its standard
+input and writes :func:`~avoidopt.verify.certify`'s certificate (JSON) on its standard
+output. The second process never imports the optimiser (:data:`OPTIMISER_MODULES`), so
+the certificate it computes shares not even a process with the plan it checks. It
+imports this process's avoidopt, not one in the working folder (``python -P``, this
+package's folder first on ``PYTHONPATH``), and says which.
 
 ``avoidopt solve`` starts it first thing (:func:`start_early`, from
 :mod:`avoidopt.launch`), before the command line's own imports; :func:`claim` hands it out.
@@ -148,9 +149,6 @@ def discard() -> None:
 
 def main() -> int:
     """Import the verifier, read ``{"record", "tol"}`` on stdin, write the certificate."""
-    from avoidopt._deps import defer_scipy_stats
-
-    defer_scipy_stats()
     from avoidopt.verify import certify  # imports cvxpy: the reason this process exists
 
     request = json.loads(sys.stdin.buffer.read())

@@ -98,25 +98,14 @@ def test_an_avoidopt_in_the_working_folder_does_not_certify(solved, tmp_path, mo
     assert not cert["passed"]
 
 
-def test_cvxpy_imports_without_scipy_stats_and_stats_still_works():
-    """In the verifier's process cvxpy's import leaves ``scipy.stats`` a stand-in; what is
-    then asked of it (cvxpy's ``entropy``, a distribution) comes from the real module."""
-    code = (
-        "import sys, math\n"
-        "from avoidopt._deps import defer_scipy_stats\n"
-        "defer_scipy_stats()\n"
-        "import cvxpy\n"
-        "from avoidopt.verify import certify\n"
-        "assert 'scipy.stats._distn_infrastructure' not in sys.modules\n"
-        "q = sys.modules['cvxpy.atoms.quantum_rel_entr']\n"
-        "assert abs(q.entropy([0.5, 0.5]) - math.log(2)) < 1e-12\n"
-        "assert 'scipy.stats._distn_infrastructure' in sys.modules\n"
-        "from scipy.stats import norm\n"
-        "import scipy, scipy.stats\n"
-        "assert norm.cdf(0.0) == 0.5 and scipy.stats is sys.modules['scipy.stats']\n"
-        "assert type(scipy.stats).__name__ == 'module' and scipy.stats.norm is norm\n"
-        "print('ok')\n")
+def test_the_verifiers_imports_leave_out_scipy_stats():
+    """The certificate's process imports cvxpy and the verifier without ``scipy.stats``
+    (0.35-0.4 s of a fresh process here; cvxpy before 1.9.4 imported it)."""
+    code = ("import sys\n"
+            "from avoidopt.verify import certify\n"
+            "import avoidopt.verify.certificate, cvxpy\n"
+            "print(sorted(m for m in sys.modules if m.startswith('scipy.stats')))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "ok"
+    assert out.stdout.strip() == "[]"
