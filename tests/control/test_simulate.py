@@ -429,13 +429,13 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch):
     budget = sim.budget()
     assert budget.reserve_s == pytest.approx(sum(RESERVE_DEFAULT_S))
     sim.solve(problem.x0, problem.u0, 0.0, budget=budget)
+    assert len(seen) == 1 and seen[0][2].is_feasible
     limit, wall, sol = seen[0]
     assert limit == pytest.approx(FIRST_SHARE * budget.seconds - sum(RESERVE_DEFAULT_S))
-    outside = wall - sol.timings["solve_s"]
-    assert 0.0 < outside < wall
-    # the loop's own clock is a little wider than this wrapper's
-    assert sim.reserve_s() == pytest.approx(outside + sol.timings["solve_s"] / sol.iterations,
-                                            abs=2e-3)
+    ipopt_s = sol.timings["solve_s"]
+    assert 0.0 < wall - ipopt_s < wall
+    # the loop's own clock of the solve: its time outside Ipopt, plus Ipopt's per iteration
+    assert sim.reserve_s() == pytest.approx(budget.spent_s - ipopt_s + ipopt_s / sol.iterations)
     reserve = sim.reserve_s()
     budget = sim.budget()
     sim.solve(sol.x[3], sol.u[3], 1.2, budget=budget)
