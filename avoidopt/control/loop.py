@@ -406,7 +406,7 @@ class Simulator:
 
     def _timed(self, wall_s: float, sol: Solution) -> None:
         """Note a solve's wall time beside Ipopt's for :meth:`reserve_s`."""
-        ipopt_s = sol.timings.get("solve_s", 0.0)
+        ipopt_s = sol.timings["solve_s"]
         self._outside_s.append(max(wall_s - ipopt_s, 0.0))
         if sol.iterations > 0:
             self._iteration_s.append(ipopt_s / sol.iterations)

@@ -16,8 +16,8 @@ package's folder first on ``PYTHONPATH``), and says which.
 
 Nothing is lost when the second process cannot answer (it failed to start, died, timed
 out, wrote something unreadable, imported the optimiser or another avoidopt): the
-certificate is computed here instead, the same
-function on the same record, and :attr:`Certifier.note` says why.
+certificate is computed here instead, the same function on the same record, and
+:attr:`Certifier.note` says why.
 """
 
 from __future__ import annotations
@@ -32,7 +32,9 @@ from typing import Any
 TIMEOUT_S = 300.0
 """How long (s) the second process may take to import and certify before this one does."""
 
-_ROOT = Path(__file__).resolve().parents[2]
+_VERIFY = Path(__file__).resolve().parent
+"""This ``avoidopt.verify`` package's folder: the second process must report the same."""
+_ROOT = _VERIFY.parents[1]
 """The folder that holds this ``avoidopt`` package: the second process imports the same."""
 
 OPTIMISER_MODULES = ("avoidopt.ocp", "avoidopt.nlp", "avoidopt.problem", "casadi",
@@ -118,7 +120,7 @@ class Certifier:
         except (ValueError, KeyError, TypeError) as exc:
             self.note = f"second process answered unreadably ({exc})"
             return None
-        if package != str(Path(__file__).resolve().parent):
+        if package != str(_VERIFY):
             self.note = f"second process ran another avoidopt ({package})"
             return None
         if imported:
