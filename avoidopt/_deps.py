@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
+from collections.abc import Iterator
+
+_ASKED: set[str] = set()
 
 
 def defer_pyomo_scipy_hook() -> None:
@@ -27,3 +31,44 @@ def defer_pyomo_scipy_hook() -> None:
     hooks = getattr(finder, "_callbacks", None)
     if isinstance(hooks, dict) and "scipy" not in sys.modules:
         hooks.pop("scipy", None)
+
+
+def cyipopt_without_scipy() -> None:
+    """Ask for cyipopt to be imported without its SciPy interface in this process.
+
+    cyipopt's ``__init__`` imports ``cyipopt.scipy_interface``, which imports
+    ``scipy.optimize`` and ``scipy.sparse`` when SciPy is installed: 0.3 s of a fresh
+    ``avoidopt solve``, whose solve needs no other SciPy, for ``cyipopt.minimize_ipopt``,
+    which avoidopt never calls. When this was asked for before cyipopt and SciPy are first
+    imported, :func:`avoidopt.nlp.library.load_cyipopt` hides SciPy while it imports
+    cyipopt (:func:`scipy_hidden`): cyipopt takes its own path for an installation without
+    SciPy (``cyipopt.Problem`` is the same; ``minimize_ipopt`` says to install SciPy), and
+    SciPy stays importable for everything else. Only the ``avoidopt`` console script asks
+    (:mod:`avoidopt.launch`): in a notebook or a program that imports avoidopt, cyipopt is
+    whole.
+    """
+    _ASKED.add("cyipopt_without_scipy")
+
+
+def cyipopt_without_scipy_asked() -> bool:
+    """Whether :func:`cyipopt_without_scipy` was called in this process."""
+    return "cyipopt_without_scipy" in _ASKED
+
+
+class _HideScipy:
+    """A meta-path finder for which ``scipy`` and its submodules do not exist."""
+
+    def find_spec(self, name: str, path: object = None, target: object = None) -> None:
+        if name == "scipy" or name.startswith("scipy."):
+            raise ImportError(f"{name} is hidden for the moment", name=name)
+
+
+@contextlib.contextmanager
+def scipy_hidden() -> Iterator[None]:
+    """Within the block, importing SciPy (not yet imported) raises ImportError."""
+    finder = _HideScipy()
+    sys.meta_path.insert(0, finder)
+    try:
+        yield
+    finally:
+        sys.meta_path.remove(finder)

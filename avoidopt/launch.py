@@ -16,6 +16,9 @@ def main() -> None:
         from avoidopt.verify import service
 
         service.start_early()
+    from avoidopt._deps import cyipopt_without_scipy
+
+    cyipopt_without_scipy()  # this process never calls cyipopt.minimize_ipopt
     from avoidopt.cli import main as cli_main
 
     cli_main()

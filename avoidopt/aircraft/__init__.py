@@ -1,7 +1,7 @@
 """Aircraft: ISA atmosphere, aerodynamics, thrust and the 3-DOF equations of motion.
 
-The simulation helpers (``trim``, ``simulate_held``: SciPy's root finder) load on first
-use, so that reading a scenario's aircraft data imports no SciPy.
+The simulation helpers (``trim``: CasADi's Newton root finder; ``simulate_held``) load on
+first use, so that reading a scenario's aircraft data imports neither CasADi nor SciPy.
 """
 
 from __future__ import annotations

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
+from typing import Any
 
 import numpy as np
-from scipy.optimize import fsolve
 
-from avoidopt.aircraft.backend import numpy_backend
+from avoidopt.aircraft.backend import casadi_backend, numpy_backend
 from avoidopt.aircraft.data import AircraftData
 from avoidopt.aircraft.dynamics import f, step
 
@@ -43,6 +44,26 @@ def simulate_held(
     return np.vstack(xs)
 
 
+TRIM_GUESS = (0.05, 0.3)
+"""Where the trim's Newton iteration starts: angle of attack (rad), throttle."""
+
+
+@lru_cache(maxsize=8)
+def _trim_rootfinder(ac: AircraftData) -> Any:
+    """CasADi's Newton root finder of (gamma_dot, V_dot) = 0 in (alpha, throttle).
+
+    Its parameter is the state (6) and the bank angle (rad); the Jacobian is CasADi's exact
+    one. (CasADi is loaded for the solve anyway; SciPy's ``fsolve`` would load
+    ``scipy.optimize``, 0.2-0.3 s of a fresh ``avoidopt solve``.)
+    """
+    import casadi as ca
+
+    v, p = ca.SX.sym("v", 2), ca.SX.sym("p", 7)
+    d = f(ac, [p[i] for i in range(6)], [v[0], p[6], v[1]], casadi_backend())
+    residual = ca.Function("trim_residual", [v, p], [ca.vertcat(d[3], d[5])])
+    return ca.rootfinder("trim", "newton", residual, {"error_on_fail": False})
+
+
 def trim(ac: AircraftData, x: np.ndarray, mu_rad: float) -> tuple[float, float]:
     """Angle of attack (rad) and throttle giving gamma_dot = V_dot = 0 at ``x`` and bank ``mu_rad``.
 
@@ -50,16 +71,13 @@ def trim(ac: AircraftData, x: np.ndarray, mu_rad: float) -> tuple[float, float]:
         ValueError: When no trim exists (for example the throttle it needs is outside [0, 1]).
     """
     x = np.asarray(x, dtype=float)
-
-    def residual(v: np.ndarray) -> list[float]:
-        d = f(ac, x, [v[0], mu_rad, v[1]], _NP)
-        return [d[3], d[5]]
-
-    sol, _, ier, msg = fsolve(residual, [0.05, 0.3], full_output=True)
+    rootfinder = _trim_rootfinder(ac)
+    sol = np.asarray(rootfinder(TRIM_GUESS, np.r_[x, mu_rad])).ravel()
+    stats = rootfinder.stats()
     where = (f"no trim at z={x[2]:.0f} m, V={x[5]:.1f} m/s, gamma {np.degrees(x[3]):.1f} deg, "
              f"bank {np.degrees(mu_rad):.1f} deg")
-    if ier != 1:
-        raise ValueError(f"{where} ({msg.strip()})")
+    if not stats["success"] or not np.all(np.isfinite(sol)):
+        raise ValueError(f"{where} (Newton: {stats['return_status']})")
     if not 0.0 <= sol[1] <= 1.0:
         raise ValueError(f"{where}: it needs throttle {sol[1]:.2f}, outside [0, 1]")
     return float(sol[0]), float(sol[1])

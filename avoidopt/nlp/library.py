@@ -32,6 +32,8 @@ from types import ModuleType
 
 import numpy as np
 
+from avoidopt import _deps
+
 ENV = "AVOIDOPT_IPOPT"
 CHOICES = ("casadi", "bundled")
 CASADI_LIBRARY = "libipopt.so.3"
@@ -115,7 +117,7 @@ def load_cyipopt() -> ModuleType:
                 except OSError as exc:
                     notes.append(f"cannot load CasADi's Ipopt ({exc})")
                     library = None
-        import cyipopt  # the one import of cyipopt in avoidopt
+        cyipopt = _import_cyipopt()
 
         try:
             version, solver = _probe(cyipopt)
@@ -140,6 +142,26 @@ def load_cyipopt() -> ModuleType:
                           IpoptBuildWarning, stacklevel=2)
         _STATE["module"], _STATE["build"] = cyipopt, build
         return cyipopt
+
+
+def _import_cyipopt() -> ModuleType:
+    """``import cyipopt`` (the one import of it in avoidopt), without SciPy where asked.
+
+    See :func:`avoidopt._deps.cyipopt_without_scipy`; a cyipopt that cannot import without
+    SciPy is imported whole.
+    """
+    if _deps.cyipopt_without_scipy_asked() and "scipy" not in sys.modules:
+        try:
+            with _deps.scipy_hidden():
+                import cyipopt
+
+            return cyipopt
+        except ImportError:
+            for name in [m for m in sys.modules if m == "cyipopt" or m.startswith("cyipopt.")]:
+                del sys.modules[name]
+    import cyipopt
+
+    return cyipopt
 
 
 def build() -> IpoptBuild:

@@ -85,18 +85,14 @@ class Certifier:
 
         ``tol``: the gauge tolerance (default :data:`~avoidopt.verify.gauge.GAUGE_TOL`).
         """
-        if tol is None:
-            from avoidopt.verify.gauge import GAUGE_TOL
-
-            tol = GAUGE_TOL
         cert = self._remote(record, tol) if self._proc is not None else None
         if cert is None:
             from avoidopt.verify import certify
 
-            return certify(record, tol)
+            return certify(record) if tol is None else certify(record, tol)
         return cert
 
-    def _remote(self, record: dict[str, Any], tol: float) -> dict[str, Any] | None:
+    def _remote(self, record: dict[str, Any], tol: float | None) -> dict[str, Any] | None:
         proc, self._proc = self._proc, None
         assert proc is not None
         try:
@@ -154,7 +150,8 @@ def main() -> int:
     from avoidopt.verify import certify  # imports cvxpy: the reason this process exists
 
     request = json.loads(sys.stdin.buffer.read())
-    cert = certify(request["record"], float(request["tol"]))
+    tol = request["tol"]  # null: the verifier's default (the asking process imports no gauge)
+    cert = certify(request["record"]) if tol is None else certify(request["record"], float(tol))
     imported = [m for m in OPTIMISER_MODULES if m in sys.modules]
     package = str(Path(sys.modules["avoidopt.verify"].__file__).resolve().parent)
     sys.stdout.write(json.dumps({"certificate": cert, "optimiser_modules": imported,

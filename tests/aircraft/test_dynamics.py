@@ -58,6 +58,30 @@ def test_banked_trim_needs_more_lift():
     assert a1 > a0 and t1 > t0
 
 
+def test_trim_agrees_with_scipys_root_finder_where_each_finds_one():
+    from scipy.optimize import fsolve
+
+    found, none = 0, 0
+    for z_m in (0.0, 3000.0, 10000.0):
+        for V_mps in (40.0, 90.0, 130.0, 260.0):
+            for gamma_rad in (-0.1, 0.0, 0.1):
+                for mu_deg in (0.0, 30.0, 80.0):
+                    x = np.array([0.0, 0.0, z_m, gamma_rad, 0.0, V_mps])
+                    mu = np.radians(mu_deg)
+                    ref, _, ier, _ = fsolve(lambda v, x=x, mu=mu: [
+                        f(AC, x, [v[0], mu, v[1]], NP)[i] for i in (3, 5)], [0.05, 0.3],
+                        full_output=True, xtol=1e-13)
+                    exists = ier == 1 and 0.0 <= ref[1] <= 1.0
+                    if not exists:
+                        with pytest.raises(ValueError, match="no trim"):
+                            trim(AC, x, mu)
+                        none += 1
+                        continue
+                    assert trim(AC, x, mu) == pytest.approx(tuple(ref), abs=1e-10)
+                    found += 1
+    assert found > 20 and none > 20  # both kinds of case were met
+
+
 def test_trim_fails_loudly_when_impossible():
     with pytest.raises(ValueError):
         trim(AC, np.array([0, 0, 300.0, 0, 0, 60.0]), np.radians(60.0))

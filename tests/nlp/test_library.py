@@ -105,3 +105,55 @@ def test_loading_cyipopt_leaves_scipy_stats_to_pyomos_first_use():
     assert run["status"] == "optimal"
     # Pyomo's deferred scipy resolves on first use, its submodules with it
     assert run["available"] and run["cdf"] == 0.5
+
+
+CONSOLE = """
+import json, os, sys
+
+def report_and_exit(code, _exit=os._exit):  # the command line ends with os._exit
+    interface = sys.modules.get("cyipopt.scipy_interface")
+    print(json.dumps({"scipy": sorted(m for m in sys.modules if m.split(".")[0] == "scipy"),
+                      "scipy_interface": getattr(interface, "SCIPY_INSTALLED", None)}))
+    sys.stdout.flush()
+    _exit(code)
+
+os._exit = report_and_exit
+sys.argv = ["avoidopt", "solve", "hemisphere", "-o", sys.argv[1]]
+from avoidopt.launch import main
+main()
+"""
+
+WHOLE = """
+import json, sys
+import numpy as np
+import avoidopt
+from avoidopt.nlp import library
+library.load_cyipopt()
+import cyipopt
+res = cyipopt.minimize_ipopt(lambda x: float((x[0] - 2.0) ** 2), np.array([0.0]),
+                             options={"print_level": 0, "sb": "yes"})
+print(json.dumps({"scipy_interface": cyipopt.scipy_interface.SCIPY_INSTALLED,
+                  "x": float(res.x[0])}))
+"""
+
+
+def test_the_console_script_solves_and_certifies_without_importing_scipy(tmp_path):
+    env = {**os.environ, "AVOIDOPT_CODEGEN": "off"}
+    done = subprocess.run([sys.executable, "-c", CONSOLE, str(tmp_path)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    run = json.loads(done.stdout.strip().splitlines()[-1])
+    assert run["scipy"] == []  # neither cyipopt's SciPy interface nor the trim loaded it
+    assert run["scipy_interface"] is False  # cyipopt took its path for "no SciPy"
+    record = json.loads((tmp_path / "result.json").read_text())
+    assert record["status"] == "optimal"
+    assert record["certificate"]["passed"]  # from the verifier's process, which has SciPy
+
+
+def test_a_program_that_imports_avoidopt_gets_cyipopt_whole():
+    done = subprocess.run([sys.executable, "-c", WHOLE], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    run = json.loads(done.stdout.strip().splitlines()[-1])
+    assert run["scipy_interface"] is True
+    assert run["x"] == pytest.approx(2.0, abs=1e-6)
