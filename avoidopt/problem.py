@@ -64,6 +64,8 @@ class AvoidanceProblem:
 
     def __init__(self, scenario: Scenario, soft: bool = False):
         self.scenario = scenario
+        self.frontend = scenario.solver.frontend
+        """Who calls Ipopt (``solver.frontend``: ``cyipopt``, ``c``, None for the default)."""
         self.soft = soft  # exclusions with slack and an exact penalty
         self._soft: AvoidanceProblem | None = None
         self._hard: AvoidanceProblem | None = None  # the hard problem of a soft twin
@@ -321,12 +323,14 @@ class AvoidanceProblem:
                                            guess.steps(self.data.dt_s))
                 warm_options = SHIFTED_WARM_START_OPTIONS
             if warm is None:
-                res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source)
+                res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source,
+                                frontend=self.frontend)
             else:  # primal-dual warm start from a solution of the same compiled NLP
                 mult_g, zl, zu = warm
                 res = solve_nlp(self.nlp, options={**warm_options, **opts},
                                 mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
-                                option_source=self.scenario.source)
+                                option_source=self.scenario.source,
+                                frontend=self.frontend)
             load_into_model(self.model, self.nlp, res)
             sol = self._solution(res, label)
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,

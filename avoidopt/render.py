@@ -118,7 +118,11 @@ _BENCH_SHORT = {"variables": "n", "constraints": "m", "iterations": "it",
                 "baseline_solve_s": "nlpsol_s", "baseline_iterations": "nlpsol_it",
                 "ratio_to_baseline": "ratio", "handwritten_solve_s": "casadi_s",
                 "handwritten_iterations": "casadi_it", "ratio_to_handwritten": "ratio_hw",
-                "node_only_ratio_to_handwritten": "nodes_ratio_hw"}
+                "node_only_ratio_to_handwritten": "nodes_ratio_hw",
+                "c_frontend_solve_s": "c_front_s", "c_frontend_ratio": "c/cyipopt",
+                "c_frontend_ratio_to_baseline": "c_ratio",
+                "c_frontend_ratio_to_handwritten": "c_ratio_hw",
+                "node_only_c_frontend_ratio_to_handwritten": "nodes_c_ratio_hw"}
 """Shorter headings than the JSON keys, so the table fits a terminal."""
 
 
@@ -127,11 +131,17 @@ def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool) -> Tabl
     cols = ["scenario", "ipopt", "variables", "constraints", "iterations", "compile_s",
             "vm_solve_s", "codegen_s", "backend", "solve_s", "range_s", "linsolve_share",
             "evaluation_share", "node_only_solve_s", "node_only_iterations"]
+    c_front = any("c_frontend_solve_s" in r for r in rows)
+    if c_front:
+        cols += ["c_frontend_solve_s", "c_frontend_ratio"]
     if baseline:
         cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
+        cols += ["c_frontend_ratio_to_baseline"] if c_front else []
         if any("handwritten_solve_s" in r for r in rows):
             cols += ["handwritten_solve_s", "handwritten_iterations", "ratio_to_handwritten",
                      "node_only_ratio_to_handwritten"]
+            cols += ["c_frontend_ratio_to_handwritten",
+                     "node_only_c_frontend_ratio_to_handwritten"] if c_front else []
     shown = [{**{_BENCH_SHORT.get(c, c): None for c in cols},
               **{_BENCH_SHORT.get(k, k): v for k, v in r.items()},
               "range_s": f"{r['solve_min_s']:.4f}-{r['solve_max_s']:.4f}"} for r in rows]

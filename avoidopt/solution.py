@@ -196,6 +196,11 @@ class Solution:
     (the generated library); the iterates are the same either way."""
 
     @property
+    def frontend(self) -> str:
+        """Which front end called Ipopt: ``cyipopt`` or ``c`` (:mod:`avoidopt.nlp.native`)."""
+        return self.ipopt.frontend
+
+    @property
     def status(self) -> str:
         """One word for both axes, kept for records.
 

@@ -176,6 +176,9 @@ def test_bench_json_same_nlp_as_casadi():
     # Ipopt's own timers: the linear solver and the evaluations are real parts of a solve
     assert 0.0 < row["linsolve_share"] < 1.0 and 0.0 < row["evaluation_share"] < 1.0
     assert row["linsolve_share"] + row["evaluation_share"] <= 1.0 + 1e-9
+    if row["backend"] == "c":  # built with gcc: the C front end on the same library
+        assert row["c_frontend_iterations"] == row["iterations"]
+        assert row["c_frontend_ratio"] > 0 and row["c_frontend_ratio_to_handwritten"] > 0
 
 
 def test_moving_intruder_avoided_at_every_node_time(tmp_path):

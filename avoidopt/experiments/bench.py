@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 
 from avoidopt._resources import builtin_scenario
-from avoidopt.nlp import DEFAULT_OPTIONS, codegen
+from avoidopt.nlp import DEFAULT_OPTIONS, codegen, native
 from avoidopt.nlp.cache import default_cache_dir
 from avoidopt.nlp.codegen import LIBRARY
 from avoidopt.nlp.library import ENV
@@ -132,6 +132,13 @@ def _compiled(scenario: Any, repeat: int) -> tuple[AvoidanceProblem, dict[str, A
             row["codegen_s"] = time.perf_counter() - t
             codegen.attach_library(problem.nlp, library)
             row.update(_timed_solves(problem, repeat), backend="c")
+            if native.unavailable(problem.nlp) == "":
+                # the same solves with Ipopt's C interface calling the library directly
+                before, problem.frontend = problem.frontend, "c"
+                c = _timed_solves(problem, repeat)
+                problem.frontend = before
+                row.update(c_frontend_solve_s=c["solve_s"], c_frontend_iterations=c["iterations"],
+                           c_frontend_ratio=c["solve_s"] / row["solve_s"])
     return problem, row
 
 
@@ -172,12 +179,16 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True,
         _, nodes = _compiled(scenario_with(scenario, {"safety": {"between_nodes": False}}),
                              repeat)
         row.update(node_only_solve_s=nodes["solve_s"], node_only_iterations=nodes["iterations"])
+        if "c_frontend_solve_s" in nodes:
+            row["node_only_c_frontend_solve_s"] = nodes["c_frontend_solve_s"]
     if baseline:
         options = {**DEFAULT_OPTIONS, **scenario.solver.ipopt}
         base = casadi_baseline(problem, options, repeat)
         row.update({"baseline_solve_s": base["solve_s"], "baseline_iterations": base["iterations"],
                     "baseline_status": base["status"],
                     "ratio_to_baseline": row["solve_s"] / base["solve_s"]})
+        if "c_frontend_solve_s" in row:
+            row["c_frontend_ratio_to_baseline"] = row["c_frontend_solve_s"] / base["solve_s"]
         hand = handwritten_baseline(repeat) if row["scenario"] == "hemisphere" else None
         if hand is not None:
             row.update(handwritten_solve_s=hand["solve_s"],
@@ -185,6 +196,9 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True,
                        ratio_to_handwritten=row["solve_s"] / hand["solve_s"])
             if "node_only_solve_s" in row:
                 row["node_only_ratio_to_handwritten"] = row["node_only_solve_s"] / hand["solve_s"]
+            for key in ("c_frontend", "node_only_c_frontend"):
+                if key + "_solve_s" in row:
+                    row[key + "_ratio_to_handwritten"] = row[key + "_solve_s"] / hand["solve_s"]
     return row
 
 

@@ -130,7 +130,8 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
             nlp = CompiledNLP(variables=variables, constraints=constraints, params=params,
                               objective=objective, sense=sense, **fns,
                               fn_bounds=bounds_function(tape, len(constraints)),
-                              compile_s=0.0, tape=tape, backend="c", **sp)
+                              compile_s=0.0, tape=tape, backend="c", library=str(library),
+                              **sp)
         else:
             nlp = from_tape(tape, variables, params, constraints, objective, sense)
     except (KeyError, OSError, ValueError, RuntimeError, IndexError):

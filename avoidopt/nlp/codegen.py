@@ -124,4 +124,4 @@ def attach_library(nlp: CompiledNLP, library: Path) -> None:
         return
     for name in COMPILED:
         setattr(nlp, name, ca.external(getattr(nlp, name).name(), str(library)))
-    nlp.backend = "c"
+    nlp.backend, nlp.library = "c", str(library)

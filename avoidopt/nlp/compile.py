@@ -275,6 +275,8 @@ class CompiledNLP:
     tape: Tape | None = field(default=None, repr=False)
     key: str = ""
     """The structure key it was compiled or loaded under (empty when not cached)."""
+    library: str = ""
+    """Path of the generated C library the functions come from (backend ``c``)."""
 
     def read_scaling(self, model: pyo.ConcreteModel) -> None:
         """Take user scaling from the model's ``scaling_factor`` suffix, if it has one."""

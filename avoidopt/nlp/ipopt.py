@@ -9,6 +9,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from avoidopt.errors import InputError, Problem
+from avoidopt.nlp import native
 from avoidopt.nlp.compile import CompiledNLP
 from avoidopt.nlp.library import load_cyipopt
 from avoidopt.nlp.status import ERROR, Termination, from_ipopt
@@ -71,6 +72,8 @@ class IpoptResult:
     solve_s: float
     callback_s: float
     callback_calls: dict[str, int] = field(default_factory=dict)
+    frontend: str = "cyipopt"
+    """Which front end called Ipopt: ``cyipopt`` or ``c`` (:mod:`avoidopt.nlp.native`)."""
 
 
 class _Evaluator:
@@ -156,6 +159,7 @@ def solve_nlp(
     mult_x_U: np.ndarray | None = None,
     option_source: str = "<options>",
     defaults: dict[str, str | int | float] | None = None,
+    frontend: str | None = None,
 ) -> IpoptResult:
     """Solve the compiled NLP with the current Pyomo parameter values.
 
@@ -168,6 +172,8 @@ def solve_nlp(
         mult_x_U: Initial upper-bound multipliers.
         option_source: File named in errors about bad options.
         defaults: Options under ``options`` (default :data:`DEFAULT_OPTIONS`).
+        frontend: ``cyipopt`` or ``c`` (:mod:`avoidopt.nlp.native`; cyipopt where it
+            cannot run); None: ``$AVOIDOPT_FRONTEND``, else ``cyipopt``.
 
     Raises:
         InputError: For an Ipopt option it rejects.
@@ -177,18 +183,24 @@ def solve_nlp(
     lbg, ubg = nlp.constraint_bounds(p)
     if x0 is None:
         x0 = np.nan_to_num(nlp.primal_values(), nan=0.0)
-    cb = _Callbacks(nlp, p)
-    problem = cyipopt.Problem(
-        n=nlp.n, m=nlp.m, problem_obj=cb,
-        lb=np.clip(lbx, -_INF, _INF), ub=np.clip(ubx, -_INF, _INF),
-        cl=np.clip(lbg, -_INF, _INF), cu=np.clip(ubg, -_INF, _INF),
-    )
+    bounds = tuple(np.clip(b, -_INF, _INF) for b in (lbx, ubx, lbg, ubg))
     merged = {**(DEFAULT_OPTIONS if defaults is None else defaults), **(options or {})}
-    if nlp.x_scaling is not None and "nlp_scaling_method" not in (options or {}):
+    scaling = nlp.x_scaling is not None and "nlp_scaling_method" not in (options or {})
+    if scaling:
         # the model's scaling_factor suffix, as Pyomo's own Ipopt interface would pass it
+        merged["nlp_scaling_method"] = "user-scaling"
+    warm = {k: np.asarray(v, dtype=float) for k, v in
+            (("mult_g", mult_g), ("mult_x_L", mult_x_L), ("mult_x_U", mult_x_U))
+            if v is not None}
+    if native.requested(frontend) == "c" and not native.unavailable(nlp):
+        return _solve_native(nlp, p, np.asarray(x0, dtype=float), bounds, merged, scaling,
+                             warm, option_source)
+    cb = _Callbacks(nlp, p)
+    problem = cyipopt.Problem(n=nlp.n, m=nlp.m, problem_obj=cb, lb=bounds[0], ub=bounds[1],
+                              cl=bounds[2], cu=bounds[3])
+    if scaling:
         problem.set_problem_scaling(obj_scaling=nlp.obj_scaling, x_scaling=nlp.x_scaling,
                                     g_scaling=nlp.g_scaling)
-        merged["nlp_scaling_method"] = "user-scaling"
     bad = []
     for name, value in merged.items():
         try:
@@ -206,9 +218,9 @@ def solve_nlp(
         raise InputError(bad)
     t = time.perf_counter()
     try:
-        warm = {k: np.asarray(v, dtype=float) for k, v in
-                (("lagrange", mult_g), ("zl", mult_x_L), ("zu", mult_x_U)) if v is not None}
-        x, info = problem.solve(np.asarray(x0, dtype=float), **warm)
+        names = {"mult_g": "lagrange", "mult_x_L": "zl", "mult_x_U": "zu"}
+        x, info = problem.solve(np.asarray(x0, dtype=float),
+                                **{names[k]: v for k, v in warm.items()})
     except Exception as exc:  # an exception inside a callback or cyipopt itself
         elapsed = time.perf_counter() - t
         return IpoptResult(ERROR, -101, f"{type(exc).__name__}: {exc}", cb.iterations, np.nan,
@@ -232,6 +244,26 @@ def solve_nlp(
         callback_s=cb.callback_s,
         callback_calls=cb.calls,
     )
+
+
+def _solve_native(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray,
+                  bounds: tuple[np.ndarray, ...], options: dict[str, str | int | float],
+                  scaling: bool, warm: dict[str, np.ndarray], option_source: str
+                  ) -> IpoptResult:
+    """:func:`solve_nlp` through Ipopt's C interface and the glue library."""
+    t = time.perf_counter()
+    ans = native.solve(nlp, p, x0, bounds, options, scaling, warm)
+    elapsed = time.perf_counter() - t
+    if ans.rejected:
+        raise InputError([Problem(option_source, f"solver.ipopt.{name}",
+                                  f"Ipopt rejects option {name}={options[name]!r}")
+                          for name in ans.rejected])
+    return IpoptResult(
+        status=from_ipopt(ans.status), ipopt_status=ans.status,
+        message=native.status_message(ans.status), iterations=ans.iterations,
+        objective=ans.objective * nlp.sense, x=ans.x, mult_g=ans.mult_g,
+        mult_x_L=ans.mult_x_L, mult_x_U=ans.mult_x_U, solve_s=elapsed,
+        callback_s=ans.eval_s, callback_calls=ans.calls, frontend="c")
 
 
 def load_into_model(model: pyo.ConcreteModel, nlp: CompiledNLP, result: IpoptResult) -> None:
