@@ -250,7 +250,11 @@ def _solve_native(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray,
                   bounds: tuple[np.ndarray, ...], options: dict[str, str | int | float],
                   scaling: bool, warm: dict[str, np.ndarray], option_source: str
                   ) -> IpoptResult:
-    """:func:`solve_nlp` through Ipopt's C interface and the glue library."""
+    """:func:`solve_nlp` through Ipopt's C interface and the glue library.
+
+    Its ``solve_s`` includes creating the Ipopt problem and setting its options (well under
+    a millisecond), which the cyipopt path's leaves out: the comparison leans against it.
+    """
     t = time.perf_counter()
     ans = native.solve(nlp, p, x0, bounds, options, scaling, warm)
     elapsed = time.perf_counter() - t
