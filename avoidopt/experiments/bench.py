@@ -167,6 +167,8 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True,
     ``node_only_*`` are the same figures without the chords between nodes
     (``safety.between_nodes: false``); for ``hemisphere`` ``handwritten_*`` are those of
     the problem written directly in CasADi (``benchmarks/hemisphere_casadi.py``).
+    ``c_frontend_*`` are the library's solves repeated through the C front end
+    (:mod:`avoidopt.nlp.native`), ``c_frontend_ratio`` their time over the default's.
     """
     path = resolve_path(ref)
     scenario = scenario_with(load_scenario(path), {"solver": {"codegen": False}})
