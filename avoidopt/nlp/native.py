@@ -216,6 +216,12 @@ def solve(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray, bounds: tuple[np.ndar
     """
     glue, ipopt = _glue(), _ipopt()
     assert glue is not None and ipopt is not None and nlp.library
+    sizes = {"x0": (x0, nlp.n), "lbx": (bounds[0], nlp.n), "ubx": (bounds[1], nlp.n),
+             "lbg": (bounds[2], nlp.m), "ubg": (bounds[3], nlp.m), "p": (p, len(nlp.params)),
+             **{k: (v, nlp.m if k == "mult_g" else nlp.n) for k, v in warm.items()}}
+    for name, (array, size) in sizes.items():  # Ipopt reads exactly that many numbers
+        if np.shape(array) != (size,):
+            raise ValueError(f"{name} has shape {np.shape(array)}, the NLP needs ({size},)")
     fns = _functions(nlp.library)
     keep: list[np.ndarray] = []  # every buffer the C side points into, alive to the end
 

@@ -131,3 +131,16 @@ def test_the_bundled_ipopt_serves_the_c_front_end_too(cache_dir):
     assert run["build"] == "bundled" and "cyipopt_wheels" in run["path"]
     assert run["frontends"] == ["cyipopt", "c"]
     assert run["it"][0] == run["it"][1] and run["same"]
+
+
+@needs_gcc
+def test_arrays_of_the_wrong_size_are_refused_before_ipopt_reads_them(pair):
+    _, via_c = pair
+    nlp = via_c.nlp
+    p = nlp.param_values()
+    bounds = (*nlp.variable_bounds(), *nlp.constraint_bounds(p))
+    x0 = np.zeros(nlp.n)
+    with pytest.raises(ValueError, match="mult_g has shape"):
+        native.solve(nlp, p, x0, bounds, {}, False, {"mult_g": np.zeros(nlp.m - 1)})
+    with pytest.raises(ValueError, match="x0 has shape"):
+        native.solve(nlp, p, x0[:-1], bounds, {}, False, {})
