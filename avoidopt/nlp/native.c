@@ -27,7 +27,6 @@ typedef struct {
   long long calls[N_FN];
   double eval_s;              /* wall time inside the generated functions (s) */
   int iterations;             /* the last iteration count Ipopt reported */
-  int failed;                 /* a generated function returned nonzero */
 } avoidopt_native;
 
 static double now_s(void) {
@@ -43,8 +42,7 @@ static bool call(avoidopt_native *d, int k, const double *x, double *out) {
   int ret = d->fn[k](d->arg[k], d->res[k], d->iw[k], d->w[k], 0);
   d->eval_s += now_s() - t;
   d->calls[k]++;
-  if (ret != 0) d->failed = 1;
-  return ret == 0;
+  return ret == 0; /* a failed evaluation: Ipopt cuts the step or stops, as with cyipopt */
 }
 
 bool avoidopt_eval_f(int n, double *x, bool new_x, double *obj, void *user) {

@@ -53,7 +53,7 @@ class _Native(ctypes.Structure):
                 ("jac_rows", c_void_p), ("jac_cols", c_void_p), ("hess_rows", c_void_p),
                 ("hess_cols", c_void_p), ("nnz_jac", c_int), ("nnz_hess", c_int),
                 ("sigma", c_double), ("calls", c_longlong * 5), ("eval_s", c_double),
-                ("iterations", c_int), ("failed", c_int)]
+                ("iterations", c_int)]
 
 
 def requested(setting: str | None = None) -> str:
