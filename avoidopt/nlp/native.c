@@ -45,6 +45,17 @@ static bool call(avoidopt_native *d, int k, const double *x, double *out) {
   return ret == 0; /* a failed evaluation: Ipopt cuts the step or stops, as with cyipopt */
 }
 
+/* Ipopt's first call asks for the sparsity: copy ours, if it has the size Ipopt expects. */
+static bool structure(int nele, int nnz, const int *from_rows, const int *from_cols,
+                      int *rows, int *cols) {
+  if (nele != nnz) return false;
+  for (int i = 0; i < nele; i++) {
+    rows[i] = from_rows[i];
+    cols[i] = from_cols[i];
+  }
+  return true;
+}
+
 bool avoidopt_eval_f(int n, double *x, bool new_x, double *obj, void *user) {
   (void)n; (void)new_x;
   return call((avoidopt_native *)user, F, x, obj);
@@ -64,14 +75,7 @@ bool avoidopt_eval_jac_g(int n, double *x, bool new_x, int m, int nele, int *row
                          double *values, void *user) {
   avoidopt_native *d = (avoidopt_native *)user;
   (void)n; (void)new_x; (void)m;
-  if (values == NULL) {
-    if (nele != d->nnz_jac) return false;
-    for (int i = 0; i < nele; i++) {
-      rows[i] = d->jac_rows[i];
-      cols[i] = d->jac_cols[i];
-    }
-    return true;
-  }
+  if (values == NULL) return structure(nele, d->nnz_jac, d->jac_rows, d->jac_cols, rows, cols);
   return call(d, JAC_G, x, values);
 }
 
@@ -80,14 +84,8 @@ bool avoidopt_eval_h(int n, double *x, bool new_x, double obj_factor, int m, dou
                      void *user) {
   avoidopt_native *d = (avoidopt_native *)user;
   (void)n; (void)new_x; (void)m; (void)new_lambda;
-  if (values == NULL) {
-    if (nele != d->nnz_hess) return false;
-    for (int i = 0; i < nele; i++) {
-      rows[i] = d->hess_rows[i];
-      cols[i] = d->hess_cols[i];
-    }
-    return true;
-  }
+  if (values == NULL)
+    return structure(nele, d->nnz_hess, d->hess_rows, d->hess_cols, rows, cols);
   d->sigma = obj_factor;
   d->arg[HESS_L][2] = &d->sigma;
   d->arg[HESS_L][3] = lambda;

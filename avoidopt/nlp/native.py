@@ -22,7 +22,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shutil
 import sys
 import tempfile
 import threading
@@ -33,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from avoidopt.nlp import _build, library
+from avoidopt.nlp import _build, codegen, library
 from avoidopt.nlp.compile import CompiledNLP
 
 ENV = "AVOIDOPT_FRONTEND"
@@ -78,7 +77,7 @@ def _glue() -> ctypes.CDLL | None:
 def _build_glue() -> ctypes.CDLL | None:
     from avoidopt.nlp.cache import default_cache_dir
 
-    cc = shutil.which(os.environ.get("CC", "gcc"))
+    cc = codegen.compiler()
     if cc is None:
         return None
     digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:16]
