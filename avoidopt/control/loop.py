@@ -230,13 +230,6 @@ def _reachable(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float,
             - np.linalg.norm(pv.velocity) * horizon_s <= reach_m]
 
 
-FIRST_SHARE = 0.25
-"""Share of a cycle's budget the configured guess may use before the fallbacks get the
-rest. Over 21 trap episodes the shifted starts that solved took 9-17 iterations and the
-zero starts 19-107 (most under 50, 5-7 ms each); the failing ones run to hundreds. Where
-no plan exists each soft fallback needs 0.2-0.3 s for its "no": with 40 % of 1.2 s
-spent on the configured guess, the first one often ran out of its share."""
-
 RESERVE_WINDOW = 20
 """Solves over which :meth:`Simulator.reserve_s` takes its largest figures."""
 RESERVE_DEFAULT_S = (0.02, 0.01)
@@ -445,11 +438,11 @@ class Simulator:
         With ``shift`` and no plan to shift (the first cycle) the soft fallbacks come
         first: from the same reference they find the plans the hard problem finds, and
         where there is none their "no" gets the whole budget.
-        The first guess may use :data:`FIRST_SHARE` of the budget, the first fallback
-        :data:`FIRST_FALLBACK_SHARE` of what is left, each later one an equal part of what
-        is left. The returned solution's ``init`` lists every start tried, and its
-        ``solve_s`` is their total. A feasible solution becomes the start of the
-        next shift unless ``keep`` is false.
+        The configured guess may use ``simulation.first_guess_share`` of the budget, the
+        first fallback :data:`FIRST_FALLBACK_SHARE` of what is left, each later one an
+        equal part of what is left. The returned solution's ``init`` lists every start
+        tried, and its ``solve_s`` is their total. A feasible solution becomes the start
+        of the next shift unless ``keep`` is false.
         """
         budget = budget or Budget("none", np.inf, 0)
         first = self._first_guess(t0_s)
@@ -461,7 +454,7 @@ class Simulator:
         else:
             fallbacks = [("", self._hard(x, u, t0_s, g)) for g in FALLBACK_GUESSES
                          if g != first]
-        shares = [FIRST_SHARE] * len(configured) + [
+        shares = [self.settings.first_guess_share] * len(configured) + [
             FIRST_FALLBACK_SHARE if n == 0 and len(fallbacks) > 1 else 1.0 / (len(fallbacks) - n)
             for n in range(len(fallbacks))]
         attempts = configured + fallbacks

@@ -539,6 +539,15 @@ class Simulation(Frozen):
     """Time (s) a cycle's solves have, all together; default the trigger delay t_d."""
     deadline_iterations: int = Field(150, ge=1, le=100_000)
     """Ipopt iterations a cycle's solves have, all together, with ``deadline: iterations``."""
+    first_guess_share: float = Field(0.25, gt=0.0, le=1.0)
+    """Share of a cycle's deadline (wall time or iterations) the configured guess may use
+    before the fallbacks get what is left; 1 leaves them only what it did not use. Over
+    21 trap episodes the shifted starts that solved took 9-17 iterations and the zero
+    starts 19-107 (most under 50, 5-7 ms each); the failing ones run to hundreds. With
+    0.4 the first fallback often ran out of its share where no plan exists (its "no"
+    needs 0.2-0.3 s). With 0.1 over the trap campaign (2026-12-17) the zero starts that
+    solve in 0.1-0.3 s were cut: those episodes' median solve went 0.098 -> 0.200 s and
+    the cycles over 0.25 s from 6.4 to 11.3 % of all."""
     fallback: Literal["soft", "hard"] = "soft"
     """What a cycle's solve tries after its configured guess fails. ``soft``: the
     least-penetration problem from the reference and both turns, which on sampled trap

@@ -400,21 +400,23 @@ def test_an_episode_freezes_the_heap_it_found_and_unfreezes_it():
         gc.unfreeze()
 
 
-def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch):
-    """Ipopt's wall limit of each solve is its share of what is left of the deadline less
-    the reserve: the largest time outside Ipopt and per iteration of the solves before."""
+@pytest.mark.parametrize("share", [None, 0.6])
+def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch, share):
+    """Ipopt's wall limit of each solve is its share of what is left of the deadline
+    (``simulation.first_guess_share`` for the configured guess) less the reserve: the
+    largest time outside Ipopt and per iteration of the solves before."""
     import time
 
     import avoidopt
-    from avoidopt.control.loop import (
-        FIRST_SHARE,
-        RESERVE_DEFAULT_S,
-        RESERVE_MAX_SHARE,
-        Simulator,
-    )
+    from avoidopt.control.loop import RESERVE_DEFAULT_S, RESERVE_MAX_SHARE, Simulator
+    from avoidopt.scenario.schema import Simulation
 
     problem = avoidopt.compile("hemisphere")
-    sim = Simulator(problem, init="reference")
+    settings = problem.scenario.simulation
+    if share is not None:
+        settings = settings.model_copy(update={"first_guess_share": share})
+    first = Simulation.model_fields["first_guess_share"].default if share is None else share
+    sim = Simulator(problem, settings=settings, init="reference")
     real = problem.solve
     seen = []
 
@@ -431,15 +433,16 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch):
     sim.solve(problem.x0, problem.u0, 0.0, budget=budget)
     assert len(seen) == 1 and seen[0][2].is_feasible
     limit, wall, sol = seen[0]
-    assert limit == pytest.approx(FIRST_SHARE * budget.seconds - sum(RESERVE_DEFAULT_S))
+    assert limit == pytest.approx(first * budget.seconds - sum(RESERVE_DEFAULT_S))
     ipopt_s = sol.timings["solve_s"]
     assert 0.0 < wall - ipopt_s < wall
     # the loop's own clock of the solve: its time outside Ipopt, plus Ipopt's per iteration
-    assert sim.reserve_s() == pytest.approx(budget.spent_s - ipopt_s + ipopt_s / sol.iterations)
+    assert sim.reserve_s() == pytest.approx(min(budget.spent_s - ipopt_s + ipopt_s / sol.iterations,
+                                                RESERVE_MAX_SHARE * budget.seconds))
     reserve = sim.reserve_s()
     budget = sim.budget()
     sim.solve(sol.x[3], sol.u[3], 1.2, budget=budget)
-    assert seen[1][0] == pytest.approx(FIRST_SHARE * budget.seconds - reserve)
+    assert seen[1][0] == pytest.approx(first * budget.seconds - reserve)
     # a solve that spent seconds outside Ipopt (a rebuild) leaves the next ones time
     sim._timed(5.0 + sol.timings["solve_s"], sol)
     assert sim.reserve_s() == pytest.approx(RESERVE_MAX_SHARE * budget.seconds)
