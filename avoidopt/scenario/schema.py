@@ -546,7 +546,7 @@ class Simulation(Frozen):
     starts 19-107 (most under 50, 5-7 ms each); the failing ones run to hundreds. With
     0.4 the first fallback often ran out of its share where no plan exists (its "no"
     needs 0.2-0.3 s). With 0.1 over the trap campaign (2026-12-17) the zero starts that
-    solve in 0.1-0.3 s were cut: those episodes' median solve went 0.098 -> 0.200 s and
+    solve in 0.1-0.3 s were cut: their median solve went 0.098 -> 0.200 s and
     the cycles over 0.25 s from 6.4 to 11.3 % of all."""
     fallback: Literal["soft", "hard"] = "soft"
     """What a cycle's solve tries after its configured guess fails. ``soft``: the
