@@ -409,14 +409,14 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch, share):
 
     import avoidopt
     from avoidopt.control.loop import RESERVE_DEFAULT_S, RESERVE_MAX_SHARE, Simulator
-    from avoidopt.scenario.schema import Simulation
 
     problem = avoidopt.compile("hemisphere")
     settings = problem.scenario.simulation
     if share is not None:
         settings = settings.model_copy(update={"first_guess_share": share})
-    first = Simulation.model_fields["first_guess_share"].default if share is None else share
     sim = Simulator(problem, settings=settings, init="reference")
+    first = sim.settings.first_guess_share
+    assert first == (share or 0.25)
     real = problem.solve
     seen = []
 
