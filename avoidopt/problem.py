@@ -67,6 +67,9 @@ class AvoidanceProblem:
         self.frontend = scenario.solver.frontend
         """Who calls Ipopt (``solver.frontend``: ``cyipopt``, ``c``, None for the default)."""
         self.soft = soft  # exclusions with slack and an exact penalty
+        self.stop: np.ndarray | None = None
+        """A shared C ``int`` flag: once nonzero, a running solve stops at its next Ipopt
+        iteration (status ``stopped``); :mod:`avoidopt.control.second` sets it."""
         self._soft: AvoidanceProblem | None = None
         self._hard: AvoidanceProblem | None = None  # the hard problem of a soft twin
         self.scene: ocp.OCPData = ocp.resolve(scenario)  # every PV of the scene
@@ -241,8 +244,7 @@ class AvoidanceProblem:
             soft_fallback: When no safe plan is found, or x(t0) lies inside a PV, solve the
                 soft problem instead (default: the scenario's ``solver.soft_fallback``).
         """
-        if (nlp := self.watch.sync(self.model, self.nlp, self.envelope)) is not self.nlp:
-            self.nlp, self._library = nlp, None
+        self.sync()
         if x0 is not None or u0 is not None or t0_s is not None:
             self.set_state(x0, u0, t0_s)
         self._use_library()
@@ -258,6 +260,14 @@ class AvoidanceProblem:
         if soft_fallback and not sol.is_feasible and sol.termination != "time_limit":
             return self._solve_soft(options, f"hard solve ended {sol.status}", inside, sol)
         return sol
+
+    def sync(self) -> None:
+        """Compile the user's changes to ``model`` since the last solve, if any.
+
+        Every solve does this first (:mod:`avoidopt.extension`).
+        """
+        if (nlp := self.watch.sync(self.model, self.nlp, self.envelope)) is not self.nlp:
+            self.nlp, self._library = nlp, None
 
     @property
     def soft_twin(self) -> AvoidanceProblem:
@@ -324,13 +334,13 @@ class AvoidanceProblem:
                 warm_options = SHIFTED_WARM_START_OPTIONS
             if warm is None:
                 res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source,
-                                frontend=self.frontend)
+                                frontend=self.frontend, stop=self.stop)
             else:  # primal-dual warm start from a solution of the same compiled NLP
                 mult_g, zl, zu = warm
                 res = solve_nlp(self.nlp, options={**warm_options, **opts},
                                 mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
                                 option_source=self.scenario.source,
-                                frontend=self.frontend)
+                                frontend=self.frontend, stop=self.stop)
             load_into_model(self.model, self.nlp, res)
             sol = self._solution(res, label)
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,
@@ -343,6 +353,23 @@ class AvoidanceProblem:
                                    added=tuple(added))
             self._build(self.culling.kept, f"the plan coming near culled {', '.join(hits)}")
         sol.culling = self.culling
+        return sol
+
+    def adopt(self, res: IpoptResult, label: str, key: str, x0: np.ndarray, u0: np.ndarray,
+              t0_s: float) -> Solution | None:
+        """The solution of ``res``: this problem solved from ``x0``, ``u0`` at ``t0_s`` elsewhere.
+
+        Another process (:mod:`avoidopt.control.second`) solved a copy of this problem and
+        sent Ipopt's answer; it is loaded into this model as if solved here. None when the
+        NLP solved there is not this one (``key``: a culled PV was re-added on one side).
+        """
+        self.set_state(x0, u0, t0_s)
+        if key != self.nlp.key or len(res.x) != self.nlp.n or self.watch.extensions:
+            return None
+        load_into_model(self.model, self.nlp, res)
+        sol = self._solution(res, label)
+        sol.culling = self.culling
+        sol.inside = tuple(pv.name for pv in self.data.pvs if pv.gauge(self.x0[:3]) < 1.0)
         return sol
 
     def _solution(self, res: IpoptResult, label: str) -> Solution:

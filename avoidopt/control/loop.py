@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -35,6 +36,8 @@ import numpy as np
 
 from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.pilot import make_pilot
+from avoidopt.control.second import STOP_LOOP, SecondGuess
+from avoidopt.control.second import shared as shared_second_guess
 from avoidopt.control.tracking import FeedbackTracker
 from avoidopt.guess import Reference, Shift, Turn
 from avoidopt.nlp import Termination
@@ -80,6 +83,17 @@ def is_answer(sol: Solution) -> bool:
     infeasibility of the hard problem.
     """
     return sol.termination.converged or sol.termination == Termination.INFEASIBLE
+
+
+def _depth(sol: Solution) -> float:
+    """How far an answer is from a plan (0: a plan).
+
+    The soft problem's least penetration (gauge); infinite for the hard problem's local
+    infeasibility.
+    """
+    if sol.slack:
+        return float(sol.safety.largest_slack)
+    return 0.0 if is_feasible(sol) else np.inf
 
 
 @dataclass
@@ -182,10 +196,10 @@ class Cycle:
     wall_s: float = 0.0
     """Wall time (s) of the cycle's solve, set-up and retry included."""
     cpu_s: float = 0.0
-    """CPU time (s) the process had in that wall time, all its threads together: well
-    below ``wall_s``, the machine gave the processor to something else (the cycle's
-    lateness is then not the solve's). A Dask worker running several tasks at once in
-    threads over-counts it."""
+    """CPU time (s) the process had in that wall time, all its threads together, and the
+    second-guess helper's where the loop waited for it: well below ``wall_s``, the
+    machine gave the processor to something else (the cycle's lateness is then not the
+    solve's). A Dask worker running several tasks at once in threads over-counts it."""
     late: bool = False
     """The cycle's solve had no answer (a plan, or a converged "no") before its deadline:
     nothing it found is flown."""
@@ -352,6 +366,18 @@ class Simulator:
         if st.fallback == "soft" or (st.trigger.mode == "last_chance"
                                      and st.trigger.probe == "soft"):
             problem.soft_twin.wait_for_library()
+        # the helper of simulation.second_guess: process; not for a model the user
+        # extended (the helper's copy would not have the extension)
+        self.second: SecondGuess | None = None
+        problem.sync()
+        if st.second_guess == "process" and not problem.watch.extensions:
+            try:
+                self.second = shared_second_guess()
+                self.second.load(problem.scenario, problem.scenario_hash)
+            except (OSError, RuntimeError) as exc:
+                self.second = None
+                warnings.warn(f"second_guess: process: no helper process ({exc}); the "
+                              "fallbacks run after the configured guess", stacklevel=2)
 
     # --- pieces -------------------------------------------------------------------
 
@@ -447,19 +473,27 @@ class Simulator:
         budget = budget or Budget("none", np.inf, 0)
         first = self._first_guess(t0_s)
         configured = [("", self._hard(x, u, t0_s, first))]
-        if self.settings.fallback == "soft":
+        soft = self.settings.fallback == "soft"
+        if soft:
             if self.init in ("shift", "shift-duals") and not isinstance(first, Shift):
                 configured = []  # nothing to shift: the fallbacks start from the reference
-            fallbacks = [("soft ", self._soft(x, u, t0_s, g)) for g in FALLBACK_GUESSES]
+            guesses = list(FALLBACK_GUESSES)
+            fallbacks = [("soft ", self._soft(x, u, t0_s, g)) for g in guesses]
         else:
-            fallbacks = [("", self._hard(x, u, t0_s, g)) for g in FALLBACK_GUESSES
-                         if g != first]
+            guesses = [g for g in FALLBACK_GUESSES if g != first]
+            fallbacks = [("", self._hard(x, u, t0_s, g)) for g in guesses]
         shares = [self.settings.first_guess_share] * len(configured) + [
             FIRST_FALLBACK_SHARE if n == 0 and len(fallbacks) > 1 else 1.0 / (len(fallbacks) - n)
             for n in range(len(fallbacks))]
-        attempts = configured + fallbacks
-        sol = self._in_turn([(share, prefix, attempt) for share, (prefix, attempt)
-                             in zip(shares, attempts, strict=True)], budget)
+        attempts: list[tuple[float, str, Callable[[dict[str, Any]], Solution]]] = [
+            (share, prefix, attempt) for share, (prefix, attempt)
+            in zip(shares, configured + fallbacks, strict=True)]
+        if self.second is not None and configured and fallbacks and budget.mode == "wall":
+            # the first fallback runs beside the configured guess, with its own share
+            race = Race(self, configured[0][1], (x, u, t0_s, guesses[0], soft), shares[1],
+                        fallbacks[0][0], budget)
+            attempts = [(shares[0], "", race), *attempts[2:]]
+        sol = self._in_turn(attempts, budget)
         if keep and is_feasible(sol):
             self.latest = sol
         return sol
@@ -510,16 +544,16 @@ class Simulator:
             start, cpu = time.perf_counter(), time.process_time()
             sol = attempt(budget.options(share))
             wall_s = time.perf_counter() - start
-            budget.charge(wall_s, sol, time.process_time() - cpu)
-            self._timed(wall_s, sol)
+            cpu_s = time.process_time() - cpu
+            if isinstance(attempt, Race):  # it timed its own solve; the helper's CPU too
+                cpu_s += attempt.helper_cpu_s
+            else:
+                self._timed(wall_s, sol)
+            budget.charge(wall_s, sol, cpu_s)
             spent += sol.timings["solve_s"]
             label = prefix + sol.init
             if is_answer(sol):
-                if sol.slack:  # the soft problem's least penetration (gauge)
-                    depth = sol.safety.largest_slack
-                else:  # a hard plan, or Ipopt's local infeasibility
-                    depth = 0.0 if is_feasible(sol) else np.inf
-                rank = (budget.late, not is_feasible(sol), depth)
+                rank = (budget.late, not is_feasible(sol), _depth(sol))
                 if best is None or rank < best[0]:
                     best = (rank, sol, label)
             if is_feasible(sol) or budget.exhausted or n == len(attempts) - 1:
@@ -625,6 +659,13 @@ class Simulator:
         t_d = st.t_d_s
         while t < st.duration_s - _EPS_S:
             s = t + t_d
+            if self.second is not None:
+                # a helper stopped last cycle finishes in what is left of that cycle in
+                # real time; simulated, the next cycle follows at once
+                try:
+                    self.second.drain()
+                except (OSError, RuntimeError):
+                    self.second = None  # the fallbacks run in turn from now on
             if plan is None:  # the pilot flies
                 u = self._limit(self.pilot.command(t, x, u_prev), u_prev)
                 x_s = fly(self.ac, x, u, t_d)[1][-1]
@@ -730,6 +771,89 @@ class Simulator:
                 self.progress(min(t, st.duration_s))
         return Episode(self.problem, st, self.init, self.flown, cycles, triggers, plans,
                        time.perf_counter() - wall)
+
+
+class Race:
+    """The configured guess in this process and the first fallback in the helper, at once.
+
+    Called like any attempt of :meth:`Simulator._in_turn`, with the configured guess's
+    options; the fallback gets ``share`` of the budget as it stands at the start. The
+    first to find a plan stops the other (``simulation.second_guess: process``). Returns
+    the plan found, else the better answer of the two (:func:`_depth`), else the
+    configured guess's solution. Its ``init`` names both; where the helper's answer is
+    returned, its ``solve_s`` is the wall time from the start until that answer was here.
+
+    Attributes:
+        helper_cpu_s: The helper's CPU time in the last call (s), where it was waited for.
+    """
+
+    def __init__(self, sim: Simulator, configured: Callable[[dict[str, Any]], Solution],
+                 fallback: tuple[np.ndarray, np.ndarray, float, Any, bool], share: float,
+                 prefix: str, budget: Budget):
+        self.sim, self.configured, self.fallback = sim, configured, fallback
+        self.share, self.prefix, self.budget = share, prefix, budget
+        self.helper_cpu_s = 0.0
+
+    def __call__(self, options: dict[str, Any]) -> Solution:
+        """Solve both guesses; ``options``: the configured guess's Ipopt options."""
+        sim, second = self.sim, self.sim.second
+        assert second is not None
+        x, u, t0_s, guess, soft = self.fallback
+        problem = sim.problem
+        start = time.perf_counter()
+        self.helper_cpu_s = 0.0
+        theirs = self.prefix + as_guess(guess).label
+        try:
+            second.start(x, u, t0_s, guess, soft, self.budget.options(self.share))
+        except (OSError, RuntimeError) as exc:
+            return self._alone(options, f"{theirs} (not started: {exc}) beside ")
+        problem.stop = second.flags[STOP_LOOP:STOP_LOOP + 1]
+        try:
+            sol = self.configured(options)
+        finally:
+            problem.stop = None
+        sim._timed(time.perf_counter() - start, sol)
+        if is_feasible(sol):
+            second.stop()  # its answer is read before the helper's next solve
+            sol.init = f"{theirs} (stopped) beside {sol.init}"
+            return sol
+        try:
+            answer = second.answer()
+        except (OSError, RuntimeError) as exc:
+            sim.second = None
+            sol.init = f"{theirs} (no answer: {exc}) beside {sol.init}"
+            return sol
+        self.helper_cpu_s = answer.cpu_s
+        if answer.result is None:
+            sol.init = f"{theirs} ({answer.error}) beside {sol.init}"
+            return sol
+        solved = problem.soft_twin if soft else problem
+        other = solved.adopt(answer.result, answer.label, answer.key, x, u, t0_s)
+        if other is None:
+            sol.init = f"{theirs} (another NLP: not used) beside {sol.init}"
+            return sol
+        other.timings["solve_s"] = time.perf_counter() - start
+        if _rank(other) <= _rank(sol):
+            other.init = f"{sol.init} ({sol.status}, {sol.iterations} it) beside " \
+                f"{self.prefix}{other.init}"
+            return other
+        sol.init = f"{theirs} ({other.status}, {other.iterations} it) beside {sol.init}"
+        return sol
+
+
+    def _alone(self, options: dict[str, Any], note: str) -> Solution:
+        """The configured guess without the helper, which is given up for the episode."""
+        self.sim.second = None
+        start = time.perf_counter()
+        sol = self.configured(options)
+        self.sim._timed(time.perf_counter() - start, sol)
+        sol.init = note + sol.init
+        return sol
+
+
+def _rank(sol: Solution) -> tuple[bool, float]:
+    """Orders the outcomes of one cycle's solves: answers first, then by :func:`_depth`."""
+    return (False, _depth(sol)) if is_answer(sol) else (True, np.inf)
 
 
 def simulate(problem: AvoidanceProblem, settings: Simulation | None = None,

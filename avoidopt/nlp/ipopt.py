@@ -98,8 +98,9 @@ class _Callbacks:
     preallocated arrays.
     """
 
-    def __init__(self, nlp: CompiledNLP, p: np.ndarray):
+    def __init__(self, nlp: CompiledNLP, p: np.ndarray, stop: np.ndarray | None = None):
         self.iterations = 0
+        self.stop = stop
         self.callback_s = 0.0
         self.calls = {"f": 0, "grad": 0, "g": 0, "jac": 0, "hess": 0}
         self.x = np.zeros(nlp.n)
@@ -147,7 +148,7 @@ class _Callbacks:
 
     def intermediate(self, alg_mod, iter_count, *args):
         self.iterations = int(iter_count)
-        return True
+        return self.stop is None or not self.stop[0]  # False: Ipopt's user stop
 
 
 def solve_nlp(
@@ -160,6 +161,7 @@ def solve_nlp(
     option_source: str = "<options>",
     defaults: dict[str, str | int | float] | None = None,
     frontend: str | None = None,
+    stop: np.ndarray | None = None,
 ) -> IpoptResult:
     """Solve the compiled NLP with the current Pyomo parameter values.
 
@@ -174,6 +176,8 @@ def solve_nlp(
         defaults: Options under ``options`` (default :data:`DEFAULT_OPTIONS`).
         frontend: ``cyipopt`` or ``c`` (:mod:`avoidopt.nlp.native`; cyipopt where it
             cannot run); None: ``$AVOIDOPT_FRONTEND``, else ``cyipopt``.
+        stop: A C ``int`` array (shared with another thread or process): once its first
+            entry is nonzero, Ipopt stops at its next iteration (status ``stopped``).
 
     Raises:
         InputError: For an Ipopt option it rejects.
@@ -194,8 +198,8 @@ def solve_nlp(
             if v is not None}
     if native.requested(frontend) == "c" and not native.unavailable(nlp):
         return _solve_native(nlp, p, np.asarray(x0, dtype=float), bounds, merged, scaling,
-                             warm, option_source)
-    cb = _Callbacks(nlp, p)
+                             warm, option_source, stop)
+    cb = _Callbacks(nlp, p, stop)
     problem = cyipopt.Problem(n=nlp.n, m=nlp.m, problem_obj=cb, lb=bounds[0], ub=bounds[1],
                               cl=bounds[2], cu=bounds[3])
     if scaling:
@@ -248,15 +252,15 @@ def solve_nlp(
 
 def _solve_native(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray,
                   bounds: tuple[np.ndarray, ...], options: dict[str, str | int | float],
-                  scaling: bool, warm: dict[str, np.ndarray], option_source: str
-                  ) -> IpoptResult:
+                  scaling: bool, warm: dict[str, np.ndarray], option_source: str,
+                  stop: np.ndarray | None = None) -> IpoptResult:
     """:func:`solve_nlp` through Ipopt's C interface and the glue library.
 
     Its ``solve_s`` includes creating the Ipopt problem and setting its options (well under
     a millisecond), which the cyipopt path's leaves out: the comparison leans against it.
     """
     t = time.perf_counter()
-    ans = native.solve(nlp, p, x0, bounds, options, scaling, warm)
+    ans = native.solve(nlp, p, x0, bounds, options, scaling, warm, stop)
     elapsed = time.perf_counter() - t
     if ans.rejected:
         raise InputError([Problem(option_source, f"solver.ipopt.{name}",

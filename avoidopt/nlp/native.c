@@ -27,6 +27,7 @@ typedef struct {
   long long calls[N_FN];
   double eval_s;              /* wall time inside the generated functions (s) */
   int iterations;             /* the last iteration count Ipopt reported */
+  const volatile int *stop;   /* nonzero: stop at the next iteration (NULL: never) */
 } avoidopt_native;
 
 static double now_s(void) {
@@ -95,10 +96,11 @@ bool avoidopt_eval_h(int n, double *x, bool new_x, double obj_factor, int m, dou
 bool avoidopt_intermediate(int alg_mod, int iter_count, double obj_value, double inf_pr,
                            double inf_du, double mu, double d_norm, double regularization,
                            double alpha_du, double alpha_pr, int ls_trials, void *user) {
+  avoidopt_native *d = (avoidopt_native *)user;
   (void)alg_mod; (void)obj_value; (void)inf_pr; (void)inf_du; (void)mu; (void)d_norm;
   (void)regularization; (void)alpha_du; (void)alpha_pr; (void)ls_trials;
-  ((avoidopt_native *)user)->iterations = iter_count;
-  return true;
+  d->iterations = iter_count;
+  return d->stop == NULL || *d->stop == 0; /* false: Ipopt ends with User_Requested_Stop */
 }
 
 size_t avoidopt_native_size(void) { return sizeof(avoidopt_native); }

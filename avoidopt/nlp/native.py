@@ -52,7 +52,7 @@ class _Native(ctypes.Structure):
                 ("jac_rows", c_void_p), ("jac_cols", c_void_p), ("hess_rows", c_void_p),
                 ("hess_cols", c_void_p), ("nnz_jac", c_int), ("nnz_hess", c_int),
                 ("sigma", c_double), ("calls", c_longlong * 5), ("eval_s", c_double),
-                ("iterations", c_int)]
+                ("iterations", c_int), ("stop", c_void_p)]
 
 
 def requested(setting: str | None = None) -> str:
@@ -206,11 +206,13 @@ class NativeAnswer:
 
 def solve(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray, bounds: tuple[np.ndarray, ...],
           options: dict[str, str | int | float], scaling: bool,
-          warm: dict[str, np.ndarray]) -> NativeAnswer:
+          warm: dict[str, np.ndarray], stop: np.ndarray | None = None) -> NativeAnswer:
     """One ``IpoptSolve`` of ``nlp`` at parameters ``p`` through the glue.
 
     ``bounds``: (lbx, ubx, lbg, ubg), already clipped to Ipopt's infinity; ``scaling``:
-    pass the NLP's user scaling; ``warm``: initial ``mult_g``, ``mult_x_L``, ``mult_x_U``.
+    pass the NLP's user scaling; ``warm``: initial ``mult_g``, ``mult_x_L``, ``mult_x_U``;
+    ``stop``: a C ``int`` array whose first entry, once nonzero, ends the solve at the next
+    iteration (Ipopt's user stop), read by the glue's intermediate callback.
     Options Ipopt rejects are returned in ``rejected`` (nothing solved then).
     """
     glue, ipopt = _glue(), _ipopt()
@@ -244,6 +246,10 @@ def solve(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray, bounds: tuple[np.ndar
     d.hess_rows = ptr(np.ascontiguousarray(nlp.hess_rows, dtype=np.int32))
     d.hess_cols = ptr(np.ascontiguousarray(nlp.hess_cols, dtype=np.int32))
     d.nnz_jac, d.nnz_hess = len(nlp.jac_rows), len(nlp.hess_rows)
+    if stop is not None:
+        if stop.dtype != np.intc or not stop.flags.c_contiguous:
+            raise ValueError("stop must be a contiguous array of C int")
+        d.stop = ptr(stop)
 
     lbx, ubx, lbg, ubg = (np.ascontiguousarray(b, dtype=float) for b in bounds)
     callbacks = [ctypes.cast(getattr(glue, "avoidopt_" + name), c_void_p).value

@@ -19,6 +19,8 @@ class Termination(StrEnum):
     TIME_LIMIT = "time_limit"
     INFEASIBLE = "infeasible"
     """Locally infeasible (or restoration failed)."""
+    STOPPED = "stopped"
+    """Stopped by its caller (another guess of the same cycle found a plan first)."""
     ERROR = "error"
 
     @property
@@ -30,6 +32,7 @@ class Termination(StrEnum):
 OPTIMAL, ACCEPTABLE = Termination.OPTIMAL, Termination.ACCEPTABLE
 INFEASIBLE, ERROR = Termination.INFEASIBLE, Termination.ERROR
 ITERATION_LIMIT, TIME_LIMIT = Termination.ITERATION_LIMIT, Termination.TIME_LIMIT
+STOPPED = Termination.STOPPED
 
 IPOPT_STATUS: dict[int, Termination] = {
     0: OPTIMAL,  # Solve_Succeeded
@@ -37,7 +40,7 @@ IPOPT_STATUS: dict[int, Termination] = {
     2: INFEASIBLE,  # Infeasible_Problem_Detected
     3: ERROR,  # Search_Direction_Becomes_Too_Small
     4: ERROR,  # Diverging_Iterates
-    5: ERROR,  # User_Requested_Stop
+    5: STOPPED,  # User_Requested_Stop
     6: ACCEPTABLE,  # Feasible_Point_Found
     -1: ITERATION_LIMIT,  # Maximum_Iterations_Exceeded
     -2: INFEASIBLE,  # Restoration_Failed

@@ -555,6 +555,10 @@ class Simulation(Frozen):
     definite "no" (with the plan of least penetration) in tens of iterations; ``hard``:
     the hard problem from each of them, which where no plan exists runs to the
     deadline."""
+    second_guess: Literal["none", "process"] = "none"
+    """``process``: the first fallback starts with the configured guess, in a second
+    process (:mod:`avoidopt.control.second`), with its own share of the deadline; the
+    first to find a plan stops the other. Needs ``deadline: wall`` and a spare core."""
     pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
     """Who flies before the override and after it ends."""
     trigger: Trigger = Field(default_factory=Trigger)
@@ -573,6 +577,9 @@ class Simulation(Frozen):
     def _delay(self) -> Simulation:
         if self.delay_s is not None and self.delay_s > self.cycle_s:
             raise ValueError("delay_s must not exceed cycle_s")
+        if self.second_guess == "process" and self.deadline != "wall":
+            raise ValueError("second_guess: process needs deadline: wall (which of two "
+                             "processes answers first is a matter of wall time)")
         return self
 
     @property

@@ -120,8 +120,10 @@ def test_status_table():
     assert from_ipopt(-5) == "time_limit" and from_ipopt(-4) == "time_limit"
     assert from_ipopt(2) == "infeasible" and from_ipopt(-2) == "infeasible"
     assert from_ipopt(-13) == "error" and from_ipopt(12345) == "error"
+    assert from_ipopt(5) == "stopped"  # User_Requested_Stop: the caller's stop flag
     assert set(IPOPT_STATUS.values()) <= {"optimal", "acceptable", "infeasible",
-                                          "iteration_limit", "time_limit", "error"}
+                                          "iteration_limit", "time_limit", "stopped",
+                                          "error"}
 
 
 def test_iteration_limit_is_a_status_not_a_crash():

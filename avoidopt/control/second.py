@@ -1,0 +1,201 @@
+"""A cycle's second guess, solved in a second process while the loop solves the first.
+
+In the sequential loop a configured guess that fails spends its whole share of the
+deadline before the first fallback starts (:meth:`avoidopt.control.Simulator.solve`).
+With ``simulation.second_guess: process`` the first fallback starts at the same time, in
+a helper process with its own copy of the problem; whichever finds a plan first stops
+the other at its next Ipopt iteration, through a flag in shared memory that both Ipopt
+runs read in their intermediate callbacks (``AvoidanceProblem.stop``). The helper sends
+Ipopt's answer back and the loop loads it into its own model
+(:meth:`~avoidopt.problem.AvoidanceProblem.adopt`), so the plan is checked and recorded
+as if solved in the loop's process.
+
+A thread would not do: CasADi's Ipopt 3.14.19 holds one process-wide lock around every
+MUMPS call (``mumps_call_mutex``), which is most of a solve. The helper is a plain
+subprocess (``python -m avoidopt.control._helper``) that talks pickles over its pipes, so
+it also runs under a Dask worker or a daemonic pool process, which may not fork
+children of their own. One helper per thread is kept for the next episodes; it compiles
+each scenario once, exits when its pipe closes, and the environment
+(``$AVOIDOPT_FRONTEND``, the cache folder) is the loop's.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+_ROOT = Path(__file__).resolve().parents[2]
+"""The folder that holds this ``avoidopt`` package: the helper imports the same."""
+
+STOP_LOOP, STOP_HELPER = 0, 1
+"""Entries of the shared flags: nonzero stops the loop's solve, or the helper's."""
+
+
+@dataclass
+class Answer:
+    """What the helper sends back for one solve.
+
+    Attributes:
+        result: Ipopt's answer (:class:`~avoidopt.nlp.IpoptResult`), None if it failed.
+        label: The guess's label as the problem set it (``reference``, ``turn+``).
+        key: The structure key of the NLP solved.
+        wall_s: Wall time of the solve in the helper (s).
+        cpu_s: The helper's CPU time in it (s).
+        error: Why the helper could not solve (empty when it did).
+    """
+
+    result: Any
+    label: str
+    key: str
+    wall_s: float
+    cpu_s: float
+    error: str = ""
+
+
+class SecondGuess:
+    """The helper process, its pipes and the shared stop flags."""
+
+    def __init__(self) -> None:
+        fd, self.path = tempfile.mkstemp(prefix="avoidopt-second-", suffix=".flags")
+        os.write(fd, bytes(np.zeros(2, dtype=np.intc).nbytes))
+        os.close(fd)
+        self.flags = np.memmap(self.path, dtype=np.intc, mode="r+", shape=(2,))
+        # this process's avoidopt, not one the working folder happens to hold (-P)
+        path = os.pathsep.join(p for p in (str(_ROOT), os.environ.get("PYTHONPATH", "")) if p)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-P", "-m", "avoidopt.control._helper", self.path],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env={**os.environ, "PYTHONPATH": path})
+        self.loaded: str | None = None  # hash of the scenario the helper has compiled
+        self.pending = False  # a solve whose answer has not been read
+
+    def load(self, scenario: Any, key: str) -> None:
+        """Have the helper compile ``scenario`` (``key``: its hash), unless it has it."""
+        if self.loaded == key:
+            return
+        self.drain()
+        self._send(("load", scenario))
+        reply = self._receive()
+        if reply != "ready":
+            raise RuntimeError(f"the second-guess process could not load the scenario: {reply}")
+        self.loaded = key
+
+    def start(self, x0: np.ndarray, u0: np.ndarray, t0_s: float, guess: Any, soft: bool,
+              options: dict[str, Any]) -> None:
+        """Start solving from ``guess`` (the soft problem if ``soft``); returns at once."""
+        self.drain()
+        self.flags[:] = 0
+        self._send(("solve", x0, u0, t0_s, guess, soft, options))
+        self.pending = True
+
+    def stop(self) -> None:
+        """Stop the helper's solve at its next iteration (its answer is read later)."""
+        self.flags[STOP_HELPER] = 1
+
+    def answer(self) -> Answer:
+        """Wait for the helper's answer to the solve started last."""
+        self.pending = False
+        reply = self._receive()
+        if not isinstance(reply, Answer):
+            raise RuntimeError(f"the second-guess process sent {reply!r}")
+        return reply
+
+    def close(self) -> None:
+        """End the helper (it exits when its input closes) and remove the flags' file."""
+        if self.proc.poll() is None:
+            assert self.proc.stdin is not None
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        if os.path.exists(self.path):
+            os.unlink(self.path)
+
+    def drain(self) -> None:
+        """Wait for the answer of a solve that was stopped or left, and drop it."""
+        if self.pending:
+            self.stop()
+            self.answer()
+
+    def _send(self, message: tuple[Any, ...]) -> None:
+        assert self.proc.stdin is not None
+        pickle.dump(message, self.proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+        self.proc.stdin.flush()
+
+    def _receive(self) -> Any:
+        assert self.proc.stdout is not None
+        try:
+            return pickle.load(self.proc.stdout)
+        except EOFError:
+            raise RuntimeError("the second-guess process ended "
+                               f"(exit code {self.proc.poll()})") from None
+
+
+_SHARED = threading.local()
+
+
+def shared() -> SecondGuess:
+    """This thread's helper, started on first use and kept for its next episodes.
+
+    One per thread: a Dask worker may run two episodes at once in its threads, and a
+    helper serves one solve at a time.
+    """
+    helper = getattr(_SHARED, "helper", None)
+    if helper is None or helper.proc.poll() is not None:
+        helper = _SHARED.helper = SecondGuess()
+        atexit.register(helper.close)
+    return helper
+
+
+def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
+    """The helper's side: load scenarios and solve guesses until the input closes."""
+    from avoidopt.problem import AvoidanceProblem
+
+    flags = np.memmap(flags_path, dtype=np.intc, mode="r+", shape=(2,))
+    problem: AvoidanceProblem | None = None
+    while True:
+        try:
+            message = pickle.load(inp)
+        except EOFError:
+            return
+        reply: Any
+        if message[0] == "load":
+            try:
+                problem = AvoidanceProblem(message[1])
+                problem.wait_for_library()
+                problem.soft_twin.wait_for_library()
+                problem.stop = problem.soft_twin.stop = flags[STOP_HELPER:STOP_HELPER + 1]
+                reply = "ready"
+            except Exception as exc:  # noqa: BLE001 - reported to the loop, which stops
+                reply = f"{type(exc).__name__}: {exc}"
+        else:
+            _, x0, u0, t0_s, guess, soft, options = message
+            start, cpu = time.perf_counter(), time.process_time()
+            try:
+                assert problem is not None, "no scenario loaded"
+                if soft:
+                    sol = problem.solve_least_penetration(x0, u0, t0_s, guess, options)
+                else:
+                    sol = problem.solve(x0=x0, u0=u0, t0_s=t0_s, init=guess, options=options,
+                                        soft_fallback=False)
+                if sol.is_feasible:
+                    flags[STOP_LOOP] = 1
+                solved = problem.soft_twin if soft else problem
+                reply = Answer(sol.ipopt, sol.init, solved.nlp.key,
+                               time.perf_counter() - start, time.process_time() - cpu)
+            except Exception as exc:  # noqa: BLE001 - a failed attempt, not a crash
+                reply = Answer(None, "", "", time.perf_counter() - start,
+                               time.process_time() - cpu, f"{type(exc).__name__}: {exc}")
+        pickle.dump(reply, out, protocol=pickle.HIGHEST_PROTOCOL)
+        out.flush()

@@ -1,0 +1,154 @@
+"""The second guess: the first fallback solved in a helper process beside the loop's solve."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+import avoidopt
+from avoidopt.cli import app
+from avoidopt.control.second import STOP_HELPER, STOP_LOOP, SecondGuess
+from avoidopt.errors import ScenarioError
+from avoidopt.guess import Reference
+from avoidopt.scenario import load_scenario, scenario_with
+from tests.conftest import ROOT
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
+
+
+def _short(**changes):
+    """The trap with a short horizon (its solves take tens of milliseconds)."""
+    return scenario_with(load_scenario("four-cylinders-trap"),
+                         {"horizon": {"N": 10, "tf_s": 20.0}, **changes})
+
+
+@pytest.fixture(scope="module")
+def problem():
+    p = avoidopt.compile(_short())
+    p.wait_for_library()
+    return p
+
+
+@pytest.fixture(scope="module")
+def helper(problem):
+    h = SecondGuess()
+    h.load(problem.scenario, problem.scenario_hash)
+    yield h
+    h.close()
+    assert h.proc.poll() is not None  # it ended when its input closed
+
+
+@pytest.mark.parametrize("frontend", ["cyipopt", pytest.param("c", marks=needs_gcc)])
+def test_a_raised_stop_flag_ends_the_solve_at_its_next_iteration(frontend):
+    p = avoidopt.compile(_short(solver={"frontend": frontend, "codegen": frontend == "c"}))
+    p.wait_for_library()
+    full = p.solve(init="zero", soft_fallback=False)
+    p.stop = np.ones(1, dtype=np.intc)
+    stopped = p.solve(init="zero", soft_fallback=False)
+    assert stopped.ipopt.frontend == frontend
+    assert full.status == "optimal" and full.iterations > 3
+    assert stopped.status == "stopped" and stopped.iterations == 0
+    assert not stopped.is_feasible
+    p.stop[0] = 0  # lowered: the same solve as without a flag
+    again = p.solve(init="zero", soft_fallback=False)
+    assert (again.status, again.iterations) == ("optimal", full.iterations)
+
+
+def test_the_helpers_answer_loads_as_the_same_solve_here(problem, helper):
+    x, u = problem.x0.copy(), problem.u0.copy()
+    helper.start(x, u, 0.0, Reference(), False, {})
+    answer = helper.answer()
+    assert answer.error == "" and answer.wall_s > 0 and answer.cpu_s > 0
+    here = problem.solve(x0=x, u0=u, t0_s=0.0, init=Reference(), soft_fallback=False)
+    there = problem.adopt(answer.result, answer.label, answer.key, x, u, 0.0)
+    assert there is not None and there.init == here.init == "reference"
+    assert (there.status, there.iterations) == (here.status, here.iterations)
+    assert here.status == "optimal" and here.is_feasible and there.is_feasible
+    np.testing.assert_allclose(there.x, here.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(there.u, here.u, rtol=0, atol=1e-12)
+    assert there.nlp_key == here.nlp_key
+    # the answer of another NLP is never loaded
+    assert problem.adopt(answer.result, answer.label, "not-this-nlp", x, u, 0.0) is None
+
+
+def test_a_plan_in_the_helper_stops_the_loops_solve(problem, helper):
+    x, u = problem.x0.copy(), problem.u0.copy()
+    helper.start(x, u, 0.0, Reference(), True, {})  # the soft problem from the reference
+    answer = helper.answer()
+    assert answer.result.status == "optimal"
+    assert helper.flags[STOP_LOOP] == 1 and helper.flags[STOP_HELPER] == 0
+    problem.stop = helper.flags[STOP_LOOP:STOP_LOOP + 1]
+    try:
+        mine = problem.solve(x0=x, u0=u, t0_s=0.0, init="zero", soft_fallback=False)
+    finally:
+        problem.stop = None
+    assert (mine.status, mine.iterations) == ("stopped", 0)
+    soft = problem.soft_twin.adopt(answer.result, answer.label, answer.key, x, u, 0.0)
+    assert soft is not None and soft.is_feasible and soft.slack
+
+
+def test_the_loop_stops_the_helper(problem, helper):
+    x, u = problem.x0.copy(), problem.u0.copy()
+    helper.start(x, u, 0.0, Reference(), False, {"max_iter": 100_000})
+    helper.stop()
+    answer = helper.answer()
+    assert (answer.result.status, answer.result.iterations) == ("stopped", 0)
+    assert helper.flags[STOP_LOOP] == 0
+    helper.start(x, u, 0.0, Reference(), False, {})  # the next start lowers the flags
+    assert helper.answer().result.status == "optimal"
+
+
+def test_a_helper_that_cannot_solve_answers_with_the_error(helper):
+    helper.start(np.zeros(2), np.zeros(3), 0.0, Reference(), False, {})  # a state of 2
+    answer = helper.answer()
+    assert answer.result is None and answer.error
+
+
+def _scenario_file(tmp_path, **simulation):
+    data = yaml.safe_load((ROOT / "scenarios" / "four-cylinders-trap.yaml").read_text())
+    data["horizon"] = {**data.get("horizon", {}), "N": 10, "tf_s": 20.0}
+    data.setdefault("simulation", {}).update(simulation)
+    path = tmp_path / "trap.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_an_episode_with_a_second_guess_records_both_starts(tmp_path):
+    scenario = _scenario_file(tmp_path, init="zero", second_guess="process",
+                              duration_s=6.0)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["simulate", str(scenario), "-o", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    ep = json.loads((out / "episode.json").read_text())
+    assert ep["simulation"]["second_guess"] == "process"
+    assert len(ep["cycles"]) == 5
+    for c in ep["cycles"]:
+        # each cycle raced zero here against the soft reference in the helper
+        assert " beside " in c["init"] and "zero" in c["init"]
+        assert "soft reference" in c["init"]
+        assert c["status"] == "optimal"
+        assert c["wall_s"] >= c["solve_s"] > 0
+
+
+def test_a_second_guess_needs_wall_deadlines(tmp_path):
+    scenario = _scenario_file(tmp_path, second_guess="process", deadline="iterations")
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(scenario)
+    msgs = [str(p) for p in exc.value.problems]
+    assert any("simulation" in m and "second_guess: process needs deadline: wall" in m
+               for m in msgs)
+
+
+def test_an_extended_model_gets_no_second_guess(problem):
+    import pyomo.environ as pyo
+
+    from avoidopt.control.loop import Simulator
+
+    p = avoidopt.compile(_short(simulation={"second_guess": "process", "init": "zero"}))
+    p.model.floor = pyo.Constraint(expr=p.model.x[p.data.N, "zc"] >= 0.0)
+    assert Simulator(p).second is None  # its copy in the helper would lack the floor
+    q = avoidopt.compile(_short(simulation={"second_guess": "process", "init": "zero"}))
+    assert Simulator(q).second is not None
