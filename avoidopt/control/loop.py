@@ -13,7 +13,9 @@ problem's seldom comes before the deadline. The cycle's own solve falls back on 
 least-penetration problem (:meth:`Simulator.solve`): when it answers "no" under a threat
 the trigger fires at once and the override flies the plan of least penetration; when it
 is late, or says "no", the plan the previous cycle's probe found from this very state is
-flown instead, if there is one.
+flown instead, if there is one. With ``simulation.second_guess: process`` the first
+fallback is solved in a helper process beside the configured guess (:class:`Race`,
+:mod:`avoidopt.control.second`).
 After the trigger the aircraft flies the plan (perfect tracking of its nodes; between
 nodes the true equations of motion under the plan's inputs) to its end, then the pilot
 has control again. Solves carry on every cycle after the trigger; a failed one never
