@@ -22,6 +22,7 @@ each scenario once, exits when its pipe closes, and the environment
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import pickle
 import subprocess
@@ -114,7 +115,8 @@ class SecondGuess:
         """End the helper (it exits when its input closes) and remove the flags' file."""
         if self.proc.poll() is None:
             assert self.proc.stdin is not None
-            self.proc.stdin.close()
+            with contextlib.suppress(OSError):  # a helper that died mid-message
+                self.proc.stdin.close()
             try:
                 self.proc.wait(timeout=5.0)
             except subprocess.TimeoutExpired:

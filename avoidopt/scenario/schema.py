@@ -559,8 +559,8 @@ class Simulation(Frozen):
     """``process``: the first fallback starts with the configured guess, in a second
     process (:mod:`avoidopt.control.second`), with its own share of the deadline; the
     first to find a plan stops the other. Needs ``deadline: wall`` and a spare core. On
-    160 trap episodes (2026-12-17, one per two cores) the solve p95 went 0.396 -> 0.251 s
-    and the median 0.110 -> 0.121 s (two solves at once slow each other here)."""
+    320 trap episodes (2026-12-17, one per two cores) the solve p95 went 0.423 -> 0.280 s
+    and the median 0.100 -> 0.118 s (two solves at once slow each other here)."""
     pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
     """Who flies before the override and after it ends."""
     trigger: Trigger = Field(default_factory=Trigger)
