@@ -251,7 +251,7 @@ class AvoidanceProblem:
         if soft_fallback is None:  # the soft twin would not have the user's extensions
             soft_fallback = (self.scenario.solver.soft_fallback and not self.soft
                              and not self.watch.extensions)
-        inside = tuple(pv.name for pv in self.data.pvs if pv.gauge(self.x0[:3]) < 1.0)
+        inside = self._inside()
         if inside and soft_fallback:  # detected before solving: no safe plan exists
             return self._solve_soft(options, f"x(t0) inside {', '.join(inside)}", inside)
         sol = self._solve_hard(init, options)
@@ -369,8 +369,12 @@ class AvoidanceProblem:
         load_into_model(self.model, self.nlp, res)
         sol = self._solution(res, label)
         sol.culling = self.culling
-        sol.inside = tuple(pv.name for pv in self.data.pvs if pv.gauge(self.x0[:3]) < 1.0)
+        sol.inside = self._inside()
         return sol
+
+    def _inside(self) -> tuple[str, ...]:
+        """The PVs that x(t0) lies inside (gauge below 1)."""
+        return tuple(pv.name for pv in self.data.pvs if pv.gauge(self.x0[:3]) < 1.0)
 
     def _solution(self, res: IpoptResult, label: str) -> Solution:
         m, d, nlp = self.model, self.data, self.nlp

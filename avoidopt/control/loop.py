@@ -804,7 +804,7 @@ class Race:
         problem = sim.problem
         start = time.perf_counter()
         self.helper_cpu_s = 0.0
-        theirs = self.prefix + as_guess(guess).label
+        theirs = self.prefix + guess.label
         try:
             second.start(x, u, t0_s, guess, soft, self.budget.options(self.share))
         except (OSError, RuntimeError) as exc:
