@@ -114,6 +114,11 @@ class Shift:
         """Whole intervals elapsed."""
         return round(self.elapsed_s / dt_s)
 
+    @property
+    def label(self) -> str:
+        """``shift`` or ``shift-duals`` (a solve's ``init`` adds the intervals: ``shift:1``)."""
+        return "shift-duals" if self.duals else "shift"
+
 
 Guess = Reference | Separating | Zero | Turn | FromRecord | Warm | Shift
 """Any initial guess."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import time
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -72,6 +73,7 @@ class AvoidanceProblem:
         iteration (status ``stopped``); :mod:`avoidopt.control.second` sets it."""
         self._soft: AvoidanceProblem | None = None
         self._hard: AvoidanceProblem | None = None  # the hard problem of a soft twin
+        self._exclusive = 0  # depth of exclusive(): the model is avoidopt's alone
         self.scene: ocp.OCPData = ocp.resolve(scenario)  # every PV of the scene
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
@@ -264,10 +266,31 @@ class AvoidanceProblem:
     def sync(self) -> None:
         """Compile the user's changes to ``model`` since the last solve, if any.
 
-        Every solve does this first (:mod:`avoidopt.extension`).
+        Every solve does this first (:mod:`avoidopt.extension`), except inside
+        :meth:`exclusive`, where no user code can have changed the model.
         """
+        if self._exclusive or (self._hard is not None and self._hard._exclusive):
+            return
         if (nlp := self.watch.sync(self.model, self.nlp, self.envelope)) is not self.nlp:
             self.nlp, self._library = nlp, None
+
+    @contextlib.contextmanager
+    def exclusive(self) -> Iterator[AvoidanceProblem]:
+        """Solve many times with no user code between the solves: check for changes once.
+
+        The model (and its soft twin's) is compared with what its NLP was compiled from on
+        entry, not before every solve inside (about 10 ms each on the trap): for a caller
+        that runs no user code until it leaves, as :func:`~avoidopt.control.loop.simulate`
+        between its cycles. A change made inside is compiled into the first solve after it leaves.
+        """
+        self.sync()
+        if self._soft is not None:
+            self._soft.sync()
+        self._exclusive += 1
+        try:
+            yield self
+        finally:
+            self._exclusive -= 1
 
     @property
     def soft_twin(self) -> AvoidanceProblem:

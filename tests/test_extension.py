@@ -71,3 +71,31 @@ def test_an_extended_problem_has_no_soft_fallback(problem):
     sol = problem.solve(x0=inside)
     assert not sol.is_feasible and sol.slack is None  # the hard outcome, no soft problem
     assert np.all(np.isfinite(sol.x))
+
+
+def test_exclusive_checks_the_model_on_entry_and_once_more_after_it(problem):
+    m = problem.model
+    m.end_alt = pyo.Constraint(expr=m.x[50, "zc"] >= 300)  # before: compiled on entry
+    with problem.exclusive():
+        assert problem.watch.extensions == ("added constraint end_alt",)
+        floor = problem.solve()
+        assert floor.x[-1, 2] >= 300.0 - 1e-4
+        m.end_alt.deactivate()  # inside: not looked for before this solve
+        inside = problem.solve()
+        assert inside.x[-1, 2] >= 300.0 - 1e-4
+        assert problem.watch.extensions == ("added constraint end_alt",)
+    after = problem.solve()  # the first solve after it compiles the change
+    assert "removed or deactivated constraint end_alt" in problem.watch.extensions
+    assert after.x[-1, 2] < 290.0
+
+
+def test_an_episode_checks_the_model_once():
+    problem = avoidopt.compile("four-cylinders-trap")
+    calls = []
+    original = problem.watch.sync
+    problem.watch.sync = lambda *a: calls.append(1) or original(*a)
+    settings = problem.scenario.simulation.model_copy(
+        update={"duration_s": 6.0, "deadline": "iterations"})
+    episode = avoidopt.simulate(problem, settings)
+    assert len(episode.cycles) >= 3
+    assert len(calls) == 2  # the simulator's set-up, and on entering the episode

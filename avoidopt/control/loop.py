@@ -13,9 +13,10 @@ problem's seldom comes before the deadline. The cycle's own solve falls back on 
 least-penetration problem (:meth:`Simulator.solve`): when it answers "no" under a threat
 the trigger fires at once and the override flies the plan of least penetration; when it
 is late, or says "no", the plan the previous cycle's probe found from this very state is
-flown instead, if there is one. With ``simulation.second_guess: process`` the first
-fallback is solved in a helper process beside the configured guess (:class:`Race`,
-:mod:`avoidopt.control.second`).
+flown instead, if there is one. With ``simulation.second_guess: process`` a second guess
+is solved in a helper process beside the configured one (:class:`Race`,
+:mod:`avoidopt.control.second`): the latest plan shifted where the configured guess is
+another one (``second_guess_init: shift``), else the first fallback.
 After the trigger the aircraft flies the plan (perfect tracking of its nodes; between
 nodes the true equations of motion under the plan's inputs) to its end, then the pilot
 has control again. Solves carry on every cycle after the trigger; a failed one never
@@ -491,10 +492,19 @@ class Simulator:
             (share, prefix, attempt) for share, (prefix, attempt)
             in zip(shares, configured + fallbacks, strict=True)]
         if self.second is not None and configured and fallbacks and budget.mode == "wall":
-            # the first fallback runs beside the configured guess, with its own share
-            race = Race(self, configured[0][1], (x, u, t0_s, guesses[0], soft), shares[1],
-                        fallbacks[0][0], budget)
-            attempts = [(shares[0], "", race), *attempts[2:]]
+            shift = self._shifted(t0_s)
+            if (self.settings.second_guess_init == "shift" and shift is not None
+                    and self.init != "shift"):
+                # the plan in hand, shifted, beside the configured guess, with its share;
+                # the fallbacks follow as without the helper
+                race = Race(self, configured[0][1], (x, u, t0_s, shift, False), shares[0],
+                            "", budget)
+                attempts = [(shares[0], "", race), *attempts[1:]]
+            else:
+                # the first fallback runs beside the configured guess, with its own share
+                race = Race(self, configured[0][1], (x, u, t0_s, guesses[0], soft),
+                            shares[1], fallbacks[0][0], budget)
+                attempts = [(shares[0], "", race), *attempts[2:]]
         sol = self._in_turn(attempts, budget)
         if keep and is_feasible(sol):
             self.latest = sol
@@ -646,7 +656,8 @@ class Simulator:
 
     def run(self) -> Episode:
         """Simulate ``settings.duration_s`` seconds."""
-        with settled_heap():
+        # no user code runs until the episode ends: the model is checked once, not per solve
+        with settled_heap(), self.problem.exclusive():
             return self._run()
 
     def _run(self) -> Episode:
@@ -776,10 +787,12 @@ class Simulator:
 
 
 class Race:
-    """The configured guess in this process and the first fallback in the helper, at once.
+    """The configured guess in this process and a second guess in the helper, at once.
 
-    Called like any attempt of :meth:`Simulator._in_turn`, with the configured guess's
-    options; the fallback gets ``share`` of the budget as it stands at the start. The
+    The second guess (``fallback``: state, input, time, guess, whether on the soft problem)
+    is the latest plan shifted or the first fallback (:meth:`Simulator.solve`). Called
+    like any attempt of :meth:`Simulator._in_turn`, with the configured guess's options;
+    the second guess gets ``share`` of the budget as it stands at the start. The
     first to find a plan stops the other (``simulation.second_guess: process``). Returns
     the plan found, else the better answer of the two (:func:`_depth`), else the
     configured guess's solution. Its ``init`` names both; where the helper's answer is

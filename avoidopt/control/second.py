@@ -2,11 +2,12 @@
 
 In the sequential loop a configured guess that fails spends its whole share of the
 deadline before the first fallback starts (:meth:`avoidopt.control.Simulator.solve`).
-With ``simulation.second_guess: process`` the first fallback starts at the same time, in
-a helper process with its own copy of the problem; whichever finds a plan first stops
-the other at its next Ipopt iteration, through a flag in shared memory that both Ipopt
-runs read in their intermediate callbacks (``AvoidanceProblem.stop``). The helper sends
-Ipopt's answer back and the loop loads it into its own model
+With ``simulation.second_guess: process`` a second guess (the latest plan shifted, or the
+first fallback) starts at the same time, in a helper process with its own copy of the
+problem; whichever finds a plan first stops the other at its next Ipopt iteration,
+through a flag in shared memory that both Ipopt runs read in their intermediate
+callbacks (``AvoidanceProblem.stop``). The helper sends Ipopt's answer back and the loop
+loads it into its own model
 (:meth:`~avoidopt.problem.AvoidanceProblem.adopt`), so the plan is checked and recorded
 as if solved in the loop's process.
 
@@ -166,6 +167,7 @@ def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
 
     flags = np.memmap(flags_path, dtype=np.intc, mode="r+", shape=(2,))
     problem: AvoidanceProblem | None = None
+    held = contextlib.ExitStack()  # the loaded problem is this process's alone
     while True:
         try:
             message = pickle.load(inp)
@@ -174,9 +176,11 @@ def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
         reply: Any
         if message[0] == "load":
             try:
+                held.close()
                 problem = AvoidanceProblem(message[1])
                 problem.wait_for_library()
                 problem.soft_twin.wait_for_library()
+                held.enter_context(problem.exclusive())
                 problem.stop = problem.soft_twin.stop = flags[STOP_HELPER:STOP_HELPER + 1]
                 reply = "ready"
             except Exception as exc:  # noqa: BLE001 - reported to the loop, which stops

@@ -561,6 +561,11 @@ class Simulation(Frozen):
     first to find a plan stops the other. Needs ``deadline: wall`` and a spare core. On
     320 trap episodes (2026-12-17, one per two cores) the solve p95 went 0.423 -> 0.280 s
     and the median 0.100 -> 0.118 s (two solves at once slow each other here)."""
+    second_guess_init: Literal["shift", "fallback"] = "shift"
+    """What the second process starts from. ``shift``: the latest feasible plan shifted
+    (the ``shift`` guess) where the configured guess is another one and there is such a
+    plan, with the configured guess's share of the deadline; the first fallback
+    otherwise. ``fallback``: always the first fallback."""
     pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
     """Who flies before the override and after it ends."""
     trigger: Trigger = Field(default_factory=Trigger)

@@ -1,4 +1,4 @@
-"""The second guess: the first fallback solved in a helper process beside the loop's solve."""
+"""The second guess: the shifted plan or the first fallback, solved in a helper process."""
 
 import json
 import shutil
@@ -116,19 +116,24 @@ def _scenario_file(tmp_path, **simulation):
     return path
 
 
-def test_an_episode_with_a_second_guess_records_both_starts(tmp_path):
+@pytest.mark.parametrize("second_init", ["shift", "fallback"])
+def test_an_episode_with_a_second_guess_records_both_starts(tmp_path, second_init):
     scenario = _scenario_file(tmp_path, init="zero", second_guess="process",
-                              duration_s=6.0)
+                              second_guess_init=second_init, duration_s=6.0)
     out = tmp_path / "out"
     res = CliRunner().invoke(app, ["simulate", str(scenario), "-o", str(out), "--json"])
     assert res.exit_code == 0, res.output
     ep = json.loads((out / "episode.json").read_text())
     assert ep["simulation"]["second_guess"] == "process"
     assert len(ep["cycles"]) == 5
-    for c in ep["cycles"]:
-        # each cycle raced zero here against the soft reference in the helper
+    for n, c in enumerate(ep["cycles"]):
+        # zero here against, in the helper, the soft reference where there is no plan
+        # to shift (the first cycle) or second_guess_init says so; else the shifted plan
         assert " beside " in c["init"] and "zero" in c["init"]
-        assert "soft reference" in c["init"]
+        if n == 0 or second_init == "fallback":
+            assert "soft reference" in c["init"] and "shift" not in c["init"]
+        else:
+            assert "shift" in c["init"] and "soft" not in c["init"]
         assert c["status"] == "optimal"
         assert c["wall_s"] >= c["solve_s"] > 0
 
