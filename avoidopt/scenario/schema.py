@@ -556,16 +556,18 @@ class Simulation(Frozen):
     the hard problem from each of them, which where no plan exists runs to the
     deadline."""
     second_guess: Literal["none", "process"] = "none"
-    """``process``: the first fallback starts with the configured guess, in a second
-    process (:mod:`avoidopt.control.second`), with its own share of the deadline; the
-    first to find a plan stops the other. Needs ``deadline: wall`` and a spare core. On
-    320 trap episodes (2026-12-17, one per two cores) the solve p95 went 0.423 -> 0.280 s
-    and the median 0.100 -> 0.118 s (two solves at once slow each other here)."""
+    """``process``: a second guess (``second_guess_init``) starts with the configured
+    guess, in a second process (:mod:`avoidopt.control.second`), with its own share of
+    the deadline; the first to find a plan stops the other. Needs ``deadline: wall`` and
+    a spare core. On 320 trap episodes (2026-12-17, one per two cores) the solve p95 went
+    0.423 -> 0.280 s and the median 0.100 -> 0.118 s (two solves at once slow each other
+    here), with the first fallback as the second guess."""
     second_guess_init: Literal["shift", "fallback"] = "shift"
     """What the second process starts from. ``shift``: the latest feasible plan shifted
     (the ``shift`` guess) where the configured guess is another one and there is such a
     plan, with the configured guess's share of the deadline; the first fallback
-    otherwise. ``fallback``: always the first fallback."""
+    otherwise. ``fallback``: always the first fallback. On the same 320 trap episodes
+    (2026-12-18, a faster day) ``shift`` gave a solve p95 of 0.114 s against 0.130 s."""
     pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
     """Who flies before the override and after it ends."""
     trigger: Trigger = Field(default_factory=Trigger)
