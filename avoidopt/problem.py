@@ -279,7 +279,7 @@ class AvoidanceProblem:
         """Solve many times with no user code between the solves: check for changes once.
 
         The model (and its soft twin's) is compared with what its NLP was compiled from on
-        entry, not before every solve inside (about 10 ms each on the trap): for a caller
+        entry, not before every solve inside (about 3 ms each on the trap): for a caller
         that runs no user code until it leaves, as :func:`~avoidopt.control.loop.simulate`
         between its cycles. A change made inside is compiled into the first solve after it leaves.
         """

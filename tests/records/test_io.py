@@ -39,13 +39,21 @@ def test_sigterm_mid_run_leaves_the_old_record_and_no_temporary_file(tmp_path):
     import sys
     import time
 
+    import yaml
+
+    from tests.conftest import ROOT
+
+    data = yaml.safe_load((ROOT / "scenarios" / "four-cylinders-trap.yaml").read_text())
+    data.setdefault("simulation", {})["duration_s"] = 600.0  # minutes of cycles: still running
+    scenario = tmp_path / "trap.yaml"
+    scenario.write_text(yaml.safe_dump(data))
     out = tmp_path / "out"
     out.mkdir()
     (out / "episode.json").write_text('{"old": true}\n')
-    proc = subprocess.Popen([sys.executable, "-m", "avoidopt", "simulate", "four-cylinders-trap",
+    proc = subprocess.Popen([sys.executable, "-m", "avoidopt", "simulate", str(scenario),
                              "-o", str(out), "--json"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)  # compiled and inside the loop by now (the episode takes ~20 s)
+    time.sleep(6.0)  # compiled and inside the loop by now
     proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGTERM, stderr
