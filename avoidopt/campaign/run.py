@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import time
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -19,7 +21,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from avoidopt.campaign.spec import Campaign, changes_for
+from avoidopt.campaign.spec import Campaign, Case, changes_for
 from avoidopt.campaign.summary import tails
 from avoidopt.errors import AvoidoptError, CampaignError, Problem, ScenarioError
 from avoidopt.records.io import write_json, write_parquet
@@ -208,6 +210,24 @@ def _gather(outdir: Path) -> list[dict[str, Any]]:
     return table.to_pylist()
 
 
+def crowded_helpers(campaign: Campaign, base: Base, cases: list[Case], workers: int,
+                    cores: int | None = None) -> str | None:
+    """Why ``workers`` local workers leave the second-guess helpers no core, if they do.
+
+    Each episode with ``simulation.second_guess: process`` solves in two processes at
+    once: its worker and its helper. ``cores``: default this machine's.
+    """
+    cores = cores or os.cpu_count() or 1
+    if campaign.spec.mode != "simulate" or 2 * workers <= cores:
+        return None
+    default = base.data.get("simulation", {}).get("second_guess", "none")
+    if not any(c.params.get("simulation.second_guess", default) == "process" for c in cases):
+        return None
+    return (f"second_guess: process with {workers} workers on {cores} cores: the helper "
+            "processes have no core of their own and slow the workers (--workers "
+            f"{max(1, cores // 2)} gives each one)")
+
+
 def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
                  scheduler: str | None = None, limit: int | None = None,
                  progress: Callable[[dict[str, Any]], None] | None = None) -> Summary:
@@ -244,6 +264,8 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
 
     base = Base.load(campaign.base_path)  # a bad base scenario stops here, before any task
     args = [(c.params, c.index, c.key, campaign.spec.mode) for c in todo]
+    if scheduler is None and (crowded := crowded_helpers(campaign, base, todo, workers)):
+        warnings.warn(crowded, stacklevel=2)
     streak = FailFast(parts, min(FAIL_FAST, len(args)))
 
     def finish(row: dict[str, Any]) -> None:

@@ -8,6 +8,7 @@ import yaml
 from typer.testing import CliRunner
 
 from avoidopt.campaign import expand, load_campaign, run_campaign
+from avoidopt.campaign.run import Base, crowded_helpers
 from avoidopt.campaign.spec import CampaignSpec, changes_for
 from avoidopt.cli import app
 from avoidopt.errors import ScenarioError
@@ -212,3 +213,20 @@ def test_the_summary_table_has_short_headings_that_stay_distinct():
     console.print(table)
     text = console.export_text()
     assert "0.250" in text and "-" in text  # floats to 3 places, None as -
+
+
+def test_second_guess_helpers_without_a_core_of_their_own_are_named(tmp_path):
+    trap = str(ROOT / "scenarios" / "four-cylinders-trap.yaml")
+    racing = load_campaign(_campaign(tmp_path, mode="simulate", base=trap,
+                                     grid={"simulation.second_guess": ["none", "process"]}))
+    base = Base.load(racing.base_path)
+    cases = list(racing.cases)
+    msg = crowded_helpers(racing, base, cases, workers=2, cores=2)
+    assert msg is not None and "2 workers on 2 cores" in msg and "--workers 1" in msg
+    assert crowded_helpers(racing, base, cases, workers=1, cores=2) is None
+    assert crowded_helpers(racing, base, cases, workers=2, cores=4) is None
+    sequential = [c for c in cases if c.params["simulation.second_guess"] == "none"]
+    assert crowded_helpers(racing, base, sequential, workers=2, cores=2) is None
+    solves = load_campaign(_campaign(tmp_path, base=trap,
+                                     grid={"simulation.second_guess": ["process"]}))
+    assert crowded_helpers(solves, base, list(solves.cases), workers=2, cores=2) is None
