@@ -281,7 +281,9 @@ class AvoidanceProblem:
         The model (and its soft twin's) is compared with what its NLP was compiled from on
         entry, not before every solve inside (about 3 ms each on the trap): for a caller
         that runs no user code until it leaves, as :func:`~avoidopt.control.loop.simulate`
-        between its cycles. A change made inside is compiled into the first solve after it leaves.
+        between its cycles. A change made inside is neither compiled nor refused there (a
+        changed bound of ``x``, ``u`` or ``u_f`` is overwritten by the next solve); a
+        structural one is compiled into the first solve after the block.
         """
         self.sync()
         if self._soft is not None:
