@@ -495,16 +495,14 @@ class Simulator:
             shift = self._shifted(t0_s)
             if (self.settings.second_guess_init == "shift" and shift is not None
                     and self.init != "shift"):
-                # the plan in hand, shifted, beside the configured guess, with its share;
-                # the fallbacks follow as without the helper
-                race = Race(self, configured[0][1], (x, u, t0_s, shift, False), shares[0],
-                            "", budget)
-                attempts = [(shares[0], "", race), *attempts[1:]]
-            else:
-                # the first fallback runs beside the configured guess, with its own share
-                race = Race(self, configured[0][1], (x, u, t0_s, guesses[0], soft),
-                            shares[1], fallbacks[0][0], budget)
-                attempts = [(shares[0], "", race), *attempts[2:]]
+                # the plan in hand, shifted, with the configured guess's share; the
+                # fallbacks follow as without the helper
+                beside, share, prefix, rest = (shift, False), shares[0], "", attempts[1:]
+            else:  # the first fallback, with its own share
+                beside, share, prefix, rest = ((guesses[0], soft), shares[1],
+                                               fallbacks[0][0], attempts[2:])
+            race = Race(self, configured[0][1], (x, u, t0_s, *beside), share, prefix, budget)
+            attempts = [(shares[0], "", race), *rest]
         sol = self._in_turn(attempts, budget)
         if keep and is_feasible(sol):
             self.latest = sol
