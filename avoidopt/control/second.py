@@ -162,7 +162,10 @@ def shared() -> SecondGuess:
 
 
 def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
-    """The helper's side: load scenarios and solve guesses until the input closes."""
+    """The helper's side: load scenarios and solve guesses until the loop has gone.
+
+    That is, until its input closes or the loop stops reading the answers.
+    """
     from avoidopt.problem import AvoidanceProblem
 
     flags = np.memmap(flags_path, dtype=np.intc, mode="r+", shape=(2,))
@@ -203,5 +206,8 @@ def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
             except Exception as exc:  # noqa: BLE001 - a failed attempt, not a crash
                 reply = Answer(None, "", "", time.perf_counter() - start,
                                time.process_time() - cpu, f"{type(exc).__name__}: {exc}")
-        pickle.dump(reply, out, protocol=pickle.HIGHEST_PROTOCOL)
-        out.flush()
+        try:
+            pickle.dump(reply, out, protocol=pickle.HIGHEST_PROTOCOL)
+            out.flush()
+        except (BrokenPipeError, ConnectionResetError):
+            return  # the loop has gone (ended or was stopped): nobody to answer
