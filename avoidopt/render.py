@@ -273,6 +273,7 @@ def episode_summary(record: dict[str, Any], path: Path) -> dict[str, Any]:
         "max_solve_s": max(times, default=None),
         "cycle_wall_s": record["cycle_wall_s"], "deadline_s": record["deadline_s"],
         "deadline_misses": record["deadline_misses"], "probe_misses": record["probe_misses"],
+        "second_guess": record.get("second_guess", {}).get("used"),
         "min_gauge": record["min_gauge"], "safe": record["safe"],
         "episode": str(path),
     }
@@ -304,6 +305,9 @@ def episode_table(record: dict[str, Any], path: Path) -> Table:
               + (f" ({record['deadline_misses_starved']} with the CPU under half the time)"
                  if record.get("deadline_misses_starved") else "")
               + f", {record['probe_misses']} late probe(s)")
+    if "second_guess" in record:
+        sg = record["second_guess"]
+        t.add_row("second guess", f"{sg['used']} ({sg['why']})")
     for name, g in record["min_gauge_per_pv"].items():
         t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
     t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
 import time
 import warnings
@@ -49,8 +48,11 @@ def problem_key(scenario: Any) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def episode_row(scenario: Any) -> dict[str, Any]:
+def episode_row(scenario: Any, episodes_at_once: int = 1) -> dict[str, Any]:
     """Fly one closed-loop episode of ``scenario``: the row of a ``mode: simulate`` case.
+
+    ``episodes_at_once``: how many the campaign flies at once on this machine (for
+    ``simulation.second_guess: auto``); ``second_guess`` says whether a helper raced.
 
     ``solve_s_*`` are percentiles of the wall times of each cycle's own solve (retries
     included: when its plan was ready), ``cycle_s_*`` the same with the last-chance probe
@@ -69,7 +71,8 @@ def episode_row(scenario: Any) -> dict[str, Any]:
     from avoidopt.records.episode import build_episode_record, cycle_cpus, cycle_walls
     from avoidopt.verify import check_episode, flown_clearance_m
 
-    rec = build_episode_record(simulate(AvoidanceProblem(scenario)))
+    rec = build_episode_record(simulate(AvoidanceProblem(scenario),
+                                        episodes_at_once=episodes_at_once))
     cycles = rec["cycles"]
     wall = cycle_walls(cycles)
     solve = [c["wall_s"] for c in cycles]
@@ -84,6 +87,7 @@ def episode_row(scenario: Any) -> dict[str, Any]:
             "deadline_misses": rec["deadline_misses"],
             "deadline_misses_starved": rec["deadline_misses_starved"],
             "probe_misses": rec["probe_misses"],
+            "second_guess": rec["second_guess"]["used"],
             **tails("solve_s", solve), **tails("cycle_s", wall),
             "iterations_max": max(iterations, default=None),
             "min_gauge": rec["min_gauge"]["min_gauge"] if rec["min_gauge"] else None,
@@ -121,10 +125,11 @@ class Base:
 
 
 def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
-             mode: str = "solve") -> dict[str, Any]:
+             mode: str = "solve", episodes_at_once: int = 1) -> dict[str, Any]:
     """Run one case in this process; never raises (failures are the row's status).
 
     ``base`` is a :class:`Base`, or a path (read in this process, once).
+    ``episodes_at_once``: cases the run has in flight at once on this machine.
     """
     # imported in the worker, on first use: the driver process needs none of them
     from avoidopt.ocp import resolve
@@ -142,7 +147,7 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
             base = _BASES[base]
         sc = validate_scenario(changes_for(params, base.data), base.source, None, base.label)
         if mode == "simulate":
-            row.update(episode_row(sc))
+            row.update(episode_row(sc, episodes_at_once))
             row["wall_s"] = time.perf_counter() - t
             return row
         # a problem object re-solves from a new initial state and input through parameters;
@@ -217,11 +222,16 @@ def crowded_helpers(campaign: Campaign, base: Base, cases: list[Case], workers: 
     Each episode with ``simulation.second_guess: process`` solves in two processes at
     once: its worker and its helper. ``cores``: default this machine's.
     """
-    cores = cores or os.cpu_count() or 1
-    if campaign.spec.mode != "simulate" or 2 * workers <= cores:
+    if campaign.spec.mode != "simulate":
         return None
-    default = base.data.get("simulation", {}).get("second_guess", "none")
+    default = base.data.get("simulation", {}).get("second_guess", "auto")
     if not any(c.params.get("simulation.second_guess", default) == "process" for c in cases):
+        return None  # ``auto`` races only where each episode has a spare core
+    if cores is None:
+        from avoidopt.control.second import cores as cores_here
+
+        cores = cores_here()
+    if 2 * workers <= cores:
         return None
     return (f"second_guess: process with {workers} workers on {cores} cores: the helper "
             "processes have no core of their own and slow the workers (--workers "
@@ -280,11 +290,11 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
     elif workers <= 1:
         used = 1
         for a in args:
-            finish(run_case(base, *a))
+            finish(run_case(base, *a, 1))
     else:
         used = workers
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(run_case, base, *a) for a in args]
+            futures = [pool.submit(run_case, base, *a, workers) for a in args]
             try:
                 for fut in as_completed(futures):
                     finish(fut.result())
@@ -333,7 +343,8 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
     """Cases as Dask tasks, on a ``LocalCluster`` (``local``) or a running scheduler.
 
     The base scenario goes to every worker once (scattered); returns the number of
-    workers the scheduler had when the tasks were submitted.
+    workers the scheduler had when the tasks were submitted. A case is told how many
+    run at once on one machine: the most threads the workers of one host have.
     """
     from dask.distributed import Client, LocalCluster
     from dask.distributed import as_completed as dask_completed
@@ -354,9 +365,15 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
         except TimeoutError:
             raise CampaignError(f"no worker joined Dask scheduler {scheduler} in "
                                  f"{WORKER_WAIT_S:.0f} s") from None
-        count = len(client.scheduler_info()["workers"])
+        found = client.scheduler_info()["workers"].values()
+        count = len(found)
+        per_host: dict[str, int] = {}
+        for w in found:
+            host = str(w.get("host", ""))
+            per_host[host] = per_host.get(host, 0) + int(w.get("nthreads", 1))
+        at_once = max(per_host.values(), default=1)
         shared = client.scatter(base, broadcast=True)
-        futures = [client.submit(run_case, shared, *a, pure=False) for a in args]
+        futures = [client.submit(run_case, shared, *a, at_once, pure=False) for a in args]
         try:
             for fut in dask_completed(futures):
                 finish(fut.result())

@@ -39,7 +39,7 @@ import numpy as np
 
 from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.pilot import make_pilot
-from avoidopt.control.second import STOP_LOOP, SecondGuess
+from avoidopt.control.second import STOP_LOOP, SecondGuess, racing
 from avoidopt.control.second import shared as shared_second_guess
 from avoidopt.control.tracking import FeedbackTracker
 from avoidopt.guess import Reference, Shift, Turn
@@ -226,6 +226,11 @@ class Episode:
     triggers: list[dict[str, Any]]
     plans: list[Plan]
     wall_s: float
+    second_guess: str = "none"
+    """``process`` if a helper raced a second guess from the start, else ``none``."""
+    second_guess_why: str = ""
+    """Why (``simulation.second_guess``, or what :func:`~avoidopt.control.second.racing`
+    found for ``auto``)."""
 
     @property
     def trigger_time_s(self) -> float | None:
@@ -343,10 +348,13 @@ class Simulator:
         settings: Episode settings (default: the scenario's ``simulation``).
         init: Initial guess of each solve (default: the settings' ``init``).
         progress: Called with the simulated time (s) after each cycle.
+        episodes_at_once: Episodes flown at once on this machine (a campaign's workers),
+            for ``second_guess: auto`` (:func:`avoidopt.control.second.racing`).
     """
 
     def __init__(self, problem: AvoidanceProblem, settings: Simulation | None = None,
-                 init: str | None = None, progress: Callable[[float], None] | None = None):
+                 init: str | None = None, progress: Callable[[float], None] | None = None,
+                 episodes_at_once: int = 1):
         self.problem = problem
         self.settings = settings or problem.scenario.simulation
         self.init = init or self.settings.init
@@ -369,18 +377,25 @@ class Simulator:
         if st.fallback == "soft" or (st.trigger.mode == "last_chance"
                                      and st.trigger.probe == "soft"):
             problem.soft_twin.wait_for_library()
-        # the helper of simulation.second_guess: process; not for a model the user
-        # extended (the helper's copy would not have the extension)
+        # the helper of simulation.second_guess; not for a model the user extended (the
+        # helper's copy would not have the extension)
         self.second: SecondGuess | None = None
         problem.sync()
-        if st.second_guess == "process" and not problem.watch.extensions:
+        race, self.second_guess_why = racing(st, episodes_at_once)
+        if race and problem.watch.extensions:
+            race, self.second_guess_why = False, "the model has extensions the helper lacks"
+        if race:
             try:
                 self.second = shared_second_guess()
                 self.second.load(problem.scenario, problem.scenario_hash)
             except (OSError, RuntimeError) as exc:
                 self.second = None
-                warnings.warn(f"second_guess: process: no helper process ({exc}); the "
-                              "fallbacks run after the configured guess", stacklevel=2)
+                self.second_guess_why = f"no helper process ({exc})"
+                warnings.warn(f"second_guess: {st.second_guess}: no helper process ({exc}); "
+                              "the fallbacks run after the configured guess", stacklevel=2)
+        self.second_guess = "process" if self.second is not None else "none"
+        """How the episode starts: ``process`` (a helper races a second guess) or ``none``;
+        ``second_guess_why`` says why."""
 
     # --- pieces -------------------------------------------------------------------
 
@@ -781,7 +796,7 @@ class Simulator:
             if self.progress is not None:
                 self.progress(min(t, st.duration_s))
         return Episode(self.problem, st, self.init, self.flown, cycles, triggers, plans,
-                       time.perf_counter() - wall)
+                       time.perf_counter() - wall, self.second_guess, self.second_guess_why)
 
 
 class Race:
@@ -870,7 +885,7 @@ def _rank(sol: Solution) -> tuple[bool, float]:
 
 
 def simulate(problem: AvoidanceProblem, settings: Simulation | None = None,
-             init: str | None = None,
-             progress: Callable[[float], None] | None = None) -> Episode:
+             init: str | None = None, progress: Callable[[float], None] | None = None,
+             episodes_at_once: int = 1) -> Episode:
     """Run one receding-horizon episode (see :class:`Simulator`)."""
-    return Simulator(problem, settings, init, progress).run()
+    return Simulator(problem, settings, init, progress, episodes_at_once).run()

@@ -2,7 +2,8 @@
 
 In the sequential loop a configured guess that fails spends its whole share of the
 deadline before the first fallback starts (:meth:`avoidopt.control.Simulator.solve`).
-With ``simulation.second_guess: process`` a second guess (the latest plan shifted, or the
+With ``simulation.second_guess: process`` (and with ``auto``, the default, where each
+episode has a spare core: :func:`racing`) a second guess (the latest plan shifted, or the
 first fallback) starts at the same time, in a helper process with its own copy of the
 problem; whichever finds a plan first stops the other at its next Ipopt iteration,
 through a flag in shared memory that both Ipopt runs read in their intermediate
@@ -143,6 +144,33 @@ class SecondGuess:
         except EOFError:
             raise RuntimeError("the second-guess process ended "
                                f"(exit code {self.proc.poll()})") from None
+
+
+def cores() -> int:
+    """Cores this process may run on (its CPU affinity where the system has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def racing(settings: Any, episodes_at_once: int = 1, cores_here: int | None = None
+           ) -> tuple[bool, str]:
+    """Whether an episode races a second guess (``simulation.second_guess``), and why.
+
+    ``auto`` races where the deadline is wall time and the machine has a core for each
+    helper: at least two cores (``cores_here``, default :func:`cores`) per episode
+    running at once on it (``episodes_at_once``: a campaign's workers on this machine).
+    """
+    mode = settings.second_guess
+    if mode != "auto":
+        return mode == "process", mode
+    if settings.deadline != "wall":
+        return False, f"auto: deadline {settings.deadline}, not wall time"
+    have = cores_here or cores()
+    at_once = max(int(episodes_at_once), 1)
+    count = f"{have} core(s) for {at_once} episode(s) at once"
+    return (True, f"auto: {count}") if have >= 2 * at_once else (False, f"auto: only {count}")
 
 
 _SHARED = threading.local()

@@ -555,13 +555,16 @@ class Simulation(Frozen):
     definite "no" (with the plan of least penetration) in tens of iterations; ``hard``:
     the hard problem from each of them, which where no plan exists runs to the
     deadline."""
-    second_guess: Literal["none", "process"] = "none"
+    second_guess: Literal["auto", "none", "process"] = "auto"
     """``process``: a second guess (``second_guess_init``) starts with the configured
     guess, in a second process (:mod:`avoidopt.control.second`), with its own share of
     the deadline; the first to find a plan stops the other. Needs ``deadline: wall`` and
-    a spare core. On 320 trap episodes (2026-12-17, one per two cores) the solve p95 went
-    0.423 -> 0.280 s and the median 0.100 -> 0.118 s (two solves at once slow each other
-    here), with the first fallback as the second guess."""
+    a spare core. ``none``: the fallbacks follow the configured guess in turn. ``auto``:
+    ``process`` where the deadline is wall time and the machine has two cores for each
+    episode flown at once on it (``avoidopt simulate`` on two cores; a campaign with
+    one local worker per two cores), else ``none``. Over the 800 episodes of the
+    trap-encounters campaign (2026-12-18) the solve p95 went 0.349 s (sequential, two
+    workers) -> 0.100 s (one worker and its helper), cycles over 0.25 s 5.9 -> 2.1 %."""
     second_guess_init: Literal["shift", "fallback"] = "shift"
     """What the second process starts from. ``shift``: the latest feasible plan shifted
     (the ``shift`` guess) where the configured guess is another one and there is such a

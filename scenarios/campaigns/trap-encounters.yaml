@@ -1,7 +1,10 @@
 # Randomised four-cylinder traps (paper Fig. 12), each flown in closed loop with every
 # initialisation of the loop's solves (the same traps for each: shared draws). A row is one
 # episode: safe, trigger time, solves, deadline misses, solve-time percentiles, clearance.
-#   avoidopt batch scenarios/campaigns/trap-encounters.yaml --workers 2 --summary
+#   avoidopt batch scenarios/campaigns/trap-encounters.yaml --workers 1 --summary
+# One worker on two cores leaves each episode a core for its second guess (the default
+# simulation.second_guess: auto races one there): the loop's real-time figures. Two
+# workers run twice as many episodes at once, each with the sequential loop.
 name: trap-encounters
 base: ../four-cylinders-trap.yaml
 mode: simulate

@@ -136,6 +136,7 @@ def test_episode_campaign_rows_and_summary(tmp_path):
         # 6 s is too short to reach the trap: safe whatever the solves did
         assert r["status"] == "safe" and r["safe"] and r["certificate_passed"]
         assert r["solves"] == 5 and 0 <= r["deadline_misses"] <= r["solves"]
+        assert r["second_guess"] == "none"  # auto: an iteration budget is raced by nobody
         assert r["solve_s_p50"] <= r["solve_s_p95"] <= r["solve_s_max"]
         assert r["cycle_s_p50"] <= r["cycle_s_p95"] <= r["cycle_s_max"]
         # the process's CPU time in each cycle, and no miss counted starved that was not one
@@ -230,3 +231,22 @@ def test_second_guess_helpers_without_a_core_of_their_own_are_named(tmp_path):
     solves = load_campaign(_campaign(tmp_path, base=trap,
                                      grid={"simulation.second_guess": ["process"]}))
     assert crowded_helpers(solves, base, list(solves.cases), workers=2, cores=2) is None
+    # auto (the default) never crowds: it races only where each episode has a core spare
+    default = load_campaign(_campaign(tmp_path, mode="simulate", base=trap,
+                                      grid={"simulation.init": ["zero"]}))
+    assert crowded_helpers(default, base, list(default.cases), workers=2, cores=2) is None
+
+
+def test_a_case_is_told_how_many_episodes_share_its_machine():
+    """run_case passes the run's episodes at once on to second_guess: auto."""
+    from avoidopt.campaign.run import run_case
+    from avoidopt.control.second import cores
+
+    base = Base.load(str(ROOT / "scenarios" / "four-cylinders-trap.yaml"))
+    params = {"horizon.N": 10, "simulation.duration_s": 2.4, "simulation.init": "zero"}
+    full = run_case(base, params, 0, "k", "simulate", episodes_at_once=cores())
+    assert full["status"] == "safe", full.get("message")
+    assert full["second_guess"] == "none"  # the run fills every core: no helper
+    if cores() >= 2:
+        alone = run_case(base, params, 1, "k1", "simulate", episodes_at_once=1)
+        assert alone["status"] == "safe" and alone["second_guess"] == "process"

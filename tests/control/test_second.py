@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 import avoidopt
 from avoidopt.cli import app
-from avoidopt.control.second import STOP_HELPER, STOP_LOOP, SecondGuess
+from avoidopt.control.second import STOP_HELPER, STOP_LOOP, SecondGuess, cores, racing
 from avoidopt.errors import ScenarioError
 from avoidopt.guess import Reference
 from avoidopt.scenario import load_scenario, scenario_with
@@ -147,6 +147,46 @@ def test_a_second_guess_needs_wall_deadlines(tmp_path):
                for m in msgs)
 
 
+@pytest.mark.parametrize(("setting", "deadline", "have", "at_once", "race"), [
+    ("auto", "wall", 2, 1, True),  # a core for the loop, one for its helper
+    ("auto", "wall", 4, 2, True),
+    ("auto", "wall", 2, 2, False),  # two workers on two cores: no core for a helper
+    ("auto", "wall", 3, 2, False),
+    ("auto", "wall", 1, 1, False),
+    ("auto", "iterations", 8, 1, False),  # which answers first is a matter of wall time
+    ("auto", "none", 8, 1, False),
+    ("process", "wall", 1, 4, True),  # asked for: raced whatever the machine
+    ("none", "wall", 8, 1, False),
+])
+def test_auto_races_where_each_episode_has_a_spare_core(setting, deadline, have, at_once,
+                                                        race):
+    settings = _short(simulation={"second_guess": setting, "deadline": deadline}).simulation
+    raced, why = racing(settings, at_once, have)
+    assert raced is race
+    assert why.startswith(setting)
+    if setting == "auto" and deadline == "wall":
+        assert f"{have} core(s) for {at_once} episode(s)" in why
+
+
+def test_an_episode_records_whether_a_helper_raced(tmp_path):
+    """The default (auto): a helper here on two cores; none when the campaign fills them."""
+    from avoidopt.control import simulate
+    from avoidopt.records.episode import build_episode_record
+
+    p = avoidopt.compile(_short(simulation={"init": "zero", "duration_s": 2.4}))
+    assert p.scenario.simulation.second_guess == "auto"
+    crowded = build_episode_record(simulate(p, episodes_at_once=cores()))
+    assert crowded["second_guess"]["used"] == "none"
+    assert "auto: only" in crowded["second_guess"]["why"]
+    assert all(" beside " not in c["init"] for c in crowded["cycles"])
+    if cores() < 2:
+        return
+    alone = build_episode_record(simulate(p))
+    assert alone["second_guess"] == {"setting": "auto", "used": "process",
+                                     "why": f"auto: {cores()} core(s) for 1 episode(s) at once"}
+    assert all(" beside " in c["init"] for c in alone["cycles"])
+
+
 def test_an_extended_model_gets_no_second_guess(problem):
     import pyomo.environ as pyo
 
@@ -154,6 +194,8 @@ def test_an_extended_model_gets_no_second_guess(problem):
 
     p = avoidopt.compile(_short(simulation={"second_guess": "process", "init": "zero"}))
     p.model.floor = pyo.Constraint(expr=p.model.x[p.data.N, "zc"] >= 0.0)
-    assert Simulator(p).second is None  # its copy in the helper would lack the floor
+    sim = Simulator(p)
+    assert sim.second is None  # its copy in the helper would lack the floor
+    assert sim.second_guess == "none" and "extensions" in sim.second_guess_why
     q = avoidopt.compile(_short(simulation={"second_guess": "process", "init": "zero"}))
     assert Simulator(q).second is not None

@@ -411,7 +411,8 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch, share):
     from avoidopt.control.loop import RESERVE_DEFAULT_S, RESERVE_MAX_SHARE, Simulator
 
     problem = avoidopt.compile("hemisphere")
-    settings = problem.scenario.simulation
+    # the sequential loop's account (a race's wall time also holds the helper's start)
+    settings = problem.scenario.simulation.model_copy(update={"second_guess": "none"})
     if share is not None:
         settings = settings.model_copy(update={"first_guess_share": share})
     sim = Simulator(problem, settings=settings, init="reference")
