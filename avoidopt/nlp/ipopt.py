@@ -36,6 +36,13 @@ DEFAULT_OPTIONS: dict[str, str | int | float] = {
     # hemisphere-cylinder (22 against 27), the same on the other shipped scenarios and
     # on 30 trap episodes
     "mumps_pivot_order": 6,
+    # the adaptive barrier's floor at 1e-9 instead of Ipopt's 1e-11 (still 90x below the
+    # 1e-6 / 11 our tolerance needs): a barrier near 1e-10 leaves the KKT matrix so
+    # ill-conditioned that MUMPS delays pivots and each factorisation costs more.
+    # City-block: 50 iterations both, 432 -> 286 ms; 63 shipped and perturbed problems:
+    # 5.39 -> 5.12 s, iterations mean 24.0 -> 23.7, the same minima; trap campaign
+    # sample: the same tails (README, "Ipopt options")
+    "mu_min": 1e-9,
 }
 """avoidopt's Ipopt defaults (scenario ``solver.ipopt`` overrides them)."""
 
