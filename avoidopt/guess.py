@@ -116,7 +116,7 @@ class Shift:
 
     @property
     def label(self) -> str:
-        """``shift`` or ``shift-duals`` (a solve's ``init`` adds the intervals: ``shift:1``)."""
+        """``shift`` or ``shift-duals`` (a solve's ``init`` adds the intervals: ``shift:3``)."""
         return "shift-duals" if self.duals else "shift"
 
 

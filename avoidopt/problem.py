@@ -204,12 +204,12 @@ class AvoidanceProblem:
                              and 0 < (k := guess.steps(d.dt_s)) <= d.N):
                 by_var = dict(zip(map(id, self.nlp.variables), guess.solution.ipopt.x, strict=True))
                 ocp.apply_shift(m, d, lambda v: float(by_var.get(id(v), 0.0)), k)
-                return f"shift:{k}"
+                return f"{guess.label}:{k}"
             case Shift(by_name=dict() as by_name) if 0 < (k := guess.steps(d.dt_s)) <= d.N:
                 ocp.apply_shift(m, d, lambda v: float(by_name.get(v.name, 0.0)), k)
                 for v in (*m.s_node.values(), *m.s_ray.values()):
                     v.set_value(0.0)
-                return f"shift:{k}"
+                return f"{guess.label}:{k}"
             case Warm() if same_nlp(self.nlp, guess.solution):
                 for v, val in zip(self.nlp.variables, guess.solution.ipopt.x, strict=True):
                     v.set_value(float(val), skip_validation=True)

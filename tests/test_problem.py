@@ -88,7 +88,7 @@ def test_shift_with_multipliers_reaches_the_same_optimum():
     problem.set_state(problem.scene.x0, problem.scene.u0)
     first = problem.solve()
     dual = problem.solve(x0=first.x[3], u0=first.u[3], init=Shift(first, 1.2, duals=True))
-    assert dual.status == "optimal" and dual.init == "shift:3"
+    assert dual.status == "optimal" and dual.init == "shift-duals:3"
     # the same optimum: the same trajectory (to a millimetre), and the same cost to Ipopt's
     # stopping tolerance (tol 1e-6; the cost is about 0.04, so a relative bound would ask
     # for more than the solver promises)
