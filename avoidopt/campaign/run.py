@@ -227,11 +227,11 @@ def crowded_helpers(campaign: Campaign, base: Base, cases: list[Case], workers: 
     default = base.data.get("simulation", {}).get("second_guess", "auto")
     if not any(c.params.get("simulation.second_guess", default) == "process" for c in cases):
         return None  # ``auto`` races only where each episode has a spare core
-    if cores is None:
-        from avoidopt.control.second import cores as cores_here
+    from avoidopt.control.second import cores as cores_here
+    from avoidopt.control.second import helpers_fit
 
-        cores = cores_here()
-    if 2 * workers <= cores:
+    cores = cores or cores_here()
+    if helpers_fit(workers, cores):
         return None
     return (f"second_guess: process with {workers} workers on {cores} cores: the helper "
             "processes have no core of their own and slow the workers (--workers "

@@ -154,6 +154,11 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
+def helpers_fit(episodes_at_once: int, cores_here: int) -> bool:
+    """Whether ``cores_here`` cores give each episode running at once a core, and its helper one."""
+    return cores_here >= 2 * max(int(episodes_at_once), 1)
+
+
 def racing(settings: Any, episodes_at_once: int = 1, cores_here: int | None = None
            ) -> tuple[bool, str]:
     """Whether an episode races a second guess (``simulation.second_guess``), and why.
@@ -170,7 +175,9 @@ def racing(settings: Any, episodes_at_once: int = 1, cores_here: int | None = No
     have = cores_here or cores()
     at_once = max(int(episodes_at_once), 1)
     count = f"{have} core(s) for {at_once} episode(s) at once"
-    return (True, f"auto: {count}") if have >= 2 * at_once else (False, f"auto: only {count}")
+    if helpers_fit(at_once, have):
+        return True, f"auto: {count}"
+    return False, f"auto: only {count}"
 
 
 _SHARED = threading.local()
