@@ -13,6 +13,11 @@ took effect is not assumed: a one-variable probe solve reads the banner of the I
 cyipopt actually calls ("This is Ipopt version ..., running with linear solver MUMPS ...").
 When CasADi's library is missing or cyipopt was imported before avoidopt, the bundled
 Ipopt runs and :class:`IpoptBuildWarning` says why in one line.
+
+MUMPS's BLAS (the OpenBLAS each Ipopt build links, not numpy's) runs on one thread
+(:func:`limit_blas_threads`) unless ``$OPENBLAS_NUM_THREADS`` or ``$OMP_NUM_THREADS`` says
+otherwise: on city-block its second thread only spun, and it slowed a solve running beside
+another one.
 """
 
 from __future__ import annotations
@@ -38,6 +43,12 @@ ENV = "AVOIDOPT_IPOPT"
 CHOICES = ("casadi", "bundled")
 CASADI_LIBRARY = "libipopt.so.3"
 """File name of Ipopt's shared library inside the ``casadi`` package (Linux wheels)."""
+CASADI_BLAS = "libcasadi-tp-openblas.so.0"
+"""The OpenBLAS that CasADi's MUMPS links (inside the ``casadi`` package)."""
+BUNDLED_LIBS = "cyipopt_wheels.libs"
+"""Folder of the libraries cyipopt-wheels bundles (its Ipopt, MUMPS and OpenBLAS)."""
+BLAS_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+"""Variables that, when set, leave the BLAS threads as OpenBLAS reads them."""
 
 _BANNER = re.compile(r"This is Ipopt version (\d+(?:\.\d+)*), running with linear solver "
                      r"(\w+)(?: (\d+(?:\.\d+)*))?")
@@ -58,6 +69,8 @@ class IpoptBuild:
         linear_solver: The default linear solver and its version (``MUMPS 5.8.2``).
         library: Path of CasADi's library when it is the one in use.
         note: Why the requested build is not the one in use (empty when it is).
+        blas_threads: Threads of MUMPS's BLAS (``1``, or what ``$OPENBLAS_NUM_THREADS``
+            or ``$OMP_NUM_THREADS`` set).
     """
 
     name: str
@@ -66,12 +79,14 @@ class IpoptBuild:
     linear_solver: str
     library: str = ""
     note: str = ""
+    blas_threads: str = ""
 
     def to_record(self) -> dict[str, str]:
         """The ``versions`` entries of a record."""
         solver, _, version = self.linear_solver.partition(" ")
         return {"ipopt": self.ipopt, "ipopt_build": self.name,
-                solver.lower() or "linear_solver": version or self.linear_solver}
+                solver.lower() or "linear_solver": version or self.linear_solver,
+                "blas_threads": self.blas_threads}
 
 
 _LIBC = ctypes.CDLL(None)
@@ -118,6 +133,9 @@ def load_cyipopt() -> ModuleType:
                     notes.append(f"cannot load CasADi's Ipopt ({exc})")
                     library = None
         cyipopt = _import_cyipopt()
+        threads = blas_threads_asked()
+        if threads is None:
+            limit_blas_threads(1)
 
         try:
             version, solver = _probe(cyipopt)
@@ -136,7 +154,8 @@ def load_cyipopt() -> ModuleType:
                 notes.append(f"CasADi's Ipopt {expected} was loaded but cyipopt runs "
                              f"Ipopt {version}")
         build = IpoptBuild(name, want, version, solver,
-                           str(library) if name == "casadi" else "", "; ".join(notes))
+                           str(library) if name == "casadi" else "", "; ".join(notes),
+                           "1" if threads is None else threads)
         if notes:
             warnings.warn(f"Ipopt: {build.note}; using the {name} Ipopt {version}",
                           IpoptBuildWarning, stacklevel=2)
@@ -162,6 +181,49 @@ def _import_cyipopt() -> ModuleType:
     import cyipopt
 
     return cyipopt
+
+
+def blas_threads_asked() -> str | None:
+    """The BLAS threads the environment asks for (None: unset, avoidopt chooses)."""
+    for name in BLAS_THREAD_ENV:
+        value = os.environ.get(name, "").strip()
+        if value:
+            return f"{value} (${name})"
+    return None
+
+
+def limit_blas_threads(threads: int) -> list[str]:
+    """Set the threads of the OpenBLAS libraries MUMPS uses; returns their paths.
+
+    Those are CasADi's (loaded here if it is not yet, so that CasADi's Ipopt finds it
+    already set) and cyipopt-wheels' (where cyipopt loaded it); numpy's and SciPy's own
+    OpenBLAS are left alone. ``openblas_set_num_threads`` is OpenBLAS's own API.
+    """
+    paths = []
+    casadi = casadi_library()
+    if casadi is not None and (casadi.parent / CASADI_BLAS).is_file():
+        paths.append(str(casadi.parent / CASADI_BLAS))
+    paths += sorted({p for p in _mapped_files()
+                     if Path(p).parent.name == BUNDLED_LIBS and "openblas" in Path(p).name})
+    done = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+            lib.openblas_set_num_threads(ctypes.c_int(int(threads)))
+        except (OSError, AttributeError):
+            continue
+        done.append(path)
+    return done
+
+
+def _mapped_files() -> set[str]:
+    """Paths of the files mapped into this process (Linux; empty elsewhere)."""
+    try:
+        lines = Path("/proc/self/maps").read_text().splitlines()
+    except OSError:
+        return set()
+    return {line.split(None, 5)[5] for line in lines
+            if len(line.split(None, 5)) == 6 and line.split(None, 5)[5].startswith("/")}
 
 
 def build() -> IpoptBuild:

@@ -157,3 +157,56 @@ def test_a_program_that_imports_avoidopt_gets_cyipopt_whole():
     run = json.loads(done.stdout.strip().splitlines()[-1])
     assert run["scipy_interface"] is True
     assert run["x"] == pytest.approx(2.0, abs=1e-6)
+
+
+BLAS = """
+import ctypes, json
+from pathlib import Path
+import numpy
+
+def threads(path, name="openblas_get_num_threads"):
+    return int(getattr(ctypes.CDLL(path), name)())
+
+def numpy_blas():
+    maps = Path("/proc/self/maps").read_text().split()
+    libs = sorted({{p for p in maps if "numpy.libs" in p and "openblas" in p}})
+    if not libs:
+        return None
+    lib = ctypes.CDLL(libs[0])
+    for name in ("scipy_openblas_get_num_threads64_", "openblas_get_num_threads64_",
+                 "openblas_get_num_threads"):
+        if hasattr(lib, name):
+            return int(getattr(lib, name)())
+    return None
+
+before = numpy_blas()
+from avoidopt.nlp import library
+build = library.build()
+casadi = library.casadi_library().parent / library.CASADI_BLAS
+print(json.dumps({{"recorded": build.to_record()["blas_threads"],
+                   "casadi": threads(str(casadi)), "numpy": [before, numpy_blas()]}}))
+"""
+
+
+def _blas(**env) -> dict:
+    clean = {k: v for k, v in os.environ.items() if k not in library.BLAS_THREAD_ENV}
+    done = subprocess.run([sys.executable, "-c", BLAS.format()], env={**clean, **env},
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_mumps_blas_runs_on_one_thread_and_numpy_keeps_its_own():
+    if library.casadi_library() is None:
+        pytest.skip("this CasADi wheel has no Ipopt library")
+    run = _blas()
+    assert run["recorded"] == "1" and run["casadi"] == 1
+    before, after = run["numpy"]
+    assert before is not None and before == after  # numpy's OpenBLAS is not MUMPS's: left as it was
+
+
+def test_blas_threads_set_in_the_environment_are_kept():
+    if library.casadi_library() is None:
+        pytest.skip("this CasADi wheel has no Ipopt library")
+    run = _blas(OPENBLAS_NUM_THREADS="2")
+    assert run["casadi"] == 2 and run["recorded"] == "2 ($OPENBLAS_NUM_THREADS)"
