@@ -229,9 +229,3 @@ def _set_polar(w_var, t_var, head: tuple, w: np.ndarray, t: np.ndarray) -> None:
     if len(t) > 1:
         for k, value in enumerate(t.tolist()):
             _guess(t_var[(*head, k)], value)
-
-
-
-
-
-
