@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pyomo.environ as pyo
@@ -11,7 +12,7 @@ import pyomo.environ as pyo
 from avoidopt.errors import InputError, Problem
 from avoidopt.nlp import native
 from avoidopt.nlp.compile import CompiledNLP
-from avoidopt.nlp.library import load_cyipopt
+from avoidopt.nlp.library import add_integer_option, load_cyipopt
 from avoidopt.nlp.status import ERROR, Termination, from_ipopt
 
 cyipopt = load_cyipopt()  # bound to the Ipopt build $AVOIDOPT_IPOPT chooses
@@ -158,6 +159,15 @@ class _Callbacks:
         return self.stop is None or not self.stop[0]  # False: Ipopt's user stop
 
 
+def _add_option(problem, name: str, value: str | int | float) -> bool:
+    """Set one option through cyipopt; False where Ipopt rejects the option or its value."""
+    try:
+        problem.add_option(name, value)
+    except TypeError:
+        return False
+    return True
+
+
 def solve_nlp(
     nlp: CompiledNLP,
     x0: np.ndarray | None = None,
@@ -214,15 +224,12 @@ def solve_nlp(
                                     g_scaling=nlp.g_scaling)
     bad = []
     for name, value in merged.items():
-        try:
-            problem.add_option(name, value)
-        except TypeError:
-            try:
-                if isinstance(value, int) and not isinstance(value, bool):
-                    problem.add_option(name, float(value))
-                    continue
-            except TypeError:
-                pass
+        if isinstance(value, int) and not isinstance(value, bool):
+            ok = add_integer_option(name, value, partial(_add_option, problem, name),
+                                    partial(_add_option, problem, name))
+        else:
+            ok = _add_option(problem, name, value)
+        if not ok:
             bad.append(Problem(option_source, f"solver.ipopt.{name}",
                                f"Ipopt rejects option {name}={value!r}"))
     if bad:

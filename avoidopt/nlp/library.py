@@ -30,6 +30,7 @@ import sys
 import tempfile
 import threading
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import util
 from pathlib import Path
@@ -224,6 +225,36 @@ def _mapped_files() -> set[str]:
         return set()
     return {line.split(None, 5)[5] for line in lines
             if len(line.split(None, 5)) == 6 and line.split(None, 5)[5].startswith("/")}
+
+
+_OPTION_KIND: dict[str, str] = {}
+"""Integer-valued options by name: ``int`` (Ipopt's Integer) or ``num`` (its Number)."""
+
+
+def add_integer_option(name: str, value: int, as_int: Callable[[int], bool],
+                       as_num: Callable[[float], bool]) -> bool:
+    """Set an option given as a Python int: as Ipopt's Integer, else as its Number.
+
+    YAML writes ``bound_push: 1`` as an int; Ipopt refuses it for a Number option and
+    prints a paragraph about types before the second attempt succeeds. The first attempt
+    per option name is made with standard output caught and the answer remembered, so
+    that paragraph never shows; a name Ipopt rejects either way is not remembered (its
+    message shows on the second attempt).
+    """
+    kind = _OPTION_KIND.get(name)
+    if kind == "num":
+        return as_num(float(value))
+    if kind == "int":
+        return as_int(value)
+    with _stdout_captured():
+        ok = as_int(value)
+    if ok:
+        _OPTION_KIND[name] = "int"
+        return True
+    ok = as_num(float(value))
+    if ok:
+        _OPTION_KIND[name] = "num"
+    return ok
 
 
 def build() -> IpoptBuild:

@@ -293,9 +293,9 @@ def _add_option(ipopt: ctypes.CDLL, problem: int, name: str, value: str | int | 
     if isinstance(value, bool):
         return False
     if isinstance(value, int):
-        if ipopt.AddIpoptIntOption(problem, key, value):
-            return True
-        return bool(ipopt.AddIpoptNumOption(problem, key, float(value)))
+        return library.add_integer_option(
+            name, value, lambda v: bool(ipopt.AddIpoptIntOption(problem, key, v)),
+            lambda v: bool(ipopt.AddIpoptNumOption(problem, key, v)))
     if isinstance(value, float):
         return bool(ipopt.AddIpoptNumOption(problem, key, value))
     return False

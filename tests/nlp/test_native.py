@@ -144,3 +144,20 @@ def test_arrays_of_the_wrong_size_are_refused_before_ipopt_reads_them(pair):
         native.solve(nlp, p, x0, bounds, {}, False, {"mult_g": np.zeros(nlp.m - 1)})
     with pytest.raises(ValueError, match="x0 has shape"):
         native.solve(nlp, p, x0[:-1], bounds, {}, False, {})
+
+
+@needs_gcc
+def test_an_integer_for_a_real_option_is_taken_quietly(pair, capfd, monkeypatch):
+    from avoidopt.nlp import library
+
+    monkeypatch.setattr(library, "_OPTION_KIND", {})  # as in a fresh process
+    for problem in pair:  # cyipopt, then C
+        for _ in range(2):
+            sol = problem.solve(options={"bound_push": 1, "max_iter": 300})
+            assert sol.status == "optimal"
+    out = capfd.readouterr()
+    assert "Tried to set Option" not in out.out + out.err  # Ipopt's type paragraph
+    kinds = library._OPTION_KIND  # learnt from Ipopt, the defaults' integers among them
+    assert kinds["bound_push"] == "num" and kinds["max_iter"] == kinds["print_level"] == "int"
+    with pytest.raises(InputError, match="no_such_option"):  # a bad name: still refused
+        pair[0].solve(options={"no_such_option": 1})
