@@ -44,6 +44,14 @@ DEFAULT_OPTIONS: dict[str, str | int | float] = {
     # 5.39 -> 5.12 s, iterations mean 24.0 -> 23.7, the same minima; trap campaign
     # sample: the same tails (README, "Ipopt options")
     "mu_min": 1e-9,
+    # the starting point pushed 0.05 inside its bounds instead of Ipopt's 0.01: the node
+    # duals start at zero, on the bounds of their polar coordinates, and a start 0.01 from
+    # them leaves the first steps tiny. 63 shipped and perturbed problems: 4.93 -> 3.60 s,
+    # iterations mean 23.7 -> 18.9, max 184 -> 43 (0.02 / 0.03 / 0.07: 4.28 / 4.00 /
+    # 3.46 s); city-block 50 -> 30; trap campaign sample (320 episodes a side): the same
+    # safety, no late solve, solve p95 0.111 -> 0.109 s (README, "Ipopt options")
+    "bound_push": 0.05,
+    "bound_frac": 0.05,
 }
 """avoidopt's Ipopt defaults (scenario ``solver.ipopt`` overrides them)."""
 

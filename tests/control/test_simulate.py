@@ -237,8 +237,9 @@ def test_a_trap_the_reference_cannot_solve_is_solved_by_a_fallback(fallback):
 def test_the_soft_probe_answers_no_before_the_deadline(tmp_path):
     """At the trigger, the state one cycle on has no plan. The soft probe says so from
     every start, each a converged least penetration above the slack tolerance, well
-    inside the budget; the hard probe with hard fallbacks spends the budget and fires on
-    it. Both fire at the same cycle."""
+    inside the budget; the hard probe with hard fallbacks finds no plan either, but some
+    of its starts run out of iterations (with Ipopt's bound push 0.01 all of them did,
+    and it spent the whole budget). Both fire at the same cycle."""
     fired = {}
     for kind in ("soft", "hard"):
         (tmp_path / kind).mkdir()
@@ -254,7 +255,9 @@ def test_the_soft_probe_answers_no_before_the_deadline(tmp_path):
     assert soft["penetration"] > 1e-6
     for start in ("soft reference (infeasible", "soft turn:1 (infeasible", "soft turn:-1"):
         assert start in soft["init"]
-    assert hard["kind"] == "hard" and hard["late"]
+    assert hard["kind"] == "hard" and hard["status"] != "optimal"
+    assert "iteration_limit" in hard["init"] and "iteration_limit" not in soft["init"].split(
+        "then", 1)[1]  # past the shifted start, every soft start converged
 
 
 def _trap_130(tmp_path, **simulation):
