@@ -204,7 +204,7 @@ def limit_blas_threads(threads: int) -> list[str]:
     casadi = casadi_library()
     if casadi is not None and (casadi.parent / CASADI_BLAS).is_file():
         paths.append(str(casadi.parent / CASADI_BLAS))
-    paths += sorted({p for p in _mapped_files()
+    paths += sorted({p for p in mapped_files()
                      if Path(p).parent.name == BUNDLED_LIBS and "openblas" in Path(p).name})
     done = []
     for path in paths:
@@ -217,16 +217,17 @@ def limit_blas_threads(threads: int) -> list[str]:
     return done
 
 
-def _mapped_files() -> set[str]:
+def mapped_files() -> set[str]:
     """Paths of the files mapped into this process (Linux; empty elsewhere)."""
     try:
         lines = Path("/proc/self/maps").read_text().splitlines()
     except OSError:
         return set()
-    return {line.split(None, 5)[5] for line in lines
-            if len(line.split(None, 5)) == 6 and line.split(None, 5)[5].startswith("/")}
+    fields = (line.split(None, 5) for line in lines)
+    return {f[5] for f in fields if len(f) == 6 and f[5].startswith("/")}
 
 
+_CAPTURE_LOCK = threading.Lock()
 _OPTION_KIND: dict[str, str] = {}
 """Integer-valued options by name: ``int`` (Ipopt's Integer) or ``num`` (its Number)."""
 
@@ -246,7 +247,7 @@ def add_integer_option(name: str, value: int, as_int: Callable[[int], bool],
         return as_num(float(value))
     if kind == "int":
         return as_int(value)
-    with _stdout_captured():
+    with _CAPTURE_LOCK, _stdout_captured():  # one redirection of fd 1 at a time
         ok = as_int(value)
     if ok:
         _OPTION_KIND[name] = "int"
@@ -293,7 +294,7 @@ def _probe(cyipopt: ModuleType) -> tuple[str, str]:
     Ipopt prints on standard output; the probe's output is caught at the file descriptor
     for the milliseconds it takes (its license banner, printed once per process, with it).
     """
-    with _stdout_captured() as captured:
+    with _CAPTURE_LOCK, _stdout_captured() as captured:
         problem = cyipopt.Problem(n=1, m=0, problem_obj=_Square(), lb=[-10.0], ub=[10.0],
                                   cl=[], cu=[])
         problem.add_option("print_level", 5)  # the version line needs 5

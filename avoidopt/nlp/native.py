@@ -108,12 +108,7 @@ def _ipopt_path() -> Path | None:
     if build.name == "casadi" and build.library:
         return Path(build.library)
     casadi = library.casadi_library()
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return None
-    for line in maps.splitlines():
-        path = line.split(maxsplit=5)[-1] if len(line.split()) >= 6 else ""
+    for path in sorted(library.mapped_files()):
         if "libipopt" in Path(path).name and (casadi is None or Path(path) != casadi):
             return Path(path)
     return None
