@@ -233,8 +233,8 @@ def solve_nlp(
     bad = []
     for name, value in merged.items():
         if isinstance(value, int) and not isinstance(value, bool):
-            ok = add_integer_option(name, value, partial(_add_option, problem, name),
-                                    partial(_add_option, problem, name))
+            add = partial(_add_option, problem, name)  # cyipopt picks the kind by type
+            ok = add_integer_option(name, value, add, add)
         else:
             ok = _add_option(problem, name, value)
         if not ok:
