@@ -12,7 +12,7 @@ from avoidopt.aircraft.data import AircraftData
 from avoidopt.aircraft.simulate import simulate_held, trim
 from avoidopt.errors import Problem, ScenarioError
 from avoidopt.scenario.schema import Scenario
-from avoidopt.shapes import CanonicalPV
+from avoidopt.shapes import CanonicalPV, polar_blocks
 
 KT_MPS = 0.514444
 """One knot in m/s."""
@@ -77,8 +77,9 @@ class OCPData:
     def structure(self) -> dict[str, Any]:
         """What the transcription turns into expressions (plain JSON data): the NLP's shape.
 
-        Every field but :attr:`VALUE_FIELDS`; of the PVs, their names and atom types and
-        rows (centres, velocities and shape matrices are parameters).
+        Every field but :attr:`VALUE_FIELDS`; of the PVs, their names, atom types and rows
+        and where their polar maps ``G`` are exactly zero (the model leaves those terms
+        out; centres, velocities and the shape matrices' values are parameters).
         """
         out: dict[str, Any] = {}
         for f in fields(self):
@@ -86,8 +87,8 @@ class OCPData:
                 continue
             value = getattr(self, f.name)
             if f.name == "pvs":
-                value = [{"name": pv.name, "atoms": [[a.norm, a.rows] for a in pv.atoms]}
-                         for pv in value]
+                value = [{"name": pv.name, "atoms": [[a.norm, a.rows] for a in pv.atoms],
+                          "polar_zeros": _zeros(polar_blocks(pv)[1])} for pv in value]
             elif f.name == "aircraft":
                 value = value.model_dump(mode="json")
             elif isinstance(value, np.ndarray):
@@ -104,6 +105,11 @@ class OCPData:
         """Reference trajectory: the discrete model from x0 with u0 held; ((N+1, 6), (N, 3))."""
         u = np.tile(self.u0, (self.N, 1))
         return simulate_held(self.aircraft, self.x0, u, self.dt_s, self.integrator), u
+
+
+def _zeros(G: np.ndarray) -> list[str]:
+    """Rows of ``G`` as strings, ``0`` where an entry is exactly zero, ``1`` elsewhere."""
+    return ["".join("0" if g == 0.0 else "1" for g in row) for row in G]
 
 
 def stall_speed_mps(ac: AircraftData, z_m: float) -> float:

@@ -43,7 +43,7 @@ def add_exclusions(m: pyo.ConcreteModel, data: OCPData) -> None:
                   for r in range(rows[j])]
             return (sum(h * h for h in hd) - (1.0 + margin(m, j)) ** 2
                     + slack(m, m.s_node, i, j) >= 0.0)
-        return (sum(offset(m, data, i, j, d) * m.y[i, j, d] for d in AXES)
+        return (sum(offset(m, data, i, j, d) * m.y[i, j, d] for d in m.polar_axes[j])
                 - margin(m, j) + slack(m, m.s_node, i, j) >= 1.0)
 
     m.node_exclusion = pyo.Constraint(m.I, m.J, rule=node_exclusion)
@@ -52,5 +52,6 @@ def add_exclusions(m: pyo.ConcreteModel, data: OCPData) -> None:
     # clearance holds
     m.segment_exclusion = pyo.Constraint(
         m.K if data.between_nodes else [], m.J_dual,
-        rule=lambda _, k, j: sum(offset(m, data, k + 1, j, d) * m.y[k, j, d] for d in AXES)
+        rule=lambda _, k, j: sum(offset(m, data, k + 1, j, d) * m.y[k, j, d]
+                                 for d in m.polar_axes[j])
         - margin(m, j) + slack(m, m.s_node, k, j) >= 1.0)

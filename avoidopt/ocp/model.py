@@ -3,7 +3,9 @@
 Components (``m`` is the model):
 
 * sets ``m.I`` (nodes 0..N), ``m.K`` (intervals 0..N-1), ``m.S`` (states), ``m.C`` (inputs),
-  ``m.D`` (x, y, z), ``m.J`` (PVs), ``m.W`` (PV, polar coordinate) pairs;
+  ``m.D`` (x, y, z), ``m.J`` (PVs), ``m.W`` (PV, polar coordinate) pairs, and (plain
+  dicts) ``m.polar_pattern[j]`` (where PV j's polar map G is nonzero) and
+  ``m.polar_axes[j]`` (the axes along which its duals can be nonzero);
 * variables ``m.x[i, s]``, ``m.u[k, c]``, terminal input ``m.u_f[c]``, polar coordinates
   ``m.y_w[i, j, a]`` and ``m.eta_w[j, a]`` (with atom scales ``m.y_t``, ``m.eta_t`` for
   PVs of several atoms);
@@ -97,6 +99,11 @@ def add_sets(m: pyo.ConcreteModel, data: OCPData, lay: dict[str, PolarLayout]) -
     m.HR = pyo.Set(dimen=3, ordered=True,
                    initialize=[(pv.name, k, r) for pv in data.pvs
                                for k, a in enumerate(pv.atoms) for r in range(a.rows)])
+    # where each PV's polar map G is nonzero: y = G w and eta have terms there only, the
+    # rows sum over the axes with any, and set_pv refuses a G nonzero elsewhere
+    m.polar_pattern = {j: lay[j].G != 0.0 for j in m.J}
+    m.polar_axes = {j: tuple(d for n, d in enumerate(AXES) if m.polar_pattern[j][n].any())
+                    for j in m.J}
 
 
 def add_parameters(m: pyo.ConcreteModel, data: OCPData) -> None:
@@ -139,9 +146,18 @@ def add_variables(m: pyo.ConcreteModel, data: OCPData) -> None:
 def set_pv(m: pyo.ConcreteModel, pv) -> None:
     """Write a PV's centre, velocity and shape into the model's mutable parameters.
 
-    The PV must have the same atom structure as the one the model was built with.
+    The PV must have the same atom structure as the one the model was built with, and its
+    polar map ``G`` no nonzero where the built one had an exact zero (the model has no
+    term there: translating a PV keeps ``G``; rotating one may not).
+
+    Raises:
+        ValueError: For a ``G`` with a nonzero the model left out.
     """
     G = layout(pv).G
+    built = m.polar_pattern[pv.name]
+    if G.shape != built.shape or np.any((G != 0.0) & ~built):
+        raise ValueError(f"PV {pv.name!r}: its polar map has nonzero entries where the model "
+                         "was built with exact zeros; build a new model for this shape")
     for n, d in enumerate(AXES):
         m.pv_center[pv.name, d] = float(pv.center[n])
         m.pv_velocity[pv.name, d] = float(pv.velocity[n])

@@ -68,6 +68,14 @@ class PolarLayout:
         """Number of polar coordinates."""
         return self.G.shape[1]
 
+    def terms(self, d: int) -> list[int]:
+        """The coordinates ``a`` with ``G[d, a] != 0``: the only terms of ``y_d``.
+
+        Exact zeros of ``G`` (an axis-aligned face, a cylinder's unbounded axis) drop out
+        of the model: ``0 * w`` adds nothing but Hessian entries that are always zero.
+        """
+        return np.flatnonzero(self.G[d]).tolist()
+
     def block_of(self, a: int) -> PolarBlock:
         """The block holding coordinate ``a``."""
         return next(b for b in self.blocks if a in b.coords)
@@ -99,7 +107,12 @@ def layout(pv: CanonicalPV) -> PolarLayout:
 
 
 def add_polar_variables(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> None:
-    """``y_w``, ``eta_w``, atom scales ``y_t``, ``eta_t`` and the expressions ``y``, ``eta``."""
+    """``y_w``, ``eta_w``, atom scales ``y_t``, ``eta_t`` and the expressions ``y``, ``eta``.
+
+    ``y`` and ``eta`` sum the nonzero entries of each PV's ``G`` only (the model's
+    ``polar_pattern``).
+    """
+    terms = {(j, d): lay[j].terms(n) for j in lay for n, d in enumerate(m.D)}
 
     def w_bounds(_, *idx):
         return lay[idx[-2]].bounds(idx[-1])
@@ -111,9 +124,9 @@ def add_polar_variables(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> No
                     initialize=0.0)
     m.eta_t = pyo.Var(m.T, bounds=(0.0, 1.0), initialize=0.0)
     m.y = pyo.Expression(m.I, m.J_dual, m.D, rule=lambda _, i, j, d: sum(
-        m.pv_G[j, a, d] * m.y_w[i, j, a] for a in range(lay[j].size)))
+        m.pv_G[j, a, d] * m.y_w[i, j, a] for a in terms[j, d]))
     m.eta = pyo.Expression(m.J, m.D, rule=lambda _, j, d: sum(
-        m.pv_G[j, a, d] * m.eta_w[j, a] for a in range(lay[j].size)))
+        m.pv_G[j, a, d] * m.eta_w[j, a] for a in terms[j, d]))
 
 
 def _polar_row(lay: PolarLayout, k: int, w: Callable[[int], Any], t: Callable[[int], Any]):

@@ -11,7 +11,7 @@ import pyomo.environ as pyo
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES, f
 from avoidopt.ocp.data import OCPData
 from avoidopt.ocp.dynamics import BACKEND, state
-from avoidopt.ocp.exclusion import AXES, margin, offset, slack
+from avoidopt.ocp.exclusion import margin, offset, slack
 from avoidopt.ocp.polar import PolarLayout, add_terminal_polar
 
 STEADY = ("gamma", "chi", "V")
@@ -22,14 +22,15 @@ def add_terminal(m: pyo.ConcreteModel, data: OCPData, lay: dict[str, PolarLayout
     """``terminal_ray_offset``, ``terminal_ray_direction``, the polar rows of eta, steady flight."""
     N = data.N
     m.terminal_ray_offset = pyo.Constraint(
-        m.J, rule=lambda _, j: sum(offset(m, data, N, j, d) * m.eta[j, d] for d in AXES)
+        m.J, rule=lambda _, j: sum(offset(m, data, N, j, d) * m.eta[j, d]
+                                   for d in m.polar_axes[j])
         - margin(m, j) + slack(m, m.s_ray, j) >= 1.0)
     gam, chi, V = m.x[N, "gamma"], m.x[N, "chi"], m.x[N, "V"]
     v_N = {"x": V * pyo.cos(gam) * pyo.cos(chi), "y": V * pyo.cos(gam) * pyo.sin(chi),
            "z": V * pyo.sin(gam)}
     m.terminal_ray_direction = pyo.Constraint(
         m.J, rule=lambda _, j: sum((v_N[d] - m.pv_velocity[j, d]) * m.eta[j, d]
-                                   for d in AXES) >= 0.0)
+                                   for d in m.polar_axes[j]) >= 0.0)
     add_terminal_polar(m, lay)
     f_N = f(data.aircraft, state(m, N), [m.u_f[c] for c in INPUT_NAMES], BACKEND)
     m.terminal_steady = pyo.Constraint(

@@ -116,3 +116,52 @@ def test_zero_initialisation_reaches_the_same_solution():
     zero = problem.solve(init="zero")
     assert zero.status == "optimal"
     assert zero.objective == pytest.approx(ref.objective, rel=1e-4)
+
+
+_ZEROS = """initial_state: {{xc_m: -3000, zc_m: 400, V_mps: 130}}
+horizon: {{N: 4, tf_s: 4}}
+prohibited_volumes:
+  - {{name: box, kind: box, center_m: [0, 0, 400], size_m: [300, 200, 150], yaw_deg: {yaw}}}
+  - {{name: mast, kind: cylinder, center_xy_m: [0, 600], radius_m: 50}}
+"""
+
+
+def _zeros_data(tmp_path, yaw: float):
+    path = tmp_path / f"zeros-{yaw}.yaml"
+    path.write_text(_ZEROS.format(yaw=yaw))
+    return resolve(load_scenario(path))
+
+
+def test_exact_zeros_of_the_polar_map_leave_no_zero_entries(tmp_path):
+    """An axis-aligned box and an infinite cylinder: G has exact zeros, and the compiled
+    Jacobian and Hessian have no entry that is zero at two random points (each would be
+    a term 0 * w, evaluated and copied into Ipopt at every iteration for nothing)."""
+    m = build_model(_zeros_data(tmp_path, 0.0))
+    assert not m.polar_pattern["box"].all() and m.polar_axes["mast"] == ("x", "y")
+    nlp = compile_model(m)
+    p = nlp.param_values()
+    rng = np.random.default_rng(3)
+    jac, hess = [], []
+    for _ in range(2):
+        x = rng.normal(size=nlp.n)
+        jac.append(np.asarray(nlp.fn_jac(x, p)).ravel())
+        hess.append(np.asarray(nlp.fn_hess(x, p, 1.0, rng.normal(size=nlp.m))).ravel())
+    assert not np.any((jac[0] == 0.0) & (jac[1] == 0.0))
+    assert not np.any((hess[0] == 0.0) & (hess[1] == 0.0))
+
+
+def test_set_pv_moves_a_pv_and_refuses_a_rotated_one(tmp_path):
+    from dataclasses import replace
+
+    from avoidopt.ocp import set_pv
+
+    data = _zeros_data(tmp_path, 0.0)
+    m = build_model(data)
+    box = next(pv for pv in data.pvs if pv.name == "box")
+    set_pv(m, replace(box, center=box.center + np.array([50.0, 0.0, 0.0])))
+    assert pyo.value(m.pv_center["box", "x"]) == pytest.approx(box.center[0] + 50.0)
+    turned = next(pv for pv in _zeros_data(tmp_path, 30.0).pvs if pv.name == "box")
+    with pytest.raises(ValueError, match="box.*build a new model"):
+        set_pv(m, turned)
+    # built for the turned box, the model takes the axis-aligned one (its zeros are zeros)
+    set_pv(build_model(_zeros_data(tmp_path, 30.0)), box)

@@ -59,3 +59,20 @@ def test_moved_pvs_share_the_key_renamed_ones_do_not(data):
         structure_key(data.structure())
     assert structure_key(replace(data, pvs=renamed).structure()) != \
         structure_key(data.structure())
+
+
+def test_a_turned_pv_changes_the_key(tmp_path):
+    """Same names and atoms, but the box's polar map has its exact zeros elsewhere: the
+    model leaves out other terms, so a cached NLP of the one must not serve the other."""
+    keys, tapes = [], []
+    for yaw in (0.0, 30.0):
+        path = tmp_path / f"box-{yaw}.yaml"
+        path.write_text("initial_state: {xc_m: -3000, zc_m: 400, V_mps: 130}\n"
+                        "horizon: {N: 4, tf_s: 4}\nprohibited_volumes:\n"
+                        "  - {name: box, kind: box, center_m: [0, 0, 400], "
+                        f"size_m: [300, 200, 150], yaw_deg: {yaw}}}\n")
+        data = resolve(load_scenario(path))
+        keys.append(structure_key(data.structure()))
+        tapes.append(_tape(data))
+    assert keys[0] != keys[1]
+    assert tapes[0] != tapes[1]
