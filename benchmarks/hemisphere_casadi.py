@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import statistics
 import time
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -109,21 +110,31 @@ def transcribe(name: str = "hemisphere") -> dict[str, Any]:
             "x0": z0, "options": {**DEFAULT_OPTIONS, **sc.solver.ipopt}}
 
 
-def solve(repeat: int = 5, name: str = "hemisphere") -> dict[str, Any]:
-    """Median solve time (s) and iterations of ``repeat`` solves from the reference."""
+def solver(name: str = "hemisphere") -> Callable[[], dict[str, Any]]:
+    """One ``nlpsol`` built once; each call solves from the reference and says how it went."""
     t = transcribe(name)
     opts = {k: v for k, v in t["options"].items() if k != "sb"}
-    solver = ca.nlpsol("handwritten", "ipopt", t["nlp"],
+    nlpsol = ca.nlpsol("handwritten", "ipopt", t["nlp"],
                        {"ipopt": {**opts, "sb": "yes"}, "print_time": False})
-    times, stats = [], {}
-    for _ in range(repeat):
+
+    def once() -> dict[str, Any]:
         start = time.perf_counter()
-        solver(x0=t["x0"], lbx=t["lbx"], ubx=t["ubx"], lbg=t["lbg"], ubg=t["ubg"])
-        times.append(time.perf_counter() - start)
-        stats = solver.stats()
-    return {"solve_s": statistics.median(times), "iterations": int(stats.get("iter_count", -1)),
-            "status": str(stats.get("return_status", "")),
-            "variables": int(t["nlp"]["x"].shape[0]), "constraints": int(t["nlp"]["g"].shape[0])}
+        nlpsol(x0=t["x0"], lbx=t["lbx"], ubx=t["ubx"], lbg=t["lbg"], ubg=t["ubg"])
+        elapsed = time.perf_counter() - start
+        stats = nlpsol.stats()
+        return {"solve_s": elapsed, "iterations": int(stats.get("iter_count", -1)),
+                "status": str(stats.get("return_status", "")),
+                "variables": int(t["nlp"]["x"].shape[0]),
+                "constraints": int(t["nlp"]["g"].shape[0])}
+
+    return once
+
+
+def solve(repeat: int = 5, name: str = "hemisphere") -> dict[str, Any]:
+    """Median solve time (s) and iterations of ``repeat`` solves from the reference."""
+    once = solver(name)
+    runs = [once() for _ in range(repeat)]
+    return {**runs[-1], "solve_s": statistics.median(r["solve_s"] for r in runs)}
 
 
 if __name__ == "__main__":

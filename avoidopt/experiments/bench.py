@@ -15,6 +15,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -146,14 +147,69 @@ HANDWRITTEN = Path(__file__).resolve().parents[2] / "benchmarks" / "hemisphere_c
 """The Fig. 7 problem written directly in CasADi (in a source checkout, not the package)."""
 
 
-def handwritten_baseline(repeat: int) -> dict[str, Any] | None:
-    """Median solve of ``benchmarks/hemisphere_casadi.py`` (None outside a checkout)."""
+def handwritten_solver() -> Callable[[], dict[str, Any]] | None:
+    """``benchmarks/hemisphere_casadi.py``'s ``nlpsol``, one solve per call.
+
+    None outside a source checkout.
+    """
     if not HANDWRITTEN.is_file():
         return None
     spec = importlib.util.spec_from_file_location("hemisphere_casadi", HANDWRITTEN)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return module.solve(repeat)
+    return module.solver()
+
+
+def _solve_s(problem: AvoidanceProblem, frontend: str | None) -> Callable[[], float]:
+    """One solve of ``problem`` through ``frontend`` per call; its seconds."""
+    def once() -> float:
+        before, problem.frontend = problem.frontend, frontend
+        try:
+            return problem.solve().timings["solve_s"]
+        finally:
+            problem.frontend = before
+    return once
+
+
+def in_turns(arms: dict[str, Callable[[], float]], repeat: int) -> dict[str, float]:
+    """Median seconds of each arm over ``repeat`` rounds of one call of every arm in turn.
+
+    A slow stretch of a noisy machine then falls on every arm alike, so that the ratios
+    of these medians hold where those of blocks timed one after another drift.
+    """
+    times: dict[str, list[float]] = {k: [] for k in arms}
+    for _ in range(repeat):
+        for k, once in arms.items():
+            times[k].append(once())
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+def handwritten_comparison(problem: AvoidanceProblem, nodes: AvoidanceProblem | None,
+                           repeat: int) -> dict[str, Any] | None:
+    """The hand-written script beside ours, in turns (:func:`in_turns`).
+
+    Arms: the default front end and (where the C library is attached) the C front end,
+    with chords (``problem``) and node-only (``nodes``). Returns ``handwritten_*`` and the
+    ``*ratio_to_handwritten`` of each arm, or None outside a checkout.
+    """
+    hand = handwritten_solver()
+    if hand is None:
+        return None
+    first = hand()
+    arms: dict[str, Callable[[], float]] = {"handwritten": lambda: hand()["solve_s"]}
+    for label, prob in (("", problem), ("node_only_", nodes)):
+        if prob is None:
+            continue
+        arms[label] = _solve_s(prob, prob.frontend)
+        if native.unavailable(prob.nlp) == "":
+            arms[label + "c_frontend_"] = _solve_s(prob, "c")
+    med = in_turns(arms, repeat)
+    out: dict[str, Any] = {"handwritten_solve_s": med.pop("handwritten"),
+                           "handwritten_iterations": first["iterations"],
+                           "handwritten_status": first["status"], "handwritten_rounds": repeat}
+    for label, seconds in med.items():
+        out[label + "ratio_to_handwritten"] = seconds / out["handwritten_solve_s"]
+    return out
 
 
 def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True,
@@ -166,7 +222,9 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True,
     figures without the ``vm_`` prefix are those of the last backend (``backend``).
     ``node_only_*`` are the same figures without the chords between nodes
     (``safety.between_nodes: false``); for ``hemisphere`` ``handwritten_*`` are those of
-    the problem written directly in CasADi (``benchmarks/hemisphere_casadi.py``).
+    the problem written directly in CasADi (``benchmarks/hemisphere_casadi.py``), timed
+    in turns with ours (:func:`handwritten_comparison`): the ``*ratio_to_handwritten``
+    come from those rounds, not from the blocks above.
     ``c_frontend_*`` are the library's solves repeated through the C front end
     (:mod:`avoidopt.nlp.native`), ``c_frontend_ratio`` their time over the default's.
     """
@@ -177,9 +235,10 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True,
     row: dict[str, Any] = {"scenario": Path(path).stem,
                            "ipopt": f"{build.name} {build.ipopt}", **compiled, "repeat": repeat}
     row.update(ipopt_breakdown(problem))
+    nodes_problem = None
     if node_only and scenario.safety.between_nodes:
-        _, nodes = _compiled(scenario_with(scenario, {"safety": {"between_nodes": False}}),
-                             repeat)
+        nodes_problem, nodes = _compiled(
+            scenario_with(scenario, {"safety": {"between_nodes": False}}), repeat)
         row.update(node_only_solve_s=nodes["solve_s"], node_only_iterations=nodes["iterations"])
         if "c_frontend_solve_s" in nodes:
             row["node_only_c_frontend_solve_s"] = nodes["c_frontend_solve_s"]
@@ -191,16 +250,8 @@ def bench_scenario(ref: str | Path, repeat: int = 5, baseline: bool = True,
                     "ratio_to_baseline": row["solve_s"] / base["solve_s"]})
         if "c_frontend_solve_s" in row:
             row["c_frontend_ratio_to_baseline"] = row["c_frontend_solve_s"] / base["solve_s"]
-        hand = handwritten_baseline(repeat) if row["scenario"] == "hemisphere" else None
-        if hand is not None:
-            row.update(handwritten_solve_s=hand["solve_s"],
-                       handwritten_iterations=hand["iterations"],
-                       ratio_to_handwritten=row["solve_s"] / hand["solve_s"])
-            if "node_only_solve_s" in row:
-                row["node_only_ratio_to_handwritten"] = row["node_only_solve_s"] / hand["solve_s"]
-            for key in ("c_frontend", "node_only_c_frontend"):
-                if key + "_solve_s" in row:
-                    row[key + "_ratio_to_handwritten"] = row[key + "_solve_s"] / hand["solve_s"]
+        if row["scenario"] == "hemisphere":
+            row.update(handwritten_comparison(problem, nodes_problem, repeat) or {})
     return row
 
 
