@@ -3,15 +3,17 @@
 Components (``m`` is the model):
 
 * sets ``m.I`` (nodes 0..N), ``m.K`` (intervals 0..N-1), ``m.S`` (states), ``m.C`` (inputs),
-  ``m.D`` (x, y, z), ``m.J`` (PVs), ``m.W`` (PV, polar coordinate) pairs, and (plain
-  dicts) ``m.polar_pattern[j]`` (where PV j's polar map G is nonzero) and
-  ``m.polar_axes[j]`` (the axes along which its duals can be nonzero);
+  ``m.D`` (x, y, z), ``m.J`` (PVs), ``m.W`` (PV, polar coordinate) pairs, ``m.GW``
+  (PV, coordinate, axis) where PV j's polar map G is nonzero, and (plain dicts)
+  ``m.polar_pattern[j]`` (that pattern as a 3 x n boolean array) and ``m.polar_axes[j]``
+  (the axes along which its duals can be nonzero);
 * variables ``m.x[i, s]``, ``m.u[k, c]``, terminal input ``m.u_f[c]``, polar coordinates
   ``m.y_w[i, j, a]`` and ``m.eta_w[j, a]`` (with atom scales ``m.y_t``, ``m.eta_t`` for
   PVs of several atoms);
 * expressions ``m.y[i, j, d]`` (the node duals y_ij in C_j°) and ``m.eta[j, d]``;
 * mutable parameters ``m.x_init``, ``m.u_init``, ``m.x_ref``, ``m.u_ref``, ``m.pv_center``,
-  ``m.pv_velocity``, ``m.pv_G`` (polar map), ``m.pv_H`` (atom rows), ``m.pv_lipschitz``
+  ``m.pv_velocity``, ``m.pv_G`` (polar map, its nonzero entries: indexed by ``m.GW``),
+  ``m.pv_H`` (atom rows), ``m.pv_lipschitz``
   (gauge Lipschitz constant, 1/m) and ``m.clearance_m`` (the one tightening of nodes, chords
   and terminal ray, :mod:`avoidopt.ocp.tightening`);
 * constraints ``m.initial_state``, ``m.continuity``, ``m.input_rate``, ``m.gamma_rate``,
@@ -100,10 +102,15 @@ def add_sets(m: pyo.ConcreteModel, data: OCPData, lay: dict[str, PolarLayout]) -
                    initialize=[(pv.name, k, r) for pv in data.pvs
                                for k, a in enumerate(pv.atoms) for r in range(a.rows)])
     # where each PV's polar map G is nonzero: y = G w and eta have terms there only, the
-    # rows sum over the axes with any, and set_pv refuses a G nonzero elsewhere
+    # rows sum over the axes with any, m.pv_G has entries there only (writing another
+    # is an error, not a parameter the model ignores), and set_pv refuses a G nonzero
+    # elsewhere
     m.polar_pattern = {j: lay[j].G != 0.0 for j in m.J}
     m.polar_axes = {j: tuple(d for n, d in enumerate(AXES) if m.polar_pattern[j][n].any())
                     for j in m.J}
+    m.GW = pyo.Set(dimen=3, ordered=True, initialize=[
+        (j, a, d) for j in m.J for n, d in enumerate(AXES)
+        for a in np.flatnonzero(m.polar_pattern[j][n]).tolist()])
 
 
 def add_parameters(m: pyo.ConcreteModel, data: OCPData) -> None:
@@ -115,7 +122,7 @@ def add_parameters(m: pyo.ConcreteModel, data: OCPData) -> None:
     m.u_ref = pyo.Param(m.K, m.C, mutable=True, initialize=0.0)
     m.pv_center = pyo.Param(m.J, m.D, mutable=True, initialize=0.0)
     m.pv_velocity = pyo.Param(m.J, m.D, mutable=True, initialize=0.0)
-    m.pv_G = pyo.Param(m.W, m.D, mutable=True, initialize=0.0)
+    m.pv_G = pyo.Param(m.GW, mutable=True, initialize=0.0)
     m.pv_H = pyo.Param(m.HR, m.D, mutable=True, initialize=0.0)
     m.pv_lipschitz = pyo.Param(m.J, mutable=True, initialize=0.0)
     # one tightening everywhere (set per solve from its envelope): nodes, chords and the
@@ -161,7 +168,7 @@ def set_pv(m: pyo.ConcreteModel, pv) -> None:
     for n, d in enumerate(AXES):
         m.pv_center[pv.name, d] = float(pv.center[n])
         m.pv_velocity[pv.name, d] = float(pv.velocity[n])
-        for a in range(G.shape[1]):
+        for a in np.flatnonzero(built[n]).tolist():
             m.pv_G[pv.name, a, d] = float(G[n, a])
         for k, atom in enumerate(pv.atoms):
             for r in range(atom.H.shape[0]):

@@ -22,8 +22,10 @@ def duals(m: pyo.ConcreteModel) -> tuple[dict[str, np.ndarray], dict[str, np.nda
     ``y = G w`` from the polar coordinates, without evaluating Pyomo expressions (that
     took 10 % of a hemisphere solve).
     """
-    G = {j: np.array([[m.pv_G[j, a, dd].value for dd in m.D] for (jj, a) in m.W if jj == j])
-         for j in m.J}
+    G = {j: np.zeros((sum(1 for jj, _ in m.W if jj == j), len(m.D))) for j in m.J}
+    axis = {d: n for n, d in enumerate(m.D)}
+    for (j, a, d), g in m.pv_G.items():  # the nonzero entries; the rest are exact zeros
+        G[j][a, axis[d]] = g.value
     y = {j: np.array([[m.y_w[i, j, a].value for a in range(len(G[j]))] for i in m.I]) @ G[j]
          for j in m.J_dual}
     eta = {j: np.array([m.eta_w[j, a].value for a in range(len(G[j]))]) @ G[j] for j in m.J}

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pyomo.environ as pyo
 import pytest
@@ -5,7 +7,9 @@ import pytest
 import avoidopt
 from avoidopt.aircraft import INPUT_NAMES, STATE_NAMES
 from avoidopt.nlp import compile_model
-from avoidopt.ocp import apply_reference, build_model, resolve, set_initial_condition
+from avoidopt.ocp import apply_reference, build_model, resolve, set_initial_condition, set_pv
+from avoidopt.ocp.polar import layout
+from avoidopt.ocp.readout import duals
 from avoidopt.scenario import load_scenario, scenario_with
 
 
@@ -151,10 +155,6 @@ def test_exact_zeros_of_the_polar_map_leave_no_zero_entries(tmp_path):
 
 
 def test_set_pv_moves_a_pv_and_refuses_a_rotated_one(tmp_path):
-    from dataclasses import replace
-
-    from avoidopt.ocp import set_pv
-
     data = _zeros_data(tmp_path, 0.0)
     m = build_model(data)
     box = next(pv for pv in data.pvs if pv.name == "box")
@@ -165,3 +165,21 @@ def test_set_pv_moves_a_pv_and_refuses_a_rotated_one(tmp_path):
         set_pv(m, turned)
     # built for the turned box, the model takes the axis-aligned one (its zeros are zeros)
     set_pv(build_model(_zeros_data(tmp_path, 30.0)), box)
+
+
+def test_the_polar_map_parameter_has_its_nonzero_entries_only(tmp_path):
+    """Writing an entry of G the model has no term for is an error, not a change the
+    model would ignore; the duals read back from the model use the same G."""
+    data = _zeros_data(tmp_path, 0.0)
+    m = build_model(data)
+    box = next(pv for pv in data.pvs if pv.name == "box")
+    G = layout(box).G
+    zero = next((a, d) for n, d in enumerate(m.D) for a in range(G.shape[1]) if G[n, a] == 0)
+    with pytest.raises(KeyError):
+        m.pv_G["box", zero[0], zero[1]] = 1.0
+    assert len(m.pv_G) == sum(int(np.count_nonzero(layout(pv).G)) for pv in data.pvs)
+    for v in m.eta_w.values():
+        v.set_value(0.5)
+    _, eta = duals(m)
+    w = np.array([m.eta_w["box", a].value for a in range(G.shape[1])])
+    assert np.allclose(eta["box"], w @ G.T)
