@@ -202,6 +202,29 @@ class Summary:
         return self.ran / self.wall_s if self.wall_s > 0 else 0.0
 
 
+def _as_text_where_types_differ(tables: list[Any]) -> list[Any]:
+    """The tables with every column whose scalar type differs between them cast to text.
+
+    A grid value is written as YAML gives it, so one key's values can be an int in one
+    case and text in another; a column Arrow cannot promote becomes text in every part.
+    """
+    import pyarrow as pa
+
+    types: dict[str, set[Any]] = {}
+    for t in tables:
+        for f in t.schema:
+            types.setdefault(f.name, set()).add(f.type)
+    clash = {name for name, ts in types.items() if len(ts - {pa.null()}) > 1
+             and all(pa.types.is_primitive(t) or pa.types.is_string(t) for t in ts)}
+    out = []
+    for t in tables:
+        for name in clash & set(t.column_names):
+            i = t.column_names.index(name)
+            t = t.set_column(i, name, t.column(i).cast(pa.string()))
+        out.append(t)
+    return out
+
+
 def _gather(outdir: Path) -> list[dict[str, Any]]:
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -209,7 +232,12 @@ def _gather(outdir: Path) -> list[dict[str, Any]]:
     parts = sorted((outdir / "parts").glob("*.parquet"))
     if not parts:
         return []
-    table = pa.concat_tables([pq.read_table(p) for p in parts], promote_options="permissive")
+    tables = [pq.read_table(p) for p in parts]
+    try:
+        table = pa.concat_tables(tables, promote_options="permissive")
+    except (pa.ArrowTypeError, pa.ArrowInvalid):  # e.g. a grid of [1e-6, -5]: text and int
+        table = pa.concat_tables(_as_text_where_types_differ(tables),
+                                 promote_options="permissive")
     table = table.sort_by("case")
     write_parquet(outdir / "results.parquet", table.to_pydict())
     return table.to_pylist()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -160,6 +161,10 @@ class Cost(Frozen):
     makes airspeed free and costs the urban scene 32 iterations instead of 19)."""
 
 
+_EXPONENT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+"""A number in exponent form without a decimal point (``1e-6``): text to YAML 1.1."""
+
+
 class Solver(Frozen):
     """How the NLP is formed and solved."""
 
@@ -167,7 +172,14 @@ class Solver(Frozen):
     """Node exclusion through polar duals y (paper P') or, for single smooth atoms only,
     the primal form ||H (p - c)||^2 >= 1."""
     ipopt: dict[str, str | int | float] = Field(default_factory=dict)
-    """Ipopt options overriding avoidopt's defaults."""
+    """Ipopt options overriding avoidopt's defaults. A number written ``1e-6`` (YAML 1.1
+    reads it as text: no decimal point) is taken as the number."""
+
+    @field_validator("ipopt")
+    @classmethod
+    def _exponent_numbers(cls, v: dict[str, str | int | float]) -> dict[str, str | int | float]:
+        return {k: float(x) if isinstance(x, str) and _EXPONENT.fullmatch(x.strip()) else x
+                for k, x in v.items()}
     codegen: bool | Literal["auto"] | None = None
     """Evaluate the NLP through generated C built with the machine's gcc, once per problem
     structure and kept in the cache (a few seconds; Hessians 10x faster, identical

@@ -250,3 +250,14 @@ def test_a_case_is_told_how_many_episodes_share_its_machine():
     if cores() >= 2:
         alone = run_case(base, params, 1, "k1", "simulate", episodes_at_once=1)
         assert alone["status"] == "safe" and alone["second_guess"] == "process"
+
+
+def test_a_grid_key_with_values_of_two_types_still_gathers(tmp_path):
+    """``name: [tiny-a, 5]``: the parameter column is text in one case and an int in the
+    other, which Arrow cannot merge; the results table holds both, as text."""
+    path = _campaign(tmp_path, grid={"name": ["tiny-a", 5]}, samples={"count": 1})
+    res = runner.invoke(app, ["batch", str(path), "-o", str(tmp_path / "out"), "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["statuses"] == {"optimal": 1, "input_error": 1}
+    df = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    assert sorted(df["param:name"]) == ["5", "tiny-a"]

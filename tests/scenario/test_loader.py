@@ -3,6 +3,7 @@ import textwrap
 import numpy as np
 import pytest
 
+import avoidopt
 from avoidopt.errors import ScenarioError
 from avoidopt.ocp import resolve
 from avoidopt.scenario import (
@@ -185,3 +186,18 @@ def test_portable_scenario_validates_with_no_file_and_is_the_same(tmp_path, monk
     with pytest.raises(ScenarioError) as exc:
         validate_scenario(bad, "inline.yaml")
     assert any(p.path == "aircraft" and "mass_kg" in p.message for p in exc.value.problems)
+
+
+def test_an_ipopt_number_in_exponent_form_is_a_number(tmp_path, capfd):
+    """YAML 1.1 reads ``1e-7`` (no decimal point) as text; Ipopt refuses text for a Number
+    option and prints a paragraph about types. The scenario takes it as the number."""
+    path = tmp_path / "s.yaml"
+    path.write_text(GOOD.replace("initial_state:", "horizon: {N: 4, tf_s: 4}\n"
+                                 "solver: {ipopt: {tol: 1e-7, acceptable_tol: +2E-5, "
+                                 "mu_strategy: adaptive}}\ninitial_state:"))
+    sc = load_scenario(path)
+    assert sc.solver.ipopt == {"tol": 1e-7, "acceptable_tol": 2e-5, "mu_strategy": "adaptive"}
+    capfd.readouterr()
+    assert avoidopt.compile(sc).solve().status == "optimal"
+    out, err = capfd.readouterr()
+    assert "not of type String" not in out + err
