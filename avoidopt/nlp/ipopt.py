@@ -12,7 +12,7 @@ import pyomo.environ as pyo
 from avoidopt.errors import InputError, Problem
 from avoidopt.nlp import native
 from avoidopt.nlp.compile import CompiledNLP
-from avoidopt.nlp.library import add_integer_option, load_cyipopt
+from avoidopt.nlp.library import load_cyipopt, set_option
 from avoidopt.nlp.status import ERROR, Termination, from_ipopt
 
 cyipopt = load_cyipopt()  # bound to the Ipopt build $AVOIDOPT_IPOPT chooses
@@ -232,14 +232,11 @@ def solve_nlp(
                                     g_scaling=nlp.g_scaling)
     bad = []
     for name, value in merged.items():
-        if isinstance(value, int) and not isinstance(value, bool):
-            add = partial(_add_option, problem, name)  # cyipopt picks the kind by type
-            ok = add_integer_option(name, value, add, add)
-        else:
-            ok = _add_option(problem, name, value)
-        if not ok:
+        add = partial(_add_option, problem, name)  # cyipopt picks the kind by type
+        why = set_option(name, value, add, add, add)
+        if why is not None:
             bad.append(Problem(option_source, f"solver.ipopt.{name}",
-                               f"Ipopt rejects option {name}={value!r}"))
+                               f"Ipopt rejects option {name}={value!r}: {why}"))
     if bad:
         raise InputError(bad)
     t = time.perf_counter()
@@ -286,8 +283,8 @@ def _solve_native(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray,
     elapsed = time.perf_counter() - t
     if ans.rejected:
         raise InputError([Problem(option_source, f"solver.ipopt.{name}",
-                                  f"Ipopt rejects option {name}={options[name]!r}")
-                          for name in ans.rejected])
+                                  f"Ipopt rejects option {name}={options[name]!r}: {why}")
+                          for name, why in ans.rejected.items()])
     return IpoptResult(
         status=from_ipopt(ans.status), ipopt_status=ans.status,
         message=native.status_message(ans.status), iterations=ans.iterations,

@@ -230,32 +230,79 @@ def mapped_files() -> set[str]:
 _CAPTURE_LOCK = threading.Lock()
 _OPTION_KIND: dict[str, str] = {}
 """Integer-valued options by name: ``int`` (Ipopt's Integer) or ``num`` (its Number)."""
+_TAKEN: set[tuple[str, type, str | int | float]] = set()
+"""Options Ipopt took, by name, Python type and value: set again without catching output."""
 
 
-def add_integer_option(name: str, value: int, as_int: Callable[[int], bool],
-                       as_num: Callable[[float], bool]) -> bool:
-    """Set an option given as a Python int: as Ipopt's Integer, else as its Number.
+def set_option(name: str, value: str | int | float, as_int: Callable[[int], bool],
+               as_num: Callable[[float], bool], as_str: Callable[[str], bool]) -> str | None:
+    """Set one Ipopt option; None when Ipopt takes it, else why not, in one line.
 
-    YAML writes ``bound_push: 1`` as an int; Ipopt refuses it for a Number option and
-    prints a paragraph about types before the second attempt succeeds. The first attempt
-    per option name is made with standard output caught and the answer remembered, so
-    that paragraph never shows; a name Ipopt rejects either way is not remembered (its
-    message shows on the second attempt).
+    A Python int goes to Ipopt as its Integer, else as its Number (YAML writes
+    ``bound_push: 1`` as an int); a float as a Number, a str as a String. Ipopt explains
+    a refusal in a paragraph on standard output (and prints one about types before an
+    int's second attempt succeeds): each name and value not taken before is tried with
+    standard output caught, so that no paragraph reaches the user's output, and a
+    refusal's gist becomes the reason (:func:`rejection_reason`).
     """
+    if isinstance(value, bool) or not isinstance(value, str | int | float):
+        return f"an option value is a number or text, not {type(value).__name__}"
+    key = (name, type(value), value)
+    if key in _TAKEN:
+        return None if _attempt(name, value, as_int, as_num, as_str) else "refused"
+    with _CAPTURE_LOCK, _stdout_captured() as said:  # one redirection of fd 1 at a time
+        ok = _attempt(name, value, as_int, as_num, as_str)
+    if ok:
+        _TAKEN.add(key)
+        return None
+    return rejection_reason(name, said())
+
+
+def _attempt(name: str, value: str | int | float, as_int: Callable[[int], bool],
+             as_num: Callable[[float], bool], as_str: Callable[[str], bool]) -> bool:
+    if isinstance(value, str):
+        return as_str(value)
+    if isinstance(value, float):
+        return as_num(value)
     kind = _OPTION_KIND.get(name)
     if kind == "num":
         return as_num(float(value))
     if kind == "int":
         return as_int(value)
-    with _CAPTURE_LOCK, _stdout_captured():  # one redirection of fd 1 at a time
-        ok = as_int(value)
-    if ok:
+    if as_int(value):
         _OPTION_KIND[name] = "int"
         return True
-    ok = as_num(float(value))
-    if ok:
+    if as_num(float(value)):
         _OPTION_KIND[name] = "num"
-    return ok
+        return True
+    return False
+
+
+_RANGE = re.compile(r"^(\S+) (<=?) \((.*)\) (<=?) (\S+)\s*$", re.M)
+_SETTING = re.compile(r"^\t(\S+)", re.M)
+_KIND = re.compile(r"of type\s+(Real Number|Number|Integer|String), not of type")
+
+
+def rejection_reason(name: str, said: str) -> str:
+    """Ipopt's paragraph about a refused option in one line.
+
+    ``no such option``; or what was wrong (``expects a number``, ``invalid value``)
+    and what Ipopt takes (``valid: 0 < tol <= +inf``, ``one of monotone, adaptive``).
+    """
+    if "It is not a valid option" in said:
+        return "no such option"
+    kind = _KIND.search(said)
+    if "is not a valid setting" in said or kind is None:  # the value, whatever was tried
+        what = "invalid value"
+    else:
+        what = {"Integer": "expects an integer", "String": "expects text"}.get(
+            kind.group(1), "expects a number")
+    if rng := _RANGE.search(said):
+        lo, op1, default, op2, hi = rng.groups()
+        return f"{what}; valid: {lo} {op1} {name} {op2} {hi} (Ipopt's default {default})"
+    if settings := _SETTING.findall(said):
+        return f"{what}; one of {', '.join(settings)}"
+    return what
 
 
 def build() -> IpoptBuild:

@@ -196,7 +196,7 @@ class NativeAnswer:
     iterations: int
     eval_s: float
     calls: dict[str, int]
-    rejected: list[str]
+    rejected: dict[str, str]
 
 
 def solve(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray, bounds: tuple[np.ndarray, ...],
@@ -254,8 +254,9 @@ def solve(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray, bounds: tuple[np.ndar
     if not problem:
         raise RuntimeError("Ipopt's CreateIpoptProblem failed")
     try:
-        rejected = [name for name, value in options.items()
-                    if not _add_option(ipopt, problem, name, value)]
+        said = {name: _add_option(ipopt, problem, name, value)
+                for name, value in options.items()}
+        rejected = {name: why for name, why in said.items() if why is not None}
         if rejected:
             return NativeAnswer(-12, x0, np.nan, np.zeros(nlp.m), np.zeros(nlp.n),
                                 np.zeros(nlp.n), 0, 0.0, {}, rejected)
@@ -277,23 +278,20 @@ def solve(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray, bounds: tuple[np.ndar
     calls = dict(zip(("f", "grad", "g", "jac", "hess"), (int(c) for c in d.calls),
                      strict=True))
     return NativeAnswer(int(status), x, float(obj[0]), *mults, int(d.iterations),
-                        float(d.eval_s), calls, [])
+                        float(d.eval_s), calls, {})
 
 
-def _add_option(ipopt: ctypes.CDLL, problem: int, name: str, value: str | int | float) -> bool:
-    """Set one Ipopt option by its Python type, as cyipopt's ``add_option`` does."""
+def _add_option(ipopt: ctypes.CDLL, problem: int, name: str,
+                value: str | int | float) -> str | None:
+    """Set one Ipopt option by its Python type, as cyipopt's ``add_option`` does.
+
+    None when Ipopt takes it, else why not (:func:`avoidopt.nlp.library.set_option`).
+    """
     key = name.encode()
-    if isinstance(value, str):
-        return bool(ipopt.AddIpoptStrOption(problem, key, value.encode()))
-    if isinstance(value, bool):
-        return False
-    if isinstance(value, int):
-        return library.add_integer_option(
-            name, value, lambda v: bool(ipopt.AddIpoptIntOption(problem, key, v)),
-            lambda v: bool(ipopt.AddIpoptNumOption(problem, key, v)))
-    if isinstance(value, float):
-        return bool(ipopt.AddIpoptNumOption(problem, key, value))
-    return False
+    return library.set_option(
+        name, value, lambda v: bool(ipopt.AddIpoptIntOption(problem, key, v)),
+        lambda v: bool(ipopt.AddIpoptNumOption(problem, key, v)),
+        lambda v: bool(ipopt.AddIpoptStrOption(problem, key, v.encode())))
 
 
 def status_message(status: int) -> str:

@@ -151,6 +151,7 @@ def test_an_integer_for_a_real_option_is_taken_quietly(pair, capfd, monkeypatch)
     from avoidopt.nlp import library
 
     monkeypatch.setattr(library, "_OPTION_KIND", {})  # as in a fresh process
+    monkeypatch.setattr(library, "_TAKEN", set())
     for problem in pair:  # cyipopt, then C
         for _ in range(2):
             sol = problem.solve(options={"bound_push": 1, "max_iter": 300})
@@ -161,3 +162,25 @@ def test_an_integer_for_a_real_option_is_taken_quietly(pair, capfd, monkeypatch)
     assert kinds["bound_push"] == "num" and kinds["max_iter"] == kinds["print_level"] == "int"
     with pytest.raises(InputError, match="no_such_option"):  # a bad name: still refused
         pair[0].solve(options={"no_such_option": 1})
+
+
+@needs_gcc
+@pytest.mark.parametrize("options, reason", [
+    ({"tol": -5}, "tol=-5: invalid value; valid: 0 < tol <= +inf"),
+    ({"bound_push": -1}, "bound_push=-1: invalid value; valid: 0 < bound_push <= +inf"),
+    ({"max_iter": "many"}, "max_iter='many': expects an integer; valid: 0 <= max_iter"),
+    ({"mu_strategy": "bogus"}, "mu_strategy='bogus': invalid value; one of monotone, adaptive"),
+    ({"mu_strategy": 3}, "mu_strategy=3: expects text; one of monotone, adaptive"),
+    ({"no_such_option": 1.0}, "no_such_option=1.0: no such option"),
+])
+def test_a_refused_option_is_one_line_on_both_front_ends(pair, capfd, options, reason):
+    """Ipopt's paragraph about a refused option never reaches the output; its gist is in
+    the error, the same through cyipopt and through C."""
+    capfd.readouterr()
+    for problem in pair:
+        with pytest.raises(InputError) as err:
+            problem.solve(options=options)
+        assert reason in str(err.value)
+        assert len(str(err.value).splitlines()) == 1
+    out = capfd.readouterr()
+    assert "Option" not in out.out + out.err and "###" not in out.out + out.err
