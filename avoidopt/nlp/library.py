@@ -231,7 +231,9 @@ _CAPTURE_LOCK = threading.Lock()
 _OPTION_KIND: dict[str, str] = {}
 """Integer-valued options by name: ``int`` (Ipopt's Integer) or ``num`` (its Number)."""
 _TAKEN: set[tuple[str, type, str | int | float]] = set()
-"""Options Ipopt took, by name, Python type and value: set again without catching output."""
+"""Options Ipopt took, by name, Python type and value: set again without catching output
+(emptied at :data:`_TAKEN_MAX` entries: the loop's ``max_wall_time`` is new every cycle)."""
+_TAKEN_MAX = 4096
 
 
 def set_option(name: str, value: str | int | float, as_int: Callable[[int], bool],
@@ -253,6 +255,8 @@ def set_option(name: str, value: str | int | float, as_int: Callable[[int], bool
     with _CAPTURE_LOCK, _stdout_captured() as said:  # one redirection of fd 1 at a time
         ok = _attempt(name, value, as_int, as_num, as_str)
     if ok:
+        if len(_TAKEN) >= _TAKEN_MAX:
+            _TAKEN.clear()
         _TAKEN.add(key)
         return None
     return rejection_reason(name, said())
