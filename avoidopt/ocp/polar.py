@@ -68,14 +68,6 @@ class PolarLayout:
         """Number of polar coordinates."""
         return self.G.shape[1]
 
-    def terms(self, d: int) -> list[int]:
-        """The coordinates ``a`` with ``G[d, a] != 0``: the only terms of ``y_d``.
-
-        Exact zeros of ``G`` (an axis-aligned face, a cylinder's unbounded axis) drop out
-        of the model: ``0 * w`` adds nothing but Hessian entries that are always zero.
-        """
-        return np.flatnonzero(self.G[d]).tolist()
-
     def block_of(self, a: int) -> PolarBlock:
         """The block holding coordinate ``a``."""
         return next(b for b in self.blocks if a in b.coords)
@@ -109,10 +101,12 @@ def layout(pv: CanonicalPV) -> PolarLayout:
 def add_polar_variables(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> None:
     """``y_w``, ``eta_w``, atom scales ``y_t``, ``eta_t`` and the expressions ``y``, ``eta``.
 
-    ``y`` and ``eta`` sum the nonzero entries of each PV's ``G`` only (the model's
-    ``polar_pattern``).
+    ``y`` and ``eta`` sum the entries of ``m.pv_G`` only: those of each PV's ``G`` that
+    are nonzero (``m.GW``).
     """
-    terms = {(j, d): lay[j].terms(n) for j in lay for n, d in enumerate(m.D)}
+    terms: dict[tuple[str, str], list[int]] = {(j, d): [] for j in m.J for d in m.D}
+    for j, a, d in m.GW:
+        terms[j, d].append(a)
 
     def w_bounds(_, *idx):
         return lay[idx[-2]].bounds(idx[-1])
