@@ -19,6 +19,10 @@ cyipopt = load_cyipopt()  # bound to the Ipopt build $AVOIDOPT_IPOPT chooses
 
 DEFAULT_OPTIONS: dict[str, str | int | float] = {
     "tol": 1e-6,
+    # the certificate checks every equality (the dynamics) to 1e-6 of max(1, |value|)
+    # unscaled: Ipopt's own stopping test asks the same (its default 1e-4 let a plan end
+    # 6.8 um off its dynamics at |y| < 1 m, a certificate failure)
+    "constr_viol_tol": 1e-6,
     "max_iter": 500,
     "print_level": 0,
     "sb": "yes",

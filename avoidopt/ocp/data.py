@@ -88,7 +88,8 @@ class OCPData:
             value = getattr(self, f.name)
             if f.name == "pvs":
                 value = [{"name": pv.name, "atoms": [[a.norm, a.rows] for a in pv.atoms],
-                          "polar_zeros": _zeros(polar_blocks(pv)[1])} for pv in value]
+                          "polar_zeros": _zeros(polar_blocks(pv)[1]),
+                          "round": pv.gauge_is_distance} for pv in value]
             elif f.name == "aircraft":
                 value = value.model_dump(mode="json")
             elif isinstance(value, np.ndarray):

@@ -3,8 +3,9 @@
 Components (``m`` is the model):
 
 * sets ``m.I`` (nodes 0..N), ``m.K`` (intervals 0..N-1), ``m.S`` (states), ``m.C`` (inputs),
-  ``m.D`` (x, y, z), ``m.J`` (PVs), ``m.W`` (PV, polar coordinate) pairs, ``m.GW``
-  (PV, coordinate, axis) where PV j's polar map G is nonzero, and (plain dicts)
+  ``m.D`` (x, y, z), ``m.J`` (PVs; ``m.J_round`` those kept in the gauge form), ``m.W``
+  (PV, polar coordinate) pairs, ``m.GW`` (PV, coordinate, axis) where PV j's polar map G
+  is nonzero, and (plain dicts)
   ``m.polar_pattern[j]`` (that pattern as a 3 x n boolean array) and ``m.polar_axes[j]``
   (the axes along which its duals can be nonzero);
 * variables ``m.x[i, s]``, ``m.u[k, c]``, terminal input ``m.u_f[c]``, polar coordinates
@@ -14,7 +15,8 @@ Components (``m`` is the model):
 * mutable parameters ``m.x_init``, ``m.u_init``, ``m.x_ref``, ``m.u_ref``, ``m.pv_center``,
   ``m.pv_velocity``, ``m.pv_G`` (polar map, its nonzero entries: indexed by ``m.GW``),
   ``m.pv_H`` (atom rows), ``m.pv_lipschitz``
-  (gauge Lipschitz constant, 1/m) and ``m.clearance_m`` (the one tightening of nodes, chords
+  (gauge Lipschitz constant, 1/m), ``m.pv_norm_floor`` (``eps_j`` of the smooth norm of the
+  distance form, 1/m) and ``m.clearance_m`` (the one tightening of nodes, chords
   and terminal ray, :mod:`avoidopt.ocp.tightening`);
 * constraints ``m.initial_state``, ``m.continuity``, ``m.input_rate``, ``m.gamma_rate``,
   ``m.node_exclusion``, ``m.segment_exclusion`` (between nodes), ``m.node_polar``,
@@ -42,7 +44,7 @@ from avoidopt.ocp.cost import add_cost, add_scaling
 from avoidopt.ocp.data import OCPData
 from avoidopt.ocp.dynamics import add_dynamics, add_rates
 from avoidopt.ocp.envelope import Envelope, envelope
-from avoidopt.ocp.exclusion import AXES, add_exclusions
+from avoidopt.ocp.exclusion import AXES, add_exclusions, norm_floor
 from avoidopt.ocp.polar import PolarLayout, add_node_polar, add_polar_variables, layout
 from avoidopt.ocp.terminal import add_terminal
 from avoidopt.ocp.tightening import tightening
@@ -93,6 +95,10 @@ def add_sets(m: pyo.ConcreteModel, data: OCPData, lay: dict[str, PolarLayout]) -
     primal = _primal(data)
     m.J_dual = pyo.Set(initialize=[j for j in m.J if j not in primal], ordered=True)
     m.J_primal = pyo.Set(initialize=[j for j in m.J if j in primal], ordered=True)
+    # round PVs keep the gauge form of the clearance (exact for them), the others the
+    # distance form (avoidopt.ocp.exclusion)
+    m.J_round = pyo.Set(initialize=[pv.name for pv in data.pvs if pv.gauge_is_distance],
+                        ordered=True)
     m.W = pyo.Set(dimen=2, ordered=True,
                   initialize=[(j, a) for j in m.J for a in range(lay[j].size)])
     m.T = pyo.Set(dimen=2, ordered=True,
@@ -125,6 +131,7 @@ def add_parameters(m: pyo.ConcreteModel, data: OCPData) -> None:
     m.pv_G = pyo.Param(m.GW, mutable=True, initialize=0.0)
     m.pv_H = pyo.Param(m.HR, m.D, mutable=True, initialize=0.0)
     m.pv_lipschitz = pyo.Param(m.J, mutable=True, initialize=0.0)
+    m.pv_norm_floor = pyo.Param(m.J, mutable=True, initialize=0.0)
     # one tightening everywhere (set per solve from its envelope): nodes, chords and the
     # terminal ray keep the same clearance, so a shifted plan stays feasible
     m.clearance_m = pyo.Param(mutable=True, initialize=data.margin_m)
@@ -174,6 +181,7 @@ def set_pv(m: pyo.ConcreteModel, pv) -> None:
             for r in range(atom.H.shape[0]):
                 m.pv_H[pv.name, k, r, d] = float(atom.H[r, n])
     m.pv_lipschitz[pv.name] = float(pv.lipschitz)
+    m.pv_norm_floor[pv.name] = norm_floor(pv)
 
 
 def set_initial_condition(m: pyo.ConcreteModel, data: OCPData, x0: np.ndarray,

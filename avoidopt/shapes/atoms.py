@@ -168,6 +168,15 @@ class Atom(ABC):
         """Whether the gauge is differentiable away from 0 (the 2-norm and 1 < p < inf)."""
         return False
 
+    @property
+    def is_round(self) -> bool:
+        """Whether the gauge is a multiple of a Euclidean norm (a ball or a round cylinder).
+
+        Then every polar point on the polar set's boundary has ``|y| = L``, so the gauge
+        exceeds 1 by exactly ``L`` times the distance outside the atom.
+        """
+        return False
+
     @abstractmethod
     def gauge(self, d: np.ndarray) -> np.ndarray:
         """Atom gauge of offsets ``d`` (..., 3) in metres; dimensionless."""
@@ -211,6 +220,14 @@ class TwoNormAtom(Atom):
     def is_smooth(self) -> bool:
         """Differentiable away from 0."""
         return True
+
+    @property
+    def is_round(self) -> bool:
+        """Whether the rows of ``H`` are orthogonal and of one length (``H H^T = s^2 I``)."""
+        HHt = self.H @ self.H.T
+        s2 = float(HHt[0, 0])
+        return s2 > 0.0 and bool(np.allclose(HHt, s2 * np.eye(self.rows), rtol=0.0,
+                                             atol=1e-12 * s2))
 
     def gauge(self, d: np.ndarray) -> np.ndarray:
         """Atom gauge of offsets ``d`` (..., 3) in m."""

@@ -35,6 +35,8 @@ class CanonicalPV:
         velocity: Constant velocity of the centre (3,), in m/s (zero for a fixed PV).
         radius_m: Radius (m) of a ball about the centre that contains the PV (inf when
             the PV is unbounded or no bound is known).
+        top_m: Altitude (m) of the PV's highest point at rest, where known (inf: take the
+            bounding ball's, :attr:`highest_m`).
     """
 
     name: str
@@ -43,6 +45,7 @@ class CanonicalPV:
     atoms: tuple[Atom, ...]
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     radius_m: float = float("inf")
+    top_m: float = float("inf")
 
     def __post_init__(self) -> None:
         for attr in ("center", "velocity"):
@@ -88,6 +91,22 @@ class CanonicalPV:
     def lipschitz(self) -> float:
         """A Lipschitz constant (1/m) of the gauge: |gauge(p) - gauge(q)| <= L ||p - q||."""
         return max(a.lipschitz for a in self.atoms)
+
+    @property
+    def highest_m(self) -> float:
+        """An altitude (m) no point of the PV (at rest, centre at ``center``) lies above."""
+        if np.isfinite(self.top_m):
+            return float(self.top_m)
+        return float(self.center[2] + self.radius_m)
+
+    @property
+    def gauge_is_distance(self) -> bool:
+        """Whether ``gauge(p) - 1 = L dist(p, C)`` outside: one round atom (ball, round cylinder).
+
+        For such a PV the gauge form of a clearance, ``gauge >= 1 + L m``, is exact;
+        for any other it asks for more than ``m`` (up to the PV's aspect ratio).
+        """
+        return len(self.atoms) == 1 and self.atoms[0].is_round
 
     @property
     def is_polyhedral(self) -> bool:
