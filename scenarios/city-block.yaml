@@ -1,7 +1,8 @@
 # A synthetic city block imported from GeoJSON building footprints (longitude/latitude
-# around a stated origin, heights as a property): each footprint becomes an extruded convex
-# prism; the L-shaped block is replaced by its convex hull (a warning says so), the twin
-# towers are one MultiPolygon feature, the sky bridge starts 150 m up. The aircraft flies
+# around a stated origin, heights as OSM tags them: `height` the roof, `base` here the
+# base above ground): each footprint becomes extruded convex prisms; the L-shaped block is
+# split into two convex pieces (l-block/1, l-block/2) that cover it exactly, the twin
+# towers are one MultiPolygon feature, the sky bridge spans 150-180 m. The aircraft flies
 # level at 150 m straight at tower-a.
 name: city-block
 description: Buildings from GeoJSON footprints (issue 6)
@@ -20,5 +21,5 @@ footprints:
     coordinates: lonlat
     origin_lonlat: [-0.1278, 51.5074]
     height_property: height
-    base_property: base
+    min_height_property: base
     name_property: name

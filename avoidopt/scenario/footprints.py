@@ -1,14 +1,26 @@
-"""Building footprints from GeoJSON: each polygon becomes an extruded convex prism.
+"""Building footprints from GeoJSON, as OpenStreetMap gives them: one prism per convex piece.
 
-Coordinates are local metres, or WGS84 longitude/latitude projected onto the tangent
-plane at a stated origin (east, north; the ellipsoid's meridian and prime-vertical radii
-at the origin, good to centimetres over a few kilometres). A non-convex footprint is
-replaced by its convex hull, with a warning, or refused.
+* **Coordinates**: local metres; WGS84 longitude/latitude projected onto the tangent plane
+  at a stated origin (east, north; the ellipsoid's meridian and prime-vertical radii at the
+  origin, good to centimetres over a few kilometres); or any CRS pyproj knows, taken to
+  WGS84 first.
+* **Shape**: a footprint is a shapely polygon, inner rings (courtyards) honoured. An
+  invalid one (self-intersecting) is repaired with ``make_valid`` or refused; one of zero
+  area is refused. A non-convex or holed footprint is split into convex pieces that
+  cover it exactly (:func:`convex_pieces`), or replaced by its convex hull, or refused.
+* **Heights** as OSM tags them: ``height`` is the roof above ground, ``min_height`` the
+  base; else ``building:levels`` / ``building:min_level`` times a storey height; else a
+  default. Strings with units (``"12 m"``, ``"40 ft"``) are read.
+* **Names**: the feature's name; a blank or repeated one becomes unique with the feature's
+  id (OSM ``osm_id``, ``@id`` or the feature's ``id``) or its index. Pieces are
+  ``<name>/1``, ``<name>/2``, ...
 """
 
 from __future__ import annotations
 
 import json
+import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +34,13 @@ WGS84_A_M = 6378137.0
 """WGS84 semi-major axis (m)."""
 WGS84_E2 = 6.69437999014e-3
 """WGS84 first eccentricity squared."""
+FOOT_M = 0.3048
+"""One international foot (m)."""
+CONVEX_RTOL = 1e-9
+"""A polygon is convex when its area is its hull's to this relative tolerance."""
+MIN_PIECE_AREA_RTOL = 1e-9
+"""Triangles of a split below this share of the footprint's area are slivers of
+collinear vertices (zero area up to rounding): merged, never a prism of their own."""
 
 
 def lonlat_to_local(lonlat: np.ndarray, origin_lonlat: np.ndarray) -> np.ndarray:
@@ -35,85 +54,214 @@ def lonlat_to_local(lonlat: np.ndarray, origin_lonlat: np.ndarray) -> np.ndarray
     return np.column_stack([n_radius * np.cos(lat0) * d[:, 0], m_radius * d[:, 1]])
 
 
-def _polygons(geometry: Any) -> list[list[list[float]]]:
-    """Exterior rings of a Polygon or MultiPolygon geometry."""
+_LENGTH = re.compile(r"^\s*([+-]?\d+(?:[.,]\d+)?)\s*(m|metres?|meters?|ft|feet|')?\s*"
+                     r"(?:(\d+(?:\.\d+)?)\s*(?:\"|in))?\s*$", re.IGNORECASE)
+
+
+def length_m(value: Any) -> float | None:
+    r"""A length tag in metres: a number, or a string with an optional unit; None if blank.
+
+    ``12``, ``"12"``, ``"12.5 m"``, ``"12,5"``, ``"40 ft"``, ``"12'6\""`` (feet and inches).
+
+    Raises:
+        ValueError: For a value that is not a length.
+    """
+    if value is None or isinstance(value, bool):
+        if isinstance(value, bool):
+            raise ValueError(f"{value!r} is not a length")
+        return None
+    if isinstance(value, int | float):
+        return float(value)
+    text = str(value).strip()
+    if not text:
+        return None
+    match = _LENGTH.match(text)
+    if not match:
+        raise ValueError(f"{value!r} is not a length (a number of metres, or '12 m', '40 ft')")
+    number = float(match.group(1).replace(",", "."))
+    unit = (match.group(2) or "m").lower()
+    if unit in ("ft", "feet", "'"):
+        return number * FOOT_M + float(match.group(3) or 0.0) * FOOT_M / 12.0
+    if match.group(3):
+        raise ValueError(f"{value!r} is not a length: inches after metres")
+    return number
+
+
+def _levels(value: Any) -> float | None:
+    """A storey count tag (``"2"``, ``3``, ``"2.5"``); None if blank."""
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return None
+    try:
+        n = float(str(value).strip().replace(",", "."))
+    except ValueError:
+        raise ValueError(f"{value!r} is not a number of storeys") from None
+    if not np.isfinite(n) or n < 0:
+        raise ValueError(f"{value!r} is not a number of storeys")
+    return n
+
+
+def heights_m(props: dict[str, Any], spec: FootprintImport) -> tuple[float, float]:
+    """``(base, roof)`` above ground (m) of a feature, from its tags as OSM sets them.
+
+    Raises:
+        ValueError: For a tag that cannot be read, no height and no default, or a roof
+            not above the base.
+    """
+    def tag(key: str | None) -> Any:
+        return props.get(key) if key else None
+
+    roof = length_m(tag(spec.height_property))
+    if roof is None:
+        levels = _levels(tag(spec.levels_property))
+        roof = levels * spec.level_height_m if levels else None
+    if roof is None:
+        roof = spec.default_height_m
+    if roof is None:
+        keys = " or ".join(repr(k) for k in (spec.height_property, spec.levels_property) if k)
+        raise ValueError(f"no height ({keys}) and no default_height_m")
+    base = length_m(tag(spec.min_height_property))
+    if base is None:
+        levels = _levels(tag(spec.min_level_property))
+        base = levels * spec.level_height_m if levels is not None else 0.0
+    if not (np.isfinite(roof) and np.isfinite(base)):
+        raise ValueError(f"heights must be finite, got base {base}, roof {roof}")
+    if roof <= base:
+        raise ValueError(f"roof ({roof:g} m) must be above the base ({base:g} m); "
+                         f"{spec.height_property!r} is the roof's height above ground")
+    return float(base), float(roof)
+
+
+def _is_convex(poly: Any) -> bool:
+    return not poly.interiors and poly.convex_hull.area - poly.area <= CONVEX_RTOL * poly.area
+
+
+def convex_pieces(poly: Any) -> list[Any]:
+    """Convex polygons whose union is ``poly`` (holes honoured) and that overlap nowhere.
+
+    Shapely's constrained Delaunay triangulation of the polygon, then adjacent pieces
+    merged while their union stays convex (Hertel and Mehlhorn's greedy bound: at most
+    four times the fewest pieces), largest first.
+    """
+    import shapely
+
+    if _is_convex(poly):
+        return [poly]
+    tris = list(shapely.constrained_delaunay_triangles(poly).geoms)
+    pieces = sorted((t for t in tris if t.area > 0.0), key=lambda t: -t.area)
+    merged = True
+    while merged:
+        merged = False
+        for a in range(len(pieces)):
+            for b in range(a + 1, len(pieces)):
+                shared = pieces[a].intersection(pieces[b])
+                if shared.length <= 0.0 or shared.geom_type not in ("LineString",
+                                                                    "MultiLineString"):
+                    continue
+                union = shapely.union(pieces[a], pieces[b])
+                if union.geom_type == "Polygon" and _is_convex(union):
+                    pieces[a] = union
+                    del pieces[b]
+                    merged = True
+                    break
+            if merged:
+                break
+    return pieces
+
+
+def _vertices(piece: Any) -> np.ndarray:
+    """A convex piece's corners (n x 2, m) in order, collinear points dropped."""
+    ring = np.asarray(piece.convex_hull.exterior.coords, float)
+    return ring[:-1]
+
+
+def _geometry(geometry: Any, spec: FootprintImport) -> Any:
+    """The feature's footprint as a shapely (Multi)Polygon in local metres."""
+    import shapely
+    from shapely.geometry import shape
+
     if not isinstance(geometry, dict):
         raise ValueError("feature has no geometry")
-    kind, coords = geometry.get("type"), geometry.get("coordinates")
-    if kind == "Polygon":
-        return [coords[0]]
-    if kind == "MultiPolygon":
-        return [poly[0] for poly in coords]
-    raise ValueError(f"geometry type {kind!r} is not a Polygon or MultiPolygon")
-
-
-def _convex_footprint(ring: np.ndarray) -> tuple[np.ndarray, bool]:
-    """The ring's vertices in hull order, and whether the ring was convex."""
-    # SciPy on first use: reading a scenario imports none of it
-    from scipy.spatial import ConvexHull, QhullError
-
-    if len(ring) > 1 and np.allclose(ring[0], ring[-1]):
-        ring = ring[:-1]
-    if len(ring) < 3:
-        raise ValueError(f"footprint has {len(ring)} distinct vertices, needs 3")
+    kind = geometry.get("type")
+    if kind not in ("Polygon", "MultiPolygon"):
+        raise ValueError(f"geometry type {kind!r} is not a Polygon or MultiPolygon")
     try:
-        hull = ConvexHull(ring)
-    except QhullError:
-        raise ValueError("footprint is degenerate (collinear points)") from None
-    # convex: every vertex is a hull vertex (collinear extras aside, which the hull drops)
-    on_hull = set(hull.vertices.tolist())
-    a, b = np.roll(ring, -1, 0) - ring, ring - np.roll(ring, 1, 0)
-    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    convex = all(i in on_hull or abs(cross[i]) < 1e-9 * np.ptp(ring) ** 2
-                 for i in range(len(ring)))
-    return ring[hull.vertices], convex
+        geom = shape(geometry)
+    except (ValueError, TypeError, IndexError, AttributeError, shapely.errors.GEOSException):
+        raise ValueError(f"{kind} coordinates cannot be read") from None
+    xy = shapely.get_coordinates(geom)
+    if not len(xy) or not np.all(np.isfinite(xy)):
+        raise ValueError("coordinates must be finite")
+    if spec.coordinates == "crs":
+        from pyproj import Transformer
+
+        to_wgs84 = Transformer.from_crs(spec.crs, "EPSG:4326", always_xy=True)
+        geom = shapely.transform(geom, lambda c: np.column_stack(to_wgs84.transform(
+            c[:, 0], c[:, 1])))
+    if spec.coordinates in ("lonlat", "crs"):
+        origin = np.asarray(spec.origin_lonlat, float)
+        geom = shapely.transform(geom, lambda c: lonlat_to_local(c, origin))
+    return geom
 
 
-def import_footprints(spec: FootprintImport, where: str, file: str, base_dir: Path | None,
-                      taken: set[str]) -> tuple[list[CanonicalPV], list[Problem], list[Problem]]:
-    """PVs from one footprint import.
+def _polygons(geom: Any, spec: FootprintImport, warn: list[str]) -> list[Any]:
+    """The valid polygons of a footprint (repaired, or refused, when invalid)."""
+    import shapely
 
-    Args:
-        spec: The import settings.
-        where: Key path of the import in the scenario (``footprints[0]``).
-        file: Scenario file, for problems.
-        base_dir: Folder relative file names are resolved from.
-        taken: PV names already used (extended with the new ones).
+    if not geom.is_valid:
+        why = shapely.is_valid_reason(geom)
+        if spec.invalid == "error":
+            raise ValueError(f"footprint is invalid ({why})")
+        geom = shapely.make_valid(geom)
+        warn.append(f"invalid footprint ({why}) repaired")
+    parts = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type in ("Polygon",
+                                                                          "MultiPolygon")]
+    polys = [p for g in parts for p in getattr(g, "geoms", [g])]
+    if not polys or sum(p.area for p in polys) <= 0.0:
+        raise ValueError("footprint has zero area")
+    return [p for p in polys if p.area > 0.0]
 
-    Returns:
-        ``(pvs, problems, warnings)``.
+
+@dataclass(frozen=True)
+class Building:
+    """One feature of a footprint import.
+
+    Attributes:
+        name: Its unique name (pieces are ``<name>/k``).
+        footprint: The shapely (Multi)Polygon in local metres, as given (holes and all).
+        pieces: Convex pieces covering it (n x 2 corners each, m).
+        base_m: Base above ground (m).
+        roof_m: Roof above ground (m).
+        where: Key path of the feature, for problems.
     """
-    prisms, problems, warnings = _prisms(spec, where, file, base_dir, taken)
-    pvs = []
-    for name, footprint, base, height, at in prisms:
-        try:
-            pvs.append(Polytope.extruded(footprint, base, height).canonical(name))
-            taken.add(name)
-        except (ValueError, ShapeError, IndexError) as exc:
-            problems.append(Problem(file, at, str(exc)))
-    return pvs, problems, warnings
+
+    name: str
+    footprint: Any
+    pieces: tuple[np.ndarray, ...]
+    base_m: float
+    roof_m: float
+    where: str
+
+    def piece_names(self) -> list[str]:
+        """``name`` for a single piece, else ``name/1``, ``name/2``, ..."""
+        if len(self.pieces) == 1:
+            return [self.name]
+        return [f"{self.name}/{k}" for k in range(1, len(self.pieces) + 1)]
 
 
-def footprint_prisms(spec: FootprintImport, base_dir: Path | None
-                     ) -> list[tuple[str, np.ndarray, float, float]]:
-    """The buildings of a (valid) footprint import, as plain numbers.
+def _feature_id(feat: dict, props: dict, spec: FootprintImport) -> str | None:
+    for v in (props.get(spec.id_property) if spec.id_property else None, props.get("@id"),
+              feat.get("id")):
+        if v is not None and str(v).strip():
+            return str(v).strip().replace("/", "-")
+    return None
 
-    Each is ``(name, footprint_xy_m, base_z_m, height_m)``, the footprint convex (n x 2,
-    m, local tangent-plane coordinates).
+
+def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | None,
+              taken: set[str]) -> tuple[list[Building], list[Problem], list[Problem]]:
+    """The buildings of one import: ``(buildings, problems, warnings)``.
+
+    ``taken`` holds the PV names already used; it is extended with the new ones.
     """
-    prisms, _, _ = _prisms(spec, "footprints", "<scenario>", base_dir, set())
-    return [(name, xy, base, h) for name, xy, base, h, _ in prisms]
-
-
-def geojson_path(file: str, base_dir: Path | None) -> Path:
-    """Where a footprint import's ``file`` is: relative paths are from ``base_dir``."""
-    path = Path(file)
-    return base_dir / path if not path.is_absolute() and base_dir is not None else path
-
-
-def _prisms(spec: FootprintImport, where: str, file: str, base_dir: Path | None,
-            taken: set[str]) -> tuple[list, list[Problem], list[Problem]]:
-    """Convex footprints of one import: ``(name, xy, base, height, key path)`` each."""
     path = geojson_path(spec.file, base_dir)
     try:
         data = spec.geojson if spec.geojson is not None else json.loads(
@@ -126,45 +274,109 @@ def _prisms(spec: FootprintImport, where: str, file: str, base_dir: Path | None,
     if not isinstance(features, list):
         return [], [Problem(file, f"{where}.file", f"{path} is not a GeoJSON "
                                                     "FeatureCollection")], []
-    out, problems, warnings = [], [], []
-    new: set[str] = set()
+    out: list[Building] = []
+    problems: list[Problem] = []
+    repaired: list[Problem] = []
+    hulls: list[str] = []
     for i, feat in enumerate(features):
         at = f"{where}: {path.name} feature {i}"
-        props = (feat.get("properties") if isinstance(feat, dict) else None) or {}
+        feat = feat if isinstance(feat, dict) else {}
+        props = feat.get("properties") or {}
+        props = props if isinstance(props, dict) else {}
+        warn: list[str] = []
         try:
-            height = float(props[spec.height_property])
-            base = float(props.get(spec.base_property, 0.0)) if spec.base_property else 0.0
-            rings = _polygons(feat.get("geometry") if isinstance(feat, dict) else None)
-        except KeyError:
-            problems.append(Problem(file, at, f"no height property {spec.height_property!r}"))
-            continue
-        except (TypeError, ValueError, IndexError) as exc:
+            base, roof = heights_m(props, spec)
+            geom = _geometry(feat.get("geometry"), spec)
+            polys = _polygons(geom, spec, warn)
+            pieces = []
+            for poly in polys:
+                if _is_convex(poly):
+                    pieces.append(poly)
+                elif spec.nonconvex == "error":
+                    raise ValueError("footprint is not convex" if not poly.interiors
+                                     else "footprint has an inner ring (courtyard)")
+                elif spec.nonconvex == "hull":
+                    pieces.append(poly.convex_hull)
+                    hulls.append(at)
+                else:
+                    pieces.extend(convex_pieces(poly))
+        except (ValueError, ShapeError, IndexError, TypeError) as exc:
             problems.append(Problem(file, at, str(exc) or type(exc).__name__))
             continue
-        if not (np.isfinite(height) and height > 0 and np.isfinite(base)):
-            problems.append(Problem(file, at, f"height must be finite and > 0, got {height}"))
-            continue
-        label = props.get(spec.name_property) if spec.name_property else None
-        for k, ring in enumerate(rings):
-            name = str(label) if label else f"{path.stem}-{i}"
-            name = name if len(rings) == 1 else f"{name}-{k}"
-            if name in taken or name in new:
-                problems.append(Problem(file, at, f"duplicate PV name {name!r}"))
-                continue
+        name = _unique_name(props, feat, spec, path, i, taken)
+        b = Building(name, geom, tuple(_vertices(p) for p in pieces), base, roof, at)
+        taken.update(b.piece_names())
+        taken.add(name)
+        out.append(b)
+        repaired.extend(Problem(file, at, f"{name!r}: {w}") for w in warn)
+    if hulls:  # one line for them all
+        plural = "s" if len(hulls) > 1 else ""
+        repaired.append(Problem(file, f"{where}: {path.name}", f"{len(hulls)} non-convex "
+                                f"footprint{plural} replaced by their convex hull{plural} "
+                                f"(features {_list([h.rsplit(' ', 1)[-1] for h in hulls])})"))
+    return out, problems, repaired
+
+
+def _list(items: list[str], most: int = 8) -> str:
+    return ", ".join(items[:most]) + (f" and {len(items) - most} more" if len(items) > most
+                                      else "")
+
+
+def _unique_name(props: dict, feat: dict, spec: FootprintImport, path: Path, index: int,
+                 taken: set[str]) -> str:
+    """The feature's name, made unique (blank or repeated: with its id or index)."""
+    label = props.get(spec.name_property) if spec.name_property else None
+    label = str(label).strip().replace("/", "-") if label is not None else ""
+    ident = _feature_id(feat, props, spec) or str(index)
+    candidates = [label] if label else []
+    candidates += [f"{label or path.stem}-{ident}", f"{label or path.stem}-{index}"]
+    for name in candidates:
+        if name not in taken:
+            return name
+    k = 2
+    while f"{candidates[-1]}-{k}" in taken:
+        k += 1
+    return f"{candidates[-1]}-{k}"
+
+
+def import_footprints(spec: FootprintImport, where: str, file: str, base_dir: Path | None,
+                      taken: set[str]) -> tuple[list[CanonicalPV], list[Problem], list[Problem]]:
+    """PVs from one footprint import: one prism per convex piece.
+
+    Args:
+        spec: The import settings.
+        where: Key path of the import in the scenario (``footprints[0]``).
+        file: Scenario file, for problems.
+        base_dir: Folder relative file names are resolved from.
+        taken: PV names already used (extended with the new ones).
+
+    Returns:
+        ``(pvs, problems, warnings)``.
+    """
+    found, problems, warnings = buildings(spec, where, file, base_dir, taken)
+    pvs = []
+    for b in found:
+        for name, xy in zip(b.piece_names(), b.pieces, strict=True):
             try:
-                xy = np.asarray(ring, float)[:, :2]
-                if not np.all(np.isfinite(xy)):
-                    raise ValueError("coordinates must be finite")
-                if spec.coordinates == "lonlat":
-                    xy = lonlat_to_local(xy, np.asarray(spec.origin_lonlat, float))
-                footprint, convex = _convex_footprint(xy)
-                if not convex:
-                    if spec.nonconvex == "error":
-                        raise ValueError("footprint is not convex")
-                    warnings.append(Problem(file, at, f"footprint of {name!r} is not convex: "
-                                                      "its convex hull is used"))
-                out.append((name, footprint, base, height, at))
-                new.add(name)
+                pvs.append(Polytope.extruded(xy, b.base_m, b.roof_m - b.base_m).canonical(name))
             except (ValueError, ShapeError, IndexError) as exc:
-                problems.append(Problem(file, at, str(exc)))
-    return out, problems, warnings
+                problems.append(Problem(file, b.where, f"{name!r}: {exc}"))
+    return pvs, problems, warnings
+
+
+def footprint_prisms(spec: FootprintImport, base_dir: Path | None
+                     ) -> list[tuple[str, np.ndarray, float, float]]:
+    """The prisms of a (valid) footprint import, as plain numbers.
+
+    Each is ``(name, footprint_xy_m, base_z_m, height_m)``: a convex piece's corners
+    (n x 2, m, local tangent-plane coordinates), its base and its height above the base.
+    """
+    found, _, _ = buildings(spec, "footprints", "<scenario>", base_dir, set())
+    return [(name, xy, b.base_m, b.roof_m - b.base_m) for b in found
+            for name, xy in zip(b.piece_names(), b.pieces, strict=True)]
+
+
+def geojson_path(file: str, base_dir: Path | None) -> Path:
+    """Where a footprint import's ``file`` is: relative paths are from ``base_dir``."""
+    path = Path(file)
+    return base_dir / path if not path.is_absolute() and base_dir is not None else path

@@ -396,7 +396,11 @@ class PrismSpec(_PVBase):
 
 
 class FootprintImport(Frozen):
-    """Buildings from a GeoJSON file of footprints with heights: one prism per polygon."""
+    """Buildings from a GeoJSON file of footprints (OpenStreetMap's tags by default).
+
+    Each polygon (holes honoured) is split into convex pieces that cover it exactly, and
+    each piece becomes a prism from the base to the roof.
+    """
 
     file: str
     """GeoJSON file (FeatureCollection of Polygon / MultiPolygon features), relative to the
@@ -405,23 +409,47 @@ class FootprintImport(Frozen):
     """The FeatureCollection itself: when given, ``file`` is not read, only named (a
     scenario made portable carries its footprints this way)."""
     height_property: str = "height"
-    """Feature property holding the building height (m)."""
-    base_property: str | None = None
-    """Feature property holding the base altitude (m); omitted: ground (0 m)."""
+    """Feature property holding the roof's height above ground (m; OSM ``height``). A
+    number, or a string with a unit: ``"12"``, ``"12 m"``, ``"40 ft"``, ``"12'6\""``."""
+    min_height_property: str | None = "min_height"
+    """Feature property holding the base's height above ground (m; OSM ``min_height``);
+    missing: from the levels, else ground (0 m)."""
+    levels_property: str | None = "building:levels"
+    """Feature property giving the roof in storeys (OSM ``building:levels``) where the
+    height is missing: roof = levels x ``level_height_m``."""
+    min_level_property: str | None = "building:min_level"
+    """Feature property giving the base in storeys where ``min_height`` is missing."""
+    level_height_m: float = Field(3.0, gt=0.0, le=100.0)
+    """Height (m) of one storey."""
+    default_height_m: float | None = Field(None, gt=0.0)
+    """Roof height (m) of a feature with neither height nor levels; omitted: an error."""
     name_property: str | None = "name"
-    """Feature property naming the PV; missing: ``<file stem>-<feature index>``."""
-    coordinates: Literal["local", "lonlat"] = "local"
+    """Feature property naming the PV. A blank or repeated name is made unique with the
+    feature's id (``id_property``, else the feature's ``id``, else its index)."""
+    id_property: str | None = "osm_id"
+    """Feature property holding the feature's id (OSM's ``osm_id``; ``@id`` is tried too)."""
+    coordinates: Literal["local", "lonlat", "crs"] = "local"
     """``local``: x, y in metres; ``lonlat``: WGS84 degrees, projected onto the tangent
-    plane at ``origin_lonlat`` (x east, y north)."""
+    plane at ``origin_lonlat`` (x east, y north); ``crs``: in the coordinate reference
+    system ``crs`` (pyproj), taken to WGS84 and onto the same tangent plane."""
+    crs: str | None = None
+    """The coordinates' CRS for ``coordinates: crs`` (``EPSG:32632``, a PROJ string)."""
     origin_lonlat: Vec2 | None = None
-    """Tangent-plane origin (deg) for ``lonlat`` coordinates."""
-    nonconvex: Literal["hull", "error"] = "hull"
-    """A non-convex footprint: replaced by its convex hull (with a warning) or an error."""
+    """Tangent-plane origin (deg) for ``lonlat`` and ``crs`` coordinates."""
+    nonconvex: Literal["split", "hull", "error"] = "split"
+    """A non-convex or holed footprint: split into convex pieces that cover it exactly
+    (named ``<name>/1``, ``<name>/2``, ...), replaced by its convex hull (with a warning),
+    or an error."""
+    invalid: Literal["repair", "error"] = "repair"
+    """A self-intersecting footprint: repaired (shapely's ``make_valid``, with a warning)
+    or an error. A footprint of zero area is always an error."""
 
     @model_validator(mode="after")
     def _origin(self) -> FootprintImport:
-        if self.coordinates == "lonlat" and self.origin_lonlat is None:
-            raise ValueError("origin_lonlat is required for lonlat coordinates")
+        if self.coordinates in ("lonlat", "crs") and self.origin_lonlat is None:
+            raise ValueError(f"origin_lonlat is required for {self.coordinates} coordinates")
+        if self.coordinates == "crs" and not self.crs:
+            raise ValueError("crs is required for coordinates: crs")
         return self
 
 
