@@ -99,7 +99,19 @@ class AvoidanceProblem:
         if not self.scenario.culling.enabled:
             return Culling(float("inf"), self.scene_pvs, ())
         return cull(self.scene_pvs, self.x0[:3], self.reach_m, self.scene.N * self.scene.dt_s,
-                    always)
+                    always, self._ceiling_m())
+
+    def _ceiling_m(self) -> float:
+        """Altitude (m) a PV at rest must stay below to be left out: the floor less the clearance.
+
+        The floor is the lowest altitude bound of any node in the envelope in force, when
+        the terminal flight-path angle may not be negative (the ray then never descends);
+        otherwise there is none.
+        """
+        env = self.envelope
+        if env.x_lb[-1, 3] < 0.0:
+            return -np.inf
+        return float(np.min(env.x_lb[:, 2])) - self.tightening.clearance_m
 
     def _build(self, pvs: tuple, reason: str = "") -> None:
         """Build and compile the model holding ``pvs`` (a structure change)."""

@@ -3,15 +3,19 @@
 Over the horizon the aircraft stays inside the ball of radius ``R = 1.05 V_max t_f`` about
 its initial position, ``V_max`` the largest airspeed bound of the envelope in force (an
 overspeed start widens it; the 5 % covers the overshoot between nodes). A PV farther than
-``R`` plus the clearance (plus its own travel, for a moving PV) is left out of the model.
-That is a guess, not a proof: after every solve the plan's nodes, the chords between them
+``R`` plus the clearance (plus its own travel, for a moving PV) is left out of the model,
+and so is a PV at rest whose highest point lies the clearance or more below the altitude
+floor of the plan (the lowest altitude bound of any node, when the terminal flight-path
+angle may not be negative: chords and the terminal ray then stay above the floor too;
+in a city, every building below the floor). That is a guess, not a proof: after every
+solve the plan's nodes, the chords between them
 and its terminal ray are checked against every left-out PV (:func:`near_misses`), and a PV
 any of them comes within the clearance of goes back into the model.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -49,8 +53,8 @@ class Culling:
         }
 
 
-CULLED_REASON = ("beyond the reachable ball; the plan's nodes, chords and terminal ray "
-                 "checked farther than the clearance from it")
+CULLED_REASON = ("beyond the reachable ball or below the altitude floor; the plan's nodes, "
+                 "chords and terminal ray checked farther than the clearance from it")
 """Why a PV left out of the model is safe to leave out."""
 
 
@@ -63,7 +67,7 @@ def reach_radius_m(V_max_mps: float, tf_s: float, margin_m: float = 0.0) -> floa
 
 
 def cull(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float, tf_s: float,
-         always: frozenset[str] = frozenset()) -> Culling:
+         always: frozenset[str] = frozenset(), ceiling_m: float = -np.inf) -> Culling:
     """Split PVs into those that may meet a node within the horizon and the rest.
 
     Args:
@@ -72,9 +76,22 @@ def cull(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float, tf_s: flo
         reach_m: Radius of the reachable ball, m.
         tf_s: Horizon (s), for the travel of moving PVs.
         always: Names kept regardless (for example PVs a terminal ray entered).
+        ceiling_m: PVs at rest whose highest point is at or below this altitude (m: the
+            plan's altitude floor less the clearance) are left out.
     """
     if not pvs:
         return Culling(reach_m, (), ())
+    p0 = np.asarray(p0, float)
+    if np.isfinite(ceiling_m):
+        low = [pv for pv in pvs if pv.name not in always and not pv.is_moving
+               and pv.highest_m <= ceiling_m]
+        if low:
+            below = {pv.name for pv in low}
+            rest = cull(tuple(pv for pv in pvs if pv.name not in below), p0, reach_m, tf_s,
+                        always)
+            # recorded like the others: a lower bound on the distance from p0
+            gaps = tuple((pv, float(p0[2] - pv.highest_m)) for pv in low)
+            return replace(rest, dropped=rest.dropped + gaps)
     p0 = np.asarray(p0, float)
     centers = np.array([pv.center for pv in pvs])
     radii = np.array([pv.radius_m for pv in pvs])
@@ -177,8 +194,12 @@ def near_misses(dropped: tuple[tuple[CanonicalPV, float], ...], x: np.ndarray, t
     g, c, V = x[-1, 3], x[-1, 4], x[-1, 5]
     v_N = V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
     limit = clearance_m + tol_m
+    # PVs at rest wholly below the plan: every node, chord (convex combinations of nodes)
+    # and, when it does not descend, the terminal ray lies at least the gap above them
+    floor = float(p[:, 2].min()) if v_N[2] >= 0.0 else -np.inf
+    candidates = [pv for pv, _ in dropped if pv.is_moving or floor - pv.highest_m <= limit]
     hits = []
-    for pv in _ball_candidates([pv for pv, _ in dropped], p, t, v_N, limit):
+    for pv in _ball_candidates(candidates, p, t, v_N, limit) if candidates else []:
         rel = p - (pv.center + t[:, None] * pv.velocity)  # offsets in the PV's frame
         near = _segment_distance(rel[:-1], rel[1:]) - pv.radius_m <= limit
         if np.any(near):

@@ -76,9 +76,11 @@ class Box:
     def canonical(self, name: str) -> CanonicalPV:
         """Lower to one inf-norm atom."""
         half = _positive("size_m", self.size_m) / 2.0
-        H = np.diag(1.0 / half) @ np.asarray(self.rotation).T
+        R = np.asarray(self.rotation)
+        H = np.diag(1.0 / half) @ R.T
+        top = float(np.asarray(self.center_m, float)[2] + np.abs(R[2]) @ half)
         return CanonicalPV(name, "box", self.center_m, (InfNormAtom(H),),
-                           radius_m=float(np.linalg.norm(half)))
+                           radius_m=float(np.linalg.norm(half)), top_m=top)
 
 
 @dataclass(frozen=True)
@@ -138,6 +140,7 @@ class Polytope:
     center_m: np.ndarray
     kind: str = "polytope"
     radius_m: float | None = None
+    top_m: float | None = None
 
     @classmethod
     def from_halfspaces(cls, A, b, center_m=None, rotation=None) -> Polytope:
@@ -209,7 +212,8 @@ class Polytope:
             raise ShapeError(f"vertices are nearly coplanar: the largest ball inside the hull "
                              f"has radius {inradius:.3g} m")
         poly = cls.from_halfspaces(A[first], b[first], center, rotation)
-        return cls(poly.A, poly.b, poly.center_m, kind, radius)
+        top = float(V[:, 2].max()) if rotation is None else None
+        return cls(poly.A, poly.b, poly.center_m, kind, radius, top)
 
     @classmethod
     def extruded(cls, footprint_xy_m, base_z_m: float, height_m: float) -> Polytope:
@@ -223,7 +227,8 @@ class Polytope:
     def canonical(self, name: str) -> CanonicalPV:
         """Lower to one halfspace block ``H (p - c) <= 1``."""
         H = self.A / (self.b - self.A @ self.center_m)[:, None]
-        pv = CanonicalPV(name, self.kind, self.center_m, (HalfspaceAtom(H),))
+        pv = CanonicalPV(name, self.kind, self.center_m, (HalfspaceAtom(H),),
+                         top_m=float("inf") if self.top_m is None else self.top_m)
         if self.radius_m is not None:
             return replace(pv, radius_m=self.radius_m)
         # half-diagonal of the bounding box from six support values

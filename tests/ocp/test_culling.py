@@ -141,3 +141,52 @@ def test_no_near_pv_is_missed_in_scenes_nobody_designed():
                 checked += 1
                 assert pv.name in hits, pv.name
     assert checked >= 40  # the scenes do come near PVs (53 of 1600 here)
+
+
+def _building(name, x, y, roof, width=2.0):
+    box = {"name": name, "kind": "box", "center_m": [x, y, roof / 2],
+           "size_m": [width, 40.0, roof]}
+    return box
+
+
+def test_buildings_below_the_floor_stay_out_and_the_plan_is_checked_against_them():
+    """Floor 60 m, clearance about 24 m: a 30 m roof is out, a 40 m roof in (issue 32)."""
+    sc = _scene([_building("low", 1500.0, 0.0, 30.0), _building("tall", 1800.0, 0.0, 40.0)],
+                initial_state={**BASE["initial_state"], "zc_m": 100.0},
+                bounds={"z_min_m": 60.0})
+    problem = avoidopt.compile(sc)
+    ceiling = 60.0 - problem.tightening.clearance_m
+    assert 30.0 < ceiling < 40.0
+    assert {pv.name for pv in problem.culling.kept} == {"dome", "tall"}
+    assert [pv.name for pv, _ in problem.culling.dropped] == ["low"]
+    sol = problem.solve()
+    assert sol.status == "optimal" and sol.x[:, 2].min() >= 60.0 - 1e-6
+    assert check_record(avoidopt.records.build_record(sol))["passed"]
+
+
+def test_no_floor_when_the_terminal_ray_may_descend():
+    sc = _scene([_building("low", 1500.0, 0.0, 30.0)],
+                initial_state={**BASE["initial_state"], "zc_m": 100.0},
+                bounds={"z_min_m": 60.0, "terminal_gamma_min_deg": -3.0})
+    assert "low" in {pv.name for pv in avoidopt.compile(sc).culling.kept}
+
+
+def test_a_plan_that_dips_toward_a_dropped_building_puts_it_back():
+    """The a-posteriori check: the vertical gap counts only below the plan's lowest node."""
+    from avoidopt.ocp.culling import near_misses
+    from avoidopt.shapes import Box
+
+    low = Box(np.array([1500.0, 0.0, 15.0]), np.array([2.0, 40.0, 30.0])).canonical("low")
+    x = np.zeros((51, 6))
+    x[:, 0] = np.linspace(0, 2600, 51)
+    x[:, 2] = 100.0
+    x[:, 5] = 130.0
+    t = np.linspace(0, 20, 51)
+    assert near_misses(((low, 70.0),), x, t, 24.0) == []
+    x[29, 2] = 50.0  # a node 20 m above the roof, at x = 1508 m
+    assert near_misses(((low, 70.0),), x, t, 24.0) == ["low"]
+    x[29, 2] = 100.0
+    x[:, 0] -= 2000.0  # the plan ends 900 m short of the building, level: clear
+    assert near_misses(((low, 70.0),), x, t, 24.0) == []
+    x[-1, 3] = -0.08  # its terminal ray descends through the building
+    assert near_misses(((low, 70.0),), x, t, 24.0) == ["low"]
