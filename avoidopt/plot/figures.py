@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from avoidopt.plot.surfaces import pv_surface
+from avoidopt.plot.surfaces import prism_outline, pv_surface
 
 RAY_SECONDS = 15.0
 """Length of the drawn terminal ray, in seconds of flight."""
@@ -67,10 +67,15 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
         if np.any(c < lo - 2 * (hi - lo)) or np.any(c > hi + 2 * (hi - lo)):
             continue  # far outside the view
         moving = bool(np.any(v)) and t_end_s is not None
-        X, Y, Z = pv_surface(pv, lo, hi, t_s)
-        ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.12 if moving else 0.25, linewidth=0,
-                        shade=True)
-        ax.text(*(c + t_s * v), pv["name"], fontsize=7, color="darkred")
+        outline = prism_outline(pv, t_s)
+        if outline is not None:  # a building: its footprint extruded, as it is
+            _draw_prism(ax, *outline, alpha=0.12 if moving else 0.25)
+        else:
+            X, Y, Z = pv_surface(pv, lo, hi, t_s)
+            ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.12 if moving else 0.25,
+                            linewidth=0, shade=True)
+        if len(pvs) <= 30:  # a city's names would hide it
+            ax.text(*(c + t_s * v), pv["name"], fontsize=7, color="darkred")
         if moving:
             track = c + np.outer(np.linspace(t_s, t_end_s, 20), v)
             ax.plot(*track.T, color="darkred", lw=1, ls=":")
@@ -80,6 +85,18 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
                 ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.35, linewidth=0, shade=True)
                 ax.text(*(c + tc * v), f"{pv['name']} at {tc:.1f} s", fontsize=7,
                         color="darkred")
+
+
+def _draw_prism(ax, xy: np.ndarray, base: float, roof: float, alpha: float) -> None:
+    """Walls and roof of a prism (footprint corners ``xy``, m)."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    nxt = np.roll(xy, -1, axis=0)
+    walls = [[(*a, base), (*b, base), (*b, roof), (*a, roof)] for a, b in zip(xy, nxt,
+                                                                             strict=True)]
+    top = [[(*p, roof) for p in xy]]
+    ax.add_collection3d(Poly3DCollection(walls + top, facecolor="tab:red", alpha=alpha,
+                                         edgecolor="darkred", linewidth=0.2))
 
 
 def _set_box(ax, lo: np.ndarray, hi: np.ndarray) -> None:

@@ -43,3 +43,35 @@ def pv_surface(pv: dict[str, Any], box_lo: np.ndarray, box_hi: np.ndarray, t_s: 
     r = np.minimum(r, r_box)
     pts = c + r[..., None] * d
     return pts[..., 0], pts[..., 1], pts[..., 2]
+
+
+def prism_outline(pv: dict[str, Any], t_s: float = 0.0
+                  ) -> tuple[np.ndarray, float, float] | None:
+    """``(footprint corners (n x 2), base z, roof z)`` of a recorded vertical prism, else None.
+
+    A prism is one halfspace atom whose rows are vertical walls or horizontal caps; the
+    footprint is the intersection of its walls, in order (drawn as it is, not as a blob).
+    """
+    atoms = pv.get("atoms", [])
+    if len(atoms) != 1 or atoms[0].get("norm") != "halfspace":
+        return None
+    H = np.asarray(atoms[0]["H"], float)
+    c = np.asarray(pv["center"], float) + t_s * np.asarray(pv.get("velocity", [0, 0, 0]), float)
+    walls = np.abs(H[:, 2]) <= 1e-12 * np.abs(H).max()
+    caps = np.linalg.norm(H[:, :2], axis=1) <= 1e-12 * np.abs(H).max()
+    if not np.all(walls | caps) or not caps.any() or walls.sum() < 3:
+        return None
+    up, down = H[caps & (H[:, 2] > 0), 2], H[caps & (H[:, 2] < 0), 2]
+    if not len(up) or not len(down):
+        return None
+    roof, base = c[2] + 1.0 / up.max(), c[2] + 1.0 / down.min()
+    # the wall lines n.(p - c) = 1 in angular order; corners where neighbours meet
+    W = H[walls, :2]
+    W = W[np.argsort(np.arctan2(W[:, 1], W[:, 0]))]
+    corners = []
+    for a, b in zip(W, np.roll(W, -1, axis=0), strict=True):
+        M = np.vstack([a, b])
+        if abs(np.linalg.det(M)) < 1e-15:
+            continue
+        corners.append(c[:2] + np.linalg.solve(M, np.ones(2)))
+    return np.array(corners), float(base), float(roof)
