@@ -56,6 +56,10 @@ def solve_summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, A
     }
 
 
+PV_ROWS = 12
+"""PVs listed by ``avoidopt solve``, closest first, when the scene has more."""
+
+
 def solve_table(record: dict[str, Any], paths: dict[str, Path]) -> Table:
     """The table ``avoidopt solve`` prints."""
     t = Table(title=f"avoidopt solve {record['scenario']['name']}", show_header=False)
@@ -71,13 +75,23 @@ def solve_table(record: dict[str, Any], paths: dict[str, Path]) -> Table:
               f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}"
               + (" (C library)" if record.get("backend") == "c" else ""))
     cl = record["certificate"]["clearance"]
-    for pv in record["prohibited_volumes"]:
+    pvs = record["prohibited_volumes"]
+    shown = pvs
+    if len(pvs) > PV_ROWS:  # a city: the closest PVs, then one line for the rest
+        shown = sorted(pvs, key=lambda pv: cl["pvs"][pv["name"]]["min_m"])[:PV_ROWS]
+    for pv in shown:
         deep = pv["penetration_m_lower_bound"]
         c = cl["pvs"][pv["name"]]
         t.add_row(f"{pv['name']}" + ("" if pv.get("in_model", True) else " (culled)"),
                   f"min gauge {pv['min_gauge']:.4f}, clearance "
                   f"{'' if c['exact'] else '>= '}{c['min_m']:.1f} m ({c['where']})" +
                   (f" (inside by at least {deep:.1f} m)" if deep > 0 else ""))
+    if len(shown) < len(pvs):
+        rest = [pv for pv in pvs if pv not in shown]
+        culled = sum(not pv.get("in_model", True) for pv in rest)
+        t.add_row(f"{len(rest)} more PVs ({culled} culled)",
+                  f"each at least {min(cl['pvs'][pv['name']]['min_m'] for pv in rest):.1f} m "
+                  "clear (result.json lists them)")
     t.add_row("clearance asked / achieved (m)",
               f"{cl['margin_m']:.1f} / {cl['achieved_m']:.1f}"
               + ("" if cl["passed"] else " - TOO CLOSE"))

@@ -35,6 +35,9 @@ def test_every_shipped_scenario_loads_and_its_reference_penetrates(path):
     if sc.simulation.pilot.kind == "pursuit":  # the threat comes later, once the pilot turns
         assert min(gauges) > 1.0
         return
+    if path.stem == "buea-campus":  # a pass over a real district: no threat (its buildings
+        assert min(gauges) > 1.0  # are all below the floor; a pass among them: issue 33)
+        return
     assert min(gauges) < 1.0, "the reference trajectory must enter a PV"
 
 
@@ -167,8 +170,9 @@ def test_readme_example_scenario_is_valid():
     block = text.split("```yaml\n", 1)[1].split("```", 1)[0]
     # the example's footprint file is the shipped one, so read it as if it sat in scenarios/
     sc = parse_scenario(block, "README.md", base_dir=ROOT / "scenarios")
-    assert len(sc.pvs) == 9 + 9  # its nine PVs and the nine buildings of city-block.geojson
-    assert "l-block" in {pv.name for pv in sc.pvs}
+    # its nine PVs and the 1,236 convex pieces of buea-campus.geojson's 961 buildings
+    assert len(sc.pvs) == 9 + 1236
+    assert {"Old Library/1", "Old Library/2", "buea-campus-754278641"} <= {pv.name for pv in sc.pvs}
     assert {pv.kind for pv in sc.pvs} >= {"hemisphere", "box", "cylinder", "finite_cylinder",
                                            "ball", "ellipsoid", "polytope", "prism"}
 
