@@ -10,7 +10,11 @@ solve. Two changes cannot be carried out, and are refused with a one-line
 * bounds on ``x``, ``u`` or ``u_f``: avoidopt sets them from the flight envelope at every
   solve (add a constraint instead);
 * a rebuild of an extended model (a culled PV comes within reach): the rebuilt model would
-  not have the extension (switch culling off, or extend the rebuilt ``problem.model``).
+  not have the extension (switch culling off, or extend the rebuilt ``problem.model``);
+* a PV parameter (``pv_center``, ``pv_velocity``, ``pv_G``, ``pv_H``, ``pv_lipschitz``,
+  ``pv_norm_floor``) written on the model, by hand or with ``ocp.set_pv``: Ipopt would
+  solve against that PV while the solution, its safety verdict and its record describe
+  the scene's (use :meth:`~avoidopt.problem.AvoidanceProblem.move_pv` or ``set_pv``).
 
 An extended problem has no soft fallback (the soft problem is a model of its own): when no
 safe plan is found, the hard solve's outcome is the answer.
@@ -39,9 +43,14 @@ class ModelWatch:
         self.signature = signature(model)
         self.extensions: tuple[str, ...] = ()
 
-    def sync(self, model: pyo.ConcreteModel, nlp: CompiledNLP, env: Envelope) -> CompiledNLP:
-        """The NLP to solve ``model`` with: ``nlp``, or a new one if the model was changed."""
+    def sync(self, model: pyo.ConcreteModel, nlp: CompiledNLP, env: Envelope,
+             pvs: tuple = ()) -> CompiledNLP:
+        """The NLP to solve ``model`` with: ``nlp``, or a new one if the model was changed.
+
+        ``pvs`` are the PVs the model holds (their parameters must be theirs).
+        """
         _check_bounds(model, env)
+        _check_pvs(model, pvs)
         now = signature(model)
         found = changes(self.signature, now)
         if not found:
@@ -61,6 +70,19 @@ class ModelWatch:
                 "needs a rebuilt model, which would not have the extension: set "
                 "culling.enabled: false in the scenario, or extend problem.model again "
                 "after this rebuild")
+
+
+def _check_pvs(model: pyo.ConcreteModel, pvs: tuple) -> None:
+    """Refuse PV parameters changed on the model: the verdict would describe other PVs."""
+    from avoidopt.ocp.model import changed_pv_parameters
+
+    bad = changed_pv_parameters(model, pvs)
+    if bad:
+        more = f" and {len(bad) - 1} more" if len(bad) > 1 else ""
+        raise ModelChangedError(
+            f"problem.model: {bad[0]}{more} was changed; the solution and its safety "
+            "verdict would describe the scene's PV, not the one Ipopt saw: move or replace "
+            "a PV with problem.move_pv(name, center_m=...) or problem.set_pv(pv)")
 
 
 def _check_bounds(model: pyo.ConcreteModel, env: Envelope) -> None:

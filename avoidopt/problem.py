@@ -37,6 +37,7 @@ from avoidopt.ocp.initial import apply_separating_duals, turn_trajectory
 from avoidopt.ocp.tightening import Tightening, tightening
 from avoidopt.records.guess import as_guess
 from avoidopt.scenario import Scenario, load_scenario, scenario_hash
+from avoidopt.shapes import CanonicalPV
 from avoidopt.soft import solve_soft
 from avoidopt.solution import Solution, SolveContext, assess
 from avoidopt.warmstart import (
@@ -200,6 +201,45 @@ class AvoidanceProblem:
                                                  if pv.name not in self.model_pv_names))
         self._set_condition()
 
+    def set_pv(self, pv: CanonicalPV) -> None:
+        """Replace the scene's PV of the same name (``pv`` as at scene time 0).
+
+        The model, the culling, the soft twin and the records follow: the next solve and
+        its verdict are against the new PV. A new shape whose polar map has a nonzero
+        where the model has none rebuilds the model.
+
+        Raises:
+            KeyError: For a name the scene does not have.
+        """
+        if pv.name not in {p.name for p in self.scene.pvs}:
+            raise KeyError(f"no PV named {pv.name!r} in the scene")
+        self.scene = replace(self.scene, pvs=tuple(pv if p.name == pv.name else p
+                                                   for p in self.scene.pvs))
+        self._moving = any(p.is_moving for p in self.scene.pvs)
+        if pv.name in self.model_pv_names:
+            placed = pv.at(self.t0_s)
+            pvs = tuple(placed if p.name == pv.name else p for p in self.data.pvs)
+            try:
+                ocp.set_pv(self.model, placed)
+                self.data = replace(self.data, pvs=pvs)
+            except ValueError:  # another zero pattern: another structure
+                self._build(pvs, f"PV {pv.name!r} changing shape")
+        self.set_state()  # bounds, culling and reference with the new scene
+        if self._soft is not None:
+            self._soft.set_pv(pv)
+
+    def move_pv(self, name: str, center_m: np.ndarray | None = None,
+                velocity_mps: np.ndarray | None = None) -> None:
+        """Move a PV: its centre (m) where it is now (at ``t0_s``) and its velocity (m/s)."""
+        by_name = {p.name: p for p in self.scene.pvs}
+        if name not in by_name:
+            raise KeyError(f"no PV named {name!r} in the scene")
+        pv = by_name[name]
+        v = pv.velocity if velocity_mps is None else np.asarray(velocity_mps, float)
+        now = pv.center + self.t0_s * pv.velocity if center_m is None else np.asarray(
+            center_m, float)
+        self.set_pv(replace(pv, center=now - self.t0_s * v, velocity=v))
+
     def initialise(self, init: Any = "reference") -> str:
         """Set the initial guess; returns the label of the guess used.
 
@@ -283,7 +323,8 @@ class AvoidanceProblem:
         """
         if self._exclusive or (self._hard is not None and self._hard._exclusive):
             return
-        if (nlp := self.watch.sync(self.model, self.nlp, self.envelope)) is not self.nlp:
+        if (nlp := self.watch.sync(self.model, self.nlp, self.envelope,
+                                   self.data.pvs)) is not self.nlp:
             self.nlp, self._library = nlp, None
 
     @contextlib.contextmanager

@@ -99,3 +99,54 @@ def test_an_episode_checks_the_model_once():
     episode = avoidopt.simulate(problem, settings)
     assert len(episode.cycles) >= 3
     assert len(calls) == 2  # the simulator's set-up, and on entering the episode
+
+
+# ---- PV parameters: the verdict is against the PVs Ipopt saw (issue 34, item 8) ----
+
+PV_PARAMETERS = [("pv_center", ("dome", "x"), 1200.0), ("pv_velocity", ("dome", "y"), 5.0),
+                 ("pv_G", ("dome", 0, "x"), 1 / 100.0), ("pv_H", ("dome", 0, 0, "x"), 1 / 100.0),
+                 ("pv_lipschitz", ("dome",), 1 / 100.0), ("pv_norm_floor", ("dome",), 1.0)]
+
+
+@pytest.mark.parametrize("name, idx, value", PV_PARAMETERS, ids=[p[0] for p in PV_PARAMETERS])
+def test_a_pv_parameter_written_on_the_model_is_refused(problem, name, idx, value):
+    getattr(problem.model, name)[idx] = value
+    with pytest.raises(ModelChangedError, match=rf"{name}\[.*move_pv"):
+        problem.solve()
+
+
+def test_ocp_set_pv_on_the_model_is_refused_too(problem):
+    from dataclasses import replace
+
+    from avoidopt import ocp
+
+    dome = problem.data.pvs[0]
+    ocp.set_pv(problem.model, replace(dome, center=np.array([1200.0, -400.0, 0.0])))
+    with pytest.raises(ModelChangedError, match="pv_center"):
+        problem.solve()
+
+
+def test_move_pv_moves_it_for_ipopt_the_verdict_and_the_record(problem):
+    from avoidopt.records import build_record
+
+    before = problem.solve()
+    problem.move_pv("dome", center_m=[1200.0, -400.0, 0.0])
+    sol = problem.solve()
+    assert sol.status == "optimal" and sol.safety.safe and not sol.safety.penetration_m
+    dome = sol.context.pvs[0]
+    assert np.allclose(dome.center, [1200.0, -400.0, 0.0])
+    assert float(np.min(dome.gauge(sol.x[:, :3]))) >= 1.0  # against the moved dome
+    assert not np.allclose(sol.x, before.x, atol=1.0)  # a new plan, not the old one
+    rec = build_record(sol)
+    assert rec["prohibited_volumes"][0]["center"] == [1200.0, -400.0, 0.0]
+    assert rec["certificate"]["passed"]
+    # the soft twin and a new shape follow
+    problem.soft_twin  # noqa: B018 -- built now, then reshaped with the hard problem
+    from avoidopt.shapes import Box
+
+    problem.set_pv(Box(np.array([1500.0, 150.0, 60.0]), np.array([40.0, 40.0, 120.0]),
+                       ).canonical("dome"))
+    assert problem.soft_twin.data.pvs[0].kind == "box" == problem.data.pvs[0].kind
+    assert problem.solve().status == "optimal"
+    with pytest.raises(KeyError, match="nosuch"):
+        problem.move_pv("nosuch", center_m=[0, 0, 0])

@@ -35,6 +35,7 @@ scaling and cost in :mod:`~avoidopt.ocp.cost`.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pyomo.environ as pyo
@@ -157,31 +158,60 @@ def add_variables(m: pyo.ConcreteModel, data: OCPData) -> None:
     m.u_f = pyo.Var(m.C, bounds=u_bounds)
 
 
-def set_pv(m: pyo.ConcreteModel, pv) -> None:
-    """Write a PV's centre, velocity and shape into the model's mutable parameters.
+def pv_values(m: pyo.ConcreteModel, pv) -> list[tuple[Any, tuple, float]]:
+    """``(parameter, index, value)`` of every model parameter that describes ``pv``.
 
-    The PV must have the same atom structure as the one the model was built with, and its
-    polar map ``G`` no nonzero where the built one had an exact zero (the model has no
-    term there: translating a PV keeps ``G``; rotating one may not).
+    Its centre, velocity, polar map ``G`` (the entries the model has), atom rows ``H``,
+    Lipschitz constant and norm floor: what :func:`set_pv` writes, and what a solve's
+    record says the PV was.
 
     Raises:
-        ValueError: For a ``G`` with a nonzero the model left out.
+        ValueError: For a ``G`` with a nonzero where the model was built with an exact zero.
     """
     G = layout(pv).G
     built = m.polar_pattern[pv.name]
     if G.shape != built.shape or np.any((G != 0.0) & ~built):
         raise ValueError(f"PV {pv.name!r}: its polar map has nonzero entries where the model "
                          "was built with exact zeros; build a new model for this shape")
+    j = pv.name
+    out: list[tuple[Any, tuple, float]] = []
     for n, d in enumerate(AXES):
-        m.pv_center[pv.name, d] = float(pv.center[n])
-        m.pv_velocity[pv.name, d] = float(pv.velocity[n])
-        for a in np.flatnonzero(built[n]).tolist():
-            m.pv_G[pv.name, a, d] = float(G[n, a])
+        out.append((m.pv_center, (j, d), float(pv.center[n])))
+        out.append((m.pv_velocity, (j, d), float(pv.velocity[n])))
+        out += [(m.pv_G, (j, a, d), float(G[n, a])) for a in np.flatnonzero(built[n]).tolist()]
         for k, atom in enumerate(pv.atoms):
-            for r in range(atom.H.shape[0]):
-                m.pv_H[pv.name, k, r, d] = float(atom.H[r, n])
-    m.pv_lipschitz[pv.name] = float(pv.lipschitz)
-    m.pv_norm_floor[pv.name] = norm_floor(pv)
+            out += [(m.pv_H, (j, k, r, d), float(atom.H[r, n])) for r in range(atom.H.shape[0])]
+    out.append((m.pv_lipschitz, (j,), float(pv.lipschitz)))
+    out.append((m.pv_norm_floor, (j,), norm_floor(pv)))
+    return out
+
+
+def set_pv(m: pyo.ConcreteModel, pv) -> None:
+    """Write a PV's centre, velocity and shape into the model's mutable parameters.
+
+    The PV must have the same atom structure as the one the model was built with, and its
+    polar map ``G`` no nonzero where the built one had an exact zero (the model has no
+    term there: translating a PV keeps ``G``; rotating one may not). On a compiled
+    problem use :meth:`avoidopt.AvoidanceProblem.set_pv`, which keeps the scene, the
+    culling and the record in step.
+
+    Raises:
+        ValueError: For a ``G`` with a nonzero the model left out.
+    """
+    for param, idx, value in pv_values(m, pv):
+        param[idx] = value
+
+
+def changed_pv_parameters(m: pyo.ConcreteModel, pvs) -> list[str]:
+    """Model parameters of ``pvs`` whose values are not the PVs' (changed by hand)."""
+    bad = []
+    for pv in pvs:
+        for param, idx, value in pv_values(m, pv):
+            held = param[idx].value
+            if held != value:
+                bad.append(f"{param.name}[{', '.join(map(repr, idx))}] = {held!r} "
+                           f"(PV {pv.name!r} has {value!r})")
+    return bad
 
 
 def set_initial_condition(m: pyo.ConcreteModel, data: OCPData, x0: np.ndarray,
