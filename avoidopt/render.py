@@ -220,10 +220,22 @@ def _verify_result_rows(row, cert: dict[str, Any]) -> None:
         for name, v in bn["pvs"].items():
             row(f"between nodes {name}" + ("" if bn["enforced"] else " (not enforced)"),
                 f"min gauge {v['min_gauge']:.6f}", v["passed"])
-    for name, v in cert.get("limits", {}).items():
+    lim = cert.get("limits", {})
+    if "reason" in lim:
+        row("limits", lim["reason"], lim["passed"])
+    for name, v in lim.items():
         if isinstance(v, dict):
             row(name.replace("_", " "), f"max violation {v['max_violation']:.2e} "
                 f"{v['where']}", v["passed"])
+    rc = cert.get("record")
+    if rc is not None:
+        row("one PV per name, terminal input = last input", ", ".join(
+            [f"duplicate {', '.join(map(str, rc['duplicate_pv_names']))}"] * bool(
+                rc["duplicate_pv_names"]) + ["terminal input differs"] * (
+                not rc["terminal_input_is_last_input"])), rc["passed"])
+    if "margin" in cert:
+        row("clearance asked for", f"margin_m {cert['margin']['margin_m']!r}",
+            cert["margin"]["passed"])
 
 
 def verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
@@ -236,10 +248,23 @@ def verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
         t.add_row(check, figure, "pass" if passed else "FAIL")
 
     if episode:
+        if cert.get("duplicate_pv_names"):
+            row("one PV per name", ", ".join(map(str, cert["duplicate_pv_names"])), False)
         for name, v in cert["flown"].items():
             row(f"flown {name}", f"min gauge {v['min_gauge']:.6f}", v["passed"])
-        for name, v in cert.get("clearance", {}).items():
-            row(f"flown {name} (scenario)", f"distance >= {v['min_m']:.2f} m", v["passed"])
+        tm, dy = cert["timing"], cert["dynamics"]
+        row("samples from 0 s to the end, no gaps", f"{tm['samples']} samples, largest gap "
+            f"{tm['largest_gap_s']:.3f} s (step {tm['sample_s']:g} s)", tm["passed"])
+        row("samples follow the dynamics", f"{dy['max_mismatch_m']:.4f} m at {dy['where']}",
+            dy["passed"])
+        if "start" in cert:
+            row("start as in the scenario", f"{cert['start']['max_difference']:.2e}",
+                cert["start"]["passed"])
+        cl = cert["clearance"]
+        asked = "none given" if cl["margin_m"] is None else f"{cl['margin_m']:.2f} m"
+        for name, v in cl["pvs"].items():
+            row(f"clearance {name}", f"{'' if v['exact'] else '>= '}{v['min_m']:.2f} m at "
+                f"t = {v['t_s']:.2f} s (asked {asked})", v["passed"])
     else:
         _verify_result_rows(row, cert)
     t.add_row("all", "", "PASSED" if cert["passed"] else "FAILED")

@@ -263,6 +263,10 @@ class HemisphereSpec(_PVBase):
         return NormBall(np.array(self.center_m), np.full(3, self.radius_m), 2.0, kind="hemisphere")
 
 
+P_MAX = 64.0
+"""Largest finite norm order of a ball: |d / r|^p overflows a double for p much larger."""
+
+
 class BallSpec(_PVBase, _Rotated):
     """A p-norm ball ``||diag(1/radii) R^T (p - c)||_p <= 1`` (p = 1, 2, inf or any p > 1)."""
 
@@ -283,6 +287,9 @@ class BallSpec(_PVBase, _Rotated):
             raise ValueError("give exactly one of radius_m and radii_m")
         if self.p != "inf" and self.p < 1:
             raise ValueError("p must be >= 1 or 'inf'")
+        if self.p != "inf" and self.p > P_MAX:
+            raise ValueError(f"p above {P_MAX:g} is refused (its gauges overflow far from the "
+                             f"ball): use p: inf, a box, within 2 % of p = {P_MAX:g}")
         return self
 
     def shape(self) -> NormBall:

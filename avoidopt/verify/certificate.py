@@ -31,6 +31,7 @@ import numpy as np
 from avoidopt.verify import regions as rg
 from avoidopt.verify.continuous import Flown, aircraft_of, between_nodes, fly
 from avoidopt.verify.distance import distances
+from avoidopt.verify.envelope import scenario_limits
 from avoidopt.verify.eom import PointMass
 from avoidopt.verify.gauge import GAUGE_TOL, pv_gauge, ray_min_gauge
 from avoidopt.verify.limits import check_limits
@@ -143,14 +144,38 @@ def steady(record: dict[str, Any], aircraft: dict[str, Any]) -> dict[str, Any]:
             "passed": bool(np.all(np.abs(rates) <= STEADY_TOL))}
 
 
+def _record_checks(record: dict[str, Any]) -> dict[str, Any]:
+    """What a record must be to be checked at all: one entry per PV name, one input per node.
+
+    Results are kept by PV name: a second PV of the same name would hide the first.
+    """
+    names = [pv.get("name") for pv in record["prohibited_volumes"]]
+    seen: set = set()
+    dup = sorted({n for n in names if n in seen or seen.add(n)}, key=str)
+    tr = record["trajectory"]
+    n = len(tr["t"])
+    ragged = [k for k, v in tr.items() if isinstance(v, list) and len(v) != n]
+    u_f = np.asarray(record.get("terminal_input", []), float).ravel()
+    last = np.array([tr[k][-1] for k in ("alpha", "mu", "throttle")], float)
+    # the steady-flight check uses terminal_input: it must be the input of the last node
+    u_f_ok = u_f.shape == (3,) and bool(np.all(np.abs(u_f - last)
+                                               <= 1e-9 * np.maximum(1.0, np.abs(last))))
+    return {"duplicate_pv_names": dup, "ragged_columns": ragged,
+            "terminal_input_is_last_input": u_f_ok,
+            "passed": not dup and not ragged and u_f_ok}
+
+
 def _scenario_checks(record: dict[str, Any], sc: Any, regions: list[rg.Region]) -> dict:
     names = {pv["name"] for pv in record["prohibited_volumes"]}
     missing = [r.name for r in regions if r.name not in names]
     x0 = sc.initial_state.as_array()
     x_rec = np.array([record["trajectory"][k][0] for k in ("xc", "yc", "zc", "gamma", "chi",
                                                          "V")])
-    first = float(record.get("t0_s", 0.0)) == 0.0
-    x0_ok = (not first) or bool(np.all(np.abs(x_rec - x0) <= 1e-6 * np.maximum(1, np.abs(x0))))
+    # the scenario says where a plan starts: at its own start, at time 0 (a later cycle's
+    # plan starts where the episode had flown, which the scenario cannot tell)
+    t0 = record.get("t0_s", 0.0)
+    first = isinstance(t0, int | float) and float(t0) == 0.0
+    x0_ok = first and bool(np.all(np.abs(x_rec - x0) <= 1e-6 * np.maximum(1, np.abs(x0))))
     h = record["horizon"]
     t = np.asarray(record["trajectory"]["t"], float)
     dt = sc.horizon.dt_s
@@ -182,8 +207,14 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         t0 = float(record.get("t0_s", 0.0))
         regions = [rg.from_record(pv, t0) for pv in record["prohibited_volumes"]]
         aircraft = aircraft_of(record)
-        margin = float(safety.get("margin_m") or 0.0)
+        asked = safety.get("margin_m")
+        margin = float(asked) if isinstance(asked, int | float) else float("nan")
         cert = check_record(record, tol)
+        # a clearance asked for is part of the claim: missing or negative, nothing is shown
+        cert["margin"] = {"margin_m": asked, "passed": bool(np.isfinite(margin)
+                                                            and margin >= 0.0)}
+        margin = max(margin, 0.0) if np.isfinite(margin) else 0.0
+    cert["record"] = _record_checks(record)
     flown = fly(record, aircraft)
     cert["clearance"] = clearance(regions, record, flown, margin)
     cert["steady"] = steady(record, aircraft)
@@ -194,10 +225,19 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
     if scenario is None:
         cert["between_nodes"] = between_nodes(record, tol, flown)
         cert["between_nodes"]["enforced"] = chords
-    if "limits" in record:
+    if scenario is not None:  # the scenario's own limits, computed here: not the record's
+        try:
+            cert["limits"] = check_limits(record, aircraft, scenario_limits(sc))
+        except ValueError as exc:
+            cert["limits"] = {"passed": False, "reason": str(exc)}
+    elif "limits" in record:
         cert["limits"] = check_limits(record, aircraft)
+    else:  # the bounds, rates and start a plan was held to are part of what it claims
+        cert["limits"] = {"passed": False, "reason": "the record has no limits"}
     parts = [cert.get("passed", True), cert["clearance"]["passed"], cert["steady"]["passed"],
-             cert["defect"]["passed"]]
+             cert["defect"]["passed"], cert["record"]["passed"]]
+    if "margin" in cert:
+        parts.append(cert["margin"]["passed"])
     if "between_nodes" in cert:
         parts.append(cert["between_nodes"]["passed"])
     if "limits" in cert:
@@ -221,14 +261,69 @@ def flown_clearance_m(record: dict[str, Any]) -> float | None:
     return min(out, default=None)
 
 
+EPISODE_DEFECT_TOL_M = 0.05
+"""Allowed distance (m) between a sample and the verifier's own flight to its time from the
+sample before under that sample's recorded input, beyond the wind's drift over the gap.
+(Under perfect tracking a plan's nodes restart the flight: 0.009 m at most on the
+shipped episodes, their own integrator defect.)"""
+SAMPLE_GAP_TOL = 1e-6
+"""Relative excess over the sampling step allowed between consecutive samples."""
+
+
+def _episode_settings(record: dict[str, Any], sc: Any) -> tuple[dict[str, Any], float | None,
+                                                                 dict[str, Any]]:
+    """``(simulation settings, margin (m) or None, aircraft)``: the scenario's, else ours."""
+    if sc is not None:
+        aircraft = sc.aircraft_data.model_dump(mode="json")
+        asked = (float(sc.safety.margin_m) if sc.safety.margin_m is not None
+                 else 0.5 * float(aircraft["wing_span_m"]))
+        sim = sc.simulation.model_dump(mode="json")
+    else:
+        aircraft = aircraft_of(record)
+        asked = (record.get("safety") or {}).get("margin_m")
+        sim = record.get("simulation") or {}
+    if not isinstance(asked, int | float) or not asked >= 0:
+        return sim, None, aircraft
+    # the wingtips: a larger margin_m is the planner's allowance (for tracking error, say)
+    return sim, min(float(asked), 0.5 * float(aircraft["wing_span_m"])), aircraft
+
+
+def _episode_timing(t: np.ndarray, sim: dict[str, Any]) -> dict[str, Any]:
+    """Samples from 0 to the episode's end, increasing, never farther apart than the step."""
+    step = float(sim.get("sample_s", 0.0) or 0.0)
+    end = float(sim.get("duration_s", 0.0) or 0.0)
+    gaps = np.diff(t)
+    gap = float(gaps.max(initial=0.0))
+    ok = (len(t) >= 2 and step > 0 and abs(float(t[0])) <= 1e-9 and bool(np.all(gaps > 0))
+          and gap <= step * (1 + SAMPLE_GAP_TOL) + 1e-9 and float(t[-1]) >= end - 1e-6)
+    return {"samples": len(t), "first_s": float(t[0]) if len(t) else None,
+            "last_s": float(t[-1]) if len(t) else None, "largest_gap_s": gap,
+            "sample_s": step, "duration_s": end, "passed": bool(ok)}
+
+
 def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None = None
                   ) -> dict[str, Any]:
-    """The flown samples of an ``episode.json`` against every recorded PV.
+    """An ``episode.json``: its flown samples and the path between them.
 
-    Moving PVs are placed where they are at each sample's time. With ``scenario`` the
-    samples are also checked against the scenario's own PVs (``clearance``: a lower bound
-    on the distance of the samples, m; below zero, inside).
+    * ``flown``: the gauge of every recorded PV at every sample (moving PVs where they are);
+    * ``timing``: samples from 0 to the episode's end, never farther apart than the
+      sampling step (the scenario's with ``scenario``);
+    * ``dynamics``: each sample is where the verifier's own equations of motion take the
+      sample before under its recorded input, to :data:`EPISODE_DEFECT_TOL_M` plus the
+      wind's drift;
+    * ``clearance``: the exact distance (m, cvxpy) from every PV (the scenario's with
+      ``scenario``, else the record's) to the chords between samples, less how far the
+      integrated path strays from them and the dynamics mismatch, against the clearance
+      the aircraft needs: half its wing span, or ``safety.margin_m`` if smaller (the
+      scenario's, else the record's; a larger margin is the planner's allowance);
+    * ``start`` (with ``scenario``): the first sample is the scenario's initial state.
     """
+    sc = None
+    if scenario is not None:
+        regions, sc = rg.from_scenario(scenario)
+    else:
+        regions = [rg.from_record(pv) for pv in record["prohibited_volumes"]]
+    sim, margin, aircraft = _episode_settings(record, sc)
     f = record["flown"]
     t = np.asarray(f["t"], float)
     p = np.column_stack([f["xc"], f["yc"], f["zc"]])
@@ -238,19 +333,56 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
         k = int(np.argmin(g))
         pvs[pv["name"]] = {"min_gauge": float(g[k]), "t_s": float(t[k]),
                            "passed": bool(g[k] >= 1.0 - tol)}
-    out = {"tolerance": tol, "samples": len(t), "flown": pvs}
-    passed = all(v["passed"] for v in pvs.values())
-    if scenario is not None:
-        regions, _ = rg.from_scenario(scenario)
-        cl = {}
-        for region in regions:
-            e = region.excess(region.offsets(p, t))
-            k = int(np.argmin(e))
-            cl[region.name] = {"min_m": float(e[k]), "t_s": float(t[k]),
-                               "passed": bool(e[k] >= -CLEARANCE_TOL_M)}
+    names = [pv["name"] for pv in record["prohibited_volumes"]]
+    dup = sorted({n for n in names if names.count(n) > 1}, key=str)
+    out: dict[str, Any] = {"tolerance": tol, "samples": len(t), "flown": pvs,
+                           "duplicate_pv_names": dup}
+    out["timing"] = _episode_timing(t, sim)
+    keys = ("t", "xc", "yc", "zc", "gamma", "chi", "V", "alpha", "mu", "throttle")
+    flown = fly({"trajectory": {k: f[k] for k in keys}}, aircraft)
+    wind = float(np.linalg.norm((sim.get("tracking") or {}).get("wind_mps", [0, 0, 0])))
+    allowed = EPISODE_DEFECT_TOL_M + wind * np.diff(t)
+    k = int(np.argmax(flown.defect_m - allowed)) if len(t) > 1 else 0
+    out["dynamics"] = {"max_mismatch_m": float(flown.defect_m.max(initial=0.0)),
+                       "where": f"sample {k}, t = {t[k]:.2f} s" if len(t) > 1 else "",
+                       "tolerance_m": EPISODE_DEFECT_TOL_M, "wind_mps": wind,
+                       "passed": bool(np.all(flown.defect_m <= allowed))}
+    out["clearance"] = _episode_clearance(regions, p, t, flown, margin)
+    if sc is not None:
+        x0 = sc.initial_state.as_array()
+        x_f = np.array([f[s][0] for s in ("xc", "yc", "zc", "gamma", "chi", "V")], float)
+        out["start"] = {"max_difference": float(np.max(np.abs(x_f - x0))),
+                        "passed": bool(np.all(np.abs(x_f - x0)
+                                              <= 1e-6 * np.maximum(1.0, np.abs(x0))))}
         missing = [r.name for r in regions if r.name not in pvs]
-        out["clearance"] = cl
         out["missing_from_record"] = missing
-        passed = passed and all(v["passed"] for v in cl.values()) and not missing
-    out["passed"] = bool(passed)
+    parts = [all(v["passed"] for v in pvs.values()), not dup, out["timing"]["passed"],
+             out["dynamics"]["passed"], out["clearance"]["passed"]]
+    if sc is not None:
+        parts += [out["start"]["passed"], not out["missing_from_record"]]
+    out["passed"] = bool(all(parts))
     return out
+
+
+def _episode_clearance(regions: list[rg.Region], p: np.ndarray, t: np.ndarray, flown: Flown,
+                       margin: float | None, tol_m: float = CLEARANCE_TOL_M) -> dict[str, Any]:
+    """Distances (m) from every region to the flown path (its chords, less the strays)."""
+    stray = flown.deviation_m + flown.defect_m
+    out = {}
+    for region in regions:
+        rel = region.offsets(p, t)
+        a, e = rel[:-1], rel[1:] - rel[:-1]
+        bound = _segment_lower_bound(region, a, a + e)
+        exact = float(bound.min()) <= (margin or 0.0) + EXACT_WITHIN_M
+        seg = bound
+        if exact:
+            d = distances(region, a, e)
+            exact = d.solved
+            seg = d.distance_m if d.solved else bound
+        path = seg - stray
+        k = int(np.argmin(path))
+        out[region.name] = {"min_m": float(path[k]), "t_s": float(t[k]), "exact": bool(exact),
+                            "passed": margin is not None and bool(path[k] >= margin - tol_m)}
+    achieved = min((v["min_m"] for v in out.values()), default=float("inf"))
+    return {"margin_m": margin, "tolerance_m": tol_m, "achieved_m": achieved, "pvs": out,
+            "passed": margin is not None and all(v["passed"] for v in out.values())}

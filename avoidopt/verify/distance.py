@@ -64,6 +64,44 @@ def _program(region: Region, n: int, half_line: bool) -> _Program:
     return _PROGRAMS[key]
 
 
+INSIDE_CHECK_M = 1e-6
+"""Segments whose conic distance is this small (m) are searched for their depth inside."""
+
+
+def _deepest(region: Region, a: np.ndarray, e: np.ndarray, lam: np.ndarray,
+             half_line: bool, iterations: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Largest depth bound along each segment ``a + s e`` (m; <= 0: not inside) and its s.
+
+    The search runs over s in [0, 1] (a segment) or [0, s_q + 2 R / |e|] (a half-line:
+    past the conic solver's closest point s_q, the region's span R ends the inside part).
+    """
+    hi = np.ones(len(a))
+    if half_line:
+        span = (2.0 * region.radius_m if np.isfinite(region.radius_m) else 1e7)
+        hi = lam + span / np.maximum(np.linalg.norm(e, axis=1), 1e-12)
+    lo = np.zeros(len(a))
+
+    def f(s: np.ndarray) -> np.ndarray:
+        return region.depth_bound(a + s[:, None] * e)
+
+    phi = (np.sqrt(5.0) - 1.0) / 2.0
+    x1, x2 = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    f1, f2 = f(x1), f(x2)
+    for _ in range(iterations):
+        right = f1 < f2
+        lo = np.where(right, x1, lo)
+        hi = np.where(right, hi, x2)
+        x1n = np.where(right, x2, hi - phi * (hi - lo))
+        x2n = np.where(right, lo + phi * (hi - lo), x1)
+        fn = f(np.where(right, x2n, x1n))
+        f1, f2 = np.where(right, f2, fn), np.where(right, fn, f1)
+        x1, x2 = x1n, x2n
+    cand = np.stack([x1, x2, lam, np.zeros(len(a))])
+    vals = np.stack([f1, f2, f(lam), f(np.zeros(len(a)))])
+    k = np.argmax(vals, axis=0)
+    return vals[k, np.arange(len(a))], cand[k, np.arange(len(a))]
+
+
 @dataclass(frozen=True)
 class Distances:
     """Per segment: the distance (m, negative: depth inside) and where it is attained.
@@ -88,7 +126,10 @@ def distances(region: Region, a: np.ndarray, e: np.ndarray, half_line: bool = Fa
     a = np.atleast_2d(np.asarray(a, float))
     e = np.atleast_2d(np.asarray(e, float))
     n = len(a)
-    prog = _program(region, n, half_line)
+    try:
+        prog = _program(region, n, half_line)
+    except (ZeroDivisionError, OverflowError, ValueError):  # see below
+        return Distances(np.full(n, np.nan), np.zeros(n), False)
     prog.a.value, prog.e.value = a, e
     for (P, B), (kind, q, M) in zip(prog.mats, region.parts, strict=True):
         if kind == "norm":
@@ -99,25 +140,24 @@ def distances(region: Region, a: np.ndarray, e: np.ndarray, half_line: bool = Fa
     try:
         prog.problem.solve(solver=cp.CLARABEL)
         solved = prog.problem.status == cp.OPTIMAL
-    except cp.error.SolverError:
+    except (cp.error.SolverError, ZeroDivisionError, OverflowError, ValueError):
+        # (a p-norm of very large order breaks cvxpy's power-cone expansion): the caller
+        # falls back to a sound lower bound and says the distance is not exact
         solved = False
     if not solved:
         return Distances(np.full(n, np.nan), np.zeros(n), False)
     lam = np.clip(np.asarray(prog.lam.value, float), 0.0, None if half_line else 1.0)
     q = a + lam[:, None] * e
     dist = np.linalg.norm(np.asarray(prog.d.value) - q, axis=1)
-    # inside: the distance says nothing of depth. The deepest of 257 points along each
-    # segment (its first 10 km, for a half-line), by the constraint excess, bounds it
-    span = np.ones(n)
-    if half_line:
-        span = np.minimum(1.0, 1e4 / np.maximum(np.linalg.norm(e, axis=1), 1e-12))
-    s = np.linspace(0.0, 1.0, 257)[None, :] * span[:, None]  # (n, 257)
-    depth = region.excess(a[:, None, :] + s[..., None] * e[:, None, :])
-    j = np.argmin(depth, axis=1)
-    deepest = depth[np.arange(n), j]
-    inside = (deepest <= 0.0) | (region.excess(q) <= 0.0)
-    dist = np.where(inside, np.minimum(deepest, 0.0), dist)
-    lam = np.where(inside & (deepest <= 0.0), s[np.arange(n), j], lam)
+    # touching or inside: the distance says nothing of depth. The deepest point along the
+    # segment (its part inside, for a half-line) by an upper bound on the depth, concave on
+    # the region and unimodal along a line (golden-section search)
+    touch = dist <= INSIDE_CHECK_M
+    if touch.any():
+        deep, at = _deepest(region, a[touch], e[touch], lam[touch], half_line)
+        inside = deep > 0.0
+        dist[touch] = np.where(inside, -deep, dist[touch])
+        lam[touch] = np.where(inside, at, lam[touch])
     # to the micrometre: the conic solver's last digits differ between the first solve of
     # a compiled program and later ones, and a record must not
     return Distances(np.round(dist, 6), np.round(lam, 9), True)

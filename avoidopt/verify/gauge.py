@@ -35,13 +35,19 @@ def pv_gauge(pv: dict[str, Any], p: np.ndarray, t_s: np.ndarray | float = 0.0) -
     return np.max([atom_gauge(a["norm"], np.asarray(a["H"]), d) for a in pv["atoms"]], axis=0)
 
 
+RAY_HORIZON_MAX_S = 1e12
+"""Farthest the ray is followed (s): beyond it a gauge still falling is taken as it is there."""
+
+
 def ray_min_gauge(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t0_s: float = 0.0,
                   horizon_s: float = 3600.0) -> float:
-    """Smallest gauge along ``p + s v`` relative to the (possibly moving) PV, s in [0, horizon].
+    """Smallest gauge along the whole ray ``p + s v`` (s >= 0) relative to the (moving) PV.
 
     The gauge along a ray is convex in ``s`` for a fixed PV and for a PV moving at constant
     velocity (the relative offset is affine in ``s``): a geometric grid brackets the
-    minimum and a bounded scalar search refines it.
+    minimum and a bounded scalar search refines it. While the smallest grid value is the
+    last, the minimum lies farther: the grid is stretched a thousandfold (up to
+    :data:`RAY_HORIZON_MAX_S`), so a PV far down the ray is not missed.
     """
     c = np.asarray(pv["center"], float) + t0_s * np.asarray(pv.get("velocity", [0, 0, 0]), float)
     w = np.asarray(v, float) - np.asarray(pv.get("velocity", [0, 0, 0]), float)
@@ -50,9 +56,13 @@ def ray_min_gauge(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t0_s: float 
     def phi(s: float) -> float:
         return float(pv_gauge(fixed, np.asarray(p, float) + s * w))
 
-    grid = np.concatenate([[0.0], np.geomspace(1e-6 * horizon_s, horizon_s, 400)])
-    vals = pv_gauge(fixed, np.asarray(p, float) + grid[:, None] * w)
-    k = int(np.argmin(vals))
+    while True:
+        grid = np.concatenate([[0.0], np.geomspace(1e-6 * horizon_s, horizon_s, 400)])
+        vals = pv_gauge(fixed, np.asarray(p, float) + grid[:, None] * w)
+        k = int(np.argmin(vals))
+        if k < len(grid) - 1 or horizon_s >= RAY_HORIZON_MAX_S:
+            break
+        horizon_s *= 1e3
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
     res = minimize_scalar(phi, bounds=(lo, hi), method="bounded",
                           options={"xatol": 1e-12 * max(hi, 1.0)})

@@ -24,15 +24,19 @@ def _arr(rows: list, fill: float) -> np.ndarray:
     return np.array([[fill if v is None else v for v in r] for r in rows], float)
 
 
-def check_limits(record: dict[str, Any], aircraft: dict[str, Any] | None = None
-                 ) -> dict[str, Any]:
+def check_limits(record: dict[str, Any], aircraft: dict[str, Any] | None = None,
+                 limits: dict[str, Any] | None = None) -> dict[str, Any]:
     """Initial state, discrete dynamics, bounds and rates of a record.
+
+    ``limits`` (the record's own ``limits`` when omitted) are the start, bounds and rates
+    to hold the plan to: with a scenario, those :func:`avoidopt.verify.envelope.
+    scenario_limits` computes from it.
 
     Returns:
         ``{"initial_state", "dynamics", "bounds", "rates": {"max_violation", "where",
         "passed"}, "passed"}``; violations are in the quantities' SI units.
     """
-    lim = record["limits"]
+    lim = record["limits"] if limits is None else limits
     tr = record["trajectory"]
     x = np.column_stack([tr[k] for k in STATES])
     u = np.column_stack([tr[k] for k in INPUTS])  # last row is u_f

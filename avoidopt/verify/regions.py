@@ -74,6 +74,67 @@ class Region:
                 out.append((d @ a.T - b).max(axis=-1))
         return np.max(out, axis=0)
 
+    def depth_bound(self, d: np.ndarray) -> np.ndarray:
+        """An upper bound (m) on the depth of inside offsets ``d`` (n, 3), exact for a polytope.
+
+        At least the distance from each offset to the region's boundary. The complement
+        of an intersection is the union of the parts' complements, so the depth is the
+        smallest part depth: a halfspace block's is its smallest row slack (unit rows); a
+        norm part's is at most the exit distance along any direction (the smallest of
+        :data:`DIRECTIONS` and the part's gradient). Outside points give 0 or less.
+        Concave on the region (each exit distance is).
+        """
+        d = np.atleast_2d(np.asarray(d, float))
+        out = []
+        for kind, a, b in self.parts:
+            if kind == "half":
+                out.append((b - d @ a.T).min(axis=-1))
+                continue
+            q, M = float(a), b
+            inside = np.linalg.norm(d @ M.T, ord=q, axis=-1) <= 1.0
+            best = np.zeros(len(d))
+            if inside.any():
+                di = d[inside]
+                grad = (di @ M.T) @ M  # the 2-norm's gradient direction (any q: a direction)
+                gn = np.linalg.norm(grad, axis=1, keepdims=True)
+                gdir = np.where(gn > 0, grad / np.where(gn > 0, gn, 1.0), DIRECTIONS[0])
+                exits = _norm_exit(q, M, di, DIRECTIONS)
+                own = np.array([_norm_exit(q, M, di[k:k + 1], gdir[k:k + 1])[0, 0]
+                                for k in range(len(di))])
+                best[inside] = np.minimum(exits.min(axis=1), own)
+            out.append(np.where(inside, best, -self.excess(d)))
+        return np.min(out, axis=0)
+
+
+_CUBE = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+                  if (i, j, k) != (0, 0, 0)], float)
+DIRECTIONS = _CUBE / np.linalg.norm(_CUBE, axis=1)[:, None]
+"""26 unit directions (to a cube's faces, edges and corners) along which exits are found."""
+EXIT_MAX_M = 1e7
+"""An exit farther than this (m) along a direction (an unbounded region) gives no bound."""
+
+
+def _norm_exit(q: float, M: np.ndarray, d: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Distance (m) from inside offsets ``d`` (n, 3) along unit ``u`` (k, 3) to the boundary.
+
+    The part is ``||M d||_q <= 1``.
+    ``||M (d + t u)||_q`` is convex in t and below 1 at t = 0, so the exit is its one root
+    beyond 0 (bisection to 1e-9 of the bracket); inf where it lies beyond
+    :data:`EXIT_MAX_M`.
+    """
+    def g(t: np.ndarray) -> np.ndarray:
+        x = d[:, None, :] + t[..., None] * u[None, :, :]
+        return np.linalg.norm(x @ M.T, ord=q, axis=-1)
+
+    lo = np.zeros((len(d), len(u)))
+    hi = np.full_like(lo, EXIT_MAX_M)
+    far = g(hi) <= 1.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        out = g(mid) > 1.0
+        hi, lo = np.where(out, mid, hi), np.where(out, lo, mid)
+    return np.where(far, np.inf, hi)
+
 
 def _unit_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = np.linalg.norm(A, axis=1)
