@@ -98,6 +98,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "trigger_time_s": episode.trigger_time_s,
         "triggers": episode.triggers,
         "flown": flown,
+        "safety": {"margin_m": problem.scene.margin_m},
         "min_gauge": None if smallest is None else {"pv": smallest[0], **smallest[1]},
         "min_gauge_per_pv": gauges,
         "safe": all(g["min_gauge"] >= 1.0 - 1e-6 for g in gauges.values()),

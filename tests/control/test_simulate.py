@@ -48,10 +48,13 @@ def _check_flown_outside(ep, tol=1e-6):
 
 
 def test_trap_with_shift_flies_outside_every_pv(tmp_path):
+    from avoidopt.verify import check_episode
+
     scenario = _scenario_file(tmp_path, "four-cylinders-trap", duration_s=24.0)
     res, ep = _simulate(tmp_path, scenario, "--init", "shift")
     assert res.exit_code == 0
     t, p = _check_flown_outside(ep)
+    assert check_episode(ep)["passed"] and check_episode(ep, scenario=str(scenario))["passed"]
     assert t[-1] == pytest.approx(24.0)
     # the pilot flies straight at the cylinder "ahead": the override must have fired
     assert ep["trigger_time_s"] is not None
@@ -120,6 +123,13 @@ def test_feedback_tracking_in_wind_stays_within_a_margin():
     # the wind alone would carry it 200 m off the plan in 20 s
     assert 1.0 < err.max() < 40.0
     _check_flown_outside(ep)
+    # and the verifier agrees: the samples follow its own dynamics in that wind, and the
+    # wingtips stay out (half the span; the 40 m margin is the planner's allowance)
+    from avoidopt.verify import check_episode
+
+    cert = check_episode(ep)
+    assert cert["passed"] and cert["dynamics"]["wind_mps"] == 10.0
+    assert cert["clearance"]["margin_m"] == pytest.approx(23.785)
 
 
 def test_replan_switches_to_each_newer_feasible_plan(tmp_path):
