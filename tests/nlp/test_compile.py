@@ -168,7 +168,9 @@ def test_nan_in_the_callbacks_is_a_status_not_a_crash():
     from avoidopt.records import build_record
 
     problem = avoidopt.compile("hemisphere")
-    problem.model.pv_center["dome", "x"] = float("nan")
+    # (a PV parameter is refused before the solve: tests/test_extension.py) the reference
+    # of the cost is a parameter too, and the next solve does not reset it
+    problem.model.x_ref[10, "xc"] = float("nan")
     sol = problem.solve(soft_fallback=False)
     assert sol.status == "error" and "nvalid number" in sol.message
     rec = build_record(sol)
