@@ -7,11 +7,37 @@ whole, and the source folder and the marker are removed whatever happens.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+DIGEST = ".sha256"
+"""Suffix of the library's digest file, written before the library is renamed into place."""
+
+
+def digest(path: Path) -> str:
+    """SHA-256 of a file, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def place(out: Path, target: Path) -> None:
+    """Rename the built library ``out`` onto ``target``, its digest first (both atomic).
+
+    A library without its digest, or whose bytes do not match it (truncated, damaged), is
+    never loaded (:func:`avoidopt.nlp.codegen.library_intact`).
+    """
+    sidecar = Path(str(target) + DIGEST)
+    tmp = Path(str(out) + DIGEST)
+    tmp.write_text(digest(out))
+    os.replace(tmp, sidecar)
+    os.replace(out, target)
 
 
 def compile_library(cc: str, source: Path, out: Path) -> bool:
@@ -27,7 +53,7 @@ def main(cc: str, source: str, target: str, marker: str) -> int:
     try:
         if not compile_library(cc, src, out):
             return 1
-        os.replace(out, target)
+        place(out, Path(target))
         return 0
     except OSError:
         return 1

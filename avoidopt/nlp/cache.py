@@ -20,9 +20,11 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 import time
+import warnings
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -77,19 +79,35 @@ def store(nlp: CompiledNLP, key: str, folder: Path) -> None:
     _prune(folder)
 
 
+_KEY = re.compile(r"^[0-9a-f]{32}$")
+
+
+def is_entry(path: Path) -> bool:
+    """Whether ``path`` is one of the cache's own entries: a key-named folder with its files.
+
+    Nothing else in the cache folder is ever touched (it may be a shared folder).
+    """
+    return (_KEY.match(path.name) is not None and path.is_dir()
+            and (path / "meta.json").is_file() and (path / "tape.npz").is_file())
+
+
 def _prune(folder: Path) -> None:
-    entries = [e for e in folder.iterdir() if e.is_dir() and not e.name.startswith(".")]
+    entries = [e for e in folder.iterdir() if is_entry(e)]
     entries.sort(key=lambda e: e.stat().st_mtime, reverse=True)
     for old in entries[MAX_ENTRIES:]:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def _discard(entry: Path) -> None:
-    """Remove an unreadable entry, so that the next store replaces it.
+def _discard(entry: Path, why: str = "") -> None:
+    """Remove an unreadable entry (one line on stderr), so that the next store replaces it.
 
     Entries are renamed into place whole, so an unreadable one is damaged, not half-written.
     """
-    shutil.rmtree(entry, ignore_errors=True)
+    if why:
+        warnings.warn(f"NLP cache: entry {entry} is damaged ({why}); compiling anew",
+                      stacklevel=3)
+    if is_entry(entry) or (entry / "meta.json").is_file():
+        shutil.rmtree(entry, ignore_errors=True)
 
 
 def load(model: pyo.ConcreteModel, key: str, folder: Path,
@@ -105,6 +123,8 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
     t0 = time.perf_counter()
     try:
         meta = json.loads((entry / "meta.json").read_text())
+        if not isinstance(meta, dict):
+            return _discard(entry, "meta.json is not an object")
         if meta.get("format") != _FORMAT or meta.get("casadi") != ca.__version__:
             return _discard(entry)
         var_by_name = {v.name: v for v in model.component_data_objects(pyo.Var)}
@@ -125,7 +145,7 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
         if objective is None or not all(v.parent_component() is not None for v in variables):
             return None
         sense = float(meta["sense"])
-        if lazy and library.is_file():
+        if lazy and library.is_file() and codegen.library_intact(library):
             fns = {name: ca.external(COMPILED[name], str(library)) for name in COMPILED}
             nlp = CompiledNLP(variables=variables, constraints=constraints, params=params,
                               objective=objective, sense=sense, **fns,
@@ -134,14 +154,15 @@ def load(model: pyo.ConcreteModel, key: str, folder: Path,
                               **sp)
         else:
             nlp = from_tape(tape, variables, params, constraints, objective, sense)
-    except (KeyError, OSError, ValueError, RuntimeError, IndexError):
-        return _discard(entry)
+    except Exception as exc:  # noqa: BLE001 -- any damage (BadZipFile, EOFError, TypeError...)
+        return _discard(entry, f"{type(exc).__name__}: {exc}")
     if not all(np.array_equal(getattr(nlp, k), v) for k, v in sp.items()):
         return _discard(entry)  # a tape that no longer gives the stored derivative structure
     nlp.read_scaling(model)
     nlp.compile_s = time.perf_counter() - t0
     nlp.cached = True
-    os.utime(entry)  # mark as recently used
+    with contextlib.suppress(OSError):  # a read-only cache is used read-only
+        os.utime(entry)  # mark as recently used
     return nlp
 
 
@@ -195,7 +216,7 @@ def compile_cached(model: pyo.ConcreteModel, key: str,
     entry = folder / key if folder is not None and (folder / key).is_dir() else None
     if how == "on" and nlp.backend != "c":
         library = entry / LIBRARY if entry is not None else None
-        if library is None or not library.is_file():
+        if library is None or not library.is_file() or not codegen.library_intact(library):
             with contextlib.suppress(OSError):
                 library = codegen.build_library(
                     nlp, library or Path(tempfile.mkdtemp(prefix="avoidopt-")) / LIBRARY)
@@ -203,7 +224,7 @@ def compile_cached(model: pyo.ConcreteModel, key: str,
             codegen.attach_library(nlp, library)
     elif how == "auto" and nlp.backend != "c" and entry is not None:
         library = entry / LIBRARY
-        if library.is_file():
+        if library.is_file() and codegen.library_intact(library):
             codegen.attach_library(nlp, library)
         elif codegen.start_build(nlp, entry) or (entry / ".building").exists():
             return nlp, library  # being built, here or by another process

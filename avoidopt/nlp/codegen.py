@@ -18,6 +18,7 @@ builds it at once; ``false`` never. When a scenario does not say, ``$AVOIDOPT_CO
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
@@ -86,8 +87,26 @@ def build_library(nlp: CompiledNLP, target: Path) -> Path | None:
         out = Path(tmp) / LIBRARY
         if not _build.compile_library(cc, src, out):
             return None
-        os.replace(out, target)
+        _build.place(out, target)
     return target
+
+
+def library_intact(library: Path) -> bool:
+    """Whether ``library`` is whole: its bytes match the digest written when it was built.
+
+    Loading a truncated shared library can end the process with SIGBUS, no message; a
+    damaged one is removed (with its digest) so that it is built again.
+    """
+    sidecar = Path(str(library) + _build.DIGEST)
+    try:
+        ok = sidecar.read_text().strip() == _build.digest(library)
+    except OSError:
+        ok = False
+    if not ok:
+        for f in (library, sidecar):
+            with contextlib.suppress(OSError):
+                f.unlink()
+    return ok
 
 
 def start_build(nlp: CompiledNLP, entry: Path) -> bool:
@@ -96,7 +115,7 @@ def start_build(nlp: CompiledNLP, entry: Path) -> bool:
     Returns False when there is no compiler or another process is already building it.
     """
     cc = compiler()
-    if cc is None or (entry / LIBRARY).is_file():
+    if cc is None or ((entry / LIBRARY).is_file() and library_intact(entry / LIBRARY)):
         return False
     marker = entry / ".building"
     try:
@@ -119,8 +138,8 @@ def start_build(nlp: CompiledNLP, entry: Path) -> bool:
 
 
 def attach_library(nlp: CompiledNLP, library: Path) -> None:
-    """Evaluate the NLP through the compiled library from now on."""
-    if nlp.backend == "c":
+    """Evaluate the NLP through the compiled library from now on (if it is intact)."""
+    if nlp.backend == "c" or not library_intact(library):
         return
     for name in COMPILED:
         setattr(nlp, name, ca.external(getattr(nlp, name).name(), str(library)))

@@ -78,3 +78,103 @@ def test_entry_holds_the_tape_and_a_damaged_tape_is_a_miss(cache_dir):
     (entry / "tape.npz").write_bytes(b"truncated")
     assert not avoidopt.compile("hemisphere").nlp.cached
     assert avoidopt.compile("hemisphere").nlp.cached
+
+
+# ---- issue 35: the cache owns only what it made, and survives damage ----
+
+def test_pruning_never_touches_what_the_cache_did_not_make(cache_dir, monkeypatch):
+    """A shared folder: 40 user folders with files, 3 of them named like keys."""
+    cache_dir.mkdir(parents=True)
+    theirs = []
+    for k in range(40):
+        name = f"{k:032x}" if k < 3 else f"user-{k}"
+        d = cache_dir / name
+        d.mkdir()
+        (d / "thesis.tex").write_text("precious")
+        theirs.append(d)
+    monkeypatch.setattr(cache, "MAX_ENTRIES", 1)
+    avoidopt.compile("hemisphere")
+    avoidopt.compile("polyhedron")  # a second entry: the first is pruned
+    assert all((d / "thesis.tex").read_text() == "precious" for d in theirs)
+    ours = [e for e in cache_dir.iterdir() if cache.is_entry(e)]
+    assert len(ours) == 1
+
+
+@pytest.mark.parametrize("damage", ["truncated tape", "empty tape", "meta a list",
+                                    "truncated sparsity"])
+def test_a_damaged_entry_is_discarded_with_one_warning_and_rebuilt(cache_dir, damage):
+    avoidopt.compile("hemisphere")
+    (entry,) = [e for e in cache_dir.iterdir() if cache.is_entry(e)]
+    if damage == "truncated tape":
+        data = (entry / "tape.npz").read_bytes()
+        (entry / "tape.npz").write_bytes(data[: len(data) // 2])
+    elif damage == "empty tape":
+        (entry / "tape.npz").write_bytes(b"")
+    elif damage == "meta a list":
+        (entry / "meta.json").write_text("[1, 2]")
+    else:
+        data = (entry / "sparsity.npz").read_bytes()
+        (entry / "sparsity.npz").write_bytes(data[:100])
+    with pytest.warns(UserWarning, match="NLP cache: entry .* is damaged"):
+        again = avoidopt.compile("hemisphere")
+    assert not again.nlp.cached and again.solve().status == "optimal"
+    assert avoidopt.compile("hemisphere").nlp.cached  # stored anew
+
+
+def test_a_read_only_cache_is_used_read_only(cache_dir):
+    import os
+    import stat
+
+    avoidopt.compile("hemisphere")
+    (entry,) = [e for e in cache_dir.iterdir() if cache.is_entry(e)]
+    modes = {p: p.stat().st_mode for p in [cache_dir, entry, *entry.iterdir()]}
+    try:
+        for p in modes:
+            os.chmod(p, stat.S_IREAD | (stat.S_IEXEC if p.is_dir() else 0))
+        if os.access(entry, os.W_OK):  # root ignores modes: make utime fail another way
+            pytest.skip("running as root: the folder stays writable")
+        again = avoidopt.compile("hemisphere")
+        assert again.nlp.cached and again.solve().status == "optimal"
+        avoidopt.compile("polyhedron")  # cannot be stored: compiled in memory
+    finally:
+        for p, mode in modes.items():
+            os.chmod(p, mode)
+
+
+def test_utime_refused_is_not_an_error(cache_dir, monkeypatch):
+    """What a read-only file system does to utime (root or not)."""
+    import os
+
+    avoidopt.compile("hemisphere")
+
+    def refuse(*_a, **_k):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(os, "utime", refuse)
+    again = avoidopt.compile("hemisphere")
+    assert again.nlp.cached
+
+
+def test_a_truncated_library_is_never_loaded(cache_dir, monkeypatch):
+    """Loading a truncated shared library ends the process with SIGBUS: it must be caught
+    by its digest first, removed, and the NLP evaluated on CasADi's virtual machine."""
+    from avoidopt.nlp import codegen
+
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("AVOIDOPT_CODEGEN", "on")
+    built = avoidopt.compile("hemisphere")
+    assert built.nlp.backend == "c"
+    lib = next(e for e in cache_dir.iterdir() if cache.is_entry(e)) / codegen.LIBRARY
+    data = lib.read_bytes()
+    # a new file in its place (this process maps the old one: truncating that in place
+    # would bring the SIGBUS here)
+    cut = lib.with_name("cut.so")
+    cut.write_bytes(data[: len(data) // 3])
+    import os
+
+    os.replace(cut, lib)
+    monkeypatch.setenv("AVOIDOPT_CODEGEN", "auto")
+    again = avoidopt.compile("hemisphere")
+    assert again.nlp.backend != "c" and not lib.exists()
+    assert again.solve().status == "optimal"
