@@ -7,6 +7,7 @@ command, on purpose: a bad argument is answered before Pyomo, CasADi and cyipopt
 from __future__ import annotations
 
 import json
+import re
 import sys
 import time
 import traceback
@@ -358,6 +359,11 @@ def _read_record(path: Path) -> dict[str, Any]:
     return record
 
 
+SCHEDULER = re.compile(r"^(local|((tcp|tls|ucx|ws|wss)://)?(\[[0-9a-fA-F:]+\]|[^:/\s\[\]]+)"
+                       r":\d{1,5})$")
+"""What ``--scheduler`` takes: ``local``, or a Dask scheduler address with its port."""
+
+
 @app.command()
 def batch(
     campaign_file: Annotated[Path, typer.Argument(help="Campaign YAML file.")],
@@ -393,6 +399,10 @@ def batch(
         from avoidopt.campaign import load_campaign, run_campaign
         from avoidopt.campaign.summary import summarise
 
+        if scheduler is not None and not SCHEDULER.match(scheduler):
+            raise InputError([InputProblem(
+                "<command line>", "--scheduler", f"{scheduler!r} is not 'local' or a "
+                "scheduler address with a port (tcp://HOST:PORT, HOST:PORT)")])
         campaign = load_campaign(campaign_file)
         folder = outdir or Path("results") / campaign.label
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),

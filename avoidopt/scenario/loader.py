@@ -59,9 +59,28 @@ def format_path(keys: list[Any] | tuple[Any, ...]) -> str:
     return out
 
 
-_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-"""PyYAML's safe loader, in C (libyaml) where the wheel has it: a 10,000-PV file parses
-in 1.2 s instead of 4.4 s."""
+class StrictLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    """PyYAML's safe loader that refuses a key given twice in one mapping.
+
+    Its parser is in C (libyaml) where the wheel has it: a 10,000-PV file parses in 1.2 s
+    instead of 4.4 s. YAML says keys are unique; PyYAML keeps the last silently (two
+    ``initial_state:`` blocks were solved from the second).
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        """The mapping, or an error at the second of two equal keys (merge keys aside)."""
+        seen: set[tuple[str, str]] = set()
+        for key, _ in node.value:
+            if isinstance(key, yaml.ScalarNode) and key.tag != "tag:yaml.org,2002:merge":
+                ident = (key.tag, key.value)
+                if ident in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {key.value!r}", key.start_mark)
+                seen.add(ident)
+        return super().construct_mapping(node, deep=deep)
+
+
+_SAFE_LOADER = StrictLoader
 
 
 def _line_index(text: str) -> dict[tuple[Any, ...], int]:

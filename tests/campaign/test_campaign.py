@@ -261,3 +261,19 @@ def test_a_grid_key_with_values_of_two_types_still_gathers(tmp_path):
     assert json.loads(res.stdout)["statuses"] == {"optimal": 1, "input_error": 1}
     df = pd.read_parquet(tmp_path / "out" / "results.parquet")
     assert sorted(df["param:name"]) == ["5", "tiny-a"]
+
+
+@pytest.mark.parametrize("address", ["nonsense", "tcp://host", "host:port"])
+def test_a_bad_scheduler_address_is_one_line_before_anything_runs(tmp_path, address):
+    path = _campaign(tmp_path, grid={"initial_state.V_mps": [130.0]}, samples={"count": 1})
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["batch", str(path), "-o", str(out), "--scheduler", address])
+    assert res.exit_code == 2 and "--scheduler" in res.output and "Traceback" not in res.output
+    assert len(res.output.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_a_key_given_twice_in_a_campaign_is_an_error(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("base: hemisphere\nbase: urban\n")
+    res = runner.invoke(app, ["batch", str(path), "-o", str(tmp_path / "out")])
+    assert res.exit_code == 2 and "c.yaml:2" in res.output and "duplicate key 'base'" in res.output

@@ -143,3 +143,21 @@ def test_a_float_table_is_written_without_loading_pandas(tmp_path):
             "{'t': [0.0, 1.0], 'x': [2.0, 3.0]}); print('pandas' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_records_get_the_umask_mode_not_0600(tmp_path):
+    """mkstemp makes its files 0600: a record shared with a team was unreadable (issue 35)."""
+    import os
+    import stat
+
+    from avoidopt.records.io import atomic_write_bytes
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_bytes(tmp_path / "r.json", b"{}")
+        assert stat.S_IMODE((tmp_path / "r.json").stat().st_mode) == 0o644
+        os.umask(0o077)
+        atomic_write_bytes(tmp_path / "s.json", b"{}")
+        assert stat.S_IMODE((tmp_path / "s.json").stat().st_mode) == 0o600
+    finally:
+        os.umask(old)
