@@ -32,7 +32,7 @@ import yaml
 from pydantic import Field, ValidationError, field_validator
 
 from avoidopt.errors import Problem, ScenarioError
-from avoidopt.scenario.loader import StrictLoader, format_path
+from avoidopt.scenario.loader import StrictLoader, check_size, format_path
 from avoidopt.scenario.schema import Frozen
 
 FieldPath = Annotated[str, Field(pattern=r"^[A-Za-z_][\w]*(\.[\w]+)*$")]
@@ -160,7 +160,8 @@ def load_campaign(path: str | Path) -> Campaign:
     path = Path(path)
     file = str(path)
     try:
-        data = yaml.load(path.read_text(encoding="utf-8"), Loader=StrictLoader)  # noqa: S506
+        text = path.read_text(encoding="utf-8")
+        data = yaml.load(text, Loader=StrictLoader)  # noqa: S506
     except OSError as exc:
         raise ScenarioError([Problem(file, "", f"cannot read: {exc.strerror}")]) from None
     except yaml.YAMLError as exc:
@@ -170,6 +171,7 @@ def load_campaign(path: str | Path) -> Campaign:
                                      mark.line + 1 if mark is not None else None)]) from None
     if not isinstance(data, dict):
         raise ScenarioError([Problem(file, "", "a campaign must be a mapping")])
+    check_size(data, file, text)
     try:
         spec = CampaignSpec.model_validate(data)
     except ValidationError as exc:

@@ -82,6 +82,51 @@ class StrictLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: igno
 
 _SAFE_LOADER = StrictLoader
 
+MAX_VALUES = 1_000_000
+"""Most values a YAML document may stand for, its aliases expanded (a 10,000-PV scene is
+about 200,000): a few hundred bytes of nested aliases stand for 10^7 and took 25 s and
+2 GB to validate."""
+
+
+def expanded_size(data: Any, limit: int = MAX_VALUES) -> int:
+    """Values ``data`` stands for with every alias expanded (each use of a shared object).
+
+    Counting stops past ``limit``; a recursive document counts as past it. Linear in the
+    distinct objects.
+    """
+    memo: dict[int, int] = {}
+    visiting: set[int] = set()
+    stack: list[tuple[Any, bool]] = [(data, False)]
+    while stack:
+        obj, done = stack.pop()
+        key = id(obj)
+        children = list(obj.values()) if isinstance(obj, dict) else obj
+        nested = [c for c in children if isinstance(c, dict | list)]
+        if done:
+            visiting.discard(key)
+            memo[key] = min(limit + 1, 1 + len(children) - len(nested)
+                            + sum(memo[id(c)] for c in nested))
+            continue
+        if key in memo:
+            continue
+        if any(id(c) in visiting for c in nested) or key in visiting:
+            return limit + 1  # an alias inside itself
+        visiting.add(key)
+        stack.append((obj, True))
+        stack.extend((c, False) for c in nested if id(c) not in memo)
+    return memo.get(id(data), 1)
+
+
+def check_size(data: Any, file: str, text: str) -> None:
+    """Refuse a document that stands for more than :data:`MAX_VALUES` values.
+
+    Only a document with an anchor (``&``) can share an object, so only such a one is
+    counted (0.34 s for a 10,000-PV scene, otherwise nothing).
+    """
+    if "&" in text and isinstance(data, dict | list) and expanded_size(data) > MAX_VALUES:
+        raise ScenarioError([Problem(file, "", f"the YAML stands for more than {MAX_VALUES:,} "
+                                               "values once its aliases are expanded")])
+
 
 def _line_index(text: str) -> dict[tuple[Any, ...], int]:
     """Line (1-based) of every key and list item in a YAML document, by key path."""
@@ -177,6 +222,7 @@ def parse_scenario(text: str, file: str = "<input>", base_dir: Path | None = Non
         raise ScenarioError([Problem(file, "", f"invalid YAML: {msg}", line)]) from None
     if data is None:
         raise ScenarioError([Problem(file, "", "file is empty")])
+    check_size(data, file, text)
     return validate_scenario(data, file, base_dir, default_name, _Lines(text))
 
 

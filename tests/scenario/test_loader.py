@@ -205,3 +205,37 @@ def test_an_ipopt_number_in_exponent_form_is_a_number(tmp_path, capfd):
     assert avoidopt.compile(sc).solve().status == "optimal"
     out, err = capfd.readouterr()
     assert "not of type String" not in out + err
+
+
+def test_a_yaml_alias_bomb_is_refused_at_once(tmp_path):
+    """315 bytes of nested aliases stand for 10^7 values: 25 s and 2 GB before (row 8)."""
+    levels = ['a: &a ["x","x","x","x","x","x","x","x","x","x"]']
+    for prev, name in zip("abcdef", "bcdefg", strict=True):
+        levels.append(f"{name}: &{name} [" + ",".join([f"*{prev}"] * 10) + "]")
+    path = tmp_path / "bomb.yaml"
+    path.write_text("\n".join(levels) + "\ninitial_state: {zc_m: 150, V_mps: 130}\n")
+    with pytest.raises(ScenarioError, match="more than 1,000,000 values"):
+        load_scenario(path)
+    # an alias used honestly still loads
+    path.write_text("initial_state: &s {zc_m: 150, V_mps: 130}\nprohibited_volumes:\n"
+                    "  - {name: a, kind: ball, center_m: [1500, 0, 150], radius_m: 100}\n")
+    assert load_scenario(path).pvs[0].name == "a"
+
+
+def test_a_key_given_twice_is_an_error_with_its_line(tmp_path):
+    """PyYAML keeps the last of two equal keys silently (issue 35, row 15)."""
+    path = tmp_path / "dup.yaml"
+    path.write_text("initial_state: {zc_m: 150, V_mps: 130}\nprohibited_volumes: []\n"
+                    "initial_state: {zc_m: 900, V_mps: 130}\n")
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(path)
+    (p,) = exc.value.problems
+    assert "duplicate key 'initial_state'" in str(p) and p.line == 3
+    # nested too, and merge keys stay allowed
+    path.write_text("initial_state: {zc_m: 150, V_mps: 130, zc_m: 200}\n")
+    with pytest.raises(ScenarioError, match="duplicate key 'zc_m'"):
+        load_scenario(path)
+    path.write_text("base: &b {zc_m: 150, V_mps: 130}\ninitial_state: {<<: *b, zc_m: 200}\n"
+                    "prohibited_volumes: []\n")
+    with pytest.raises(ScenarioError, match="base"):  # an unknown key, not a duplicate
+        load_scenario(path)
