@@ -115,6 +115,12 @@ class Base:
     source: str
     label: str
 
+    @property
+    def hash(self) -> str:
+        """Hash of the whole resolved base (aircraft and footprints inlined), 16 hex."""
+        blob = json.dumps(self.data, sort_keys=True, separators=(",", ":"), default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
     @classmethod
     def load(cls, path: str) -> Base:
         """Read and validate the base scenario at ``path`` (or a built-in name)."""
@@ -282,13 +288,22 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
     """
     outdir = Path(outdir)
     meta = outdir / "campaign.json"
+    # a bad base scenario stops here, before anything is written or any task runs
+    base = Base.load(campaign.base_path)
+    base_hash = base.hash
     if meta.exists():
         old = json.loads(meta.read_text(encoding="utf-8"))
         if old.get("hash") != campaign.hash:
             raise ScenarioError([Problem(str(outdir), "", f"holds campaign {old.get('name')!r} "
                                          f"({old.get('hash')}), not this one "
                                          f"({campaign.hash}): use another folder")])
-    write_json(meta, {"name": campaign.label, "hash": campaign.hash,
+        if old.get("base_hash") != base_hash:
+            was = old.get("base_hash") or "not recorded"
+            raise ScenarioError([Problem(str(outdir), "", f"base scenario {campaign.base_path} "
+                                         f"has changed since this folder's rows were run "
+                                         f"(its hash {was}, now {base_hash}): its rows and "
+                                         "new ones would mix; use another folder")])
+    write_json(meta, {"name": campaign.label, "hash": campaign.hash, "base_hash": base_hash,
                       "source": str(campaign.source), "base": campaign.base_path,
                       "cases": len(campaign.cases), "spec": campaign.spec.model_dump(mode="json")})
     parts = outdir / "parts"
@@ -300,7 +315,6 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
         todo = todo[:limit]
     t = time.perf_counter()
 
-    base = Base.load(campaign.base_path)  # a bad base scenario stops here, before any task
     args = [(c.params, c.index, c.key, campaign.spec.mode) for c in todo]
     if scheduler is None and (crowded := crowded_helpers(campaign, base, todo, workers)):
         warnings.warn(crowded, stacklevel=2)

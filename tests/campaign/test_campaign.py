@@ -277,3 +277,21 @@ def test_a_key_given_twice_in_a_campaign_is_an_error(tmp_path):
     path.write_text("base: hemisphere\nbase: urban\n")
     res = runner.invoke(app, ["batch", str(path), "-o", str(tmp_path / "out")])
     assert res.exit_code == 2 and "c.yaml:2" in res.output and "duplicate key 'base'" in res.output
+
+
+def test_resume_after_the_base_changed_is_refused_and_a_missing_base_leaves_nothing(tmp_path):
+    """Rows of a 250 m dome and a 600 m dome silently mixed in one table (issue 35, 7, 14)."""
+    base = tmp_path / "base.yaml"
+    base.write_text((ROOT / "scenarios" / "hemisphere.yaml").read_text())
+    path = _campaign(tmp_path, base=str(base))
+    out = tmp_path / "out"
+    assert run_campaign(load_campaign(path), out, limit=1).ran == 1
+    base.write_text(base.read_text().replace("radius_m: 250.0", "radius_m: 600.0"))
+    with pytest.raises(ScenarioError, match="has changed since this folder's rows were run"):
+        run_campaign(load_campaign(path), out)
+    assert len(list((out / "parts").iterdir())) == 1  # nothing run, nothing mixed
+    # a base that is not there: no campaign.json, no parts/
+    gone = tmp_path / "gone"
+    res = runner.invoke(app, ["batch", str(_campaign(tmp_path, base=str(tmp_path / "nope.yaml"))),
+                              "-o", str(gone)])
+    assert res.exit_code == 2 and not gone.exists()
