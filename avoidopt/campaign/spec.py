@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -42,7 +43,25 @@ class Uniform(Frozen):
     """A uniform draw between two bounds (scalars, or vectors drawn per component)."""
 
     uniform: list[Any] = Field(min_length=2, max_length=2)
-    """``[low, high]``."""
+    """``[low, high]``: finite numbers, or vectors of one length, ``low <= high``."""
+
+    @field_validator("uniform")
+    @classmethod
+    def _bounds(cls, v: list[Any]) -> list[Any]:
+        lo, hi = v
+        if isinstance(lo, list) != isinstance(hi, list) or (
+                isinstance(lo, list) and len(lo) != len(hi)):
+            raise ValueError(f"low and high must be two numbers or two vectors of one "
+                             f"length, got {lo!r} and {hi!r}")
+        flat_lo = lo if isinstance(lo, list) else [lo]
+        flat_hi = hi if isinstance(hi, list) else [hi]
+        for a, b in zip(flat_lo, flat_hi, strict=True):
+            if not all(isinstance(x, int | float) and not isinstance(x, bool)
+                       and math.isfinite(x) for x in (a, b)):
+                raise ValueError(f"bounds must be finite numbers, got {a!r} and {b!r}")
+            if a > b:
+                raise ValueError(f"low ({a}) is above high ({b})")
+        return v
 
 
 class Samples(Frozen):

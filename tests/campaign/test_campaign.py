@@ -295,3 +295,18 @@ def test_resume_after_the_base_changed_is_refused_and_a_missing_base_leaves_noth
     res = runner.invoke(app, ["batch", str(_campaign(tmp_path, base=str(tmp_path / "nope.yaml"))),
                               "-o", str(gone)])
     assert res.exit_code == 2 and not gone.exists()
+
+
+@pytest.mark.parametrize("bounds, why", [(["a", "b"], "finite numbers"),
+                                         ([[0.0, 0.0], [1.0, 1.0, 1.0]], "one length"),
+                                         ([float("-inf"), float("inf")], "finite numbers"),
+                                         ([5.0, 1.0], "above high")],
+                         ids=["text", "shapes", "infinite", "reversed"])
+def test_bad_sample_ranges_are_one_line_errors(tmp_path, bounds, why):
+    """They were exit 3, internal error, after the run had started (issue 35, row 12)."""
+    path = _campaign(tmp_path, samples={"count": 1, "fields": {
+        "initial_state.yc_m": {"uniform": bounds}}})
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["batch", str(path), "-o", str(out)])
+    assert res.exit_code == 2 and why in res.output and "samples.fields" in res.output
+    assert not out.exists()
