@@ -87,6 +87,9 @@ def solve(
         from avoidopt.scenario import load_scenario
 
         sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
+        from avoidopt.records.io import writable_folder
+
+        folder = writable_folder(outdir or Path("results") / sc.label)  # before the solve
         from avoidopt.verify.service import claim
 
         with claim() as certifier:  # imports the verifier while this process solves
@@ -102,7 +105,7 @@ def solve(
         if certifier.note and debug:
             err.print(f"note: certificate computed in this process: {certifier.note}",
                       markup=False, highlight=False)
-        paths = write_result(record, outdir or Path("results") / problem.scenario.label)
+        paths = write_result(record, folder)
         if as_json:
             print(json.dumps(render.solve_summary(record, paths), indent=1))
         else:
@@ -473,6 +476,9 @@ def simulate(
                                            f"must be one of {', '.join(_SIM_INITS)}, "
                                            f"got {init!r}")])
         sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
+        from avoidopt.records.io import writable_folder
+
+        folder = writable_folder(outdir or Path("results") / sc.label)  # before the episode
         import avoidopt
         from avoidopt.control import simulate as run_episode
         from avoidopt.records.episode import build_episode_record, write_episode
@@ -488,7 +494,7 @@ def simulate(
             episode = run_episode(problem, init=init,
                                   progress=lambda t: bar.update(task, completed=t))
         record = build_episode_record(episode)
-        path = write_episode(record, outdir or Path("results") / problem.scenario.label)
+        path = write_episode(record, folder)
         if as_json:
             print(json.dumps(render.episode_summary(record, path), indent=1))
         else:

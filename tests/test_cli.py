@@ -205,3 +205,14 @@ def test_moving_intruder_avoided_at_every_node_time(tmp_path):
     s = np.linspace(0.0, 3600.0, 36001)
     along = np.linalg.norm((p[-1] - centres[-1] + s[:, None] * v_rel) @ H.T, axis=1)
     assert along.min() >= 1 - 1e-6
+
+
+@pytest.mark.parametrize("command", ["solve", "simulate"])
+def test_an_output_folder_that_is_a_file_is_refused_before_the_solve(tmp_path, command):
+    """It was exit 3 after the whole solve (issue 35, row 9)."""
+    taken = tmp_path / "taken"
+    taken.write_text("not a folder")
+    res = runner.invoke(app, [command, "hemisphere", "-o", str(taken)])
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert "-o" in res.output and "is a file, not a folder" in res.output
+    assert len(res.output.strip().splitlines()) == 1

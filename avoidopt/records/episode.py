@@ -9,7 +9,7 @@ import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.control.loop import Episode
-from avoidopt.records.io import write_json, write_parquet
+from avoidopt.records.io import atomic_write_files, json_bytes, parquet_bytes
 from avoidopt.records.result import SCHEMA_VERSION, package_versions
 from avoidopt.scenario import scenario_hash
 
@@ -132,6 +132,6 @@ def write_episode(record: dict[str, Any], outdir: Path) -> Path:
     Returns the path of ``episode.json``.
     """
     path = Path(outdir) / "episode.json"
-    write_parquet(Path(outdir) / "flown.parquet", record["flown"])
-    write_json(path, record)
+    atomic_write_files([(Path(outdir) / "flown.parquet", parquet_bytes(record["flown"])),
+                        (path, json_bytes(record))])
     return path

@@ -26,9 +26,28 @@ def defer_exit(code: int) -> None:
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that readers see the old file or the new one, never half."""
+    atomic_write_files([(path, data)])
+
+
+def atomic_write_files(files: list[tuple[Path, bytes]]) -> None:
+    """Write several files as one: every one in full beside its target first, then renamed.
+
+    A full disk or a refused write fails before any target changes, so a reader never sees
+    one file of a record beside another record's other file (it sees the old pair, or,
+    between the renames, microseconds apart, the new first file and the old second).
+    """
     _WRITING[0] += 1
     try:
-        _atomic_write_bytes(path, data)
+        tmps: list[tuple[Path, Path]] = []
+        try:
+            for path, data in files:
+                tmps.append((_write_beside(Path(path), data), Path(path)))
+            for tmp, path in tmps:
+                os.replace(tmp, path)
+        except BaseException:
+            for tmp, _ in tmps:
+                tmp.unlink(missing_ok=True)
+            raise
     finally:
         _WRITING[0] -= 1
         if _PENDING_EXIT and not _WRITING[0]:
@@ -46,8 +65,8 @@ def _umask() -> int:
 _UMASK_LOCK = threading.Lock()
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
+def _write_beside(path: Path, data: bytes) -> Path:
+    """``data`` in a temporary file beside ``path`` (synced, the umask's mode); its path."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -57,15 +76,43 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return Path(tmp)
+
+
+def writable_folder(folder: Path, option: str = "-o") -> Path:
+    """``folder``, made if missing, after checking a file can be written in it.
+
+    Raises:
+        InputError: One line naming ``option``: a file in the way, or no permission.
+    """
+    from avoidopt.errors import InputError, Problem
+
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise InputError([Problem("<command line>", option, f"{folder} is a file, not a "
+                                                             "folder")])
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-check.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError([Problem("<command line>", option, f"cannot write in {folder}: "
+                                                             f"{exc.strerror}")]) from None
+    return folder
+
+
+def json_bytes(obj: Any) -> bytes:
+    """``obj`` as indented JSON (NaN and infinity become null)."""
+    return (json.dumps(_finite(obj), indent=1) + "\n").encode()
 
 
 def write_json(path: Path, obj: Any) -> None:
     """Write ``obj`` as indented JSON, atomically (NaN and infinity become null)."""
-    atomic_write_bytes(path, (json.dumps(_finite(obj), indent=1) + "\n").encode())
+    atomic_write_bytes(path, json_bytes(obj))
 
 
 def _finite(obj: Any) -> Any:
@@ -78,8 +125,8 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
-def write_parquet(path: Path, columns: dict[str, list[Any]]) -> None:
-    """Write a columnar table (Parquet), atomically."""
+def parquet_bytes(columns: dict[str, list[Any]]) -> bytes:
+    """A columnar table as Parquet bytes."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -87,7 +134,12 @@ def write_parquet(path: Path, columns: dict[str, list[Any]]) -> None:
                                  names=list(columns))
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
-    atomic_write_bytes(path, sink.getvalue().to_pybytes())
+    return sink.getvalue().to_pybytes()
+
+
+def write_parquet(path: Path, columns: dict[str, list[Any]]) -> None:
+    """Write a columnar table (Parquet), atomically."""
+    atomic_write_bytes(path, parquet_bytes(columns))
 
 
 def _arrow_column(values: list[Any]) -> Any:

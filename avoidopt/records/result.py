@@ -13,7 +13,7 @@ import numpy as np
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.nlp.library import build as ipopt_build
 from avoidopt.ocp.culling import CULLED_REASON
-from avoidopt.records.io import write_json, write_parquet
+from avoidopt.records.io import atomic_write_files, json_bytes, parquet_bytes
 from avoidopt.solution import Solution
 
 SCHEMA_VERSION = 1
@@ -143,6 +143,6 @@ def write_result(record: dict[str, Any], outdir: Path) -> dict[str, Path]:
     """Write ``result.json`` and ``trajectory.parquet`` into ``outdir`` (atomically)."""
     outdir = Path(outdir)
     paths = {"result": outdir / "result.json", "trajectory": outdir / "trajectory.parquet"}
-    write_parquet(paths["trajectory"], record["trajectory"])
-    write_json(paths["result"], record)
+    atomic_write_files([(paths["trajectory"], parquet_bytes(record["trajectory"])),
+                        (paths["result"], json_bytes(record))])
     return paths

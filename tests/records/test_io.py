@@ -161,3 +161,28 @@ def test_records_get_the_umask_mode_not_0600(tmp_path):
         assert stat.S_IMODE((tmp_path / "s.json").stat().st_mode) == 0o600
     finally:
         os.umask(old)
+
+
+def test_a_full_disk_leaves_the_old_pair_whole(tmp_path, monkeypatch):
+    """A record's two files are written in full first: a failure changes neither (row 9)."""
+    import errno
+
+    from avoidopt.records import io
+
+    io.atomic_write_files([(tmp_path / "a.parquet", b"old a"), (tmp_path / "b.json", b"old b")])
+    real = io._write_beside
+    calls = []
+
+    def second_fails(path, data):
+        calls.append(path)
+        if len(calls) == 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, data)
+
+    monkeypatch.setattr(io, "_write_beside", second_fails)
+    with pytest.raises(OSError, match="No space"):
+        io.atomic_write_files([(tmp_path / "a.parquet", b"new a"),
+                               (tmp_path / "b.json", b"new b")])
+    assert (tmp_path / "a.parquet").read_bytes() == b"old a"
+    assert (tmp_path / "b.json").read_bytes() == b"old b"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.parquet", "b.json"]
