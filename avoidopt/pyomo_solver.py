@@ -276,7 +276,9 @@ def _shown(tee: bool) -> Any:
 def _fixed_point(nlp: Any) -> Any:
     """The outcome when every variable is fixed: optimal if the constraints hold.
 
-    Infeasible otherwise. Ipopt is not called: it has nothing to move.
+    Infeasible otherwise, and Ipopt's ``Invalid_Number_Detected`` (an error) when the
+    objective or a constraint is not a finite number there (``log(-1)`` was "optimal",
+    objective NaN). Ipopt is not called: it has nothing to move.
     """
     import numpy as np
 
@@ -291,6 +293,13 @@ def _fixed_point(nlp: Any) -> Any:
     code = 0 if ok else 2
     f = float(np.asarray(nlp.fn_f(x, p)).ravel()[0]) * nlp.sense
     zeros = np.zeros(nlp.m)
+    bad = [c.name for c, v in zip(nlp.constraints, g, strict=True) if not np.isfinite(v)]
+    if not np.isfinite(f) or bad:
+        what = (f"the objective is {f}" if not np.isfinite(f) else
+                f"constraint {bad[0]} is not a number" + (f" (and {len(bad) - 1} more)"
+                                                          if len(bad) > 1 else ""))
+        return IpoptResult(from_ipopt(-13), -13, f"every variable is fixed, and {what} there",
+                           0, f, x, zeros, x, x, 0.0, 0.0)
     return IpoptResult(from_ipopt(code), code, "every variable is fixed; the constraints "
                        + ("hold" if ok else "are violated"), 0, f, x, zeros, x, x, 0.0, 0.0)
 

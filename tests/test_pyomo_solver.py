@@ -333,3 +333,23 @@ def test_dae_minimum_energy_double_integrator_matches_the_closed_form():
     assert pyo.value(m.obj) == pytest.approx(2.0, abs=1e-6)
     for t in (0.25, 0.5, 1.0):
         assert m.u[t].value == pytest.approx(-4 + 6 * t, abs=1e-4)
+
+
+def test_all_fixed_with_a_nan_objective_or_row_is_an_error_not_optimal():
+    """log(-1) at the only point there is was 'optimal', objective NaN (issue 35, row 11)."""
+    import pyomo.environ as pyo
+
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(initialize=-1.0)
+    m.x.fix()
+    m.o = pyo.Objective(expr=pyo.log(m.x))
+    r = pyo.SolverFactory("avoidopt").solve(m)
+    assert r.solver.termination_condition != pyo.TerminationCondition.optimal
+    assert "objective is nan" in str(r.solver.message)
+    m.x.fix(2.0)
+    m.c = pyo.Constraint(expr=pyo.sqrt(m.x - 5) >= 0)
+    r = pyo.SolverFactory("avoidopt").solve(m)
+    assert "constraint c is not a number" in str(r.solver.message)
+    m.x.fix(9.0)
+    assert pyo.SolverFactory("avoidopt").solve(m).solver.termination_condition == \
+        pyo.TerminationCondition.optimal
