@@ -82,9 +82,11 @@ CAPABILITIES = frozenset({"linear", "quadratic_objective", "quadratic_constraint
                           "nonlinear"})
 """What the solver takes (Pyomo's capability names); no integer, SOS1 or SOS2."""
 
-QUIET = {"print_level": 0, "sb": "yes"}
+QUIET = {"print_level": 0, "sb": "yes", "check_derivatives_for_naninf": "yes"}
 """The options under the user's: Ipopt's own defaults otherwise (``tol`` 1e-8, monotone
-barrier, ``max_iter`` 3000), as with Pyomo's ``ipopt`` solver, not avoidopt's tuned set."""
+barrier, ``max_iter`` 3000), as with Pyomo's ``ipopt`` solver, not avoidopt's tuned set;
+but a NaN or an infinity in a derivative is Ipopt's "invalid number" status, never handed
+to MUMPS (a segmentation fault)."""
 
 NOTHING_TO_DO = frozenset({"warmstart", "keepfiles", "report_timing", "logfile", "solnfile",
                            "suffixes", "solver_io", "io_options"})

@@ -353,3 +353,32 @@ def test_all_fixed_with_a_nan_objective_or_row_is_an_error_not_optimal():
     m.x.fix(9.0)
     assert pyo.SolverFactory("avoidopt").solve(m).solver.termination_condition == \
         pyo.TerminationCondition.optimal
+
+
+NAN_AT_START = """
+import pyomo.environ as pyo
+import avoidopt
+m = pyo.ConcreteModel()
+m.x = pyo.Var()
+m.y = pyo.Var()
+m.o = pyo.Objective(expr=m.x + m.y)
+m.x.set_value(0.0)
+m.c = pyo.Constraint(expr=m.y / m.x == 1)
+r = pyo.SolverFactory("avoidopt").solve(m)
+print(r.solver.termination_condition, "|", r.solver.message)
+"""
+
+
+@pytest.mark.parametrize("frontend", ["cyipopt", "c"])
+def test_a_non_finite_value_at_the_start_is_a_status_naming_it_not_a_crash(frontend):
+    """y / x == 1 at x = 0 was a segmentation fault, exit 139, both front ends (row 2)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "AVOIDOPT_FRONTEND": frontend}
+    res = subprocess.run([sys.executable, "-c", NAN_AT_START], capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert res.returncode == 0, res.stderr[-500:]
+    assert "invalid number" in res.stdout and "At the start point constraint c is nan" in \
+        res.stdout

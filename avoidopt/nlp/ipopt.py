@@ -23,6 +23,10 @@ DEFAULT_OPTIONS: dict[str, str | int | float] = {
     # unscaled: Ipopt's own stopping test asks the same (its default 1e-4 let a plan end
     # 6.8 um off its dynamics at |y| < 1 m, a certificate failure)
     "constr_viol_tol": 1e-6,
+    # a NaN or an infinity in a derivative is Ipopt's "invalid number" status, not
+    # MUMPS's segmentation fault (y / x == 1 at x = 0 was exit 139, both front ends); a
+    # pass over each matrix, against a factorisation of it
+    "check_derivatives_for_naninf": "yes",
     "max_iter": 500,
     "print_level": 0,
     "sb": "yes",
@@ -257,6 +261,8 @@ def solve_nlp(
     message = info["status_msg"]
     if isinstance(message, bytes):
         message = message.decode()
+    if int(info["status"]) == INVALID_NUMBER:
+        message = f"{message} {invalid_at(nlp, np.asarray(x0, float), p)}"
     return IpoptResult(
         status=from_ipopt(info["status"]),
         ipopt_status=int(info["status"]),
@@ -271,6 +277,34 @@ def solve_nlp(
         callback_s=cb.callback_s,
         callback_calls=cb.calls,
     )
+
+
+INVALID_NUMBER = -13
+"""Ipopt's ``Invalid_Number_Detected``."""
+
+
+def invalid_at(nlp: CompiledNLP, x: np.ndarray, p: np.ndarray) -> str:
+    """Which value is not a finite number at the start point ``x`` (one sentence).
+
+    Ipopt's own message names none: the objective, a constraint, or a derivative of one
+    with respect to a variable, by their Pyomo names.
+    """
+    f = np.asarray(nlp.fn_f(x, p), float).ravel()
+    if not np.all(np.isfinite(f)):
+        return f"At the start point the objective is {f[0]}."
+    g = np.asarray(nlp.fn_g(x, p), float).ravel()
+    for i in np.flatnonzero(~np.isfinite(g))[:1]:
+        return f"At the start point constraint {nlp.constraints[i].name} is {g[i]}."
+    grad = np.asarray(nlp.fn_grad(x, p), float).ravel()
+    for j in np.flatnonzero(~np.isfinite(grad))[:1]:
+        return (f"At the start point the objective's derivative with respect to "
+                f"{nlp.variables[j].name} is {grad[j]}.")
+    jac = np.asarray(nlp.fn_jac(x, p), float).ravel()
+    for k in np.flatnonzero(~np.isfinite(jac))[:1]:
+        return (f"At the start point the derivative of constraint "
+                f"{nlp.constraints[nlp.jac_rows[k]].name} with respect to "
+                f"{nlp.variables[nlp.jac_cols[k]].name} is {jac[k]}.")
+    return "The start point's values and first derivatives are finite: it arose later."
 
 
 def _solve_native(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray,
@@ -289,9 +323,12 @@ def _solve_native(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray,
         raise InputError([Problem(option_source, f"solver.ipopt.{name}",
                                   f"Ipopt rejects option {name}={options[name]!r}: {why}")
                           for name, why in ans.rejected.items()])
+    message = native.status_message(ans.status)
+    if ans.status == INVALID_NUMBER:
+        message = f"{message} {invalid_at(nlp, x0, p)}"
     return IpoptResult(
         status=from_ipopt(ans.status), ipopt_status=ans.status,
-        message=native.status_message(ans.status), iterations=ans.iterations,
+        message=message, iterations=ans.iterations,
         objective=ans.objective * nlp.sense, x=ans.x, mult_g=ans.mult_g,
         mult_x_L=ans.mult_x_L, mult_x_U=ans.mult_x_U, solve_s=elapsed,
         callback_s=ans.eval_s, callback_calls=ans.calls, frontend="c")
