@@ -335,19 +335,84 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
             finish(run_case(base, *a, 1))
     else:
         used = workers
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(run_case, base, *a, workers) for a in args]
-            try:
-                for fut in as_completed(futures):
-                    finish(fut.result())
-            except CampaignError:
-                for f in futures:
-                    f.cancel()
-                raise
+        _run_pool(base, args, workers, finish)
     wall = time.perf_counter() - t
     rows = _gather(outdir)
     return Summary(len(campaign.cases), skipped, len(todo), wall, rows,
                    outdir / "results.parquet", used)
+
+
+def _die_with_parent() -> None:
+    """Pool worker initializer: die with the campaign's process, however it ends (Linux).
+
+    SIGKILL, SIGTERM or Ctrl-C to ``avoidopt batch`` left its workers running (about 200 MB
+    each); the kernel's parent-death signal ends them when their parent goes.
+    """
+    import ctypes
+    import os
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the pool's own shutdown is all there is
+        return
+    if os.getppid() == 1:  # the parent went before the signal was set
+        os._exit(1)
+
+
+def crashed_row(params: dict[str, Any], index: int, key: str, why: str) -> dict[str, Any]:
+    """The row of a case whose worker process died running it (status ``crashed``)."""
+    return {"case": index, "key": key,
+            **{f"param:{k}": _encode(v) for k, v in params.items()},
+            "status": "crashed", "message": why, "wall_s": float("nan")}
+
+
+def _run_pool(base: Base, args: list[tuple], workers: int,
+              finish: Callable[[dict[str, Any]], None],
+              case: Callable[..., dict[str, Any]] | None = None) -> None:
+    """Cases on a local pool of ``workers`` spawned processes; a crash costs one row.
+
+    When a worker dies (a crash in native code, the OOM killer), the pool breaks and every
+    unfinished case with it. Those are run again one at a time on a pool of one, so the
+    case the next death comes with is the one that kills workers: it becomes a
+    ``crashed`` row, and the rest go on in parallel again. ``case`` is :func:`run_case`
+    (or a stand-in of the same signature, importable by the workers).
+    """
+    from concurrent.futures.process import BrokenProcessPool
+
+    case = run_case if case is None else case
+    queue = list(args)
+    isolate = False
+    while queue:
+        with ProcessPoolExecutor(1 if isolate else workers, mp_context=get_context("spawn"),
+                                 initializer=_die_with_parent) as pool:
+            if isolate:
+                a = queue.pop(0)
+                try:
+                    row = pool.submit(case, base, *a, workers).result()
+                except BrokenProcessPool:
+                    row = crashed_row(a[0], a[1], a[2], "the worker process died running "
+                                      "this case (a crash or a signal); run on its own, it "
+                                      "killed its worker again")
+                    isolate = False  # found: the others go on in parallel
+                finish(row)
+                continue
+            futures = {pool.submit(case, base, *a, workers): a for a in queue}
+            done: set[str] = set()
+            try:
+                for fut in as_completed(futures):
+                    try:
+                        row = fut.result()
+                    except BrokenProcessPool:
+                        continue  # run again below
+                    done.add(futures[fut][2])
+                    finish(row)
+            except CampaignError:
+                for f in futures:
+                    f.cancel()
+                raise
+            queue = [a for a in queue if a[2] not in done]
+            isolate = bool(queue)
 
 
 FAIL_FAST = 3
@@ -381,15 +446,21 @@ class FailFast:
 
 
 def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
-              finish: Callable[[dict[str, Any]], None]) -> int:
+              finish: Callable[[dict[str, Any]], None],
+              case: Callable[..., dict[str, Any]] | None = None) -> int:
     """Cases as Dask tasks, on a ``LocalCluster`` (``local``) or a running scheduler.
 
     The base scenario goes to every worker once (scattered); returns the number of
     workers the scheduler had when the tasks were submitted. A case is told how many
-    run at once on one machine: the most threads the workers of one host have.
+    run at once on one machine: the most threads the workers of one host have. A case
+    whose workers die until the scheduler gives up on it (``KilledWorker``) is a
+    ``crashed`` row; the run goes on. ``case`` as for :func:`_run_pool`.
     """
+    case = run_case if case is None else case
     from dask.distributed import Client, LocalCluster
     from dask.distributed import as_completed as dask_completed
+    from distributed.client import FutureCancelledError
+    from distributed.scheduler import KilledWorker
 
     cluster = None
     if scheduler == "local":
@@ -415,10 +486,19 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
             per_host[host] = per_host.get(host, 0) + int(w.get("nthreads", 1))
         at_once = max(per_host.values(), default=1)
         shared = client.scatter(base, broadcast=True)
-        futures = [client.submit(run_case, shared, *a, at_once, pure=False) for a in args]
+        futures = [client.submit(case, shared, *a, at_once, pure=False) for a in args]
+        by_key = {fut.key: a for fut, a in zip(futures, args, strict=True)}
         try:
             for fut in dask_completed(futures):
-                finish(fut.result())
+                try:
+                    row = fut.result()
+                except (KilledWorker, FutureCancelledError) as exc:
+                    # its worker died running it, until the scheduler gave up on it or lost
+                    # what it needed (the scattered base) with that worker
+                    a = by_key[fut.key]
+                    row = crashed_row(a[0], a[1], a[2], f"its Dask worker died running it "
+                                      f"({type(exc).__name__})")
+                finish(row)
         except CampaignError:
             client.cancel(futures)
             raise
