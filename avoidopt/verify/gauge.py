@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 GAUGE_TOL = 1e-6
 """Allowed shortfall of a gauge below 1 (Ipopt's constraint tolerance and bound relaxation)."""
@@ -35,6 +34,8 @@ def pv_gauge(pv: dict[str, Any], p: np.ndarray, t_s: np.ndarray | float = 0.0) -
     return np.max([atom_gauge(a["norm"], np.asarray(a["H"]), d) for a in pv["atoms"]], axis=0)
 
 
+REFINE_ROUNDS = 7
+"""Rounds of 65-point grids refining the ray's minimum (each narrows the bracket 32-fold)."""
 RAY_HORIZON_MAX_S = 1e12
 """Farthest the ray is followed (s): beyond it a gauge still falling is taken as it is there."""
 
@@ -45,25 +46,29 @@ def ray_min_gauge(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t0_s: float 
 
     The gauge along a ray is convex in ``s`` for a fixed PV and for a PV moving at constant
     velocity (the relative offset is affine in ``s``): a geometric grid brackets the
-    minimum and a bounded scalar search refines it. While the smallest grid value is the
+    minimum and finer grids refine it (:data:`REFINE_ROUNDS`). While the smallest value is the
     last, the minimum lies farther: the grid is stretched a thousandfold (up to
     :data:`RAY_HORIZON_MAX_S`), so a PV far down the ray is not missed.
     """
     c = np.asarray(pv["center"], float) + t0_s * np.asarray(pv.get("velocity", [0, 0, 0]), float)
     w = np.asarray(v, float) - np.asarray(pv.get("velocity", [0, 0, 0]), float)
     fixed = {**pv, "center": c.tolist(), "velocity": [0.0, 0.0, 0.0]}
-
-    def phi(s: float) -> float:
-        return float(pv_gauge(fixed, np.asarray(p, float) + s * w))
-
+    p = np.asarray(p, float)
     while True:
         grid = np.concatenate([[0.0], np.geomspace(1e-6 * horizon_s, horizon_s, 400)])
-        vals = pv_gauge(fixed, np.asarray(p, float) + grid[:, None] * w)
+        vals = pv_gauge(fixed, p + grid[:, None] * w)
         k = int(np.argmin(vals))
         if k < len(grid) - 1 or horizon_s >= RAY_HORIZON_MAX_S:
             break
         horizon_s *= 1e3
+    best = float(vals[k])
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    res = minimize_scalar(phi, bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-12 * max(hi, 1.0)})
-    return float(min(vals[k], res.fun))
+    # convex along the ray: the bracket of the smallest of 65 points holds the minimum;
+    # each round narrows it 32-fold (all points of a round in one evaluation)
+    for _ in range(REFINE_ROUNDS):
+        s = np.linspace(lo, hi, 65)
+        vals = pv_gauge(fixed, p + s[:, None] * w)
+        k = int(np.argmin(vals))
+        best = min(best, float(vals[k]))
+        lo, hi = s[max(k - 1, 0)], s[min(k + 1, len(s) - 1)]
+    return best
