@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
+import socket
 import time
 import warnings
 from collections.abc import Callable
@@ -155,6 +157,7 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
         if mode == "simulate":
             row.update(episode_row(sc, episodes_at_once))
             row["wall_s"] = time.perf_counter() - t
+            row[WORKER_KEY] = f"{socket.gethostname()}:{os.getpid()}"
             return row
         # a problem object re-solves from a new initial state and input through parameters;
         # anything else in the scenario (PVs, options, bounds) needs its own object
@@ -186,7 +189,12 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
     except Exception as exc:  # a bug in one case must not end the campaign
         row.update({"status": "error", "message": f"{type(exc).__name__}: {exc}"})
     row["wall_s"] = time.perf_counter() - t
+    row[WORKER_KEY] = f"{socket.gethostname()}:{os.getpid()}"
     return row
+
+
+WORKER_KEY = "_worker"
+"""Row key naming the process that ran a case (taken off before the row is written)."""
 
 
 @dataclass
@@ -200,7 +208,8 @@ class Summary:
     rows: list[dict[str, Any]]
     results: Path
     workers: int = 1
-    """Worker processes that ran the cases (a cluster's, as its scheduler counts them)."""
+    """Worker processes that finished a case in this run (host and process id of each);
+    with no case run, the workers the run had."""
 
     @property
     def throughput(self) -> float:
@@ -320,8 +329,12 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
         warnings.warn(crowded, stacklevel=2)
     streak = FailFast(parts, min(FAIL_FAST, len(args)))
 
+    ran_on: set[str] = set()
+
     def finish(row: dict[str, Any]) -> None:
         """Write a finished row; raise :class:`CampaignError` if the run must stop."""
+        if (who := row.pop(WORKER_KEY, None)) is not None:
+            ran_on.add(who)
         write_parquet(parts / f"{row['key']}.parquet", {k: [v] for k, v in row.items()})
         if progress is not None:
             progress(row)
@@ -338,8 +351,9 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
         _run_pool(base, args, workers, finish)
     wall = time.perf_counter() - t
     rows = _gather(outdir)
+    # the workers that ran cases, not those the scheduler had at submission (some die)
     return Summary(len(campaign.cases), skipped, len(todo), wall, rows,
-                   outdir / "results.parquet", used)
+                   outdir / "results.parquet", len(ran_on) or used)
 
 
 def _die_with_parent() -> None:

@@ -79,7 +79,10 @@ def test_dask_local_cluster_and_a_bad_case(tmp_path):
     assert res.exit_code == 0, res.output
     info = json.loads(res.stdout)
     assert info["ran"] == 2 and info["statuses"] == {"optimal": 1, "input_error": 1}
+    # the workers that ran the cases (row 16: not those the scheduler had at submission)
+    assert 1 <= info["workers"] <= 2
     df = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    assert "_worker" not in df.columns
     bad = df[df["status"] == "input_error"].iloc[0]
     assert "V_mps" in bad["message"]
 
