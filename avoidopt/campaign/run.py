@@ -499,19 +499,37 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
             host = str(w.get("host", ""))
             per_host[host] = per_host.get(host, 0) + int(w.get("nthreads", 1))
         at_once = max(per_host.values(), default=1)
-        shared = client.scatter(base, broadcast=True)
-        futures = [client.submit(case, shared, *a, at_once, pure=False) for a in args]
-        by_key = {fut.key: a for fut, a in zip(futures, args, strict=True)}
+        shared = [client.scatter(base, broadcast=True)]
+
+        def submit(a: tuple) -> Any:
+            fut = client.submit(case, shared[0], *a, at_once, pure=False)
+            by_key[fut.key] = a
+            return fut
+
+        by_key: dict[str, tuple] = {}
+        tries: dict[str, int] = {}
+        futures = [submit(a) for a in args]
+        pending = dask_completed(futures)
         try:
-            for fut in dask_completed(futures):
+            for fut in pending:
+                a = by_key[fut.key]
                 try:
                     row = fut.result()
-                except (KilledWorker, FutureCancelledError) as exc:
-                    # its worker died running it, until the scheduler gave up on it or lost
-                    # what it needed (the scattered base) with that worker
-                    a = by_key[fut.key]
-                    row = crashed_row(a[0], a[1], a[2], f"its Dask worker died running it "
-                                      f"({type(exc).__name__})")
+                except KilledWorker:  # the scheduler's own verdict, after its retries
+                    row = crashed_row(a[0], a[1], a[2], "its Dask workers died running it "
+                                      "until the scheduler gave up on it (KilledWorker)")
+                except FutureCancelledError:
+                    # lost with a worker that died (with the scattered base, say): run it
+                    # again, so only a case that keeps killing workers becomes a row
+                    tries[a[2]] = tries.get(a[2], 0) + 1
+                    if tries[a[2]] <= DASK_LOST_RETRIES:
+                        shared[0] = client.scatter(base, broadcast=True)
+                        again = submit(a)
+                        futures.append(again)
+                        pending.add(again)
+                        continue
+                    row = crashed_row(a[0], a[1], a[2], f"its Dask task was lost with its "
+                                      f"worker {tries[a[2]]} times (FutureCancelledError)")
                 finish(row)
         except CampaignError:
             client.cancel(futures)
@@ -523,5 +541,7 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
             cluster.close()
 
 
+DASK_LOST_RETRIES = 3
+"""Times a Dask task lost with a dying worker is submitted again before it is a row."""
 WORKER_WAIT_S = 60.0
 """How long a run waits for a scheduler to answer and for its first worker."""

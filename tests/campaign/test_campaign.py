@@ -412,5 +412,5 @@ def test_a_dask_task_that_kills_its_workers_is_a_crashed_row():
     _run_dask({"a": 1}, args, 2, "local", rows.append, case=stand_in_case)
     by_case = {r["case"]: r for r in rows}
     assert sorted(by_case) == [0, 1, 2]
-    assert by_case[1]["status"] == "crashed" and "worker died" in by_case[1]["message"]
+    assert by_case[1]["status"] == "crashed" and "worker" in by_case[1]["message"]
     assert by_case[0]["status"] == by_case[2]["status"] == "optimal"
