@@ -17,11 +17,9 @@ import pyomo.environ as pyo
 import pytest
 
 import avoidopt
-from avoidopt.ocp import build_model, resolve
-from avoidopt.shapes import polar_blocks
 from avoidopt.verify.distance import distances
 from avoidopt.verify.regions import from_scenario
-from tests.ocp.test_polar import _accepted
+from tests.ocp.test_polar import _accepted, one_pv_case
 
 KINDS = {
     "ball (round: gauge form)": "{name: s, kind: ball, center_m: [0, 0, 400], radius_m: 150}",
@@ -45,17 +43,7 @@ KINDS = {
 
 @pytest.fixture(scope="module", params=list(KINDS))
 def case(request, tmp_path_factory):
-    path = tmp_path_factory.mktemp("exclusion") / "s.yaml"
-    path.write_text("initial_state: {xc_m: -3000, zc_m: 400, V_mps: 130}\n"
-                    "horizon: {N: 2, tf_s: 2}\nprohibited_volumes:\n  - " + KINDS[request.param]
-                    + "\n")
-    sc = avoidopt.load_scenario(path)
-    m = build_model(resolve(sc))
-    region = from_scenario(str(path))[0][0]
-    blocks, G = polar_blocks(sc.pvs[0])
-    c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])
-    n_t = len(list(m.y_t.keys())) // len(m.I)
-    return m, region, blocks, G, c, n_t, sc.pvs[0]
+    return one_pv_case(tmp_path_factory.mktemp("exclusion"), KINDS[request.param])
 
 
 def _direction(region, p):

@@ -41,12 +41,15 @@ KINDS = {
 }
 
 
-@pytest.fixture(scope="module", params=list(KINDS))
-def case(request, tmp_path_factory):
-    path = tmp_path_factory.mktemp("polar") / "s.yaml"
+def one_pv_case(folder, spec: str):
+    """A two-interval model of the one PV ``spec`` (scenario YAML text), and its pieces.
+
+    Returns ``(model, verifier region, polar blocks, G, polar centre, atom scales per
+    node, canonical PV)``.
+    """
+    path = folder / "s.yaml"
     path.write_text("initial_state: {xc_m: -3000, zc_m: 400, V_mps: 130}\n"
-                    "horizon: {N: 2, tf_s: 2}\nprohibited_volumes:\n  - " + KINDS[request.param]
-                    + "\n")
+                    "horizon: {N: 2, tf_s: 2}\nprohibited_volumes:\n  - " + spec + "\n")
     sc = avoidopt.load_scenario(path)
     m = build_model(resolve(sc))
     m.source_path = str(path)
@@ -54,7 +57,12 @@ def case(request, tmp_path_factory):
     blocks, G = polar_blocks(sc.pvs[0])
     c = np.array([pyo.value(m.pv_center["s", d]) for d in m.D])  # the polar set's centre
     n_t = len(list(m.y_t.keys())) // len(m.I)  # atom scales per node (0: a single atom)
-    return m, region, blocks, G, c, n_t
+    return m, region, blocks, G, c, n_t, sc.pvs[0]
+
+
+@pytest.fixture(scope="module", params=list(KINDS))
+def case(request, tmp_path_factory):
+    return one_pv_case(tmp_path_factory.mktemp("polar"), KINDS[request.param])[:6]
 
 
 def _rows(m, j="s"):
