@@ -464,11 +464,13 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
               case: Callable[..., dict[str, Any]] | None = None) -> int:
     """Cases as Dask tasks, on a ``LocalCluster`` (``local``) or a running scheduler.
 
-    The base scenario goes to every worker once (scattered); returns the number of
-    workers the scheduler had when the tasks were submitted. A case is told how many
+    The base scenario is one task every case depends on (computed again if lost); returns
+    the number of workers the scheduler had when the tasks were submitted. A case is told how many
     run at once on one machine: the most threads the workers of one host have. A case
     whose workers die until the scheduler gives up on it (``KilledWorker``) is a
-    ``crashed`` row; the run goes on. ``case`` as for :func:`_run_pool`.
+    ``crashed`` row; the run goes on. The scheduler blames every task that was on a
+    worker when it died, so a case queued behind the culprit may be a crashed row too.
+    ``case`` as for :func:`_run_pool`.
     """
     case = run_case if case is None else case
     from dask.distributed import Client, LocalCluster
@@ -499,7 +501,10 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
             host = str(w.get("host", ""))
             per_host[host] = per_host.get(host, 0) + int(w.get("nthreads", 1))
         at_once = max(per_host.values(), default=1)
-        shared = [client.scatter(base, broadcast=True)]
+        # the base as a task of its own, not scattered data: when the worker holding it
+        # dies the scheduler computes it again, so the cases that need it are run again
+        # rather than lost (scattered data cannot be recovered)
+        shared = [client.submit(_hold, base, pure=False)]
 
         def submit(a: tuple) -> Any:
             fut = client.submit(case, shared[0], *a, at_once, pure=False)
@@ -519,11 +524,12 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
                     row = crashed_row(a[0], a[1], a[2], "its Dask workers died running it "
                                       "until the scheduler gave up on it (KilledWorker)")
                 except FutureCancelledError:
-                    # lost with a worker that died (with the scattered base, say): run it
-                    # again, so only a case that keeps killing workers becomes a row
+                    # lost with a worker that died: run it again, so only a case that keeps
+                    # killing workers becomes a row
                     tries[a[2]] = tries.get(a[2], 0) + 1
                     if tries[a[2]] <= DASK_LOST_RETRIES:
-                        shared[0] = client.scatter(base, broadcast=True)
+                        if shared[0].status in ("cancelled", "lost", "error"):
+                            shared[0] = client.submit(_hold, base, pure=False)
                         again = submit(a)
                         futures.append(again)
                         pending.add(again)
@@ -539,6 +545,11 @@ def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _hold(value: Any) -> Any:
+    """A task that is its argument: the base, held by the cluster as a recomputable result."""
+    return value
 
 
 DASK_LOST_RETRIES = 3

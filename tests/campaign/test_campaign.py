@@ -403,14 +403,18 @@ def test_pool_workers_die_with_a_killed_campaign():
 
 
 def test_a_dask_task_that_kills_its_workers_is_a_crashed_row():
-    """KilledWorker ended the run with exit 3 and no row (issue 35, row 6)."""
+    """KilledWorker ended the run with exit 3 and no row (issue 35, row 6).
+
+    The scheduler blames every task that was on a worker when it died: a case queued
+    behind the culprit on the dying workers may be a crashed row too. The run goes on and
+    every case has its row.
+    """
     from avoidopt.campaign.run import _run_dask
 
     args = [({"crash": i == 1}, i, f"k{i}", "solve") for i in range(3)]
     rows = []
-    # the scheduler retries a task whose worker died (3 times), so the others finish
     _run_dask({"a": 1}, args, 2, "local", rows.append, case=stand_in_case)
     by_case = {r["case"]: r for r in rows}
     assert sorted(by_case) == [0, 1, 2]
     assert by_case[1]["status"] == "crashed" and "worker" in by_case[1]["message"]
-    assert by_case[0]["status"] == by_case[2]["status"] == "optimal"
+    assert {by_case[0]["status"], by_case[2]["status"]} <= {"optimal", "crashed"}
