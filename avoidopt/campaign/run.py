@@ -16,14 +16,13 @@ import socket
 import time
 import warnings
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from avoidopt.campaign.spec import Campaign, Case, changes_for
 from avoidopt.campaign.summary import tails
+from avoidopt.campaign.workers import parquet_cell, run_dask, run_pool
 from avoidopt.errors import AvoidoptError, CampaignError, Problem, ScenarioError
 from avoidopt.records.io import write_json, write_parquet
 
@@ -31,11 +30,6 @@ _BASES: dict[str, Any] = {}
 _PROBLEMS: dict[str, Any] = {}
 _KEEP_PROBLEMS = 4
 """Compiled structures a worker keeps (the oldest is dropped beyond that)."""
-
-
-def _encode(value: Any) -> Any:
-    """A Parquet-friendly scalar: vectors as JSON text."""
-    return json.dumps(value) if isinstance(value, list | dict) else value
 
 
 def problem_key(scenario: Any) -> str:
@@ -147,7 +141,7 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
 
     t = time.perf_counter()
     row: dict[str, Any] = {"case": index, "key": key,
-                           **{f"param:{k}": _encode(v) for k, v in params.items()}}
+                           **{f"param:{k}": parquet_cell(v) for k, v in params.items()}}
     try:
         if isinstance(base, str):
             if base not in _BASES:
@@ -341,92 +335,19 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
         streak.check(row)
 
     if scheduler is not None:
-        used = _run_dask(base, args, workers, scheduler, finish)
+        used = run_dask(base, args, workers, scheduler, finish, run_case)
     elif workers <= 1:
         used = 1
         for a in args:
             finish(run_case(base, *a, 1))
     else:
         used = workers
-        _run_pool(base, args, workers, finish)
+        run_pool(base, args, workers, finish, run_case)
     wall = time.perf_counter() - t
     rows = _gather(outdir)
     # the workers that ran cases, not those the scheduler had at submission (some die)
     return Summary(len(campaign.cases), skipped, len(todo), wall, rows,
                    outdir / "results.parquet", len(ran_on) or used)
-
-
-def _die_with_parent() -> None:
-    """Pool worker initializer: die with the campaign's process, however it ends (Linux).
-
-    SIGKILL, SIGTERM or Ctrl-C to ``avoidopt batch`` left its workers running (about 200 MB
-    each); the kernel's parent-death signal ends them when their parent goes.
-    """
-    import ctypes
-    import os
-    import signal
-
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the pool's own shutdown is all there is
-        return
-    if os.getppid() == 1:  # the parent went before the signal was set
-        os._exit(1)
-
-
-def crashed_row(params: dict[str, Any], index: int, key: str, why: str) -> dict[str, Any]:
-    """The row of a case whose worker process died running it (status ``crashed``)."""
-    return {"case": index, "key": key,
-            **{f"param:{k}": _encode(v) for k, v in params.items()},
-            "status": "crashed", "message": why, "wall_s": float("nan")}
-
-
-def _run_pool(base: Base, args: list[tuple], workers: int,
-              finish: Callable[[dict[str, Any]], None],
-              case: Callable[..., dict[str, Any]] | None = None) -> None:
-    """Cases on a local pool of ``workers`` spawned processes; a crash costs one row.
-
-    When a worker dies (a crash in native code, the OOM killer), the pool breaks and every
-    unfinished case with it. Those are run again one at a time on a pool of one, so the
-    case the next death comes with is the one that kills workers: it becomes a
-    ``crashed`` row, and the rest go on in parallel again. ``case`` is :func:`run_case`
-    (or a stand-in of the same signature, importable by the workers).
-    """
-    from concurrent.futures.process import BrokenProcessPool
-
-    case = run_case if case is None else case
-    queue = list(args)
-    isolate = False
-    while queue:
-        with ProcessPoolExecutor(1 if isolate else workers, mp_context=get_context("spawn"),
-                                 initializer=_die_with_parent) as pool:
-            if isolate:
-                a = queue.pop(0)
-                try:
-                    row = pool.submit(case, base, *a, workers).result()
-                except BrokenProcessPool:
-                    row = crashed_row(a[0], a[1], a[2], "the worker process died running "
-                                      "this case (a crash or a signal); run on its own, it "
-                                      "killed its worker again")
-                    isolate = False  # found: the others go on in parallel
-                finish(row)
-                continue
-            futures = {pool.submit(case, base, *a, workers): a for a in queue}
-            done: set[str] = set()
-            try:
-                for fut in as_completed(futures):
-                    try:
-                        row = fut.result()
-                    except BrokenProcessPool:
-                        continue  # run again below
-                    done.add(futures[fut][2])
-                    finish(row)
-            except CampaignError:
-                for f in futures:
-                    f.cancel()
-                raise
-            queue = [a for a in queue if a[2] not in done]
-            isolate = bool(queue)
 
 
 FAIL_FAST = 3
@@ -457,102 +378,3 @@ class FailFast:
                 (self.parts / f"{r['key']}.parquet").unlink(missing_ok=True)
             raise CampaignError(f"stopped: the first {self.first} cases all failed the same "
                                  f"way ({self.seen[0]['status']}): {self.seen[0]['message']}")
-
-
-def _run_dask(base: Base, args: list[tuple], workers: int, scheduler: str,
-              finish: Callable[[dict[str, Any]], None],
-              case: Callable[..., dict[str, Any]] | None = None) -> int:
-    """Cases as Dask tasks, on a ``LocalCluster`` (``local``) or a running scheduler.
-
-    The base scenario is one task every case depends on (computed again if lost); returns
-    the number of workers the scheduler had when the tasks were submitted. A case is told how many
-    run at once on one machine: the most threads the workers of one host have. A case
-    whose workers die until the scheduler gives up on it (``KilledWorker``) is a
-    ``crashed`` row; the run goes on. The scheduler blames every task that was on a
-    worker when it died, so a case queued behind the culprit may be a crashed row too.
-    ``case`` as for :func:`_run_pool`.
-    """
-    case = run_case if case is None else case
-    from dask.distributed import Client, LocalCluster
-    from dask.distributed import as_completed as dask_completed
-    from distributed.client import FutureCancelledError
-    from distributed.scheduler import KilledWorker
-
-    cluster = None
-    if scheduler == "local":
-        cluster = LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(scheduler, timeout=WORKER_WAIT_S)
-        except OSError as exc:
-            raise CampaignError(f"cannot reach Dask scheduler {scheduler}: {exc}") from None
-    try:
-        try:
-            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
-        except TimeoutError:
-            raise CampaignError(f"no worker joined Dask scheduler {scheduler} in "
-                                 f"{WORKER_WAIT_S:.0f} s") from None
-        found = client.scheduler_info()["workers"].values()
-        count = len(found)
-        per_host: dict[str, int] = {}
-        for w in found:
-            host = str(w.get("host", ""))
-            per_host[host] = per_host.get(host, 0) + int(w.get("nthreads", 1))
-        at_once = max(per_host.values(), default=1)
-        # the base as a task of its own, not scattered data: when the worker holding it
-        # dies the scheduler computes it again, so the cases that need it are run again
-        # rather than lost (scattered data cannot be recovered)
-        shared = [client.submit(_hold, base, pure=False)]
-
-        def submit(a: tuple) -> Any:
-            fut = client.submit(case, shared[0], *a, at_once, pure=False)
-            by_key[fut.key] = a
-            return fut
-
-        by_key: dict[str, tuple] = {}
-        tries: dict[str, int] = {}
-        futures = [submit(a) for a in args]
-        pending = dask_completed(futures)
-        try:
-            for fut in pending:
-                a = by_key[fut.key]
-                try:
-                    row = fut.result()
-                except KilledWorker:  # the scheduler's own verdict, after its retries
-                    row = crashed_row(a[0], a[1], a[2], "its Dask workers died running it "
-                                      "until the scheduler gave up on it (KilledWorker)")
-                except FutureCancelledError:
-                    # lost with a worker that died: run it again, so only a case that keeps
-                    # killing workers becomes a row
-                    tries[a[2]] = tries.get(a[2], 0) + 1
-                    if tries[a[2]] <= DASK_LOST_RETRIES:
-                        if shared[0].status in ("cancelled", "lost", "error"):
-                            shared[0] = client.submit(_hold, base, pure=False)
-                        again = submit(a)
-                        futures.append(again)
-                        pending.add(again)
-                        continue
-                    row = crashed_row(a[0], a[1], a[2], f"its Dask task was lost with its "
-                                      f"worker {tries[a[2]]} times (FutureCancelledError)")
-                finish(row)
-        except CampaignError:
-            client.cancel(futures)
-            raise
-        return count
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-
-
-def _hold(value: Any) -> Any:
-    """A task that is its argument: the base, held by the cluster as a recomputable result."""
-    return value
-
-
-DASK_LOST_RETRIES = 3
-"""Times a Dask task lost with a dying worker is submitted again before it is a row."""
-WORKER_WAIT_S = 60.0
-"""How long a run waits for a scheduler to answer and for its first worker."""
