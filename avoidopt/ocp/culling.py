@@ -92,7 +92,6 @@ def cull(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float, tf_s: flo
             # recorded like the others: a lower bound on the distance from p0
             gaps = tuple((pv, float(p0[2] - pv.highest_m)) for pv in low)
             return replace(rest, dropped=rest.dropped + gaps)
-    p0 = np.asarray(p0, float)
     centers = np.array([pv.center for pv in pvs])
     radii = np.array([pv.radius_m for pv in pvs])
     travel = np.array([np.linalg.norm(pv.velocity) for pv in pvs]) * tf_s

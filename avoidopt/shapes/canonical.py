@@ -35,8 +35,8 @@ class CanonicalPV:
         velocity: Constant velocity of the centre (3,), in m/s (zero for a fixed PV).
         radius_m: Radius (m) of a ball about the centre that contains the PV (inf when
             the PV is unbounded or no bound is known).
-        top_m: Altitude (m) of the PV's highest point at rest, where known (inf: take the
-            bounding ball's, :attr:`highest_m`).
+        top_above_center_m: Height (m) of the PV's highest point above its centre, where
+            known (inf: the bounding ball's radius); a moved PV keeps it, :attr:`highest_m`.
     """
 
     name: str
@@ -45,7 +45,7 @@ class CanonicalPV:
     atoms: tuple[Atom, ...]
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     radius_m: float = float("inf")
-    top_m: float = float("inf")
+    top_above_center_m: float = float("inf")
 
     def __post_init__(self) -> None:
         for attr in ("center", "velocity"):
@@ -95,9 +95,8 @@ class CanonicalPV:
     @property
     def highest_m(self) -> float:
         """An altitude (m) no point of the PV (at rest, centre at ``center``) lies above."""
-        if np.isfinite(self.top_m):
-            return float(self.top_m)
-        return float(self.center[2] + self.radius_m)
+        top = self.top_above_center_m if np.isfinite(self.top_above_center_m) else self.radius_m
+        return float(self.center[2] + top)
 
     @property
     def gauge_is_distance(self) -> bool:

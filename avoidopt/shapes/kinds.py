@@ -78,9 +78,9 @@ class Box:
         half = _positive("size_m", self.size_m) / 2.0
         R = np.asarray(self.rotation)
         H = np.diag(1.0 / half) @ R.T
-        top = float(np.asarray(self.center_m, float)[2] + np.abs(R[2]) @ half)
         return CanonicalPV(name, "box", self.center_m, (InfNormAtom(H),),
-                           radius_m=float(np.linalg.norm(half)), top_m=top)
+                           radius_m=float(np.linalg.norm(half)),
+                           top_above_center_m=float(np.abs(R[2]) @ half))
 
 
 @dataclass(frozen=True)
@@ -141,6 +141,7 @@ class Polytope:
     kind: str = "polytope"
     radius_m: float | None = None
     top_m: float | None = None
+    """Altitude (m) of the highest vertex, where known (from vertices, unrotated)."""
 
     @classmethod
     def from_halfspaces(cls, A, b, center_m=None, rotation=None) -> Polytope:
@@ -227,8 +228,9 @@ class Polytope:
     def canonical(self, name: str) -> CanonicalPV:
         """Lower to one halfspace block ``H (p - c) <= 1``."""
         H = self.A / (self.b - self.A @ self.center_m)[:, None]
+        top = float("inf") if self.top_m is None else self.top_m - float(self.center_m[2])
         pv = CanonicalPV(name, self.kind, self.center_m, (HalfspaceAtom(H),),
-                         top_m=float("inf") if self.top_m is None else self.top_m)
+                         top_above_center_m=top)
         if self.radius_m is not None:
             return replace(pv, radius_m=self.radius_m)
         # half-diagonal of the bounding box from six support values

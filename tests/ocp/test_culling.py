@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import yaml
 
 import avoidopt
@@ -190,3 +191,19 @@ def test_a_plan_that_dips_toward_a_dropped_building_puts_it_back():
     assert near_misses(((low, 70.0),), x, t, 24.0) == []
     x[-1, 3] = -0.08  # its terminal ray descends through the building
     assert near_misses(((low, 70.0),), x, t, 24.0) == ["low"]
+
+
+def test_a_moved_pv_keeps_its_highest_point_with_it():
+    """move_pv / set_pv translate a PV: its top must follow, or a building raised into the
+    plan's path would stay below the floor for the cull and the after-solve check."""
+    from dataclasses import replace
+
+    from avoidopt.shapes import Box, Polytope
+
+    for pv in (Box(np.array([0.0, 0.0, 15.0]), np.array([2.0, 40.0, 30.0])).canonical("b"),
+               Polytope.extruded(np.array([[0, 0], [20, 0], [0, 20.0]]), 0.0, 30.0)
+               .canonical("p")):
+        assert pv.highest_m == pytest.approx(30.0)
+        up = replace(pv, center=pv.center + np.array([0.0, 0.0, 100.0]))
+        assert up.highest_m == pytest.approx(130.0)
+        assert cull((up,), np.zeros(3), 1e4, 20.0, ceiling_m=40.0).kept == (up,)
