@@ -24,6 +24,7 @@ The equations of motion, the gauges and the PV sets are the verifier's own
 
 from __future__ import annotations
 
+from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -84,6 +85,21 @@ def _segment_lower_bound(region: rg.Region, a: np.ndarray, b: np.ndarray) -> np.
     return np.linalg.norm(a + lam[:, None] * d, axis=1) - region.radius_m
 
 
+def _chord_distances(region: rg.Region, a: np.ndarray, e: np.ndarray, margin_m: float
+                     ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(distance (m), closest lam, exact)`` of the segments ``a + lam e`` from the region.
+
+    Exact (cvxpy) where the bounding ball comes within the margin plus
+    :data:`EXACT_WITHIN_M`, or where the conic solver fails: the ball's lower bound.
+    """
+    bound = _segment_lower_bound(region, a, a + e)
+    if float(bound.min()) <= margin_m + EXACT_WITHIN_M:
+        d = distances(region, a, e)
+        if d.solved:
+            return d.distance_m, d.lam, True
+    return bound, np.zeros(len(a)), False
+
+
 def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
               margin_m: float, tol_m: float = CLEARANCE_TOL_M) -> dict[str, Any]:
     """Distances (m) from every region to the plan: chords, true path and terminal ray.
@@ -101,17 +117,9 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
         rel = region.offsets(p, t)
         a, e = rel[:-1], rel[1:] - rel[:-1]
         w = v_N - region.velocity
-        bound = _segment_lower_bound(region, a, a + e)
         miss = (np.linalg.norm(rel[-1] + max(0.0, -float(rel[-1] @ w) / max(float(w @ w), 1e-300))
                                * w) - region.radius_m)
-        near = float(bound.min()) <= margin_m + EXACT_WITHIN_M
-        if near:
-            d = distances(region, a, e)
-            seg, lam, exact = d.distance_m, d.lam, d.solved
-            if not exact:  # the conic solver failed: fall back to the bound, say so
-                seg, lam = bound, np.zeros(len(a))
-        else:
-            seg, lam, exact = bound, np.zeros(len(a)), False
+        seg, lam, exact = _chord_distances(region, a, e, margin_m)
         path = seg - flown.deviation_m
         if miss <= margin_m + EXACT_WITHIN_M:
             r = distances(region, rel[-1], w, half_line=True)
@@ -144,14 +152,24 @@ def steady(record: dict[str, Any], aircraft: dict[str, Any]) -> dict[str, Any]:
             "passed": bool(np.all(np.abs(rates) <= STEADY_TOL))}
 
 
+def duplicate_names(record: dict[str, Any]) -> list:
+    """Names two or more of a record's PVs share (results are kept by name)."""
+    counts = Counter(pv.get("name") for pv in record["prohibited_volumes"])
+    return sorted((n for n, c in counts.items() if c > 1), key=str)
+
+
+def asked_margin(value: Any) -> float | None:
+    """A recorded clearance asked for (m), or None when it is missing, not a number or < 0."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and value >= 0
+    return float(value) if ok and np.isfinite(value) else None
+
+
 def _record_checks(record: dict[str, Any]) -> dict[str, Any]:
     """What a record must be to be checked at all: one entry per PV name, one input per node.
 
     Results are kept by PV name: a second PV of the same name would hide the first.
     """
-    names = [pv.get("name") for pv in record["prohibited_volumes"]]
-    seen: set = set()
-    dup = sorted({n for n in names if n in seen or seen.add(n)}, key=str)
+    dup = duplicate_names(record)
     tr = record["trajectory"]
     n = len(tr["t"])
     ragged = [k for k, v in tr.items() if isinstance(v, list) and len(v) != n]
@@ -207,13 +225,11 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         t0 = float(record.get("t0_s", 0.0))
         regions = [rg.from_record(pv, t0) for pv in record["prohibited_volumes"]]
         aircraft = aircraft_of(record)
-        asked = safety.get("margin_m")
-        margin = float(asked) if isinstance(asked, int | float) else float("nan")
+        asked = asked_margin(safety.get("margin_m"))
         cert = check_record(record, tol)
         # a clearance asked for is part of the claim: missing or negative, nothing is shown
-        cert["margin"] = {"margin_m": asked, "passed": bool(np.isfinite(margin)
-                                                            and margin >= 0.0)}
-        margin = max(margin, 0.0) if np.isfinite(margin) else 0.0
+        cert["margin"] = {"margin_m": safety.get("margin_m"), "passed": asked is not None}
+        margin = 0.0 if asked is None else asked
     cert["record"] = _record_checks(record)
     flown = fly(record, aircraft)
     cert["clearance"] = clearance(regions, record, flown, margin)
@@ -280,12 +296,12 @@ def _episode_settings(record: dict[str, Any], sc: Any) -> tuple[dict[str, Any], 
         sim = sc.simulation.model_dump(mode="json")
     else:
         aircraft = aircraft_of(record)
-        asked = (record.get("safety") or {}).get("margin_m")
+        asked = asked_margin((record.get("safety") or {}).get("margin_m"))
         sim = record.get("simulation") or {}
-    if not isinstance(asked, int | float) or not asked >= 0:
+    if asked is None:
         return sim, None, aircraft
     # the wingtips: a larger margin_m is the planner's allowance (for tracking error, say)
-    return sim, min(float(asked), 0.5 * float(aircraft["wing_span_m"])), aircraft
+    return sim, min(asked, 0.5 * float(aircraft["wing_span_m"])), aircraft
 
 
 def _episode_timing(t: np.ndarray, sim: dict[str, Any]) -> dict[str, Any]:
@@ -333,8 +349,7 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
         k = int(np.argmin(g))
         pvs[pv["name"]] = {"min_gauge": float(g[k]), "t_s": float(t[k]),
                            "passed": bool(g[k] >= 1.0 - tol)}
-    names = [pv["name"] for pv in record["prohibited_volumes"]]
-    dup = sorted({n for n in names if names.count(n) > 1}, key=str)
+    dup = duplicate_names(record)
     out: dict[str, Any] = {"tolerance": tol, "samples": len(t), "flown": pvs,
                            "duplicate_pv_names": dup}
     out["timing"] = _episode_timing(t, sim)
@@ -372,13 +387,7 @@ def _episode_clearance(regions: list[rg.Region], p: np.ndarray, t: np.ndarray, f
     for region in regions:
         rel = region.offsets(p, t)
         a, e = rel[:-1], rel[1:] - rel[:-1]
-        bound = _segment_lower_bound(region, a, a + e)
-        exact = float(bound.min()) <= (margin or 0.0) + EXACT_WITHIN_M
-        seg = bound
-        if exact:
-            d = distances(region, a, e)
-            exact = d.solved
-            seg = d.distance_m if d.solved else bound
+        seg, _, exact = _chord_distances(region, a, e, margin or 0.0)
         path = seg - stray
         k = int(np.argmin(path))
         out[region.name] = {"min_m": float(path[k]), "t_s": float(t[k]), "exact": bool(exact),
