@@ -229,10 +229,14 @@ def _verify_result_rows(row, cert: dict[str, Any]) -> None:
                 f"{v['where']}", v["passed"])
     rc = cert.get("record")
     if rc is not None:
-        row("one PV per name, terminal input = last input", ", ".join(
-            [f"duplicate {', '.join(map(str, rc['duplicate_pv_names']))}"] * bool(
-                rc["duplicate_pv_names"]) + ["terminal input differs"] * (
-                not rc["terminal_input_is_last_input"])), rc["passed"])
+        why = []
+        if rc["duplicate_pv_names"]:
+            why.append(f"duplicate {', '.join(map(str, rc['duplicate_pv_names']))}")
+        if not rc["terminal_input_is_last_input"]:
+            why.append("terminal input differs")
+        if rc["ragged_columns"]:
+            why.append(f"columns of other lengths: {', '.join(rc['ragged_columns'])}")
+        row("one PV per name, terminal input = last input", ", ".join(why), rc["passed"])
     if "margin" in cert:
         row("clearance asked for", f"margin_m {cert['margin']['margin_m']!r}",
             cert["margin"]["passed"])

@@ -141,7 +141,8 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
 
     t = time.perf_counter()
     row: dict[str, Any] = {"case": index, "key": key,
-                           **{f"param:{k}": parquet_cell(v) for k, v in params.items()}}
+                           **{f"param:{k}": parquet_cell(v) for k, v in params.items()},
+                           WORKER_KEY: f"{socket.gethostname()}:{os.getpid()}"}
     try:
         if isinstance(base, str):
             if base not in _BASES:
@@ -151,7 +152,6 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
         if mode == "simulate":
             row.update(episode_row(sc, episodes_at_once))
             row["wall_s"] = time.perf_counter() - t
-            row[WORKER_KEY] = f"{socket.gethostname()}:{os.getpid()}"
             return row
         # a problem object re-solves from a new initial state and input through parameters;
         # anything else in the scenario (PVs, options, bounds) needs its own object
@@ -183,7 +183,6 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
     except Exception as exc:  # a bug in one case must not end the campaign
         row.update({"status": "error", "message": f"{type(exc).__name__}: {exc}"})
     row["wall_s"] = time.perf_counter() - t
-    row[WORKER_KEY] = f"{socket.gethostname()}:{os.getpid()}"
     return row
 
 

@@ -216,16 +216,15 @@ def compile_cached(model: pyo.ConcreteModel, key: str,
     entry = folder / key if folder is not None and (folder / key).is_dir() else None
     if how == "on" and nlp.backend != "c":
         library = entry / LIBRARY if entry is not None else None
-        if library is None or not library.is_file() or not codegen.library_intact(library):
+        if library is None or not codegen.attach_library(nlp, library):
             with contextlib.suppress(OSError):
                 library = codegen.build_library(
                     nlp, library or Path(tempfile.mkdtemp(prefix="avoidopt-")) / LIBRARY)
-        if library is not None and library.is_file():
-            codegen.attach_library(nlp, library)
+            if library is not None:
+                codegen.attach_library(nlp, library)
     elif how == "auto" and nlp.backend != "c" and entry is not None:
         library = entry / LIBRARY
-        if library.is_file() and codegen.library_intact(library):
-            codegen.attach_library(nlp, library)
-        elif codegen.start_build(nlp, entry) or (entry / ".building").exists():
+        if not codegen.attach_library(nlp, library) and (
+                codegen.start_build(nlp, entry) or (entry / ".building").exists()):
             return nlp, library  # being built, here or by another process
     return nlp, None

@@ -137,10 +137,16 @@ def start_build(nlp: CompiledNLP, entry: Path) -> bool:
     return True
 
 
-def attach_library(nlp: CompiledNLP, library: Path) -> None:
-    """Evaluate the NLP through the compiled library from now on (if it is intact)."""
-    if nlp.backend == "c" or not library_intact(library):
-        return
+def attach_library(nlp: CompiledNLP, library: Path) -> bool:
+    """Evaluate the NLP through the compiled library from now on, if it is there and intact.
+
+    Returns whether the NLP evaluates through a library now (a damaged one is removed).
+    """
+    if nlp.backend == "c":
+        return True
+    if not library.is_file() or not library_intact(library):
+        return False
     for name in COMPILED:
         setattr(nlp, name, ca.external(getattr(nlp, name).name(), str(library)))
     nlp.backend, nlp.library = "c", str(library)
+    return True
