@@ -227,7 +227,6 @@ class Building:
 
     Attributes:
         name: Its unique name (pieces are ``<name>/k``).
-        footprint: The shapely (Multi)Polygon in local metres, as given (holes and all).
         pieces: Convex pieces covering it (n x 2 corners each, m).
         base_m: Base above ground (m).
         roof_m: Roof above ground (m).
@@ -235,7 +234,6 @@ class Building:
     """
 
     name: str
-    footprint: Any
     pieces: tuple[np.ndarray, ...]
     base_m: float
     roof_m: float
@@ -304,7 +302,7 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
             problems.append(Problem(file, at, str(exc) or type(exc).__name__))
             continue
         name = _unique_name(props, feat, spec, path, i, taken)
-        b = Building(name, geom, tuple(_vertices(p) for p in pieces), base, roof, at)
+        b = Building(name, tuple(_vertices(p) for p in pieces), base, roof, at)
         taken.update(b.piece_names())
         taken.add(name)
         out.append(b)
