@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__version__ = "0.1.0"
+from avoidopt._version import __version__
 
 _LAZY = {
     "AvoidanceProblem": "avoidopt.problem",

@@ -40,7 +40,7 @@ from pyomo.opt import (
 )
 from pyomo.opt.results.solution import Solution, SolutionStatus
 
-import avoidopt
+from avoidopt._version import __version__
 
 TC = TerminationCondition
 _LOG = logging.getLogger("avoidopt.pyomo_solver")
@@ -324,7 +324,7 @@ def _results(model: Any, nlp: Any, result: Any) -> SolverResults:
         # a feasible point's objective bounds the optimum from one side
         side = "upper_bound" if nlp.sense > 0 else "lower_bound"
         setattr(results.problem, side, result.objective)
-    results.solver.name = f"avoidopt {avoidopt.__version__} (Ipopt {build().ipopt}, cyipopt)"
+    results.solver.name = f"avoidopt {__version__} (Ipopt {build().ipopt}, cyipopt)"
     results.solver.termination_condition = tc
     results.solver.status = TC.to_solver_status(tc)
     results.solver.return_code = result.ipopt_status

@@ -421,7 +421,8 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch, share):
     import time
 
     import avoidopt
-    from avoidopt.control.loop import RESERVE_DEFAULT_S, RESERVE_MAX_SHARE, Simulator
+    from avoidopt.control.budget import RESERVE_DEFAULT_S, RESERVE_MAX_SHARE
+    from avoidopt.control.loop import Simulator
 
     problem = avoidopt.compile("hemisphere")
     # the sequential loop's account (a race's wall time also holds the helper's start)
@@ -441,7 +442,7 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch, share):
         return sol
 
     monkeypatch.setattr(problem, "solve", timed)
-    assert sim.reserve_s() == pytest.approx(sum(RESERVE_DEFAULT_S))
+    assert sim.reserve.seconds() == pytest.approx(sum(RESERVE_DEFAULT_S))
     budget = sim.budget()
     assert budget.reserve_s == pytest.approx(sum(RESERVE_DEFAULT_S))
     sim.solve(problem.x0, problem.u0, 0.0, budget=budget)
@@ -451,19 +452,19 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch, share):
     ipopt_s = sol.timings["solve_s"]
     assert 0.0 < wall - ipopt_s < wall
     # the loop's own clock of the solve: its time outside Ipopt, plus Ipopt's per iteration
-    assert sim.reserve_s() == pytest.approx(min(budget.spent_s - ipopt_s + ipopt_s / sol.iterations,
+    assert sim.reserve.seconds() == pytest.approx(min(budget.spent_s - ipopt_s + ipopt_s / sol.iterations,
                                                 RESERVE_MAX_SHARE * budget.seconds))
-    reserve = sim.reserve_s()
+    reserve = sim.reserve.seconds()
     budget = sim.budget()
     sim.solve(sol.x[3], sol.u[3], 1.2, budget=budget)
     assert seen[1][0] == pytest.approx(first * budget.seconds - reserve)
     # a solve that spent seconds outside Ipopt (a rebuild) leaves the next ones time
-    sim._timed(5.0 + sol.timings["solve_s"], sol)
-    assert sim.reserve_s() == pytest.approx(RESERVE_MAX_SHARE * budget.seconds)
+    sim.reserve.note(5.0 + sol.timings["solve_s"], sol)
+    assert sim.reserve.seconds() == pytest.approx(RESERVE_MAX_SHARE * budget.seconds)
 
 
 def test_no_solve_starts_with_less_than_its_reserve_left():
-    from avoidopt.control.loop import Budget
+    from avoidopt.control.budget import Budget
 
     budget = Budget("wall", 1.2, 0, reserve_s=0.05, spent_s=1.1)
     assert not budget.exhausted and not budget.late
