@@ -1,0 +1,260 @@
+"""A scenario's Pyomo model and compiled NLP, kept in step with the state it is solved from.
+
+x(t0), u(t0) and t0 set the envelope, the tightening, the reach and the culling; a PV
+coming within reach (or a PV the user replaces with another shape) rebuilds the model,
+anything else only changes its parameters. The C library built in the background is
+attached once it is in place. The user's own changes to the model are compiled before
+each solve (:mod:`avoidopt.extension`), or once for a block of solves
+(:meth:`CompiledProblem.exclusive`). :class:`~avoidopt.problem.AvoidanceProblem` solves it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+
+import numpy as np
+
+from avoidopt import ocp
+from avoidopt.extension import ModelWatch
+from avoidopt.nlp.cache import compile_cached, structure_key
+from avoidopt.nlp.codegen import attach_library
+from avoidopt.ocp.culling import Culling, cull, reach_radius_m
+from avoidopt.ocp.envelope import envelope
+from avoidopt.ocp.tightening import Tightening, tightening
+from avoidopt.scenario import Scenario, scenario_hash
+from avoidopt.shapes import CanonicalPV
+
+LIBRARY_WAIT_S = 300.0
+"""Longest wait (s) for a background build of the C library
+(:meth:`CompiledProblem.wait_for_library`)."""
+
+
+class CompiledProblem:
+    """A scenario's Pyomo model and compiled NLP, in step with x(t0), u(t0), t0 and its PVs.
+
+    Attributes:
+        scenario: The scenario it was compiled from.
+        data: Its resolved numbers, with the PVs in the model.
+        model: The Pyomo model (``model.x``, ``model.u``, ``model.y``, ``model.eta``, ...).
+        nlp: The compiled NLP (``nlp.key``: its structure key).
+        timings: ``build_s`` and ``compile_s``.
+    """
+
+    def __init__(self, scenario: Scenario, soft: bool = False):
+        self.scenario = scenario
+        self.frontend = scenario.solver.frontend
+        """Who calls Ipopt (``solver.frontend``: ``cyipopt``, ``c``, None for the default)."""
+        self.soft = soft  # exclusions with slack and an exact penalty
+        self.stop: np.ndarray | None = None
+        """A shared C ``int`` flag: once nonzero, a running solve stops at its next Ipopt
+        iteration (status ``stopped``); :mod:`avoidopt.control.second` sets it."""
+        self._soft: CompiledProblem | None = None
+        self._hard: CompiledProblem | None = None  # the hard problem of a soft twin
+        self._exclusive = 0  # depth of exclusive(): the model is avoidopt's alone
+        self.scene: ocp.OCPData = ocp.resolve(scenario)  # every PV of the scene
+        self.x0, self.u0 = self.scene.x0, self.scene.u0
+        self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
+        self._moving = any(pv.is_moving for pv in self.scene.pvs)
+        self._bounds()
+        self.culling = self._cull(frozenset())
+        self._build(self.culling.kept)
+
+    def _bounds(self) -> None:
+        """Envelope, tightening and reach radius of the current x(t0), u(t0).
+
+        The reach uses the largest airspeed bound of the envelope in force (an overspeed
+        start widens it), plus the culling margin and the clearance.
+        """
+        d = self.scene
+        self.envelope = envelope(d, self.x0, self.u0)
+        self.tightening: Tightening = tightening(d.aircraft, d.dt_s, d.integrator, self.envelope,
+                                                 d.margin_m, d.between_nodes)
+        self.reach_m = reach_radius_m(self.envelope.speed_max_mps, d.N * d.dt_s,
+                                      self.scenario.culling.margin_m + self.tightening.clearance_m)
+
+    def _cull(self, always: frozenset[str]) -> Culling:
+        if not self.scenario.culling.enabled:
+            return Culling(float("inf"), self.scene_pvs, ())
+        return cull(self.scene_pvs, self.x0[:3], self.reach_m, self.scene.N * self.scene.dt_s,
+                    always, self._ceiling_m())
+
+    def _ceiling_m(self) -> float:
+        """Altitude (m) a PV at rest must stay below to be left out: the floor less the clearance.
+
+        The floor is the lowest altitude bound of any node in the envelope in force, when
+        the terminal flight-path angle may not be negative (the ray then never descends);
+        otherwise there is none.
+        """
+        env = self.envelope
+        if env.x_lb[-1, 3] < 0.0:
+            return -np.inf
+        return float(np.min(env.x_lb[:, 2])) - self.tightening.clearance_m
+
+    def _build(self, pvs: tuple, reason: str = "") -> None:
+        """Build and compile the model holding ``pvs`` (a structure change)."""
+        if reason:
+            self.watch.refuse_rebuild(reason)
+        penalty = self.scenario.solver.soft_penalty if self.soft else None
+        self.data: ocp.OCPData = replace(self.scene, pvs=tuple(pvs), soft_penalty=penalty)
+        t = time.perf_counter()
+        self.model = ocp.build_model(self.data, name=self.scenario.label)
+        self._set_condition()
+        ocp.apply_reference(self.model)
+        build_s = time.perf_counter() - t
+        self.nlp, self._library = compile_cached(self.model, structure_key(self.data.structure()),
+                                                 self.scenario.solver.codegen)
+        self.watch = ModelWatch(self.model)  # the user's changes to it from now on
+        self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
+
+    def _set_condition(self) -> None:
+        self.x_ref, self.u_ref = ocp.set_initial_condition(
+            self.model, self.data, self.x0, self.u0, self.envelope, self.tightening.clearance_m)
+
+    def _use_library(self) -> None:
+        """Switch to the C library once its background build has put it in place."""
+        if self._library is not None and self._library.is_file():
+            with contextlib.suppress(OSError, RuntimeError):
+                attach_library(self.nlp, self._library)
+            self._library = None
+
+    def wait_for_library(self, timeout_s: float = LIBRARY_WAIT_S) -> None:
+        """Wait until the C library being built in the background is in use.
+
+        For a loop held to deadlines: its solves are then timed on the library, not on
+        CasADi's virtual machine beside a running compiler. Gives up after ``timeout_s``
+        or when the build ends without a library.
+        """
+        library = self._library
+        end = time.monotonic() + timeout_s
+        while (library is not None and not library.is_file()
+               and (library.parent / ".building").exists() and time.monotonic() < end):
+            time.sleep(0.05)
+        self._use_library()
+
+    @functools.cached_property
+    def scenario_hash(self) -> str:
+        """The scenario's hash, once: the scenario is frozen."""
+        return scenario_hash(self.scenario)
+
+    @property
+    def scene_pvs(self) -> tuple:
+        """Every PV of the scene, moving ones where they are at ``t0_s``."""
+        if not self._moving:
+            return self.scene.pvs
+        return tuple(pv.at(self.t0_s) for pv in self.scene.pvs)
+
+    @property
+    def model_pv_names(self) -> frozenset[str]:
+        """Names of the PVs in the current model."""
+        return frozenset(pv.name for pv in self.data.pvs)
+
+    def set_state(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
+                  t0_s: float | None = None) -> None:
+        """Set x(t0) and u(t0) (SI, rad), the time t0 (s), and recompute the reference.
+
+        ``t0_s`` places moving PVs (centre + velocity * t0) and is kept until set again.
+        No rebuild, unless the new position brings a left-out PV within reach.
+        """
+        self.x0 = self.x0 if x0 is None else np.asarray(x0, float)
+        self.u0 = self.u0 if u0 is None else np.asarray(u0, float)
+        self._bounds()
+        if t0_s is not None and float(t0_s) != self.t0_s:
+            self.t0_s = float(t0_s)
+            if self._moving:
+                by_name = {pv.name: pv for pv in self.scene.pvs}
+                moved = tuple(by_name[pv.name].at(self.t0_s) for pv in self.data.pvs)
+                for pv in moved:
+                    if pv.is_moving:
+                        ocp.set_pv(self.model, pv)
+                self.data = replace(self.data, pvs=moved)
+        culling = self._cull(self.model_pv_names)
+        if {pv.name for pv in culling.kept} - self.model_pv_names:
+            self.culling = culling
+            self._build(culling.kept, "a culled PV coming within reach")
+        else:
+            self.culling = replace(culling, kept=self.data.pvs,
+                                   dropped=tuple((pv, d) for pv, d in culling.dropped
+                                                 if pv.name not in self.model_pv_names))
+        self._set_condition()
+
+    def set_pv(self, pv: CanonicalPV) -> None:
+        """Replace the scene's PV of the same name (``pv`` as at scene time 0).
+
+        The model, the culling, the soft twin and the records follow: the next solve and
+        its verdict are against the new PV. A new shape whose polar map has a nonzero
+        where the model has none rebuilds the model.
+
+        Raises:
+            KeyError: For a name the scene does not have.
+        """
+        if pv.name not in {p.name for p in self.scene.pvs}:
+            raise KeyError(f"no PV named {pv.name!r} in the scene")
+        self.scene = replace(self.scene, pvs=tuple(pv if p.name == pv.name else p
+                                                   for p in self.scene.pvs))
+        self._moving = any(p.is_moving for p in self.scene.pvs)
+        if pv.name in self.model_pv_names:
+            placed = pv.at(self.t0_s)
+            pvs = tuple(placed if p.name == pv.name else p for p in self.data.pvs)
+            try:
+                ocp.set_pv(self.model, placed)
+                self.data = replace(self.data, pvs=pvs)
+            except ValueError:  # another zero pattern: another structure
+                self._build(pvs, f"PV {pv.name!r} changing shape")
+        self.set_state()  # bounds, culling and reference with the new scene
+        if self._soft is not None:
+            self._soft.set_pv(pv)
+
+    def move_pv(self, name: str, center_m: np.ndarray | None = None,
+                velocity_mps: np.ndarray | None = None) -> None:
+        """Move a PV: its centre (m) where it is now (at ``t0_s``) and its velocity (m/s)."""
+        by_name = {p.name: p for p in self.scene.pvs}
+        if name not in by_name:
+            raise KeyError(f"no PV named {name!r} in the scene")
+        pv = by_name[name]
+        v = pv.velocity if velocity_mps is None else np.asarray(velocity_mps, float)
+        now = pv.center + self.t0_s * pv.velocity if center_m is None else np.asarray(
+            center_m, float)
+        self.set_pv(replace(pv, center=now - self.t0_s * v, velocity=v))
+
+
+    def sync(self) -> None:
+        """Compile the user's changes to ``model`` since the last solve, if any.
+
+        Every solve does this first (:mod:`avoidopt.extension`), except inside
+        :meth:`exclusive`, where no user code can have changed the model.
+        """
+        if self._exclusive or (self._hard is not None and self._hard._exclusive):
+            return
+        if (nlp := self.watch.sync(self.model, self.nlp, self.envelope,
+                                   self.data.pvs)) is not self.nlp:
+            self.nlp, self._library = nlp, None
+
+    @contextlib.contextmanager
+    def exclusive(self) -> Iterator[CompiledProblem]:
+        """Solve many times with no user code between the solves: check for changes once.
+
+        The model (and its soft twin's) is compared with what its NLP was compiled from on
+        entry, not before every solve inside (about 3 ms each on the trap): for a caller
+        that runs no user code until it leaves, as :func:`~avoidopt.control.loop.simulate`
+        between its cycles. A change made inside is neither compiled nor refused there (a
+        changed bound of ``x``, ``u`` or ``u_f`` is overwritten by the next solve); a
+        structural one is compiled into the first solve after the block.
+        """
+        self.sync()
+        if self._soft is not None:
+            self._soft.sync()
+        self._exclusive += 1
+        try:
+            yield self
+        finally:
+            self._exclusive -= 1
+
+
+    def _inside(self) -> tuple[str, ...]:
+        """The PVs that x(t0) lies inside (gauge below 1)."""
+        return tuple(pv.name for pv in self.data.pvs if pv.gauge(self.x0[:3]) < 1.0)
+
