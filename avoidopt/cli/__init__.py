@@ -1,0 +1,77 @@
+"""The ``avoidopt`` command line: parse, dispatch, map errors to exit codes.
+
+What each command prints is :mod:`avoidopt.render`; the commands live in rooms by what
+they work on (:mod:`~avoidopt.cli.scenario`, :mod:`~avoidopt.cli.experiments`,
+:mod:`~avoidopt.cli.records`, :mod:`~avoidopt.cli.episodes`), their shared parts in
+:mod:`~avoidopt.cli._app`. The library is imported inside each command, on purpose: a
+bad argument is answered before Pyomo, CasADi and cyipopt load.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+# importing a command module registers its commands
+from avoidopt.cli import episodes, experiments, records, scenario  # noqa: F401
+from avoidopt.cli._app import app, err
+
+__all__ = ["app", "main"]
+
+HELP_ORDER = ("solve", "validate", "show", "bench", "verify", "reproduce", "plot", "batch",
+              "simulate")
+"""The commands in the order ``--help`` lists them."""
+app.registered_commands.sort(key=lambda c: HELP_ORDER.index(c.name or c.callback.__name__))
+
+
+def _terminate(signum: int, _frame: Any) -> None:
+    """SIGTERM or Ctrl-C: stop now, or just after the record being written is renamed.
+
+    An exception would not do: raised inside an Ipopt callback, cyipopt would take it for a
+    failed evaluation and the run would go on. Records are only ever renamed into place,
+    so stopping between writes leaves every file whole and no temporary file behind.
+    """
+    import os
+
+    from avoidopt.records import io
+
+    code = 128 + signum
+    err.print("interrupted" if signum == 2 else "terminated", markup=False)
+    if io.writing():
+        io.defer_exit(code)
+        return
+    os._exit(code)
+
+
+def _one_line(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> str:
+    return f"warning: {message}\n"
+
+
+def main() -> None:
+    """Console-script entry point.
+
+    Once a command has finished (records renamed into place, output printed), the process
+    ends without tearing down the interpreter: freeing the Pyomo model, CasADi and
+    cyipopt objects module by module took 0.3 s of a 2 s ``avoidopt solve``.
+    """
+    import logging
+    import os
+    import signal
+    import warnings
+
+    warnings.formatwarning = _one_line  # a warning is one line on the command line
+    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _terminate)
+    try:
+        app()
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    else:
+        code = 0
+    from avoidopt.verify.service import discard
+
+    discard()
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    logging.shutdown()
+    os._exit(code)

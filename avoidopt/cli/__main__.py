@@ -1,0 +1,5 @@
+"""``python -m avoidopt.cli``."""
+
+from avoidopt.cli import main
+
+main()

@@ -1,0 +1,119 @@
+"""Measurement commands: ``bench`` and ``reproduce`` (the paper's Table 1 and Fig. 12)."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+
+from avoidopt import render
+from avoidopt.cli._app import (
+    EXIT_OK,
+    AsJson,
+    Debug,
+    app,
+    out,
+    run,
+)
+from avoidopt.errors import InputError
+from avoidopt.errors import Problem as InputProblem
+
+
+@app.command()
+def bench(
+    scenarios: Annotated[list[str] | None,
+                         typer.Argument(help="Scenario files or built-in names.")] = None,
+    repeat: Annotated[int, typer.Option("--repeat", "-k", min=1,
+                                        help="Re-solves per scenario (median reported).")] = 5,
+    baseline: Annotated[bool, typer.Option(help="Also solve through CasADi's nlpsol.")] = True,
+    ipopt: Annotated[str, typer.Option(help="both: also run on the other Ipopt build (in a "
+                                            "second process); current: this one only.")
+                     ] = "both",
+    scaling: Annotated[bool, typer.Option("--scaling",
+                                          help="Run the scaling tables (reachable PVs, N, "
+                                               "total PVs) instead.")] = False,
+    pyomo: Annotated[bool, typer.Option("--pyomo",
+                                        help="Benchmark SolverFactory('avoidopt') on a "
+                                             "generic Pyomo model (1,000 and 10,000 "
+                                             "constraints) instead.")] = False,
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Compile each scenario once, re-solve it K times, compare with CasADi's nlpsol."""
+
+    def body() -> int:
+        from avoidopt.scenario import load_scenario
+
+        if ipopt not in ("both", "current"):
+            raise InputError([InputProblem("<command line>", "--ipopt",
+                                           f"must be both or current, got {ipopt!r}")])
+        for s in scenarios or []:  # bad input is answered before CasADi and cyipopt load
+            load_scenario(s)
+        from avoidopt.experiments.bench import bench_other_build, bench_scenario, scaling_report
+
+        if pyomo:
+            from avoidopt.experiments.pyomo_bench import pyomo_report
+
+            rows = pyomo_report(repeat=repeat)
+            if as_json:
+                print(json.dumps({"pyomo": rows}, indent=1))
+            else:
+                render.print_wide(out, render.rows_table(
+                    f"SolverFactory('avoidopt'): compile, solve, re-solve (median of {repeat}; "
+                    "baseline: Pyomo's NL writer)", rows))
+            return EXIT_OK
+        if scaling:
+            tables = scaling_report(repeat)
+            if as_json:
+                print(json.dumps(tables, indent=1))
+                return EXIT_OK
+            for name, rows in tables.items():
+                render.print_wide(out, render.rows_table(f"scaling: {name} (median of {repeat})",
+                                                         rows))
+            return EXIT_OK
+        if not scenarios:
+            raise InputError([InputProblem("<command line>", "SCENARIOS",
+                                           "give at least one scenario, or --scaling")])
+        rows = [bench_scenario(s, repeat, baseline) for s in scenarios]
+        if ipopt == "both":
+            rows += bench_other_build(scenarios, repeat, baseline)
+        if as_json:
+            print(json.dumps({"results": rows}, indent=1))
+            return EXIT_OK
+        render.print_wide(out, render.bench_table(rows, repeat, baseline))
+        return EXIT_OK
+
+    run(debug, body)
+
+
+@app.command()
+def reproduce(
+    what: Annotated[str, typer.Argument(help="table1 (warm starts, hemisphere) or fig12 "
+                                             "(the four-cylinder trap).")],
+    repeat: Annotated[int, typer.Option("--repeat", "-k", min=1,
+                                        help="Solves per Table 1 row (median time).")] = 5,
+    cycle: Annotated[float, typer.Option(help="Fig. 12: spacing (s) of the approach "
+                                              "states.")] = 1.2,
+    until: Annotated[float, typer.Option(help="Fig. 12: last approach state (s).")] = 6.0,
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Reproduce the paper's Table 1 or Fig. 12, our figures beside the paper's."""
+
+    def body() -> int:
+        from avoidopt.experiments.reproduce import fig12, table1
+
+        if what not in render.REPRODUCE_TITLES:
+            raise InputError([InputProblem("<command line>", "WHAT",
+                                           f"must be table1 or fig12, got {what!r}")])
+        rows = table1(repeat=repeat) if what == "table1" else fig12(cycle_s=cycle,
+                                                                    t_max_s=until)
+        if as_json:
+            print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
+            return EXIT_OK
+        render.print_wide(out, render.rows_table(render.REPRODUCE_TITLES[what], rows))
+        return EXIT_OK
+
+    run(debug, body)
+

@@ -1,0 +1,126 @@
+"""Commands on one scenario: ``solve``, ``validate``, ``show``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from avoidopt import render
+from avoidopt.cli._app import (
+    EXIT_NOT_OPTIMAL,
+    EXIT_OK,
+    AsJson,
+    Debug,
+    ScenarioArg,
+    app,
+    err,
+    out,
+    run,
+    warn,
+)
+
+
+@app.command()
+def solve(
+    scenario: ScenarioArg,
+    outdir: Annotated[Path | None, typer.Option("-o", "--outdir",
+                                                help="Folder for result.json (default "
+                                                     "results/<scenario>).")] = None,
+    init: Annotated[str | None,
+                    typer.Option(help="reference, separating, zero, turn:1, turn:-1, or a "
+                                      "result.json path.")] = None,
+    as_json: AsJson = False,
+    debug: Debug = False,
+) -> None:
+    """Solve one scenario and write OUTDIR/result.json and OUTDIR/trajectory.parquet."""
+
+    def body() -> int:
+        from avoidopt.scenario import load_scenario
+
+        sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
+        from avoidopt.records.io import writable_folder
+
+        folder = writable_folder(outdir or Path("results") / sc.label)  # before the solve
+        from avoidopt.verify.service import claim
+
+        with claim() as certifier:  # imports the verifier while this process solves
+            import avoidopt
+            from avoidopt.records import build_record, write_result
+            from avoidopt.records.guess import NAMED
+
+            problem = avoidopt.compile(sc)
+            warn(problem.scenario)
+            start = init if init is None or init in NAMED else str(Path(init).resolve())
+            sol = problem.solve(init=start)
+            record = build_record(sol, certifier)
+        if certifier.note and debug:
+            err.print(f"note: certificate computed in this process: {certifier.note}",
+                      markup=False, highlight=False)
+        paths = write_result(record, folder)
+        if as_json:
+            print(json.dumps(render.solve_summary(record, paths), indent=1))
+        else:
+            out.print(render.solve_table(record, paths))
+        # an optimal status is not a safe plan: exit 0 needs the certificate as well
+        safe = record["status"] == "optimal" and record["certificate"]["passed"]
+        return EXIT_OK if safe else EXIT_NOT_OPTIMAL
+
+    run(debug, body)
+
+
+@app.command()
+def validate(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -> None:
+    """Load and check a scenario; report what it holds."""
+
+    def body() -> int:
+        from avoidopt.scenario import load_scenario
+
+        sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
+        warn(sc)
+        from avoidopt.ocp import resolve
+
+        data = resolve(sc)
+        info = {"scenario": sc.label, "file": sc.source, "aircraft": data.aircraft.id,
+                "N": data.N, "tf_s": data.N * data.dt_s, "integrator": data.integrator,
+                "prohibited_volumes": [{"name": pv.name, "kind": pv.kind} for pv in sc.pvs]}
+        if as_json:
+            print(json.dumps(info, indent=1))
+        else:
+            kinds = ", ".join(f"{pv.name} ({pv.kind})" for pv in sc.pvs) or "none"
+            out.print(f"ok: {sc.source}: aircraft {data.aircraft.id}, N={data.N}, "
+                      f"tf={data.N * data.dt_s:g} s, {data.integrator}; PVs: {kinds}",
+                      markup=False, highlight=False)
+        return EXIT_OK
+
+    run(debug, body)
+
+
+@app.command()
+def show(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -> None:
+    """Build the Pyomo model and summarise it: sizes per block."""
+
+    def body() -> int:
+        from avoidopt.scenario import load_scenario
+
+        sc = load_scenario(scenario)  # bad input is answered before Pyomo loads
+        import pyomo.environ as pyo
+
+        from avoidopt.ocp import build_model, resolve
+
+        m = build_model(resolve(sc), name=sc.label)
+        rows = []
+        for kind in (pyo.Var, pyo.Constraint, pyo.Expression, pyo.Param):
+            for comp in m.component_objects(kind, descend_into=True):
+                rows.append({"component": comp.name, "type": kind.__name__, "size": len(comp),
+                             "doc": (comp.doc or "")})
+        if as_json:
+            print(json.dumps({"scenario": sc.label, "components": rows}, indent=1))
+        else:
+            out.print(render.model_table(sc.label, rows))
+        return EXIT_OK
+
+    run(debug, body)
+
