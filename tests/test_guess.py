@@ -38,6 +38,6 @@ def test_every_guess_type_solves_and_labels_itself():
 
 def test_the_schema_accepts_exactly_the_named_guesses():
     from avoidopt.records.guess import NAMED
-    from avoidopt.scenario.schema import INIT_NAMES
+    from avoidopt.scenario.fields import INIT_NAMES
 
     assert set(NAMED) == set(INIT_NAMES)

@@ -33,8 +33,8 @@ import yaml
 from pydantic import Field, ValidationError, field_validator
 
 from avoidopt.errors import Problem, ScenarioError
+from avoidopt.scenario.fields import Frozen
 from avoidopt.scenario.loader import StrictLoader, check_size, format_path
-from avoidopt.scenario.schema import Frozen
 
 FieldPath = Annotated[str, Field(pattern=r"^[A-Za-z_][\w]*(\.[\w]+)*$")]
 

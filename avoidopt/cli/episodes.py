@@ -26,7 +26,7 @@ from avoidopt.cli._app import (
 )
 from avoidopt.errors import InputError
 from avoidopt.errors import Problem as InputProblem
-from avoidopt.scenario.schema import Simulation
+from avoidopt.scenario.simulation import Simulation
 
 SCHEDULER = re.compile(r"^(local|((tcp|tls|ucx|ws|wss)://)?(\[[0-9a-fA-F:]+\]|[^:/\s\[\]]+)"
                        r":\d{1,5})$")

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from avoidopt.control.plan import Flown, Plan
-from avoidopt.scenario.schema import Simulation
+from avoidopt.scenario.simulation import Simulation
 
 if TYPE_CHECKING:
     from avoidopt.problem import AvoidanceProblem

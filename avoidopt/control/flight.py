@@ -8,7 +8,7 @@ from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.plan import EPS_S, Flown, Plan, samples
 from avoidopt.control.tracking import FeedbackTracker
 from avoidopt.ocp import OCPData
-from avoidopt.scenario.schema import Simulation
+from avoidopt.scenario.simulation import Simulation
 from avoidopt.shapes import CanonicalPV
 
 

@@ -45,7 +45,7 @@ from avoidopt.control.second import racing
 from avoidopt.control.second import shared as shared_second_guess
 from avoidopt.control.solves import CycleSolver
 from avoidopt.problem import AvoidanceProblem
-from avoidopt.scenario.schema import Simulation
+from avoidopt.scenario.simulation import Simulation
 from avoidopt.solution import Solution
 
 

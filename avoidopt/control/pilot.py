@@ -8,7 +8,7 @@ import numpy as np
 
 from avoidopt.aircraft.simulate import trim
 from avoidopt.ocp.data import OCPData
-from avoidopt.scenario.schema import (
+from avoidopt.scenario.simulation import (
     ConstantPilotSpec,
     PursuitPilotSpec,
     SchedulePilotSpec,

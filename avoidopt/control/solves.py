@@ -22,7 +22,7 @@ from avoidopt.control.second import SecondGuess
 from avoidopt.guess import Reference, Shift, Turn
 from avoidopt.problem import AvoidanceProblem
 from avoidopt.records.guess import as_guess
-from avoidopt.scenario.schema import Simulation
+from avoidopt.scenario.simulation import Simulation
 from avoidopt.solution import Solution
 
 FIRST_FALLBACK_SHARE = 0.5

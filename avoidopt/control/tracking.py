@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from avoidopt.ocp.data import OCPData
-from avoidopt.scenario.schema import Tracking
+from avoidopt.scenario.simulation import Tracking
 
 
 def _wrap(a: float) -> float:

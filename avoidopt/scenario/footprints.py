@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from avoidopt.errors import Problem, ShapeError
-from avoidopt.scenario.schema import FootprintImport
+from avoidopt.scenario.volumes import FootprintImport
 from avoidopt.shapes import CanonicalPV, Polytope
 
 WGS84_A_M = 6378137.0

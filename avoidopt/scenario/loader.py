@@ -21,7 +21,9 @@ from avoidopt._resources import builtin_scenario
 from avoidopt.aircraft.data import AircraftData, load_aircraft
 from avoidopt.errors import AircraftError, Problem, ScenarioError, ShapeError
 from avoidopt.scenario.footprints import geojson_path, import_footprints
-from avoidopt.scenario.schema import PilotSpec, PVSpec, Scenario
+from avoidopt.scenario.schema import Scenario
+from avoidopt.scenario.simulation import PilotSpec
+from avoidopt.scenario.volumes import PVSpec
 
 
 def _key_path(loc: tuple[Any, ...], data: Any) -> tuple[tuple[Any, ...], str]:

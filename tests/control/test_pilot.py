@@ -8,7 +8,7 @@ import pytest
 from avoidopt.control import ConstantPilot, PursuitPilot, SchedulePilot, make_pilot
 from avoidopt.ocp import resolve
 from avoidopt.scenario import load_scenario
-from avoidopt.scenario.schema import ConstantPilotSpec, PursuitPilotSpec, SchedulePilotSpec
+from avoidopt.scenario.simulation import ConstantPilotSpec, PursuitPilotSpec, SchedulePilotSpec
 
 
 @pytest.fixture(scope="module")

@@ -452,8 +452,9 @@ def test_each_solve_keeps_back_what_it_needs_beside_ipopt(monkeypatch, share):
     ipopt_s = sol.timings["solve_s"]
     assert 0.0 < wall - ipopt_s < wall
     # the loop's own clock of the solve: its time outside Ipopt, plus Ipopt's per iteration
-    assert sim.reserve.seconds() == pytest.approx(min(budget.spent_s - ipopt_s + ipopt_s / sol.iterations,
-                                                RESERVE_MAX_SHARE * budget.seconds))
+    assert sim.reserve.seconds() == pytest.approx(
+        min(budget.spent_s - ipopt_s + ipopt_s / sol.iterations,
+            RESERVE_MAX_SHARE * budget.seconds))
     reserve = sim.reserve.seconds()
     budget = sim.budget()
     sim.solve(sol.x[3], sol.u[3], 1.2, budget=budget)
