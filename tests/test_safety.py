@@ -73,9 +73,9 @@ def test_overspeed_start_keeps_the_ball_in_the_model_and_clears_it(tmp_path):
 def test_a_culled_pv_the_plan_comes_near_is_put_back(monkeypatch, tmp_path):
     """Culling is a guess: with a reach radius far too small, the post-solve check of nodes,
     chords and ray against the left-out PVs puts the dome back and solves again."""
-    import avoidopt.problem as problem_mod
+    import avoidopt.compiled as compiled_mod
 
-    monkeypatch.setattr(problem_mod, "reach_radius_m", lambda *a, **k: 10.0)
+    monkeypatch.setattr(compiled_mod, "reach_radius_m", lambda *a, **k: 10.0)
     problem = avoidopt.compile(ROOT / "scenarios" / "hemisphere.yaml")
     assert problem.culling.kept == ()  # the dome was left out
     sol = problem.solve()
