@@ -91,8 +91,13 @@ def test_no_import_cycles():
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
 
 
+ORCHESTRATOR_MAX_LINES = 300
+"""``problem.py`` holds the solves only; the model's state is ``compiled.py``'s."""
+
+
 def test_no_module_or_function_too_long_to_read_whole():
     assert not _oversized(_modules())
+    assert len((ROOT / "problem.py").read_text().splitlines()) <= ORCHESTRATOR_MAX_LINES
 
 
 def _package(tmp_path: Path, files: dict[str, str]) -> Path:
