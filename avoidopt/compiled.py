@@ -22,6 +22,7 @@ from avoidopt import ocp
 from avoidopt.extension import ModelWatch
 from avoidopt.nlp.cache import compile_cached, structure_key
 from avoidopt.nlp.codegen import attach_library
+from avoidopt.ocp.active import corridor
 from avoidopt.ocp.culling import Culling, cull, reach_radius_m
 from avoidopt.ocp.envelope import envelope
 from avoidopt.ocp.tightening import Tightening, tightening
@@ -59,6 +60,9 @@ class CompiledProblem:
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
         self._moving = any(pv.is_moving for pv in self.scene.pvs)
+        self.last_path: np.ndarray | None = None
+        """Node positions (N + 1, 3), m, of the last plan found, for the active set's
+        corridor (:mod:`avoidopt.ocp.active`)."""
         self._bounds()
         self.culling = self._cull(frozenset())
         self._build(self.culling.kept)
@@ -76,11 +80,25 @@ class CompiledProblem:
         self.reach_m = reach_radius_m(self.envelope.speed_max_mps, d.N * d.dt_s,
                                       self.scenario.culling.margin_m + self.tightening.clearance_m)
 
-    def _cull(self, always: frozenset[str]) -> Culling:
-        if not self.scenario.culling.enabled:
+    def _cull(self, always: frozenset[str], paths: tuple[np.ndarray, ...] = ()) -> Culling:
+        """The PVs in reach, then of those the active set near ``paths`` and the reference.
+
+        ``paths`` (node positions, m, on this solve's node times) add to the corridor the
+        reference and :attr:`last_path` open (:mod:`avoidopt.ocp.active`).
+        """
+        opts = self.scenario.culling
+        if not opts.enabled:
             return Culling(float("inf"), self.scene_pvs, ())
-        return cull(self.scene_pvs, self.x0[:3], self.reach_m, self.scene.N * self.scene.dt_s,
-                    always, self._ceiling_m())
+        d = self.scene
+        reached = cull(self.scene_pvs, self.x0[:3], self.reach_m, d.N * d.dt_s, always,
+                       self._ceiling_m())
+        if len(reached.kept) <= opts.active_above:
+            return reached
+        reference = replace(d, x0=self.x0, u0=self.u0).reference()[0]
+        recent = [] if self.last_path is None else [self.last_path]
+        return corridor(reached, [reference, *recent, *paths], d.t_s,
+                        self.tightening.clearance_m, opts.corridor_m, opts.active_above,
+                        always, self.x0[:3])
 
     def _ceiling_m(self) -> float:
         """Altitude (m) a PV at rest must stay below to be left out: the floor less the clearance.
@@ -173,8 +191,9 @@ class CompiledProblem:
                 self.data = replace(self.data, pvs=moved)
         culling = self._cull(self.model_pv_names)
         if {pv.name for pv in culling.kept} - self.model_pv_names:
-            self.culling = culling
-            self._build(culling.kept, "a culled PV coming within reach")
+            # a rebuild in any case: the PVs in reach and in the corridor now, no others
+            self.culling = self._cull(frozenset())
+            self._build(self.culling.kept, "a culled PV coming within reach")
         else:
             self.culling = replace(culling, kept=self.data.pvs,
                                    dropped=tuple((pv, d) for pv, d in culling.dropped

@@ -179,6 +179,7 @@ class AvoidanceProblem(CompiledProblem):
         guess = as_guess(self.scenario.init if init is None else init, self.scenario.source)
         opts = self._options(options)
         added: list[str] = list(self.culling.added)
+        rounds = self.culling.rounds
         while True:  # ends: every round moves at least one culled PV into the model
             label = self.initialise(guess)
             applied = label != Reference.label  # else it fell back to the reference
@@ -202,12 +203,17 @@ class AvoidanceProblem(CompiledProblem):
             sol = self._solution(res, label)
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,
                                self.tightening.clearance_m)
+            if sol.is_feasible and not hits:
+                self.last_path = sol.x[:, :3].copy()
             if not hits:
                 break
-            # the plan comes near a left-out PV: put it in the model and solve again
+            # the plan comes near a left-out PV: put it in the model (with those in the
+            # corridor about this plan) and solve again
             added += hits
-            self.culling = replace(self._cull(self.model_pv_names | set(hits)),
-                                   added=tuple(added))
+            before = self.model_pv_names
+            culling = self._cull(before | set(hits), (sol.x[:, :3],))
+            rounds = (*rounds, tuple(pv.name for pv in culling.kept if pv.name not in before))
+            self.culling = replace(culling, added=tuple(added), rounds=rounds)
             self._build(self.culling.kept, f"the plan coming near culled {', '.join(hits)}")
         sol.culling = self.culling
         return sol

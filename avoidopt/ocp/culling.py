@@ -34,12 +34,23 @@ class Culling:
         kept: PVs in the model.
         dropped: ``(pv, distance_lower_bound_m)`` for each PV left out.
         added: Names of PVs put back because a plan came within the clearance of them.
+        rounds: The names each round of a solve added, in order (``added`` by round).
+        corridor_m: The active set's corridor width (m), if one was used
+            (:mod:`avoidopt.ocp.active`).
+        outside_corridor: Names of the dropped PVs in reach, left out of the active set.
     """
 
     reach_m: float
     kept: tuple[CanonicalPV, ...]
     dropped: tuple[tuple[CanonicalPV, float], ...]
     added: tuple[str, ...] = ()
+    rounds: tuple[tuple[str, ...], ...] = ()
+    corridor_m: float | None = None
+    outside_corridor: frozenset[str] = frozenset()
+
+    def reason(self, name: str) -> str:
+        """Why the dropped PV ``name`` is safe to leave out."""
+        return CORRIDOR_REASON if name in self.outside_corridor else CULLED_REASON
 
     def to_record(self) -> dict:
         """JSON form for ``result.json``."""
@@ -47,15 +58,23 @@ class Culling:
             "reach_m": self.reach_m,
             "kept": [pv.name for pv in self.kept],
             "dropped": [{"name": pv.name, "kind": pv.kind, "center": pv.center.tolist(),
-                         "distance_lower_bound_m": d, "reason": CULLED_REASON}
+                         "distance_lower_bound_m": d, "reason": self.reason(pv.name)}
                         for pv, d in self.dropped],
             "added": list(self.added),
+            "rounds": [list(r) for r in self.rounds],
+            "corridor_m": self.corridor_m,
         }
 
 
 CULLED_REASON = ("beyond the reachable ball or below the altitude floor; the plan's nodes, "
                  "chords and terminal ray checked farther than the clearance from it")
 """Why a PV left out of the model is safe to leave out."""
+
+CORRIDOR_REASON = ("in reach but outside the corridor about the reference and the last plan; "
+                   "the plan's nodes, chords and terminal ray checked farther than the "
+                   "clearance from it")
+"""Why a PV in reach left out of the active set (:mod:`avoidopt.ocp.active`) is safe to
+leave out."""
 
 
 def reach_radius_m(V_max_mps: float, tf_s: float, margin_m: float = 0.0) -> float:

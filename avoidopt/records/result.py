@@ -12,7 +12,6 @@ import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.nlp.library import build as ipopt_build
-from avoidopt.ocp.culling import CULLED_REASON
 from avoidopt.records.io import atomic_write_files, json_bytes, parquet_bytes
 from avoidopt.solution import Solution
 
@@ -81,7 +80,7 @@ def _pvs(sol: Solution) -> list[dict[str, Any]]:
                  "penetration_m_lower_bound": max(0.0, (1.0 - float(np.min(g)))
                                                   / pv.lipschitz)}
         if pv.name in culled:
-            entry["culled"] = {"reason": CULLED_REASON,
+            entry["culled"] = {"reason": sol.culling.reason(pv.name),
                                "distance_lower_bound_m": float(culled[pv.name])}
         out.append(entry)
     return out

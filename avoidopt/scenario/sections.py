@@ -191,6 +191,17 @@ class CullingOptions(Frozen):
     checked against them after the solve and any PV it enters is put back."""
     margin_m: float = Field(0.0, ge=0.0, le=MAX_LENGTH_M)
     """Extra radius (m) added to the reachable ball 1.05 V_max t_f."""
+    active_above: int = Field(20, ge=0, le=1_000_000)
+    """With more PVs in reach than this, only those near the corridor enter the model
+    (an active set, :mod:`avoidopt.ocp.active`); with as many or fewer, all of them."""
+    corridor_m: float = Field(0.0, ge=0.0, le=MAX_LENGTH_M)
+    """Width (m) of the corridor about the reference and the last plan, beyond the
+    clearance: PVs within it enter the model first; the plan is checked against every
+    other PV and each one it comes within the clearance of joins the model for another
+    round. 0 (the default) puts in only the PVs the reference or the last plan comes near:
+    in a district flown over, none (measured on the Buea campus at 60 m over 15 m roofs:
+    0 PVs and 8 iterations against 147 PVs and 28 iterations at 50 m, 790 and 36 at
+    300 m)."""
 
 
 class Safety(Frozen):

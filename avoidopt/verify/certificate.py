@@ -44,9 +44,11 @@ STEADY_TOL = 1e-5
 """Largest |gamma_dot| (rad/s), |chi_dot| (rad/s) and |V_dot| (m/s^2) of steady flight."""
 DEFECT_TOL_M = 1e-3
 """Allowed excess (m) of an interval's defect over the recorded bound."""
-EXACT_WITHIN_M = 500.0
-"""PVs whose bounding ball keeps farther than the margin plus this (m) from the plan get a
-lower bound instead of an exact distance (a city of 10,000 buildings stays cheap)."""
+EXACT_WITHIN_M = 20.0
+"""PVs whose lower bound (bounding ball, separating faces) keeps farther than the margin
+plus this (m) from the plan get that bound instead of an exact distance: a conic program
+each (about 12 ms) for every building of a district flown over would take seconds (the
+Buea campus at 60 m over 15 m roofs: 1,230 programs, 15 s; with the faces' bound, none)."""
 
 
 def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
@@ -78,11 +80,17 @@ def _velocity(angles: np.ndarray) -> np.ndarray:
 
 
 def _segment_lower_bound(region: rg.Region, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Bounding-ball lower bound (m) on the distance from the region to each segment."""
+    """Lower bound (m) on the distance from the region to each segment.
+
+    The better of the bounding ball's and the separating faces'
+    (:meth:`~avoidopt.verify.regions.Region.segment_bound`: over a flat roof, the height
+    above it).
+    """
     d = b - a
     dd = np.einsum("ij,ij->i", d, d)
     lam = np.clip(-np.einsum("ij,ij->i", a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-    return np.linalg.norm(a + lam[:, None] * d, axis=1) - region.radius_m
+    ball = np.linalg.norm(a + lam[:, None] * d, axis=1) - region.radius_m
+    return np.maximum(ball, region.segment_bound(a, b))
 
 
 def _chord_distances(region: rg.Region, a: np.ndarray, e: np.ndarray, margin_m: float

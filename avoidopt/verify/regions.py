@@ -74,6 +74,23 @@ class Region:
                 out.append((d @ a.T - b).max(axis=-1))
         return np.max(out, axis=0)
 
+    def segment_bound(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """A lower bound (m) on the distance from the region to each segment ``[a_k, b_k]``.
+
+        The region lies in every halfspace of its ``half`` parts (unit rows): a segment
+        both of whose ends are ``h`` or more beyond one of them is ``h`` or more away (an
+        affine function is least at an end). ``-inf`` for a region of norm parts only.
+        """
+        a = np.atleast_2d(np.asarray(a, float))
+        b = np.atleast_2d(np.asarray(b, float))
+        best = np.full(len(a), -np.inf)
+        for kind, A, c in self.parts:
+            if kind == "half":
+                n = np.linalg.norm(A, axis=1)  # unit already; not taken on trust
+                both = np.minimum(a @ A.T - c, b @ A.T - c) / n  # (n, rows)
+                best = np.maximum(best, both.max(axis=1))
+        return best
+
     def depth_bound(self, d: np.ndarray) -> np.ndarray:
         """An upper bound (m) on the depth of inside offsets ``d`` (n, 3), exact for a polytope.
 

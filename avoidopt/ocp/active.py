@@ -1,0 +1,52 @@
+"""The active set: of the PVs in reach, those near what the aircraft will plausibly fly.
+
+In a city every building is in reach (the reachable ball is kilometres wide) but a plan
+passes near a handful, and each PV in the model costs polar coordinates at every node and
+chord. With more than ``culling.active_above`` PVs in reach, the model holds the PVs
+within ``culling.corridor_m`` plus the clearance of the reference (the pilot's input
+held) or of the last plan (the *corridor*), and those already in it. The others are left
+out as culled PVs are, and on the same terms: after every solve the plan's nodes, chords
+and terminal ray are checked against each of them (:func:`~avoidopt.ocp.culling.near_misses`,
+a lower bound on the distance, so nothing near is missed), and those it comes within the
+clearance of join the model for another round, until the plan comes near none.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from avoidopt.ocp.culling import Culling, near_misses
+
+
+def corridor(culling: Culling, paths: list[np.ndarray], t_s: np.ndarray, clearance_m: float,
+             corridor_m: float, active_above: int, always: frozenset[str], p0: np.ndarray,
+             ) -> Culling:
+    """Keep of ``culling.kept`` the PVs near ``paths``, with ``always``; leave out the rest.
+
+    Args:
+        culling: The PVs in reach and the others.
+        paths: Trajectories (N + 1, >= 3) the plan will plausibly be near, positions first
+            (m), at the node times ``t_s`` (s from the time the PVs are placed at).
+        t_s: Node times (N + 1,), s.
+        clearance_m: The clearance the model keeps (m).
+        corridor_m: The corridor's width beyond the clearance (m).
+        active_above: Number of PVs in reach up to which all stay in the model.
+        always: Names kept regardless (the PVs in the model now, those a plan came near).
+        p0: Initial position (3,), m, for the distance bounds recorded.
+    """
+    if len(culling.kept) <= active_above:
+        return culling
+    candidates = tuple((pv, 0.0) for pv in culling.kept if pv.name not in always)
+    near: set[str] = set()
+    for x in paths:
+        near.update(near_misses(candidates, x, t_s, clearance_m + corridor_m))
+    inside = tuple(pv for pv in culling.kept if pv.name in always or pv.name in near)
+    tf_s = float(t_s[-1] - t_s[0])
+    outside = tuple((pv, max(0.0, float(pv.distance_lower_bound_m(p0))
+                             - float(np.linalg.norm(pv.velocity)) * tf_s))
+                    for pv in culling.kept if pv.name not in always and pv.name not in near)
+    return replace(culling, kept=inside, dropped=culling.dropped + outside,
+                   corridor_m=corridor_m,
+                   outside_corridor=frozenset(pv.name for pv, _ in outside))
