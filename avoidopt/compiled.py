@@ -61,7 +61,7 @@ class CompiledProblem:
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
         self._moving = any(pv.is_moving for pv in self.scene.pvs)
         self.last_path: np.ndarray | None = None
-        """Node positions (N + 1, 3), m, of the last plan found, for the active set's
+        """Node states (N + 1, 6), SI, of the last plan found, for the active set's
         corridor (:mod:`avoidopt.ocp.active`)."""
         self._bounds()
         self.culling = self._cull(frozenset())
@@ -83,8 +83,8 @@ class CompiledProblem:
     def _cull(self, always: frozenset[str], paths: tuple[np.ndarray, ...] = ()) -> Culling:
         """The PVs in reach, then of those the active set near ``paths`` and the reference.
 
-        ``paths`` (node positions, m, on this solve's node times) add to the corridor the
-        reference and :attr:`last_path` open (:mod:`avoidopt.ocp.active`).
+        ``paths`` (node states (N + 1, 6), SI, on this solve's node times) widen the
+        corridor of the reference and :attr:`last_path` (:mod:`avoidopt.ocp.active`).
         """
         opts = self.scenario.culling
         if not opts.enabled:

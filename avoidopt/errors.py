@@ -44,6 +44,11 @@ class InputError(AvoidoptError):
         self.problems = list(problems)
         super().__init__("\n".join(str(p) for p in self.problems))
 
+    def __reduce__(self) -> tuple:
+        # pickled with its problems, not its message: it crosses process boundaries
+        # (campaign workers, the benchmarks' fresh processes) whole
+        return (type(self), (self.problems,))
+
 
 class ScenarioError(InputError):
     """A scenario file that cannot be read or does not validate."""

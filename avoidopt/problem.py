@@ -204,14 +204,14 @@ class AvoidanceProblem(CompiledProblem):
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,
                                self.tightening.clearance_m)
             if sol.is_feasible and not hits:
-                self.last_path = sol.x[:, :3].copy()
+                self.last_path = sol.x.copy()
             if not hits:
                 break
             # the plan comes near a left-out PV: put it in the model (with those in the
             # corridor about this plan) and solve again
             added += hits
             before = self.model_pv_names
-            culling = self._cull(before | set(hits), (sol.x[:, :3],))
+            culling = self._cull(before | set(hits), (sol.x,))
             rounds = (*rounds, tuple(pv.name for pv in culling.kept if pv.name not in before))
             self.culling = replace(culling, added=tuple(added), rounds=rounds)
             self._build(self.culling.kept, f"the plan coming near culled {', '.join(hits)}")

@@ -24,6 +24,7 @@ import numpy as np
 import yaml
 
 from avoidopt._resources import builtin_scenario
+from avoidopt.experiments.dense import dense_report
 from avoidopt.nlp import DEFAULT_OPTIONS, codegen, native
 from avoidopt.nlp.cache import default_cache_dir
 from avoidopt.nlp.codegen import LIBRARY
@@ -303,7 +304,9 @@ def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
       beside the path;
     * horizon N 25, 50, 100 at t_f = 20 s;
     * total PVs 10, 1,000, 10,000: the dome plus a city grid beyond reach, against the dome
-      alone.
+      alone;
+    * dense: cities of 10 to 10,000 buildings about the track, all in reach, and the Buea
+      campus (:mod:`avoidopt.experiments.dense`; the C library where it is built).
     """
     base = _hemisphere_base()
     dome = base["prohibited_volumes"]
@@ -320,4 +323,5 @@ def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
         far = city_grid(nx, ny, spacing_m=200.0, origin_m=(-12000.0, 6000.0), seed=total)
         out["total"].append(_timed_case({**base, "prohibited_volumes": dome + far},
                                         f"total-{total}", repeat))
+    out["dense"] = dense_report(repeat)
     return out

@@ -27,8 +27,8 @@ def corridor(culling: Culling, paths: list[np.ndarray], t_s: np.ndarray, clearan
 
     Args:
         culling: The PVs in reach and the others.
-        paths: Trajectories (N + 1, >= 3) the plan will plausibly be near, positions first
-            (m), at the node times ``t_s`` (s from the time the PVs are placed at).
+        paths: State trajectories (N + 1, 6), SI, the plan will plausibly be near (their
+            terminal rays too), at the node times ``t_s`` (s from when the PVs are placed).
         t_s: Node times (N + 1,), s.
         clearance_m: The clearance the model keeps (m).
         corridor_m: The corridor's width beyond the clearance (m).
@@ -43,10 +43,13 @@ def corridor(culling: Culling, paths: list[np.ndarray], t_s: np.ndarray, clearan
     for x in paths:
         near.update(near_misses(candidates, x, t_s, clearance_m + corridor_m))
     inside = tuple(pv for pv in culling.kept if pv.name in always or pv.name in near)
+    left = [pv for pv in culling.kept if pv.name not in always and pv.name not in near]
     tf_s = float(t_s[-1] - t_s[0])
-    outside = tuple((pv, max(0.0, float(pv.distance_lower_bound_m(p0))
-                             - float(np.linalg.norm(pv.velocity)) * tf_s))
-                    for pv in culling.kept if pv.name not in always and pv.name not in near)
+    # recorded: the bounding ball's lower bound on the distance from p0 over the horizon
+    bound = (np.linalg.norm(np.array([pv.center for pv in left]).reshape(-1, 3) - p0, axis=1)
+             - np.array([pv.radius_m for pv in left])
+             - np.array([np.linalg.norm(pv.velocity) for pv in left]) * tf_s)
+    outside = tuple((pv, max(0.0, float(b))) for pv, b in zip(left, bound, strict=True))
     return replace(culling, kept=inside, dropped=culling.dropped + outside,
                    corridor_m=corridor_m,
                    outside_corridor=frozenset(pv.name for pv, _ in outside))

@@ -36,6 +36,9 @@ def test_a_district_flown_over_stays_out_of_the_model_and_is_certified():
     # the certificate checks every building, not the model's one PV
     cert = certify(record)
     assert cert["passed"] and len(cert["clearance"]["pvs"]) == 101
+    # one cycle on, from the plan: the corridor of the reference and the last plan
+    again = problem.solve(x0=sol.x[3], u0=sol.u[3], t0_s=float(sol.t_s[3]))
+    assert again.status == "optimal" and problem.model_pv_names == {"dome"}
 
 
 def test_a_pv_the_plan_comes_near_joins_the_model_in_a_round():

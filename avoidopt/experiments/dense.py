@@ -1,0 +1,95 @@
+"""The dense scaling table: cities at a fixed density of buildings along the track.
+
+Each case is the ``hemisphere`` scene with a grid of 40-80 m box buildings 130 m apart
+about the track (clear of the dome), 10 to 10,000 of them; the aircraft passes over at
+150 m. Every building within a few kilometres is in reach, so the active set
+(:mod:`avoidopt.ocp.active`) decides what the model holds. Each case runs in a process of
+its own, so its peak memory is its own. Also: the Buea campus as shipped and flown over
+at 60 m without the altitude floor (every prism in reach).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import resource
+import statistics
+import time
+from typing import Any
+
+import yaml
+
+from avoidopt._resources import builtin_scenario
+from avoidopt.scenario.generate import city_grid
+
+SIZES = (10, 100, 1000, 10000)
+"""Buildings in each city."""
+SPACING_M = 130.0
+"""Distance between neighbouring buildings (m): the density, the same for every size."""
+
+
+def _city(n: int) -> dict[str, Any]:
+    """``hemisphere`` with ``n`` buildings on a square grid centred on the track's start."""
+    base = yaml.safe_load(builtin_scenario("hemisphere").read_text(encoding="utf-8"))
+    side = int(n ** 0.5) + 2  # a few more than n, some give way to the dome
+    rows = side
+    grid = city_grid(side, rows, spacing_m=SPACING_M, height_m=(40.0, 80.0), seed=n,
+                     origin_m=(-SPACING_M * (side // 4), -SPACING_M * (rows // 2)))
+    dome = base["prohibited_volumes"][0]
+    cx, cy, _ = dome["center_m"]
+    clear = dome["radius_m"] + 60.0
+    grid = [b for b in grid
+            if (b["center_m"][0] - cx) ** 2 + (b["center_m"][1] - cy) ** 2 > clear ** 2][:n]
+    return {**base, "name": f"city-{n}", "prohibited_volumes": [dome, *grid]}
+
+
+
+
+def case(label: str, repeat: int) -> dict[str, Any]:
+    """One row, measured in this process (call it in a fresh one for its peak memory)."""
+    from avoidopt.problem import AvoidanceProblem
+    from avoidopt.records import build_record
+    from avoidopt.scenario import load_scenario, scenario_with, validate_scenario
+    from avoidopt.verify import certify
+
+    t = time.perf_counter()
+    if label.startswith("city-"):
+        scenario = validate_scenario(_city(int(label.split("-")[1])), f"<{label}>")
+    else:
+        scenario = load_scenario("buea-campus")
+        if label != "buea-campus":  # flown over at 60 m, no altitude floor
+            scenario = scenario_with(scenario, {"name": label, "bounds": {"z_min_m": 0.0},
+                                                "initial_state": {"zc_m": 60.0}})
+    load_s = time.perf_counter() - t
+    t = time.perf_counter()
+    problem = AvoidanceProblem(scenario)
+    sol = problem.solve()
+    first_s = time.perf_counter() - t
+    t = time.perf_counter()
+    cert = certify(build_record(sol))
+    cert_s = time.perf_counter() - t
+    walls = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        again = problem.solve()
+        walls.append(time.perf_counter() - t)
+    reach = problem.culling
+    in_reach = len(reach.kept) + len(reach.outside_corridor)
+    return {"case": label, "pvs": len(scenario.pvs), "in_reach": in_reach,
+            "in_model": len(problem.data.pvs), "rounds": len(sol.culling.rounds),
+            "variables": problem.nlp.n, "status": sol.status, "certified": cert["passed"],
+            "iterations": sol.iterations, "load_s": load_s, "first_solve_s": first_s,
+            "certificate_s": cert_s, "resolve_s": statistics.median(walls),
+            "resolve_iterations": again.iterations,
+            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+
+
+def dense_report(repeat: int = 3) -> list[dict[str, Any]]:
+    """The dense table: one fresh process per row (first solve with its compile)."""
+    labels = [f"city-{n}" for n in SIZES] + ["buea-campus", "buea-60m-no-floor"]
+    rows = []
+    ctx = multiprocessing.get_context("spawn")
+    for label in labels:
+        with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
+            rows.append(pool.submit(case, label, repeat).result())
+    return rows
