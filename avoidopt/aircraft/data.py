@@ -90,14 +90,25 @@ def load_aircraft(ref: str | dict[str, Any],
     """Load an aircraft by built-in id (``b767-300``), by path to a YAML file, or from data.
 
     Args:
-        ref: Built-in id, a file path (relative paths are taken from ``base_dir``), or the
-            aircraft data itself (a mapping, as an aircraft YAML file holds it).
+        ref: Built-in id, ``openap:<type>``, a file path (relative paths are taken from
+            ``base_dir``), or the aircraft data itself (a mapping, as an aircraft YAML file
+            holds it).
         base_dir: Folder that relative file paths are resolved against.
+
+    ``openap:<type>`` (``openap:<type>/<engine>``, or a mapping with an ``openap`` key)
+    builds the model from OpenAP's data (:mod:`avoidopt.aircraft.from_openap`).
 
     Raises:
         AircraftError: Unknown id, unreadable file or invalid data.
     """
-    if isinstance(ref, dict):
+    from avoidopt.aircraft.from_openap import openap_model, parse_ref
+
+    request = parse_ref(ref)
+    if request is not None:
+        code = str(request.pop("openap"))
+        raw, _ = openap_model(code, **request)
+        path = Path(f"openap:{code}")
+    elif isinstance(ref, dict):
         raw: Any = ref
         path = Path("<aircraft data>")
     else:
@@ -109,7 +120,8 @@ def load_aircraft(ref: str | dict[str, Any],
             if not (candidate.suffix in (".yaml", ".yml") and candidate.is_file()):
                 known = ", ".join(builtin_aircraft_ids())
                 raise AircraftError(
-                    [Problem(str(ref), "", f"unknown aircraft {ref!r} (built-in: {known})")]
+                    [Problem(str(ref), "", f"unknown aircraft {ref!r} (built-in: {known}; "
+                             "or openap:<type>, for example openap:a320)")]
                 )
             path = candidate
         try:

@@ -13,13 +13,13 @@ import sys
 from typing import Any
 
 # importing a command module registers its commands
-from avoidopt.cli import episodes, experiments, records, scenario  # noqa: F401
+from avoidopt.cli import aircraft, episodes, experiments, records, scenario  # noqa: F401
 from avoidopt.cli._app import app, err
 
 __all__ = ["app", "main"]
 
-HELP_ORDER = ("solve", "validate", "show", "bench", "verify", "reproduce", "plot", "batch",
-              "simulate")
+HELP_ORDER = ("solve", "validate", "show", "aircraft", "bench", "verify", "reproduce", "plot",
+              "batch", "simulate")
 """The commands in the order ``--help`` lists them."""
 app.registered_commands.sort(key=lambda c: HELP_ORDER.index(c.name or c.callback.__name__))
 
