@@ -106,7 +106,6 @@ def openap_model(code: str, engine: str | None = None, configuration: str = "cle
     src = f"OpenAP {code}.yml"
     lim, wing = ac["limits"], ac["wing"]
     polar = "drag" if "drag" in ac else "clean"  # b739's file names its polar "clean"
-    drag = ac[polar]
     prov: dict[str, str] = {}
 
     def put(path: str, value: Any, why: str) -> Any:
@@ -137,22 +136,7 @@ def openap_model(code: str, engine: str | None = None, configuration: str = "cle
     area, span = float(wing["area"]), float(wing["span"])
     aspect = span**2 / area
     cfg = CONFIGURATIONS[configuration]
-    cd0, k = float(drag["cd0"]), float(drag["k"])
-    cd0_why, k_why = f"{src} {polar}.cd0", f"{src} {polar}.k: C_D = cd0 + k C_L^2"
-    if cfg["flap_deg"]:
-        flaps = ac["flaps"]
-        s2 = math.sin(math.radians(cfg["flap_deg"])) ** 2
-        d_flap = flaps["lambda_f"] * flaps["cf/c"] ** 1.38 * flaps["Sf/S"] * s2
-        cd0 += d_flap
-        cd0_why += (f" + flaps {cfg['flap_deg']:g} deg {d_flap:.4f} (McCormick Eq. 3.45, "
-                    f"{src} flaps, as openap.drag)")
-        de = (0.0046 if ac["engine"]["mount"] == "rear" else 0.0026) * cfg["flap_deg"]
-        k = 1.0 / (1.0 / k + math.pi * aspect * de)
-        k_why += f", flaps {cfg['flap_deg']:g} deg (Obert Fig. 27.38/39, as openap.drag)"
-    if cfg["gear"]:
-        d_gear = mtow * 9.80665 / area * 3.16e-5 * mtow ** (-0.215)
-        cd0 += d_gear
-        cd0_why += f" + gear {d_gear:.4f} (Mair and Birdsall Eq. 6.1, as openap.drag)"
+    cd0, k, cd0_why, k_why = _polar(ac, cfg, aspect, src, polar)
     sweep_c4 = math.radians(float(wing["sweep"]))
     tan_c2 = math.tan(sweep_c4) - (4.0 / aspect) * 0.25 * (1 - TAPER) / (1 + TAPER)
     beta = math.sqrt(1.0 - DATCOM_MACH**2)
@@ -212,6 +196,29 @@ def openap_model(code: str, engine: str | None = None, configuration: str = "cle
         },
     }
     return data, prov
+
+
+def _polar(ac: dict[str, Any], cfg: dict[str, Any], aspect: float, src: str, polar: str
+           ) -> tuple[float, float, str, str]:
+    """``cd0``, ``k`` and their provenance in configuration ``cfg`` (OpenAP's increments)."""
+    drag, area, mtow = ac[polar], float(ac["wing"]["area"]), float(ac["limits"]["MTOW"])
+    cd0, k = float(drag["cd0"]), float(drag["k"])
+    cd0_why, k_why = f"{src} {polar}.cd0", f"{src} {polar}.k: C_D = cd0 + k C_L^2"
+    if cfg["flap_deg"]:
+        flaps = ac["flaps"]
+        s2 = math.sin(math.radians(cfg["flap_deg"])) ** 2
+        d_flap = flaps["lambda_f"] * flaps["cf/c"] ** 1.38 * flaps["Sf/S"] * s2
+        cd0 += d_flap
+        cd0_why += (f" + flaps {cfg['flap_deg']:g} deg {d_flap:.4f} (McCormick Eq. 3.45, "
+                    f"{src} flaps, as openap.drag)")
+        de = (0.0046 if ac["engine"]["mount"] == "rear" else 0.0026) * cfg["flap_deg"]
+        k = 1.0 / (1.0 / k + math.pi * aspect * de)
+        k_why += f", flaps {cfg['flap_deg']:g} deg (Obert Fig. 27.38/39, as openap.drag)"
+    if cfg["gear"]:
+        d_gear = mtow * 9.80665 / area * 3.16e-5 * mtow ** (-0.215)
+        cd0 += d_gear
+        cd0_why += f" + gear {d_gear:.4f} (Mair and Birdsall Eq. 6.1, as openap.drag)"
+    return cd0, k, cd0_why, k_why
 
 
 def to_yaml(data: dict[str, Any], prov: dict[str, str]) -> str:
