@@ -26,6 +26,41 @@ def rows_table(title: str, rows: list[dict[str, Any]], cols: list[str] | None = 
     return t
 
 
+_SHORT_SOLVE = {"reference": "ref"}
+
+
+def reproduce_table(what: str, rows: list[dict[str, Any]]) -> Table:
+    """``avoidopt reproduce``'s table, under 100 columns.
+
+    Each solve's status and iterations share a cell (``optimal 13``); the guesses' labels
+    are left to ``--json``.
+    """
+    shown = []
+    for r in rows:
+        row: dict[str, Any] = {}
+        for k, v in r.items():
+            if k.endswith("_status"):
+                p = k.removesuffix("_status")
+                row[_SHORT_SOLVE.get(p, p)] = f"{v} {r.get(p + '_iterations', '')}".strip()
+            elif k == "x_m":  # the time says where; --json has it
+                continue
+            elif k.endswith("_m") and isinstance(v, float):
+                row[{"clearance_m": "clear_m"}.get(k, k)] = f"{v:.0f}"
+            elif k == "t0_s":
+                row[k] = f"{v:.1f}"
+            elif k.removesuffix("_s") in _SHORT_SOLVE:
+                row[_SHORT_SOLVE[k.removesuffix("_s")] + "_s"] = v
+            elif k.endswith("_init") or (k.endswith("_iterations")
+                                         and k.removesuffix("_iterations") + "_status" in r):
+                continue
+            else:
+                row[{"paper_iterations_est": "paper_it", "starting_point": "start",
+                     "initialisation": "init", "iterations": "it", "clearance_m": "clear_m",
+                     "nearest_pv": "nearest", "paper_solve_s": "paper_s"}.get(k, k)] = v
+        shown.append(row)
+    return rows_table(REPRODUCE_TITLES[what], shown)
+
+
 def print_wide(console: Console, table: Table) -> None:
     """Print a table wide enough not to wrap when piped."""
     Console(width=None if console.is_terminal else 220).print(table)
@@ -33,10 +68,13 @@ def print_wide(console: Console, table: Table) -> None:
 
 # ---- solve ----
 
-def solve_summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, Any]:
-    """The JSON summary ``avoidopt solve --json`` prints."""
+def solve_summary(record: dict[str, Any], paths: dict[str, Path],
+                  wall_s: float | None = None) -> dict[str, Any]:
+    """The JSON summary ``avoidopt solve --json`` prints (``wall_s``: the command's)."""
     return {
         "scenario": record["scenario"]["name"],
+        "aircraft": _aircraft(record),
+        "wall_s": wall_s,
         "status": record["status"],
         "termination": record["termination"],
         "safety": record["safety"]["verdict"],
@@ -56,13 +94,41 @@ def solve_summary(record: dict[str, Any], paths: dict[str, Path]) -> dict[str, A
     }
 
 
+PV_NAMES_SHOWN = 6
+"""PV names ``avoidopt validate`` lists before it counts the rest."""
+
+
+def pv_list(pvs: Any) -> str:
+    """``name (kind), ...`` for a few PVs; a count by kind and the first names for many."""
+    if not pvs:
+        return "none"
+    if len(pvs) <= 2 * PV_NAMES_SHOWN:
+        return ", ".join(f"{pv.name} ({pv.kind})" for pv in pvs)
+    kinds: dict[str, int] = {}
+    for pv in pvs:
+        kinds[pv.kind] = kinds.get(pv.kind, 0) + 1
+    first = ", ".join(pv.name for pv in pvs[:PV_NAMES_SHOWN])
+    return (f"{len(pvs)} ({', '.join(f'{n} {k}' for k, n in kinds.items())}): {first} and "
+            f"{len(pvs) - PV_NAMES_SHOWN} more (--json lists them)")
+
+
 PV_ROWS = 12
 """PVs listed by ``avoidopt solve``, closest first, when the scene has more."""
 
 
-def solve_table(record: dict[str, Any], paths: dict[str, Path]) -> Table:
-    """The table ``avoidopt solve`` prints."""
+def _aircraft(record: dict[str, Any]) -> str:
+    ac = record.get("aircraft")
+    return f"{ac['name']} ({ac['id']})" if isinstance(ac, dict) else str(
+        record["scenario"].get("aircraft"))
+
+
+def solve_table(record: dict[str, Any], paths: dict[str, Path],
+                wall_s: float | None = None) -> Table:
+    """The table ``avoidopt solve`` prints (``wall_s``: the command's wall time so far)."""
     t = Table(title=f"avoidopt solve {record['scenario']['name']}", show_header=False)
+    t.add_column(no_wrap=True)  # the labels whole; the values take the rest of the width
+    t.add_column()
+    t.add_row("aircraft", _aircraft(record))
     t.add_row("status", record["status"])
     if record["status"] != "optimal":
         t.add_row("message", record["solver_message"])
@@ -74,6 +140,8 @@ def solve_table(record: dict[str, Any], paths: dict[str, Path]) -> Table:
     t.add_row("build / compile / solve (s)",
               f"{tm['build_s']:.3f} / {tm['compile_s']:.3f} / {tm['solve_s']:.3f}"
               + (" (C library)" if record.get("backend") == "c" else ""))
+    if wall_s is not None:
+        t.add_row("wall time, whole command (s)", f"{wall_s:.2f}")
     cl = record["certificate"]["clearance"]
     pvs = record["prohibited_volumes"]
     shown = pvs
@@ -96,8 +164,8 @@ def solve_table(record: dict[str, Any], paths: dict[str, Path]) -> Table:
               f"{cl['margin_m']:.1f} / {cl['achieved_m']:.1f}"
               + ("" if cl["passed"] else " - TOO CLOSE"))
     bn = record["certificate"]["between_nodes"]
-    t.add_row("certificate (clearance, steady flight, dynamics, limits)",
-              "passed" if record["certificate"]["passed"] else "FAILED")
+    t.add_row("certificate", ("passed" if record["certificate"]["passed"] else "FAILED")
+              + " (clearance, steady flight, dynamics, limits)")
     worst = min(bn["pvs"].items(), key=lambda kv: kv[1]["min_gauge"], default=None)
     if worst is not None:
         name, w = worst
@@ -140,8 +208,20 @@ _BENCH_SHORT = {"variables": "n", "constraints": "m", "iterations": "it",
 """Shorter headings than the JSON keys, so the table fits a terminal."""
 
 
-def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool) -> Table:
-    """The table ``avoidopt bench`` prints."""
+BENCH_COMPACT = ("scenario", "ipopt", "iterations", "backend", "solve_s",
+                 "baseline_solve_s", "ratio_to_baseline", "ratio_to_handwritten")
+"""The columns ``avoidopt bench`` prints by default (``--wide``: every one); < 100 wide."""
+
+
+def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool,
+                wide: bool = False) -> Table:
+    """The table ``avoidopt bench`` prints: :data:`BENCH_COMPACT`, or every column."""
+    if not wide:
+        cols = [c for c in BENCH_COMPACT if any(c in r for r in rows)
+                and (baseline or "baseline" not in c and "handwritten" not in c)]
+        shown = [{_BENCH_SHORT.get(c, c): r.get(c) for c in cols} for r in rows]
+        return rows_table(f"avoidopt bench (median of {repeat} solves, s; --wide for more)",
+                          shown, [_BENCH_SHORT.get(c, c) for c in cols], digits=4)
     cols = ["scenario", "ipopt", "variables", "constraints", "iterations", "compile_s",
             "vm_solve_s", "codegen_s", "backend", "solve_s", "range_s", "linsolve_share",
             "evaluation_share", "node_only_solve_s", "node_only_iterations"]
@@ -175,17 +255,24 @@ _SUMMARY_SHORT = {"safe_rate": "safe_share", "triggered": "trig",
 """Shorter headings than the summary's keys (times in s), so the table fits a terminal."""
 
 
-def campaign_summary_table(title: str, groups: list[dict[str, Any]]) -> Table:
+SUMMARY_WIDE_ONLY = frozenset({"safe_rate", "deadline_misses_starved", "deadline_miss_rate",
+                               "solve_s_p50", "solve_s_max", "cycle_s_p50", "iterations_max"})
+"""Summary columns ``avoidopt batch --summary`` leaves to ``--wide`` (and ``--json``)."""
+
+
+def campaign_summary_table(title: str, groups: list[dict[str, Any]],
+                           wide: bool = False) -> Table:
     """The per-grid-point table ``avoidopt batch --summary`` prints.
 
     A grid field is headed by its last dotted part (``init`` for ``simulation.init``)
-    unless two fields share it.
+    unless two fields share it. Without ``wide``, the :data:`SUMMARY_WIDE_ONLY` columns
+    are left out.
     """
-    keys = list(groups[0])
+    keys = [k for k in groups[0] if wide or k not in SUMMARY_WIDE_ONLY]
     tails = [k.rsplit(".", 1)[-1] for k in keys]
     short = {k: (t if "." in k and tails.count(t) == 1 else _SUMMARY_SHORT.get(k, k))
              for k, t in zip(keys, tails, strict=True)}
-    return rows_table(title, [{short[k]: v for k, v in g.items()} for g in groups],
+    return rows_table(title, [{short[k]: g[k] for k in keys} for g in groups],
                       [short[k] for k in keys])
 
 
@@ -278,10 +365,10 @@ def verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
 # ---- reproduce ----
 
 REPRODUCE_TITLES = {
-    "table1": "Table 1: forward problem 1.2 s later (hemisphere); paper: C++ on a 2.4 GHz "
-              "iMac, times only (iterations estimated at its 18.5 ms per iteration)",
-    "fig12": "Fig. 12: four-cylinder trap, states along the approach; paper: reference "
-             "fails (500 iterations), the shift chain solves",
+    "table1": "Table 1, hemisphere 1.2 s on: paper C++ on a 2.4 GHz iMac, its iterations "
+              "estimated",
+    "fig12": "Fig. 12, four-cylinder trap: paper's reference fails (500 it), the shift "
+             "chain solves",
 }
 
 

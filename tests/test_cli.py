@@ -216,3 +216,37 @@ def test_an_output_folder_that_is_a_file_is_refused_before_the_solve(tmp_path, c
     assert res.exit_code == 2 and "Traceback" not in res.output
     assert "-o" in res.output and "is a file, not a folder" in res.output
     assert len(res.output.strip().splitlines()) == 1
+
+
+def test_the_first_minute_edges(tmp_path):
+    """--version; an unknown scenario lists the built-ins; a scenario given to verify is
+    named as one; with --json an error is JSON on stdout too."""
+    res = runner.invoke(app, ["--version"])
+    assert res.exit_code == 0 and res.output.startswith("avoidopt 0.")
+    res = runner.invoke(app, ["solve", "nosuch"])
+    assert res.exit_code == 2 and "built-in: buea-campus, city-block" in res.output
+    res = runner.invoke(app, ["verify", str(ROOT / "scenarios" / "hemisphere.yaml")])
+    assert res.exit_code == 2 and "a scenario, not a record" in res.output
+    res = runner.invoke(app, ["validate", "nosuch", "--json"])
+    assert res.exit_code == 2
+    body = json.loads(res.stdout[res.stdout.index("{"):])
+    assert body["exit_code"] == 2 and "nosuch" in body["error"][0]
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    """``avoidopt solve ... --json | head -1``: no traceback, exit 0 or 141."""
+    cmd = (f"{sys.executable} -m avoidopt.cli solve hemisphere --json -o {tmp_path / 'o'} "
+           "| head -c 1")
+    res = subprocess.run(["bash", "-o", "pipefail", "-c", cmd], capture_output=True,
+                         text=True, cwd=ROOT, timeout=300)
+    assert res.returncode in (0, 141), res.stderr
+    assert "Traceback" not in res.stderr and "BrokenPipe" not in res.stderr
+
+
+def test_the_solve_table_names_the_aircraft_and_fits_100_columns(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "avoidopt.cli", "solve", "urban", "-o",
+                          str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT,
+                         timeout=300, env={**__import__("os").environ, "COLUMNS": "100"})
+    assert res.returncode == 0, res.stderr
+    assert "Boeing 767-300" in res.stdout and "wall time, whole command" in res.stdout
+    assert max(len(line) for line in res.stdout.splitlines()) <= 100

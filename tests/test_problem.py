@@ -94,3 +94,16 @@ def test_shift_with_multipliers_reaches_the_same_optimum():
     # for more than the solver promises)
     assert np.abs(np.asarray(dual.x)[:, :3] - np.asarray(ref.x)[:, :3]).max() < 1e-3
     assert dual.objective == pytest.approx(ref.objective, abs=1e-6)
+
+
+def test_a_solution_is_a_dataframe_with_units_in_its_columns():
+    import avoidopt
+
+    sol = avoidopt.compile("hemisphere").solve()
+    df = sol.to_dataframe()
+    assert list(df.columns) == ["t_s", "xc_m", "yc_m", "zc_m", "gamma_rad", "chi_rad", "V_mps",
+                                "alpha_rad", "mu_rad", "throttle"]
+    assert len(df) == len(sol.t_s) and df["zc_m"].max() == sol.x[:, 2].max()
+    deg = sol.to_dataframe(angles="deg")
+    assert np.allclose(deg["chi_deg"], np.degrees(df["chi_rad"]))
+    assert deg["gamma_deg"].iloc[0] == 0.0  # a level start: no 1e-17 noise

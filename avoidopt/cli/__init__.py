@@ -14,7 +14,7 @@ from typing import Any
 
 # importing a command module registers its commands
 from avoidopt.cli import aircraft, episodes, experiments, records, scenario  # noqa: F401
-from avoidopt.cli._app import app, err
+from avoidopt.cli._app import EXIT_PIPE, app, closed_pipe, err
 
 __all__ = ["app", "main"]
 
@@ -72,6 +72,12 @@ def main() -> None:
 
     discard()
     for stream in (sys.stdout, sys.stderr):
-        stream.flush()
+        try:
+            stream.flush()
+        except BrokenPipeError:  # the reader of a pipe left before the last lines
+            closed_pipe()
+            code = code or EXIT_PIPE
+        except (OSError, ValueError):
+            pass
     logging.shutdown()
     os._exit(code)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import sys
+import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -20,33 +23,81 @@ out = Console(soft_wrap=True)
 err = Console(stderr=True, soft_wrap=True)
 
 EXIT_OK, EXIT_NOT_OPTIMAL, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+STARTED = time.perf_counter()
+"""When the command line's modules were imported (s, ``time.perf_counter``): the start of
+a command's wall time as reported (the interpreter's own start, ~0.1 s, comes before)."""
+
+def _version(value: bool) -> None:
+    if value:
+        from avoidopt._version import __version__
+
+        print(f"avoidopt {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(version: Annotated[bool, typer.Option(
+        "--version", callback=_version, is_eager=True,
+        help="Print avoidopt's version and exit.")] = False) -> None:
+    """Aircraft avoidance trajectories by online optimisation."""
+
 
 Debug = Annotated[bool, typer.Option("--debug", help="Show tracebacks.")]
 AsJson = Annotated[bool, typer.Option("--json", help="Print a JSON summary on stdout.")]
 ScenarioArg = Annotated[str, typer.Argument(help="Scenario YAML file or built-in name.")]
 
 
-def run(debug: bool, body: Callable[[], int]) -> None:
-    """Run a command body, mapping errors to one-line messages and exit codes."""
+EXIT_PIPE = 141
+"""Exit code when stdout's reader went away (``| head``): 128 + SIGPIPE, as a shell's."""
+
+
+def closed_pipe() -> None:
+    """Stdout's reader is gone: send the rest to /dev/null (no second error at exit)."""
+    import os
+
+    with contextlib.suppress(OSError, ValueError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def _json_error(problems: list[str], code: int) -> None:
+    """The error as JSON on stdout, for ``--json`` (its one-line form stays on stderr)."""
+    print(json.dumps({"error": problems, "exit_code": code}, indent=1))
+
+
+def run(debug: bool, body: Callable[[], int], as_json: bool = False) -> None:
+    """Run a command body, mapping errors to one-line messages and exit codes.
+
+    With ``as_json`` an error is also printed as JSON on stdout (``{"error": [...]}``).
+    """
     try:
         code = body()
     except InputError as exc:
         for problem in exc.problems:
             err.print(f"error: {problem}", markup=False, highlight=False)
+        if as_json:
+            _json_error([str(p) for p in exc.problems], EXIT_INPUT)
         if debug:
             traceback.print_exc()
         raise typer.Exit(EXIT_INPUT) from None
     except AvoidoptError as exc:
         err.print(f"error: {exc}", markup=False, highlight=False)
+        if as_json:
+            _json_error([str(exc)], EXIT_INPUT)
         if debug:
             traceback.print_exc()
         raise typer.Exit(EXIT_INPUT) from None
     except KeyboardInterrupt:
         err.print("interrupted", markup=False)
         raise typer.Exit(130) from None
+    except BrokenPipeError:  # `avoidopt ... | head`: the reader has what it wanted
+        closed_pipe()
+        raise typer.Exit(EXIT_PIPE) from None
     except Exception as exc:  # a bug: say so briefly, trace under --debug
-        err.print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for a "
-                  "traceback)", markup=False, highlight=False)
+        message = f"{type(exc).__name__}: {exc}"
+        err.print(f"internal error: {message} (rerun with --debug for a traceback)",
+                  markup=False, highlight=False)
+        if as_json:
+            _json_error([f"internal error: {message}"], EXIT_INTERNAL)
         if debug:
             traceback.print_exc()
         raise typer.Exit(EXIT_INTERNAL) from None
@@ -60,7 +111,11 @@ def warn(scenario: Any) -> None:
 
 
 def read_record(path: Path) -> dict[str, Any]:
-    """A JSON record, or an input error naming the file."""
+    """A JSON record, or an input error naming the file (and saying so of a scenario)."""
+    if path.suffix.lower() in (".yaml", ".yml"):
+        raise InputError([InputProblem(str(path), "", "a scenario, not a record: solve it "
+                                       "(avoidopt solve) and give its result.json, or give "
+                                       "it with --scenario beside a record")])
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:

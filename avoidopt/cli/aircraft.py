@@ -46,4 +46,4 @@ def aircraft(
                       highlight=False, end="")
         return EXIT_OK
 
-    run(debug, body)
+    run(debug, body, as_json)

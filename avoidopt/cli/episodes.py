@@ -50,6 +50,8 @@ def batch(
                                                 help="Also print the answer per grid "
                                                      "point: success rates with 95 % "
                                                      "intervals, solve-time tails.")] = False,
+    wide: Annotated[bool, typer.Option("--wide", help="Every summary column (p50s, maxima, "
+                                                      "starved misses, shares).")] = False,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
@@ -107,11 +109,16 @@ def batch(
         else:
             out.print(render.batch_table(info))
             if groups:
-                render.print_wide(out, render.campaign_summary_table(
-                    f"{campaign.label}: per grid point (95 % Wilson intervals; s)", groups))
+                table = render.campaign_summary_table(
+                    f"{campaign.label}: per grid point (95 % Wilson intervals; s)", groups,
+                    wide)
+                if wide:
+                    render.print_wide(out, table)
+                else:
+                    out.print(table)
         return EXIT_OK
 
-    run(debug, body)
+    run(debug, body, as_json)
 
 
 SIM_INITS = typing.get_args(Simulation.model_fields["init"].annotation)
@@ -167,4 +174,4 @@ def simulate(
             out.print(render.episode_table(record, path))
         return EXIT_OK if record["safe"] else EXIT_NOT_OPTIMAL
 
-    run(debug, body)
+    run(debug, body, as_json)

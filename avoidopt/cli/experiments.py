@@ -37,6 +37,9 @@ def bench(
                                         help="Benchmark SolverFactory('avoidopt') on a "
                                              "generic Pyomo model (1,000 and 10,000 "
                                              "constraints) instead.")] = False,
+    wide: Annotated[bool, typer.Option("--wide", help="Every column (about 220 wide): "
+                                                      "sizes, shares, spreads, fronts.")
+                    ] = False,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
@@ -81,10 +84,14 @@ def bench(
         if as_json:
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK
-        render.print_wide(out, render.bench_table(rows, repeat, baseline))
+        table = render.bench_table(rows, repeat, baseline, wide)
+        if wide:
+            render.print_wide(out, table)
+        else:
+            out.print(table)
         return EXIT_OK
 
-    run(debug, body)
+    run(debug, body, as_json)
 
 
 @app.command()
@@ -112,8 +119,8 @@ def reproduce(
         if as_json:
             print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
             return EXIT_OK
-        render.print_wide(out, render.rows_table(render.REPRODUCE_TITLES[what], rows))
+        out.print(render.reproduce_table(what, rows))
         return EXIT_OK
 
-    run(debug, body)
+    run(debug, body, as_json)
 

@@ -54,7 +54,7 @@ def verify(
             out.print(render.verify_table(label, cert, episode))
         return EXIT_OK if cert["passed"] else EXIT_NOT_OPTIMAL
 
-    run(debug, body)
+    run(debug, body, as_json)
 
 
 @app.command()

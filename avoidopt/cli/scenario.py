@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -12,6 +13,7 @@ from avoidopt import render
 from avoidopt.cli._app import (
     EXIT_NOT_OPTIMAL,
     EXIT_OK,
+    STARTED,
     AsJson,
     Debug,
     ScenarioArg,
@@ -60,15 +62,16 @@ def solve(
             err.print(f"note: certificate computed in this process: {certifier.note}",
                       markup=False, highlight=False)
         paths = write_result(record, folder)
+        wall = time.perf_counter() - STARTED
         if as_json:
-            print(json.dumps(render.solve_summary(record, paths), indent=1))
+            print(json.dumps(render.solve_summary(record, paths, wall), indent=1))
         else:
-            out.print(render.solve_table(record, paths))
+            out.print(render.solve_table(record, paths, wall))
         # an optimal status is not a safe plan: exit 0 needs the certificate as well
         safe = record["status"] == "optimal" and record["certificate"]["passed"]
         return EXIT_OK if safe else EXIT_NOT_OPTIMAL
 
-    run(debug, body)
+    run(debug, body, as_json)
 
 
 @app.command()
@@ -89,13 +92,12 @@ def validate(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = Fals
         if as_json:
             print(json.dumps(info, indent=1))
         else:
-            kinds = ", ".join(f"{pv.name} ({pv.kind})" for pv in sc.pvs) or "none"
             out.print(f"ok: {sc.source}: aircraft {data.aircraft.id}, N={data.N}, "
-                      f"tf={data.N * data.dt_s:g} s, {data.integrator}; PVs: {kinds}",
-                      markup=False, highlight=False)
+                      f"tf={data.N * data.dt_s:g} s, {data.integrator}; PVs: "
+                      f"{render.pv_list(sc.pvs)}", markup=False, highlight=False)
         return EXIT_OK
 
-    run(debug, body)
+    run(debug, body, as_json)
 
 
 @app.command()
@@ -122,5 +124,5 @@ def show(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -
             out.print(render.model_table(sc.label, rows))
         return EXIT_OK
 
-    run(debug, body)
+    run(debug, body, as_json)
 

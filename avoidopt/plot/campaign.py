@@ -11,6 +11,7 @@ One panel each, per group of a grid field (``simulation.init`` by default):
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -83,8 +84,18 @@ def plot_campaign(results: str | Path, output: str | Path, field: str = "simulat
     """Draw a campaign's ``results.parquet`` into ``output``; returns the image path."""
     import pyarrow.parquet as pq
 
-    rows = pq.read_table(results).to_pylist()
-    fig = campaign_figure(rows, field, deadline_s, title=Path(results).parent.name)
+    table = pq.read_table(results)
+    grid = sorted(c.removeprefix("param:") for c in table.column_names if c.startswith("param:"))
+    if f"param:{field}" not in table.column_names:
+        raise ValueError(f"--by {field}: not a field of this campaign's grid (it has "
+                         f"{', '.join(grid) or 'none'})")
+    rows = table.to_pylist()
+    meta = Path(results).with_name("campaign.json")  # the campaign's name, not the folder's
+    try:
+        title = str(json.loads(meta.read_text(encoding="utf-8"))["name"])
+    except (OSError, ValueError, KeyError, TypeError):
+        title = Path(results).parent.name
+    fig = campaign_figure(rows, field, deadline_s, title=title)
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=110)

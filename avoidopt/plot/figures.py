@@ -1,8 +1,10 @@
 """Paper-style figures (Figs. 7-12) of result and episode records, with matplotlib.
 
-A 3-D view of the PVs, the reference, the avoidance trajectory and its dashed terminal
-ray; beside it the state panels (x_c, y_c, z_c, gamma, chi, V) and the input panels
-(alpha, mu, throttle) over time with their bounds.
+A 3-D view at equal scale on every axis, fitted to the paths and the PVs near them, with
+the PVs (polytopes with flat faces and edges), the reference, the avoidance trajectory and
+its dashed terminal ray; under it the plan view (x-y) and the vertical profile (altitude
+against distance flown); beside them the state and input panels over time with their
+bounds (dotted) and a legend.
 """
 
 from __future__ import annotations
@@ -12,16 +14,18 @@ from typing import Any
 
 import numpy as np
 
-from avoidopt.plot.surfaces import prism_outline, pv_surface
+from avoidopt.plot.surfaces import polytope_faces, prism_outline, pv_surface
 
 RAY_SECONDS = 15.0
 """Length of the drawn terminal ray, in seconds of flight."""
 
-_STATE_PANELS = [("xc", "x_c (m)", 1.0), ("yc", "y_c (m)", 1.0), ("zc", "z_c (m)", 1.0),
-                 ("gamma", "gamma (deg)", 180 / np.pi), ("chi", "chi (deg)", 180 / np.pi),
-                 ("V", "V (m/s)", 1.0)]
-_INPUT_PANELS = [("alpha", "alpha (deg)", 180 / np.pi), ("mu", "mu (deg)", 180 / np.pi),
-                 ("throttle", "throttle", 1.0)]
+_STATE_PANELS = [("xc", "$x_c$ (m)", 1.0), ("yc", "$y_c$ (m)", 1.0),
+                 ("zc", "altitude $z_c$ (m)", 1.0),
+                 ("gamma", r"flight-path angle $\gamma$ (deg)", 180 / np.pi),
+                 ("chi", r"heading $\chi$ (deg)", 180 / np.pi),
+                 ("V", "airspeed $V$ (m/s)", 1.0)]
+_INPUT_PANELS = [("alpha", r"angle of attack $\alpha$ (deg)", 180 / np.pi),
+                 ("mu", r"bank $\mu$ (deg)", 180 / np.pi), ("throttle", "throttle", 1.0)]
 _STATE_INDEX = {"xc": 0, "yc": 1, "zc": 2, "gamma": 3, "chi": 4, "V": 5}
 _INPUT_INDEX = {"alpha": 0, "mu": 1, "throttle": 2}
 
@@ -40,20 +44,33 @@ def pyplot() -> Any:
 
 def _figure():
     plt = pyplot()
-    fig = plt.figure(figsize=(17, 8), layout="constrained")
-    # room for the 3-D view's z label before the first panel
-    grid = fig.add_gridspec(3, 6, width_ratios=[1.2, 1.2, 0.25, 1, 1, 1])
-    ax3 = fig.add_subplot(grid[:, :2], projection="3d")
-    panels = [fig.add_subplot(grid[r, 3 + c]) for r in range(3) for c in range(3)]
-    return fig, ax3, panels
+    fig = plt.figure(figsize=(18, 9), layout="constrained")
+    grid = fig.add_gridspec(3, 5, width_ratios=[1.3, 1.3, 1, 1, 1])
+    ax3 = fig.add_subplot(grid[:2, :2], projection="3d")
+    plan, profile = fig.add_subplot(grid[2, 0]), fig.add_subplot(grid[2, 1])
+    panels = [fig.add_subplot(grid[r, 2 + c]) for r in range(3) for c in range(3)]
+    return fig, ax3, (plan, profile), panels
 
 
 def _box(points: np.ndarray, pvs: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
-    """A drawing box around the paths and the (bounded parts of the) PVs near them."""
+    """A box around the paths and the bounded parts of the PVs they pass near.
+
+    From the ground to a little above the highest point; PVs within a tenth of the
+    paths' extent (or overlapping it) widen it by their bounding box, but not beyond
+    twice the paths' extent (a tower's infinite height, a far building).
+    """
     lo, hi = points.min(axis=0), points.max(axis=0)
     span = max(float(np.max(hi - lo)), 200.0)
-    lo, hi = lo - 0.15 * span, hi + 0.15 * span
-    lo[2], hi[2] = 0.0, max(hi[2], 1.3 * float(points[:, 2].max()))
+    near_lo, near_hi = lo - 0.1 * span, hi + 0.1 * span
+    for pv in pvs:
+        c, r = np.asarray(pv["center"], float), float(pv.get("radius_m") or np.inf)
+        if np.isfinite(r) and np.all(c + r >= near_lo) and np.all(c - r <= near_hi):
+            lo, hi = np.minimum(lo, c - r), np.maximum(hi, c + r)
+    lo = np.maximum(lo, near_lo - span)
+    hi = np.minimum(hi, near_hi + span)
+    pad = 0.05 * float(np.max(hi - lo))
+    lo, hi = lo - pad, hi + pad
+    lo[2], hi[2] = 0.0, max(hi[2], float(points[:, 2].max()) + pad)
     return lo, hi
 
 
@@ -64,12 +81,16 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
     for pv in pvs:
         c = np.asarray(pv["center"], float)
         v = np.asarray(pv.get("velocity", [0, 0, 0]), float)
-        if np.any(c < lo - 2 * (hi - lo)) or np.any(c > hi + 2 * (hi - lo)):
-            continue  # far outside the view
+        r = float(pv.get("radius_m") or 0.0)
+        if np.isfinite(r) and (np.any(c + r < lo) or np.any(c - r > hi)):
+            continue  # outside the view
         moving = bool(np.any(v)) and t_end_s is not None
         outline = prism_outline(pv, t_s)
+        faces = None if outline is not None else polytope_faces(pv, t_s)
         if outline is not None:  # a building: its footprint extruded, as it is
             _draw_prism(ax, *outline, alpha=0.12 if moving else 0.25)
+        elif faces is not None:  # a polytope: its flat faces and edges
+            _draw_faces(ax, *faces, alpha=0.12 if moving else 0.25)
         else:
             X, Y, Z = pv_surface(pv, lo, hi, t_s)
             ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.12 if moving else 0.25,
@@ -99,22 +120,107 @@ def _draw_prism(ax, xy: np.ndarray, base: float, roof: float, alpha: float) -> N
                                          edgecolor="darkred", linewidth=0.2))
 
 
+def _draw_faces(ax, triangles: np.ndarray, edges: np.ndarray, alpha: float) -> None:
+    """A polytope's faces (triangles, m) and its edges (segments, m)."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+    ax.add_collection3d(Poly3DCollection(list(triangles), facecolor="tab:red", alpha=alpha,
+                                         linewidth=0))
+    ax.add_collection3d(Line3DCollection(list(edges), colors="darkred", linewidths=0.6))
+
+
 def _set_box(ax, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Limits, and one metre as long on every axis (a dome is round, a flight flat)."""
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
-    # true proportions flatten a 20 s flight to a line: heights are drawn at least 0.4 high
-    span = np.maximum(hi - lo, 1e-9) / np.max(hi - lo)
-    ax.set_box_aspect((span[0], max(span[1], 0.4), max(span[2], 0.4)))
-    ax.set_xlabel("x_c (m)")
-    ax.set_ylabel("y_c (m)")
-    ax.set_zlabel("z_c (m)")
+    ax.set_box_aspect(tuple(np.maximum(hi - lo, 1e-9)))
+    ax.set_xlabel("$x_c$ (m)")
+    ax.set_ylabel("$y_c$ (m)")
+    ax.set_zlabel("altitude (m)")
 
 
-def _ray(x_N: np.ndarray) -> np.ndarray:
+def _ray(x_N: np.ndarray, lo: np.ndarray | None = None,
+         hi: np.ndarray | None = None) -> np.ndarray:
+    """The terminal ray from ``x_N``: :data:`RAY_SECONDS` of flight, cut at the box."""
     g, c, V = x_N[3], x_N[4], x_N[5]
     v = V * np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
-    return np.vstack([x_N[:3], x_N[:3] + RAY_SECONDS * v])
+    s = RAY_SECONDS
+    if lo is not None and hi is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            exit_s = np.where(v > 0, (hi - x_N[:3]) / v, np.where(v < 0, (lo - x_N[:3]) / v,
+                                                                   np.inf))
+        s = float(np.clip(np.min(exit_s), 0.0, RAY_SECONDS))
+    return np.vstack([x_N[:3], x_N[:3] + s * v])
+
+
+def _along(p: np.ndarray) -> np.ndarray:
+    """Horizontal distance flown (m) at each point of a path."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
+
+
+def _views(plan, profile, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
+           track: np.ndarray | None = None) -> None:
+    """The plan view's PVs and the profile's sections of them.
+
+    A prism's footprint, any other PV's shadow; under ``track`` (points (n, 3), m), the
+    vertical extent of each PV it passes over.
+    """
+    for pv in pvs:
+        outline = prism_outline(pv)
+        if outline is not None:
+            xy = np.vstack([outline[0], outline[0][:1]])
+            plan.fill(xy[:, 0], xy[:, 1], color="tab:red", alpha=0.25, lw=0.5,
+                      edgecolor="darkred")
+            continue
+        X, Y, Z = pv_surface(pv, lo, hi)
+        plan.fill(*_hull_2d(np.column_stack([X.ravel(), Y.ravel()])).T, color="tab:red",
+                  alpha=0.2, lw=0.5, edgecolor="darkred")
+    plan.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal",
+             xlabel="$x_c$ (m)", ylabel="$y_c$ (m)", title="plan view")
+    if track is not None:  # the PVs' sections under the track, at its points
+        from avoidopt.verify.gauge import pv_gauge
+
+        u = _along(track)
+        z = np.linspace(lo[2], hi[2], 120)
+        for pv in pvs:
+            c, r = np.asarray(pv["center"], float), float(pv.get("radius_m") or np.inf)
+            gap = np.linalg.norm(track[:, :2] - c[:2], axis=1)
+            if np.isfinite(r) and gap.min() > r:
+                continue  # the track passes clear of it, seen from above
+            pts = np.concatenate([np.repeat(track[:, None, :2], len(z), axis=1),
+                                  np.broadcast_to(z[None, :, None], (len(track), len(z), 1))],
+                                 axis=2)
+            inside = (pv_gauge(pv, pts.reshape(-1, 3)) < 1.0).reshape(len(track), len(z))
+            if inside.any():
+                zlo = np.where(inside.any(axis=1), z[np.argmax(inside, axis=1)], np.nan)
+                zhi = np.where(inside.any(axis=1),
+                               z[len(z) - 1 - np.argmax(inside[:, ::-1], axis=1)], np.nan)
+                profile.fill_between(u, zlo, zhi, color="tab:red", alpha=0.25, lw=0)
+    profile.set(xlabel="distance flown (m)", ylabel="altitude (m)",
+                title="vertical profile")
+
+
+def _dense(p: np.ndarray, per_segment: int = 6) -> np.ndarray:
+    """Points along a path's chords, ``per_segment`` to each."""
+    s = np.linspace(0.0, 1.0, per_segment, endpoint=False)
+    pts = (p[:-1, None] + s[None, :, None] * np.diff(p, axis=0)[:, None]).reshape(-1, 3)
+    return np.vstack([pts, p[-1:]])
+
+
+def _hull_2d(points: np.ndarray) -> np.ndarray:
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(points)
+    return points[np.r_[hull.vertices, hull.vertices[:1]]]
+
+
+def _clearance_title(record: dict[str, Any]) -> str:
+    cl = (record.get("certificate") or {}).get("clearance") or {}
+    if "achieved_m" not in cl:
+        return ""
+    return (f"; clearance {cl['achieved_m']:.1f} m (asked {cl['margin_m']:.1f} m), "
+            f"certificate {'passed' if record['certificate']['passed'] else 'FAILED'}")
 
 
 def _bounds(ax, t: np.ndarray, lim: dict[str, Any] | None, values: np.ndarray, n: int,
@@ -134,79 +240,102 @@ def _bounds(ax, t: np.ndarray, lim: dict[str, Any] | None, values: np.ndarray, n
 
 def plot_result(record: dict[str, Any], path: str | Path | None = None):
     """The figure of one solve (``result.json``); written to ``path`` when given."""
-    fig, ax3, panels = _figure()
+    fig, ax3, (plan, profile), panels = _figure()
     tr, ref = record["trajectory"], record["reference"]
     x = np.column_stack([tr[k] for k in _STATE_INDEX])
     xr = np.column_stack([ref[k] for k in _STATE_INDEX])
     t = np.asarray(tr["t"], float)
-    ray = _ray(x[-1])
-    lo, hi = _box(np.vstack([x[:, :3], xr[:, :3], ray]), record["prohibited_volumes"])
-    closest = {pv["name"]: float(t[pv["min_gauge_node"]])
-               for pv in record["prohibited_volumes"] if "min_gauge_node" in pv}
-    _draw_pvs(ax3, record["prohibited_volumes"], lo, hi, 0.0, float(t[-1]), closest)
-    ax3.plot(*xr[:, :3].T, color="0.55", lw=1.5, label="reference")
-    ax3.plot(*x[:, :3].T, color="tab:blue", lw=2, marker=".", ms=3, label="avoidance")
+    pvs = record["prohibited_volumes"]
+    lo, hi = _box(np.vstack([x[:, :3], xr[:, :3]]), pvs)
+    ray = _ray(x[-1], lo, hi)
+    closest = {pv["name"]: float(t[pv["min_gauge_node"]]) for pv in pvs
+               if "min_gauge_node" in pv}
+    _draw_pvs(ax3, pvs, lo, hi, 0.0, float(t[-1]), closest)
+    ax3.plot(*xr[:, :3].T, color="0.55", lw=1.5, label="reference (input held)")
+    ax3.plot(*x[:, :3].T, color="tab:blue", lw=2, marker=".", ms=3, label="avoidance plan")
     ax3.plot(*ray.T, color="tab:blue", ls="--", lw=1.2, label="terminal ray")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
+    _views(plan, profile, pvs, lo, hi, _dense(x[:, :3]))
+    for view, a, b in ((plan, 0, 1), (profile, None, 2)):
+        for pts, style in ((xr, dict(color="0.55", lw=1.5)), (x, dict(color="tab:blue", lw=2)),
+                           (ray, dict(color="tab:blue", ls="--", lw=1.2))):
+            u = _along(pts) + (_along(x)[-1] if pts is ray else 0.0) if a is None else pts[:, a]
+            view.plot(u, pts[:, b], **style)
     lim = record.get("limits")
     for ax, (key, label, scale) in zip(panels[:6], _STATE_PANELS, strict=True):
-        ax.plot(t, scale * np.asarray(ref[key]), color="0.55", lw=1)
-        ax.plot(t, scale * np.asarray(tr[key]), color="tab:blue")
+        ax.plot(t, scale * np.asarray(ref[key]), color="0.55", lw=1, label="reference")
+        ax.plot(t, scale * np.asarray(tr[key]), color="tab:blue", label="plan")
         _bounds(ax, t, lim, np.asarray(tr[key]), _STATE_INDEX[key], scale, "x")
         ax.set_ylabel(label)
     for ax, (key, label, scale) in zip(panels[6:], _INPUT_PANELS, strict=True):
-        ax.step(t, scale * np.asarray(tr[key]), where="post", color="tab:blue")
+        ax.step(t, scale * np.asarray(tr[key]), where="post", color="tab:blue", label="plan")
         _bounds(ax, t, lim, np.asarray(tr[key]), _INPUT_INDEX[key], scale, "u")
         ax.set_ylabel(label)
         ax.set_xlabel("t (s)")
-    g = min((pv["min_gauge"] for pv in record["prohibited_volumes"]), default=float("nan"))
+    panels[0].legend(fontsize=7)
     fig.suptitle(f"{record['scenario']['name']}: {record['status']}, {record['iterations']} "
-                 f"iterations, {record['timings']['solve_s']:.3f} s; smallest gauge {g:.4f}")
+                 f"iterations, {record['timings']['solve_s']:.3f} s"
+                 + _clearance_title(record))
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig
 
 
+def _by_mode(ax, u: np.ndarray, v: np.ndarray, override: np.ndarray, **kw: Any) -> None:
+    """``v`` against ``u``: grey where the pilot flies, blue where the override does."""
+    ax.plot(u, np.where(override, np.nan, v), color="0.4", lw=1.6, label="pilot", **kw)
+    ax.plot(u, np.where(override, v, np.nan), color="tab:blue", lw=2, label="override", **kw)
+
+
 def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     """The figure of a receding-horizon episode (``episode.json``)."""
-    fig, ax3, panels = _figure()
+    fig, ax3, (plan, profile), panels = _figure()
     f = record["flown"]
     t = np.asarray(f["t"], float)
     x = np.column_stack([f[k] for k in _STATE_INDEX])
     override = np.asarray(f["mode"]) == "override"
     plans = [np.column_stack([p["nodes"][k] for k in ("xc", "yc", "zc")])
              for p in record.get("plans", [])]
-    lo, hi = _box(np.vstack([x[:, :3], *plans]) if plans else x[:, :3],
-                  record["prohibited_volumes"])
+    pvs = record["prohibited_volumes"]
+    lo, hi = _box(np.vstack([x[:, :3], *plans]) if plans else x[:, :3], pvs)
     trig = record.get("trigger_time_s")
-    _draw_pvs(ax3, record["prohibited_volumes"], lo, hi, trig or 0.0)
-    for p in plans:
-        ax3.plot(*p.T, color="tab:orange", lw=1, ls="--")
+    _draw_pvs(ax3, pvs, lo, hi, trig or 0.0)
+    for n, p in enumerate(plans):
+        ax3.plot(*p.T, color="tab:orange", lw=1, ls="--", label="plans" if n == 0 else None)
     pilot = np.where(override, np.nan, 1.0)[:, None] * x[:, :3]
     over = np.where(override, 1.0, np.nan)[:, None] * x[:, :3]
     ax3.plot(*pilot.T, color="0.4", lw=1.8, label="pilot")
     ax3.plot(*over.T, color="tab:blue", lw=2.2, label="override")
-    if trig is not None:
-        k = int(np.searchsorted(t, trig))
-        ax3.scatter(*x[min(k, len(t) - 1), :3], color="k", s=30, label=f"trigger {trig:.1f} s")
+    k = None if trig is None else min(int(np.searchsorted(t, trig)), len(t) - 1)
+    if k is not None:
+        ax3.scatter(*x[k, :3], color="k", s=30, label=f"trigger {trig:.1f} s")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
+    _views(plan, profile, pvs, lo, hi, x[:, :3])
+    _by_mode(plan, x[:, 0], x[:, 1], override)
+    _by_mode(profile, _along(x), x[:, 2], override)
+    for p in plans:
+        plan.plot(p[:, 0], p[:, 1], color="tab:orange", lw=1, ls="--")
+    lim = record.get("limits")
     for ax, (key, label, scale) in zip(panels[:6], _STATE_PANELS, strict=True):
-        ax.plot(t, scale * np.asarray(f[key]), color="tab:blue")
+        _by_mode(ax, t, scale * np.asarray(f[key]), override)
+        _bounds(ax, t, lim, np.asarray(f[key]), _STATE_INDEX[key], scale, "x")
         ax.set_ylabel(label)
     for ax, (key, label, scale) in zip(panels[6:], _INPUT_PANELS, strict=True):
-        ax.plot(t, scale * np.asarray(f[key]), color="tab:blue")
+        _by_mode(ax, t, scale * np.asarray(f[key]), override)
+        _bounds(ax, t, lim, np.asarray(f[key]), _INPUT_INDEX[key], scale, "u")
         ax.set_ylabel(label)
         ax.set_xlabel("t (s)")
     for ax in panels:
         if trig is not None:
             ax.axvline(trig, color="k", lw=0.8, ls="--")
+    panels[0].legend(fontsize=7)
     mg = record.get("min_gauge") or {}
     fig.suptitle(f"{record['scenario']['name']} episode: trigger "
                  f"{'none' if trig is None else f'{trig:.1f} s'}, {record['solves']['count']} "
-                 f"solves; smallest flown gauge {mg.get('min_gauge', float('nan')):.4f} "
-                 f"({mg.get('pv', '-')})")
+                 f"solves, {'safe' if record.get('safe') else 'NOT SAFE'}; smallest flown "
+                 f"gauge {mg.get('min_gauge', float('nan')):.4f} ({mg.get('pv', '-')})")
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig

@@ -75,3 +75,43 @@ def prism_outline(pv: dict[str, Any], t_s: float = 0.0
             continue
         corners.append(c[:2] + np.linalg.solve(M, np.ones(2)))
     return np.array(corners), float(base), float(roof)
+
+
+def polytope_faces(pv: dict[str, Any], t_s: float = 0.0
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(triangles (k, 3, 3), edges (e, 2, 3))`` of a recorded bounded polytope, else None.
+
+    A polytope is one halfspace atom ``H (p - c) <= 1``; its vertices come from the
+    halfspaces' intersection, its faces from their hull; an edge is drawn where two
+    triangles of different faces meet (not the triangulation's inner diagonals).
+    """
+    from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+    atoms = pv.get("atoms", [])
+    if len(atoms) != 1 or atoms[0].get("norm") != "halfspace":
+        return None
+    H = np.asarray(atoms[0]["H"], float)
+    c = np.asarray(pv["center"], float) + t_s * np.asarray(pv.get("velocity", [0, 0, 0]), float)
+    try:
+        verts = HalfspaceIntersection(np.column_stack([H, -np.ones(len(H))]),
+                                      np.zeros(3)).intersections
+        if not np.all(np.isfinite(verts)):
+            return None
+        hull = ConvexHull(verts)
+    except (QhullError, ValueError):
+        return None
+    tri = verts[hull.simplices] + c
+    planes = np.round(hull.equations, 9)
+    edges = []
+    for (i, j), faces in _edge_faces(hull.simplices).items():
+        if len(faces) == 2 and not np.allclose(planes[faces[0]], planes[faces[1]]):
+            edges.append([verts[i] + c, verts[j] + c])
+    return tri, np.array(edges).reshape(-1, 2, 3)
+
+
+def _edge_faces(simplices: np.ndarray) -> dict[tuple[int, int], list[int]]:
+    out: dict[tuple[int, int], list[int]] = {}
+    for f, (a, b, cc) in enumerate(simplices):
+        for e in ((a, b), (b, cc), (a, cc)):
+            out.setdefault((int(min(e)), int(max(e))), []).append(f)
+    return out

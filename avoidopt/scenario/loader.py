@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
-from avoidopt._resources import builtin_scenario
+from avoidopt._resources import builtin_scenario, data_dir
 from avoidopt.aircraft.data import AircraftData, load_aircraft
 from avoidopt.errors import AircraftError, Problem, ScenarioError, ShapeError
 from avoidopt.scenario.footprints import geojson_path, import_footprints
@@ -206,7 +206,9 @@ def load_scenario(ref: str | Path) -> Scenario:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ScenarioError([Problem(file, "", "file not found")]) from None
+        names = sorted(p.stem for p in data_dir("scenarios").glob("*.yaml"))
+        raise ScenarioError([Problem(file, "", "file not found, and no built-in scenario of "
+                                     f"that name (built-in: {', '.join(names)})")]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError([Problem(file, "", f"cannot read file: {exc}")]) from None
     return parse_scenario(text, file, base_dir=path.parent, default_name=path.stem)

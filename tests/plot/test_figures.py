@@ -25,6 +25,29 @@ def test_pv_surface_lies_on_the_boundary(solved):
         assert np.all(g <= 1.0 + 1e-6)
 
 
+def test_the_3d_view_is_to_scale_and_fitted_to_the_flight(solved):
+    """One metre as long on every axis; the view holds the path and the dome, from the
+    ground to a little above the highest node (not 900 m for a path below 300 m); the plan
+    view is to scale, the profile shows the dome's section; Greek symbols in the panels;
+    the clearance in metres in the title."""
+    from avoidopt.plot import plot_result
+
+    _, sol, rec = solved("hemisphere")
+    fig = plot_result(rec)
+    ax3, plan, profile = fig.axes[:3]
+    spans = np.array([np.diff(ax3.get_xlim())[0], np.diff(ax3.get_ylim())[0],
+                      np.diff(ax3.get_zlim())[0]])
+    aspect = np.asarray(ax3.get_box_aspect(), float)
+    assert np.allclose(aspect / aspect[0], spans / spans[0], rtol=1e-6)
+    top = float(sol.x[:, 2].max())
+    assert ax3.get_zlim()[0] == 0.0 and top < ax3.get_zlim()[1] < 1.5 * top
+    assert ax3.get_xlim()[0] <= 1250.0 and ax3.get_xlim()[1] >= 1750.0  # the dome's extent
+    assert plan.get_aspect() == 1.0 and plan.get_title() == "plan view"
+    assert profile.collections  # the dome's section under the track
+    assert "gamma" in fig.axes[6].get_ylabel() and "$" in fig.axes[6].get_ylabel()
+    assert "clearance 25.1 m (asked 23.8 m)" in fig._suptitle.get_text()
+
+
 def test_plot_command_writes_a_figure(solved, tmp_path):
     _, _, rec = solved("hemisphere")
     write_json(tmp_path / "result.json", rec)
@@ -44,7 +67,11 @@ def test_plot_an_episode(tmp_path):
     ep = build_episode_record(avoidopt.simulate(avoidopt.compile(sc)))
     fig = plot_episode(ep, tmp_path / "episode.png")
     assert (tmp_path / "episode.png").stat().st_size > 50_000
-    assert len(fig.axes) == 10  # the 3-D view and nine panels
+    # the 3-D view, the plan view, the vertical profile and nine panels
+    assert len(fig.axes) == 12
+    pilot, override = (line for line in fig.axes[3].lines if line.get_label() in
+                       ("pilot", "override"))
+    assert pilot.get_color() != override.get_color()
 
 
 def test_moving_pv_surface_is_where_the_pv_is_then():
