@@ -22,6 +22,21 @@ settings.load_profile("default")
 os.environ.setdefault("AVOIDOPT_CODEGEN", "off")
 
 ROOT = Path(__file__).resolve().parents[1]
+
+SLOW = ("test_notebooks.py", "campaign/", "control/", "experiments/", "test_cli.py",
+        "verify/test_episode.py", "verify/test_service.py", "aircraft/test_from_openap.py",
+        "test_soft.py", "records/test_io.py", "nlp/test_library.py")
+"""Test files (under ``tests/``) of end-to-end runs: notebooks, episodes, campaigns, the
+command line in subprocesses, every OpenAP type. ``pytest -m "not slow"`` leaves them
+out (the quick subset of the README)."""
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the tests of :data:`SLOW` files ``slow``."""
+    for item in items:
+        rel = Path(str(item.fspath)).resolve().relative_to(ROOT / "tests").as_posix()
+        if rel.startswith(SLOW):
+            item.add_marker(pytest.mark.slow)
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 PAPER_SCENARIOS = ["hemisphere", "hemisphere-cylinder", "polyhedron", "urban"]
 
