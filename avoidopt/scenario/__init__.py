@@ -1,5 +1,8 @@
 """Scenario files: YAML loading (safe loader), pydantic schema, provenance of every problem."""
 
+from pathlib import Path
+
+from avoidopt._resources import data_dir
 from avoidopt.scenario.loader import (
     load_scenario,
     parse_scenario,
@@ -11,6 +14,12 @@ from avoidopt.scenario.loader import (
 )
 from avoidopt.scenario.schema import Scenario
 
+
+def scenarios_dir() -> Path:
+    """The folder of the built-in scenarios (``hemisphere.yaml``, ``campaigns/``, ...)."""
+    return data_dir("scenarios")
+
+
 __all__ = [
     "Scenario",
     "load_scenario",
@@ -19,5 +28,6 @@ __all__ = [
     "resolve_path",
     "scenario_hash",
     "scenario_with",
+    "scenarios_dir",
     "validate_scenario",
 ]
