@@ -210,9 +210,13 @@ def test_the_summary_table_has_short_headings_that_stay_distinct():
                "solve_s_p95": 0.25, "min_clearance_m": None}]
     table = campaign_summary_table("t", groups)
     heads = [c.header for c in table.columns]
-    # a grid field by its last part unless another shares it; the counts by short names
+    # a grid field by its last part unless another shares it; the counts by short names;
+    # the starved misses (like the p50s and maxima) left to --wide
     assert heads == ["simulation.init", "tracking.init", "duration_s", "cases", "safe", "late",
-                     "starved", "solve_p95", "clear_m"]
+                     "solve_p95", "clear_m"]
+    wide = [c.header for c in campaign_summary_table("t", groups, wide=True).columns]
+    assert wide == ["simulation.init", "tracking.init", "duration_s", "cases", "safe", "late",
+                    "starved", "solve_p95", "clear_m"]
     console = Console(width=200, record=True)
     console.print(table)
     text = console.export_text()
