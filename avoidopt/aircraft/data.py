@@ -106,7 +106,7 @@ def load_aircraft(ref: str | dict[str, Any],
     request = parse_ref(ref)
     if request is not None:
         code = str(request.pop("openap"))
-        raw, _ = openap_model(code, **request)
+        raw, _ = openap_model(code, **{k: v for k, v in request.items() if v is not None})
         path = Path(f"openap:{code}")
     elif isinstance(ref, dict):
         raw: Any = ref

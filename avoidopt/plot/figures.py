@@ -63,7 +63,7 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]]) -> tuple[np.ndarray, np.
     span = max(float(np.max(hi - lo)), 200.0)
     near_lo, near_hi = lo - 0.1 * span, hi + 0.1 * span
     for pv in pvs:
-        c, r = np.asarray(pv["center"], float), float(pv.get("radius_m") or np.inf)
+        c, r = np.asarray(pv["center"], float), _radius_m(pv)
         if np.isfinite(r) and np.all(c + r >= near_lo) and np.all(c - r <= near_hi):
             lo, hi = np.minimum(lo, c - r), np.maximum(hi, c + r)
     lo = np.maximum(lo, near_lo - span)
@@ -74,6 +74,26 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]]) -> tuple[np.ndarray, np.
     return lo, hi
 
 
+def _radius_m(pv: dict[str, Any]) -> float:
+    """Radius (m) of a ball about a recorded PV's centre holding it (inf: not known here).
+
+    A polytope's farthest vertex; one atom ``||H d||_q <= 1`` of full rank: ``||d||_2 <=
+    ||H d||_2 / sigma_min(H) <= rows^max(0, 1/2 - 1/q) / sigma_min(H)``.
+    """
+    faces = polytope_faces(pv)
+    if faces is not None:
+        return float(np.max(np.linalg.norm(faces[0] - np.asarray(pv["center"], float),
+                                           axis=-1)))
+    atoms = pv.get("atoms", [])
+    if len(atoms) == 1 and atoms[0].get("norm") != "halfspace":
+        H = np.asarray(atoms[0]["H"], float)
+        q = float(atoms[0]["norm"])
+        smallest = float(np.linalg.svd(H, compute_uv=False).min()) if H.shape[0] >= 3 else 0.0
+        if smallest > 0:
+            return H.shape[0] ** max(0.0, 0.5 - 1.0 / q) / smallest
+    return float("inf")
+
+
 def _draw_pvs(ax, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
               t_s: float = 0.0, t_end_s: float | None = None,
               t_closest: dict[str, float] | None = None) -> None:
@@ -81,8 +101,9 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
     for pv in pvs:
         c = np.asarray(pv["center"], float)
         v = np.asarray(pv.get("velocity", [0, 0, 0]), float)
-        r = float(pv.get("radius_m") or 0.0)
-        if np.isfinite(r) and (np.any(c + r < lo) or np.any(c - r > hi)):
+        r = _radius_m(pv)
+        reach = r if np.isfinite(r) else 2 * (hi - lo)  # an unbounded one: the old margin
+        if np.any(c + reach < lo) or np.any(c - reach > hi):
             continue  # outside the view
         moving = bool(np.any(v)) and t_end_s is not None
         outline = prism_outline(pv, t_s)
@@ -184,7 +205,7 @@ def _views(plan, profile, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndar
         u = _along(track)
         z = np.linspace(lo[2], hi[2], 120)
         for pv in pvs:
-            c, r = np.asarray(pv["center"], float), float(pv.get("radius_m") or np.inf)
+            c, r = np.asarray(pv["center"], float), _radius_m(pv)
             gap = np.linalg.norm(track[:, :2] - c[:2], axis=1)
             if np.isfinite(r) and gap.min() > r:
                 continue  # the track passes clear of it, seen from above
