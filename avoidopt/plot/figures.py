@@ -52,7 +52,8 @@ def _figure():
     return fig, ax3, (plan, profile), panels
 
 
-def _box(points: np.ndarray, pvs: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
+def _box(points: np.ndarray, pvs: list[dict[str, Any]], radii: dict[str, float]
+         ) -> tuple[np.ndarray, np.ndarray]:
     """A box around the paths and the bounded parts of the PVs they pass near.
 
     From the ground to a little above the highest point; PVs within a tenth of the
@@ -63,7 +64,7 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]]) -> tuple[np.ndarray, np.
     span = max(float(np.max(hi - lo)), 200.0)
     near_lo, near_hi = lo - 0.1 * span, hi + 0.1 * span
     for pv in pvs:
-        c, r = np.asarray(pv["center"], float), _radius_m(pv)
+        c, r = np.asarray(pv["center"], float), radii[pv["name"]]
         if np.isfinite(r) and np.all(c + r >= near_lo) and np.all(c - r <= near_hi):
             lo, hi = np.minimum(lo, c - r), np.maximum(hi, c + r)
     lo = np.maximum(lo, near_lo - span)
@@ -77,9 +78,15 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]]) -> tuple[np.ndarray, np.
 def _radius_m(pv: dict[str, Any]) -> float:
     """Radius (m) of a ball about a recorded PV's centre holding it (inf: not known here).
 
-    A polytope's farthest vertex; one atom ``||H d||_q <= 1`` of full rank: ``||d||_2 <=
-    ||H d||_2 / sigma_min(H) <= rows^max(0, 1/2 - 1/q) / sigma_min(H)``.
+    A prism's or polytope's farthest corner; one atom ``||H d||_q <= 1`` of full rank:
+    ``||d||_2 <= ||H d||_2 / sigma_min(H) <= rows^max(0, 1/2 - 1/q) / sigma_min(H)``.
     """
+    outline = prism_outline(pv)  # a building: its corners, without a hull
+    if outline is not None:
+        xy, base, roof = outline
+        c = np.asarray(pv["center"], float)
+        flat = float(np.max(np.linalg.norm(xy - c[:2], axis=1)))
+        return float(np.hypot(flat, max(roof - c[2], c[2] - base)))
     faces = polytope_faces(pv)
     if faces is not None:
         return float(np.max(np.linalg.norm(faces[0] - np.asarray(pv["center"], float),
@@ -94,14 +101,20 @@ def _radius_m(pv: dict[str, Any]) -> float:
     return float("inf")
 
 
-def _draw_pvs(ax, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
+def _radii(pvs: list[dict[str, Any]]) -> dict[str, float]:
+    """:func:`_radius_m` of every PV, once per figure."""
+    return {pv["name"]: _radius_m(pv) for pv in pvs}
+
+
+def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.ndarray,
+              hi: np.ndarray,
               t_s: float = 0.0, t_end_s: float | None = None,
               t_closest: dict[str, float] | None = None) -> None:
     """PV surfaces at ``t_s``; a moving PV also at its closest approach, with its track."""
     for pv in pvs:
         c = np.asarray(pv["center"], float)
         v = np.asarray(pv.get("velocity", [0, 0, 0]), float)
-        r = _radius_m(pv)
+        r = radii[pv["name"]]
         reach = r if np.isfinite(r) else 2 * (hi - lo)  # an unbounded one: the old margin
         if np.any(c + reach < lo) or np.any(c - reach > hi):
             continue  # outside the view
@@ -180,8 +193,8 @@ def _along(p: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
 
 
-def _views(plan, profile, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndarray,
-           track: np.ndarray | None = None) -> None:
+def _views(plan, profile, pvs: list[dict[str, Any]], radii: dict[str, float],
+           lo: np.ndarray, hi: np.ndarray, track: np.ndarray | None = None) -> None:
     """The plan view's PVs and the profile's sections of them.
 
     A prism's footprint, any other PV's shadow; under ``track`` (points (n, 3), m), the
@@ -205,7 +218,7 @@ def _views(plan, profile, pvs: list[dict[str, Any]], lo: np.ndarray, hi: np.ndar
         u = _along(track)
         z = np.linspace(lo[2], hi[2], 120)
         for pv in pvs:
-            c, r = np.asarray(pv["center"], float), _radius_m(pv)
+            c, r = np.asarray(pv["center"], float), radii[pv["name"]]
             gap = np.linalg.norm(track[:, :2] - c[:2], axis=1)
             if np.isfinite(r) and gap.min() > r:
                 continue  # the track passes clear of it, seen from above
@@ -267,17 +280,18 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     xr = np.column_stack([ref[k] for k in _STATE_INDEX])
     t = np.asarray(tr["t"], float)
     pvs = record["prohibited_volumes"]
-    lo, hi = _box(np.vstack([x[:, :3], xr[:, :3]]), pvs)
+    radii = _radii(pvs)
+    lo, hi = _box(np.vstack([x[:, :3], xr[:, :3]]), pvs, radii)
     ray = _ray(x[-1], lo, hi)
     closest = {pv["name"]: float(t[pv["min_gauge_node"]]) for pv in pvs
                if "min_gauge_node" in pv}
-    _draw_pvs(ax3, pvs, lo, hi, 0.0, float(t[-1]), closest)
+    _draw_pvs(ax3, pvs, radii, lo, hi, 0.0, float(t[-1]), closest)
     ax3.plot(*xr[:, :3].T, color="0.55", lw=1.5, label="reference (input held)")
     ax3.plot(*x[:, :3].T, color="tab:blue", lw=2, marker=".", ms=3, label="avoidance plan")
     ax3.plot(*ray.T, color="tab:blue", ls="--", lw=1.2, label="terminal ray")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
-    _views(plan, profile, pvs, lo, hi, _dense(x[:, :3]))
+    _views(plan, profile, pvs, radii, lo, hi, _dense(x[:, :3]))
     for view, a, b in ((plan, 0, 1), (profile, None, 2)):
         for pts, style in ((xr, dict(color="0.55", lw=1.5)), (x, dict(color="tab:blue", lw=2)),
                            (ray, dict(color="tab:blue", ls="--", lw=1.2))):
@@ -319,9 +333,10 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     plans = [np.column_stack([p["nodes"][k] for k in ("xc", "yc", "zc")])
              for p in record.get("plans", [])]
     pvs = record["prohibited_volumes"]
-    lo, hi = _box(np.vstack([x[:, :3], *plans]) if plans else x[:, :3], pvs)
+    radii = _radii(pvs)
+    lo, hi = _box(np.vstack([x[:, :3], *plans]) if plans else x[:, :3], pvs, radii)
     trig = record.get("trigger_time_s")
-    _draw_pvs(ax3, pvs, lo, hi, trig or 0.0)
+    _draw_pvs(ax3, pvs, radii, lo, hi, trig or 0.0)
     for n, p in enumerate(plans):
         ax3.plot(*p.T, color="tab:orange", lw=1, ls="--", label="plans" if n == 0 else None)
     pilot = np.where(override, np.nan, 1.0)[:, None] * x[:, :3]
@@ -333,7 +348,7 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
         ax3.scatter(*x[k, :3], color="k", s=30, label=f"trigger {trig:.1f} s")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
-    _views(plan, profile, pvs, lo, hi, x[:, :3])
+    _views(plan, profile, pvs, radii, lo, hi, x[:, :3])
     _by_mode(plan, x[:, 0], x[:, 1], override)
     _by_mode(profile, _along(x), x[:, 2], override)
     for p in plans:

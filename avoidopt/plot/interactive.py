@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from avoidopt.plot.figures import _box, _ray
+from avoidopt.plot.figures import _box, _radii, _ray
 from avoidopt.plot.surfaces import pv_surface
 
 
@@ -31,7 +31,8 @@ def view3d(record: dict[str, Any]):
                                                       "solid"),
                  ("terminal ray", _ray(x[-1]), "royalblue", "dash")]
         t0 = 0.0
-    lo, hi = _box(np.vstack([p for _, p, _, _ in paths]), record["prohibited_volumes"])
+    pvs = record["prohibited_volumes"]
+    lo, hi = _box(np.vstack([p for _, p, _, _ in paths]), pvs, _radii(pvs))
     fig = go.Figure()
     for pv in record["prohibited_volumes"]:
         X, Y, Z = pv_surface(pv, lo, hi, t0)
