@@ -66,6 +66,14 @@ def print_wide(console: Console, table: Table) -> None:
     Console(width=None if console.is_terminal else 220).print(table)
 
 
+def print_table(console: Console, table: Table, wide: bool) -> None:
+    """Print a ``--wide`` table as :func:`print_wide` does, a compact one as it comes."""
+    if wide:
+        print_wide(console, table)
+    else:
+        console.print(table)
+
+
 # ---- solve ----
 
 def solve_summary(record: dict[str, Any], paths: dict[str, Path],

@@ -229,20 +229,28 @@ class Solution:
     def to_dataframe(self, angles: str = "rad") -> Any:
         """The plan as a pandas DataFrame, one row per node, units in the column names.
 
-        Columns ``t_s`` (from t0), ``xc_m``, ``yc_m``, ``zc_m``, ``gamma``, ``chi``,
-        ``V_mps``, then the input held from that node, ``alpha``, ``mu``, ``throttle``
-        (the last node's is ``u_f``); angles in ``_rad`` or, with ``angles="deg"``,
-        ``_deg``. Values within 1e-12 of zero are written as zero (no 1e-17 noise).
+        See :func:`state_frame`; the input in each row is the one held from that node
+        (the last node's is ``u_f``).
         """
-        import pandas as pd
+        return state_frame(self.t_s, self.x, np.vstack([self.u, self.u_f]), angles)
 
-        if angles not in ("rad", "deg"):
-            raise ValueError(f"angles must be 'rad' or 'deg', got {angles!r}")
-        u = np.vstack([self.u, self.u_f])
-        scale = np.degrees(1.0) if angles == "deg" else 1.0
-        cols = {"t_s": self.t_s, "xc_m": self.x[:, 0], "yc_m": self.x[:, 1],
-                "zc_m": self.x[:, 2], f"gamma_{angles}": self.x[:, 3] * scale,
-                f"chi_{angles}": self.x[:, 4] * scale, "V_mps": self.x[:, 5],
-                f"alpha_{angles}": u[:, 0] * scale, f"mu_{angles}": u[:, 1] * scale,
-                "throttle": u[:, 2]}
-        return pd.DataFrame({k: np.where(np.abs(v) < 1e-12, 0.0, v) for k, v in cols.items()})
+
+def state_frame(t_s: np.ndarray, x: np.ndarray, u: np.ndarray, angles: str = "rad") -> Any:
+    """States (n, 6) and inputs (n, 3) at times ``t_s`` (s) as a pandas DataFrame.
+
+    Columns ``t_s``, ``xc_m``, ``yc_m``, ``zc_m``, ``gamma``, ``chi``, ``V_mps``,
+    ``alpha``, ``mu``, ``throttle``; angles in ``_rad`` or, with ``angles="deg"``,
+    ``_deg``. Values within 1e-12 of zero are written as zero (no 1e-17 noise).
+    """
+    import pandas as pd
+
+    if angles not in ("rad", "deg"):
+        raise ValueError(f"angles must be 'rad' or 'deg', got {angles!r}")
+    x, u = np.asarray(x, float).reshape(-1, 6), np.asarray(u, float).reshape(-1, 3)
+    scale = np.degrees(1.0) if angles == "deg" else 1.0
+    cols = {"t_s": np.asarray(t_s, float), "xc_m": x[:, 0], "yc_m": x[:, 1],
+            "zc_m": x[:, 2], f"gamma_{angles}": x[:, 3] * scale,
+            f"chi_{angles}": x[:, 4] * scale, "V_mps": x[:, 5],
+            f"alpha_{angles}": u[:, 0] * scale, f"mu_{angles}": u[:, 1] * scale,
+            "throttle": u[:, 2]}
+    return pd.DataFrame({k: np.where(np.abs(v) < 1e-12, 0.0, v) for k, v in cols.items()})

@@ -112,10 +112,7 @@ def batch(
                 table = render.campaign_summary_table(
                     f"{campaign.label}: per grid point (95 % Wilson intervals; s)", groups,
                     wide)
-                if wide:
-                    render.print_wide(out, table)
-                else:
-                    out.print(table)
+                render.print_table(out, table, wide)
         return EXIT_OK
 
     run(debug, body, as_json)

@@ -84,11 +84,7 @@ def bench(
         if as_json:
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK
-        table = render.bench_table(rows, repeat, baseline, wide)
-        if wide:
-            render.print_wide(out, table)
-        else:
-            out.print(table)
+        render.print_table(out, render.bench_table(rows, repeat, baseline, wide), wide)
         return EXIT_OK
 
     run(debug, body, as_json)

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 from avoidopt.control.plan import Flown, Plan
 from avoidopt.scenario.simulation import Simulation
+from avoidopt.solution import state_frame
 
 if TYPE_CHECKING:
     from avoidopt.problem import AvoidanceProblem
@@ -73,23 +74,11 @@ class Episode:
     def to_dataframe(self, angles: str = "rad") -> Any:
         """The flown path as a pandas DataFrame, one row per sample, units in the names.
 
-        ``t_s`` (scene clock), the state (``xc_m`` ... ``V_mps``), the input flown
-        (``alpha``, ``mu``, ``throttle``), ``mode`` (``pilot`` or ``override``) and
-        ``tracking_error_m``; angles in ``_rad`` or (``angles="deg"``) ``_deg``.
+        The columns of :func:`~avoidopt.solution.state_frame` (``t_s`` on the scene's
+        clock, the input flown), then ``mode`` (``pilot`` or ``override``) and
+        ``tracking_error_m``.
         """
-        import numpy as np
-        import pandas as pd
-
-        if angles not in ("rad", "deg"):
-            raise ValueError(f"angles must be 'rad' or 'deg', got {angles!r}")
-        x, u = np.array(self.flown.x).reshape(-1, 6), np.array(self.flown.u).reshape(-1, 3)
-        scale = np.degrees(1.0) if angles == "deg" else 1.0
-        cols = {"t_s": np.array(self.flown.t), "xc_m": x[:, 0], "yc_m": x[:, 1],
-                "zc_m": x[:, 2], f"gamma_{angles}": x[:, 3] * scale,
-                f"chi_{angles}": x[:, 4] * scale, "V_mps": x[:, 5],
-                f"alpha_{angles}": u[:, 0] * scale, f"mu_{angles}": u[:, 1] * scale,
-                "throttle": u[:, 2]}
-        frame = pd.DataFrame({k: np.where(np.abs(v) < 1e-12, 0.0, v) for k, v in cols.items()})
+        frame = state_frame(self.flown.t, self.flown.x, self.flown.u, angles)
         frame["mode"] = self.flown.mode
         frame["tracking_error_m"] = self.flown.tracking_error_m
         return frame
