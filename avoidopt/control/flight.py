@@ -8,17 +8,24 @@ from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.plan import EPS_S, Flown, Plan, samples
 from avoidopt.control.tracking import FeedbackTracker
 from avoidopt.ocp import OCPData
+from avoidopt.ocp.culling import balls
 from avoidopt.scenario.simulation import Simulation
 from avoidopt.shapes import CanonicalPV
 
 
-def reachable(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float,
-               horizon_s: float) -> list[CanonicalPV]:
-    """PVs whose bounding ball comes within ``reach_m`` of ``p0`` during the horizon."""
-    return [pv for pv in pvs
-            if np.linalg.norm(pv.center - p0) - pv.radius_m
-            - np.linalg.norm(pv.velocity) * horizon_s <= reach_m]
+def _sampled_near(pvs: tuple[CanonicalPV, ...], p: np.ndarray, t_s: np.ndarray
+                  ) -> list[CanonicalPV]:
+    """The PVs (at scene time 0) whose bounding ball holds a sample ``p[k]`` at ``t_s[k]``.
 
+    Only those can have a sample inside them; all PVs at once, in blocks of samples.
+    """
+    b = balls(pvs)
+    near = np.zeros(len(pvs), bool)
+    for lo in range(0, len(p), 32):
+        c = b.centers[None] + t_s[lo:lo + 32, None, None] * b.velocities[None]
+        d = np.linalg.norm(p[lo:lo + 32, None, :] - c, axis=2)
+        near |= (d <= b.radii[None]).any(axis=0)
+    return [pvs[k] for k in np.flatnonzero(near | ~np.isfinite(b.radii)).tolist()]
 
 
 class Flight:
@@ -47,10 +54,10 @@ class Flight:
         """
         t_rel = samples(0.0, self.tf_s, min(self.settings.sample_s, 0.1))
         _, path = fly(self.ac, x, u, self.tf_s, t_rel)
-        reach = float(np.max(np.linalg.norm(path[:, :3] - x[:3], axis=1)))
         first = None
-        scene = tuple(pv.at(t0_s) for pv in self.data.pvs)
-        for pv in reachable(scene, x[:3], reach, self.tf_s):
+        scene = self.data.pvs
+        for pv in _sampled_near(scene, path[:, :3], t0_s + t_rel):
+            pv = pv.at(t0_s)
             g = pv.gauge(path[:, :3], t_rel)
             inside = np.nonzero(g < 1.0)[0]
             if inside.size == 0:

@@ -15,7 +15,7 @@ any of them comes within the clearance of goes back into the model.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -23,6 +23,41 @@ from avoidopt.shapes import CanonicalPV, ray_min_gauge
 
 REACH_FACTOR = 1.05
 """Safety factor on V_max t_f for the reachable ball."""
+
+
+@dataclass(frozen=True)
+class Balls:
+    """The bounding balls of a tuple of PVs as arrays: what the vectorised tests read.
+
+    Attributes:
+        centers: Centres (n, 3), m.
+        velocities: Velocities (n, 3), m/s.
+        radii: Bounding radii (n,), m (inf: unbounded).
+        highest: Highest altitude of each at rest (n,), m.
+        moving: Whether each moves (n,).
+    """
+
+    centers: np.ndarray
+    velocities: np.ndarray
+    radii: np.ndarray
+    highest: np.ndarray
+    moving: np.ndarray
+
+
+_LAST_BALLS: list = [None, None]  # the last tuple asked for (held, so its id is its own)
+
+
+def balls(pvs: tuple[CanonicalPV, ...]) -> Balls:
+    """The bounding balls of ``pvs``; the last tuple's are kept (a scene's, cycle after cycle)."""
+    if _LAST_BALLS[0] is pvs:
+        return _LAST_BALLS[1]
+    out = Balls(np.array([pv.center for pv in pvs], float).reshape(-1, 3),
+                np.array([pv.velocity for pv in pvs], float).reshape(-1, 3),
+                np.array([pv.radius_m for pv in pvs], float),
+                np.array([pv.highest_m for pv in pvs], float),
+                np.array([pv.is_moving for pv in pvs], bool))
+    _LAST_BALLS[:] = [pvs, out]
+    return out
 
 
 @dataclass(frozen=True)
@@ -101,32 +136,22 @@ def cull(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, reach_m: float, tf_s: flo
     if not pvs:
         return Culling(reach_m, (), ())
     p0 = np.asarray(p0, float)
-    if np.isfinite(ceiling_m):
-        low = [pv for pv in pvs if pv.name not in always and not pv.is_moving
-               and pv.highest_m <= ceiling_m]
-        if low:
-            below = {pv.name for pv in low}
-            rest = cull(tuple(pv for pv in pvs if pv.name not in below), p0, reach_m, tf_s,
-                        always)
-            # recorded like the others: a lower bound on the distance from p0
-            gaps = tuple((pv, float(p0[2] - pv.highest_m)) for pv in low)
-            return replace(rest, dropped=rest.dropped + gaps)
-    centers = np.array([pv.center for pv in pvs])
-    radii = np.array([pv.radius_m for pv in pvs])
-    travel = np.array([np.linalg.norm(pv.velocity) for pv in pvs]) * tf_s
-    # vectorised bounding-ball test first; the gauge bound only for what it leaves
-    ball = np.linalg.norm(centers - p0, axis=1) - radii - travel
-    kept, dropped = [], []
-    for pv, b, tr in zip(pvs, ball, travel, strict=True):
-        if pv.name in always or b <= reach_m:
-            bound = b if pv.name in always else float(pv.distance_lower_bound_m(p0) - tr)
-            if pv.name in always or bound <= reach_m:
-                kept.append(pv)
-                continue
-            dropped.append((pv, bound))
-        else:
-            dropped.append((pv, float(b)))
-    return Culling(reach_m, tuple(kept), tuple(dropped))
+    b = balls(pvs)
+    keep = np.array([pv.name in always for pv in pvs], bool) if always else np.zeros(len(pvs), bool)
+    low = ~keep & ~b.moving & (b.highest <= ceiling_m)
+    travel = np.linalg.norm(b.velocities, axis=1) * tf_s
+    to_center = np.linalg.norm(b.centers - p0, axis=1) - travel
+    ball = to_center - b.radii
+    # the bounding ball first; the gauge bound only where it could tell more: the true
+    # distance is at most the centre's, so a PV whose centre is within reach is kept
+    bound = ball.copy()
+    for k in np.flatnonzero(~keep & ~low & (ball <= reach_m) & (to_center > reach_m)).tolist():
+        bound[k] = float(pvs[k].distance_lower_bound_m(p0)) - travel[k]
+    kept = keep | (~low & (bound <= reach_m))
+    gap = p0[2] - b.highest  # recorded like the others: a lower bound on the distance from p0
+    dropped = tuple((pvs[k], float(gap[k] if low[k] else bound[k]))
+                    for k in np.flatnonzero(~kept).tolist())
+    return Culling(reach_m, tuple(pvs[k] for k in np.flatnonzero(kept).tolist()), dropped)
 
 
 def _segment_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:

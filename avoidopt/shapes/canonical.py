@@ -16,6 +16,7 @@ The polar set is ``C° = { sum_k H_k^T w_k : sum_k t_k <= 1, t_k >= 0, ||w_k||_{
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -58,7 +59,7 @@ class CanonicalPV:
             raise ValueError(f"PV {self.name!r} has no atoms")
         object.__setattr__(self, "atoms", tuple(self.atoms))
 
-    @property
+    @cached_property
     def is_moving(self) -> bool:
         """Whether the PV has a non-zero velocity."""
         return bool(np.any(self.velocity != 0.0))
@@ -87,12 +88,12 @@ class CanonicalPV:
         """One differentiable atom: the primal form ``||H d||^2 >= 1`` also applies."""
         return len(self.atoms) == 1 and self.atoms[0].is_smooth
 
-    @property
+    @cached_property
     def lipschitz(self) -> float:
         """A Lipschitz constant (1/m) of the gauge: |gauge(p) - gauge(q)| <= L ||p - q||."""
         return max(a.lipschitz for a in self.atoms)
 
-    @property
+    @cached_property
     def highest_m(self) -> float:
         """An altitude (m) no point of the PV (at rest, centre at ``center``) lies above."""
         top = self.top_above_center_m if np.isfinite(self.top_above_center_m) else self.radius_m
