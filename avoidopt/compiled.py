@@ -2,9 +2,11 @@
 
 x(t0), u(t0) and t0 set the envelope, the tightening, the reach and the culling; a PV
 coming within reach (or a PV the user replaces with another shape) rebuilds the model,
-anything else only changes its parameters. The C library built in the background is
-attached once it is in place. The user's own changes to the model are compiled before
-each solve (:mod:`avoidopt.extension`), or once for a block of solves
+anything else only changes its parameters. With the active set in force, the model is
+built for slots (:mod:`avoidopt.ocp.slots`): a PV joining or leaving the active set takes
+or frees a slot, and only a type running out of slots rebuilds. The C library built in
+the background is attached once it is in place. The user's own changes to the model are
+compiled before each solve (:mod:`avoidopt.extension`), or once for a block of solves
 (:meth:`CompiledProblem.exclusive`). :class:`~avoidopt.problem.AvoidanceProblem` solves it.
 """
 
@@ -22,9 +24,10 @@ from avoidopt import ocp
 from avoidopt.extension import ModelWatch
 from avoidopt.nlp.cache import compile_cached, structure_key
 from avoidopt.nlp.codegen import attach_library
-from avoidopt.ocp.active import corridor
+from avoidopt.ocp.active import carried, corridor
 from avoidopt.ocp.culling import Culling, cull, reach_radius_m
 from avoidopt.ocp.envelope import envelope
+from avoidopt.ocp.slots import GROWTH, Slots, slot_type
 from avoidopt.ocp.tightening import Tightening, tightening
 from avoidopt.scenario import Scenario, scenario_hash
 from avoidopt.shapes import CanonicalPV
@@ -40,6 +43,8 @@ class CompiledProblem:
     Attributes:
         scenario: The scenario it was compiled from.
         data: Its resolved numbers, with the PVs in the model.
+        slots: The model's slots and the PV each holds (None: no active set, the model's
+            PVs are the PVs by name).
         model: The Pyomo model (``model.x``, ``model.u``, ``model.y``, ``model.eta``, ...).
         nlp: The compiled NLP (``nlp.key``: its structure key).
         timings: ``build_s`` and ``compile_s``.
@@ -60,6 +65,10 @@ class CompiledProblem:
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
         self._moving = any(pv.is_moving for pv in self.scene.pvs)
+        self.slots: Slots | None = None
+        self._types: dict[str, str] = {}  # slot type of each PV placed, by name
+        self._culled_at: tuple | None = None  # the state the culling is of
+        self._slot_pvs: tuple[CanonicalPV, ...] = ()  # with slots: the PVs the model holds
         self.last_path: np.ndarray | None = None
         """Node states (N + 1, 6), SI, of the last plan found, for the active set's
         corridor (:mod:`avoidopt.ocp.active`)."""
@@ -80,11 +89,14 @@ class CompiledProblem:
         self.reach_m = reach_radius_m(self.envelope.speed_max_mps, d.N * d.dt_s,
                                       self.scenario.culling.margin_m + self.tightening.clearance_m)
 
-    def _cull(self, always: frozenset[str], paths: tuple[np.ndarray, ...] = ()) -> Culling:
+    def _cull(self, always: frozenset[str], paths: tuple[np.ndarray, ...] = (),
+              carry: frozenset[str] = frozenset()) -> Culling:
         """The PVs in reach, then of those the active set near ``paths`` and the reference.
 
         ``paths`` (node states (N + 1, 6), SI, on this solve's node times) widen the
         corridor of the reference and :attr:`last_path` (:mod:`avoidopt.ocp.active`).
+        ``always`` are kept in any case; of ``carry`` (the PVs in the model), those the
+        reference or the last plan still pass near (:func:`~avoidopt.ocp.active.carried`).
         """
         opts = self.scenario.culling
         if not opts.enabled:
@@ -96,9 +108,11 @@ class CompiledProblem:
             return reached
         reference = replace(d, x0=self.x0, u0=self.u0).reference()[0]
         recent = [] if self.last_path is None else [self.last_path]
+        held = always | carried(reached, carry, [reference, *recent], d.t_s,
+                                self.tightening.clearance_m)
         return corridor(reached, [reference, *recent, *paths], d.t_s,
                         self.tightening.clearance_m, opts.corridor_m, opts.active_above,
-                        always, self.x0[:3])
+                        held, self.x0[:3])
 
     def _ceiling_m(self) -> float:
         """Altitude (m) a PV at rest must stay below to be left out: the floor less the clearance.
@@ -112,21 +126,72 @@ class CompiledProblem:
             return -np.inf
         return float(np.min(env.x_lb[:, 2])) - self.tightening.clearance_m
 
-    def _build(self, pvs: tuple, reason: str = "") -> None:
-        """Build and compile the model holding ``pvs`` (a structure change)."""
+    def _build(self, pvs: tuple, reason: str = "", growth: float = 1.0) -> None:
+        """Build and compile the model holding ``pvs`` (a structure change).
+
+        With the active set in force (``culling.corridor_m`` set), the model has slots,
+        ``growth`` times as many of each type as ``pvs`` need.
+        """
         if reason:
             self.watch.refuse_rebuild(reason)
         penalty = self.scenario.solver.soft_penalty if self.soft else None
         self.data: ocp.OCPData = replace(self.scene, pvs=tuple(pvs), soft_penalty=penalty)
+        self.slots = None
+        if self.culling.corridor_m is not None:
+            self.slots = Slots.layout(self.data.pvs, self._types_of(pvs), self.x0[:3], growth)
+            self._slot_pvs = self.slots.model_pvs(pvs)
+        built = self.model_data
         t = time.perf_counter()
-        self.model = ocp.build_model(self.data, name=self.scenario.label)
+        self.model = ocp.build_model(built, name=self.scenario.label)
         self._set_condition()
         ocp.apply_reference(self.model)
         build_s = time.perf_counter() - t
-        self.nlp, self._library = compile_cached(self.model, structure_key(self.data.structure()),
+        self.nlp, self._library = compile_cached(self.model, structure_key(built.structure()),
                                                  self.scenario.solver.codegen)
         self.watch = ModelWatch(self.model)  # the user's changes to it from now on
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
+
+    @property
+    def model_data(self) -> ocp.OCPData:
+        """What the model holds: :attr:`data`, with slots their PVs (``slot<k>``, parked too)."""
+        return self.data if self.slots is None else replace(self.data, pvs=self._slot_pvs)
+
+    def _types_of(self, pvs: tuple) -> dict[str, str]:
+        """The slot type of every PV placed so far, ``pvs`` among them, by name."""
+        for pv in pvs:
+            if pv.name not in self._types:
+                self._types[pv.name] = slot_type(pv)
+        return self._types
+
+    def _place(self, pvs: tuple, reason: str) -> None:
+        """Put ``pvs`` in the model: into its slots if they fit, else a rebuild with room."""
+        if self.slots is not None and self.culling.corridor_m is not None:
+            placed = self.slots.place(pvs, self._types_of(pvs))
+            if placed is not None:
+                model_pvs = placed.model_pvs(pvs)
+                for k, pv in enumerate(model_pvs):
+                    if placed.held[k] != self.slots.held[k]:
+                        ocp.set_pv(self.model, pv)
+                self.slots = placed
+                self.data = replace(self.data, pvs=tuple(pvs))
+                self._slot_pvs = model_pvs
+                return
+        self._build(pvs, reason, GROWTH)
+
+    def _write_pv(self, pv: CanonicalPV) -> None:
+        """Write ``pv``'s numbers into the model (into its slot, with slots)."""
+        if self.slots is None:
+            ocp.set_pv(self.model, pv)
+            return
+        ocp.set_pv(self.model, replace(pv, name=self.slots.slot_of(pv.name)))
+
+    @property
+    def solve_key(self) -> str:
+        """What a solve's point belongs to: the NLP's structure key and which PV each slot holds.
+
+        A point of another assignment of the same slots is a point for other PVs.
+        """
+        return self.nlp.key if self.slots is None else f"{self.nlp.key}/{self.slots.digest()}"
 
     def _set_condition(self) -> None:
         self.x_ref, self.u_ref = ocp.set_initial_condition(
@@ -187,8 +252,26 @@ class CompiledProblem:
                 moved = tuple(by_name[pv.name].at(self.t0_s) for pv in self.data.pvs)
                 for pv in moved:
                     if pv.is_moving:
-                        ocp.set_pv(self.model, pv)
+                        self._write_pv(pv)
                 self.data = replace(self.data, pvs=moved)
+                if self.slots is not None:
+                    self._slot_pvs = self.slots.model_pvs(moved)
+        at = (self.x0.tobytes(), self.u0.tobytes(), self.t0_s)
+        if at != self._culled_at:  # the same state again (the race's adopt): culled already
+            self._recull()
+            self._culled_at = at
+        self._set_condition()
+
+    def _recull(self) -> None:
+        """The culling at the new state, and the PVs in the model after it."""
+        if self.slots is not None:  # the active set carries over while in reach
+            culling = self._cull(frozenset(), carry=self.model_pv_names)
+            if {pv.name for pv in culling.kept} != self.model_pv_names:
+                self.culling = culling
+                self._place(culling.kept, "a PV joining the active set")
+            else:
+                self.culling = replace(culling, kept=self.data.pvs)
+            return
         culling = self._cull(self.model_pv_names)
         if {pv.name for pv in culling.kept} - self.model_pv_names:
             # a rebuild in any case: the PVs in reach and in the corridor now, no others
@@ -198,7 +281,6 @@ class CompiledProblem:
             self.culling = replace(culling, kept=self.data.pvs,
                                    dropped=tuple((pv, d) for pv, d in culling.dropped
                                                  if pv.name not in self.model_pv_names))
-        self._set_condition()
 
     def set_pv(self, pv: CanonicalPV) -> None:
         """Replace the scene's PV of the same name (``pv`` as at scene time 0).
@@ -215,12 +297,19 @@ class CompiledProblem:
         self.scene = replace(self.scene, pvs=tuple(pv if p.name == pv.name else p
                                                    for p in self.scene.pvs))
         self._moving = any(p.is_moving for p in self.scene.pvs)
+        self._types.pop(pv.name, None)  # its shape, and so its slot type, may be another
+        self._culled_at = None  # another scene: cull again
         if pv.name in self.model_pv_names:
             placed = pv.at(self.t0_s)
             pvs = tuple(placed if p.name == pv.name else p for p in self.data.pvs)
             try:
-                ocp.set_pv(self.model, placed)
+                if self.slots is not None and (slot_type(placed) != self.slots.types[
+                        self.slots.held.index(pv.name)]):
+                    raise ValueError("another slot type")
+                self._write_pv(placed)
                 self.data = replace(self.data, pvs=pvs)
+                if self.slots is not None:
+                    self._slot_pvs = self.slots.model_pvs(pvs)
             except ValueError:  # another zero pattern: another structure
                 self._build(pvs, f"PV {pv.name!r} changing shape")
         self.set_state()  # bounds, culling and reference with the new scene
@@ -249,7 +338,7 @@ class CompiledProblem:
         if self._exclusive or (self._hard is not None and self._hard._exclusive):
             return
         if (nlp := self.watch.sync(self.model, self.nlp, self.envelope,
-                                   self.data.pvs)) is not self.nlp:
+                                   self.model_data.pvs)) is not self.nlp:
             self.nlp, self._library = nlp, None
 
     @contextlib.contextmanager

@@ -55,9 +55,22 @@ class AvoidanceProblem(CompiledProblem):
 
         ``init`` is a :data:`~avoidopt.guess.Guess` or its name, a result record or its
         path. A :class:`Warm` or :class:`Shift` of another NLP structure falls back to
-        the reference.
+        the reference. With slots (:mod:`avoidopt.ocp.slots`), a slot holding another PV than
+        in the solution shifted or warm-started from starts at its separating duals.
         """
-        guess, (m, d) = as_guess(init, self.scenario.source), (self.model, self.data)
+        guess = as_guess(init, self.scenario.source)
+        label = self._apply_guess(guess)
+        if self.slots is not None and isinstance(guess, Shift | Warm) and label != Reference.label:
+            before = guess.solution.slots or ()
+            moved = tuple(pv for k, pv in enumerate(self.model_data.pvs)
+                          if k >= len(before) or before[k] != self.slots.held[k])
+            if moved:
+                apply_separating_duals(self.model, replace(self.model_data, pvs=moved))
+        return label
+
+    def _apply_guess(self, guess: Any) -> str:
+        """Apply a guess (:meth:`initialise`); the label of the guess used."""
+        m, d = self.model, self.data
         if (isinstance(guess, Shift) and guess.by_name is None
                 and not same_nlp(self.nlp, guess.solution)):
             guess = replace(guess, by_name=self._values_by_name(guess.solution))
@@ -78,7 +91,7 @@ class AvoidanceProblem(CompiledProblem):
                 return guess.label
             case Separating():
                 ocp.apply_reference(m)
-                apply_separating_duals(m, d)
+                apply_separating_duals(m, self.model_data)
             case Zero():
                 ocp.apply_zero(m)
             case Turn():
@@ -214,7 +227,7 @@ class AvoidanceProblem(CompiledProblem):
             culling = self._cull(before | set(hits), (sol.x,))
             rounds = (*rounds, tuple(pv.name for pv in culling.kept if pv.name not in before))
             self.culling = replace(culling, added=tuple(added), rounds=rounds)
-            self._build(self.culling.kept, f"the plan coming near culled {', '.join(hits)}")
+            self._place(self.culling.kept, f"the plan coming near culled {', '.join(hits)}")
         sol.culling = self.culling
         return sol
 
@@ -224,13 +237,17 @@ class AvoidanceProblem(CompiledProblem):
 
         Another process (:mod:`avoidopt.control.second`) solved a copy of this problem and
         sent Ipopt's answer; it is loaded into this model as if solved here. None when the
-        NLP solved there is not this one (``key``: a culled PV was re-added on one side).
+        NLP solved there is not this one (``key``, the :attr:`solve_key` there: a culled PV
+        was re-added on one side, or their slots hold other PVs), or when its plan comes near
+        a PV left out of this model.
         """
         self.set_state(x0, u0, t0_s)
-        if key != self.nlp.key or len(res.x) != self.nlp.n or self.watch.extensions:
+        if key != self.solve_key or len(res.x) != self.nlp.n or self.watch.extensions:
             return None
         load_into_model(self.model, self.nlp, res)
         sol = self._solution(res, label)
+        if near_misses(self.culling.dropped, sol.x, sol.t_s, self.tightening.clearance_m):
+            return None
         sol.culling = self.culling
         sol.inside = self._inside()
         return sol
@@ -240,13 +257,17 @@ class AvoidanceProblem(CompiledProblem):
         m, d, nlp = self.model, self.data, self.nlp
         x, u, u_f = readout.trajectory(m)
         y, eta = readout.duals(m)
+        slacks = readout.slacks(m)
+        if self.slots is not None:  # by slot -> by the PV each holds (parked ones left out)
+            y, eta, slacks = (self.slots.names(v) for v in (y, eta, slacks))
         ctx = SolveContext.of(self.scenario, d, nlp, self.envelope, self.scene,
                               self.scenario_hash)
-        return Solution(res.status, assess(res.status, d.pvs, x, d.t_s, readout.slacks(m)),
+        return Solution(res.status, assess(res.status, d.pvs, x, d.t_s, slacks),
                         res.message, res.iterations, res.objective, d.t_s, x, u, u_f,
                         self.x_ref.copy(), y, eta, label,
                         {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s},
-                        res, ctx, self.tightening, nlp_key=nlp.key, t0_s=self.t0_s,
+                        res, ctx, self.tightening, nlp_key=nlp.key,
+                        slots=None if self.slots is None else self.slots.held, t0_s=self.t0_s,
                         x0=self.x0.copy(), u0=self.u0.copy(), backend=nlp.backend)
 
 

@@ -183,6 +183,9 @@ class Solution:
     """Which PVs were in the model and which were left out."""
     nlp_key: str = ""
     """Structure key of the compiled NLP it solved: a warm start needs the same one."""
+    slots: tuple[str | None, ...] | None = None
+    """With slots (:mod:`avoidopt.ocp.slots`), the PV each slot of the model held (None:
+    parked); None for a model of PVs by name."""
     t0_s: float = 0.0
     """Time of node 0 on the scene's clock (s); node times are ``t0_s + t_s``."""
     x0: np.ndarray = field(default_factory=lambda: np.zeros(6))

@@ -52,7 +52,8 @@ class Answer:
     Attributes:
         result: Ipopt's answer (:class:`~avoidopt.nlp.IpoptResult`), None if it failed.
         label: The guess's label as the problem set it (``reference``, ``turn+``).
-        key: The structure key of the NLP solved.
+        key: What the point solved belongs to
+            (:attr:`~avoidopt.compiled.CompiledProblem.solve_key`).
         wall_s: Wall time of the solve in the helper (s).
         cpu_s: The helper's CPU time in it (s).
         error: Why the helper could not solve (empty when it did).
@@ -236,7 +237,7 @@ def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
                 if sol.is_feasible:
                     flags[STOP_LOOP] = 1
                 solved = problem.soft_twin if soft else problem
-                reply = Answer(sol.ipopt, sol.init, solved.nlp.key,
+                reply = Answer(sol.ipopt, sol.init, solved.solve_key,
                                time.perf_counter() - start, time.process_time() - cpu)
             except Exception as exc:  # noqa: BLE001 - a failed attempt, not a crash
                 reply = Answer(None, "", "", time.perf_counter() - start,

@@ -53,3 +53,23 @@ def corridor(culling: Culling, paths: list[np.ndarray], t_s: np.ndarray, clearan
     return replace(culling, kept=inside, dropped=culling.dropped + outside,
                    corridor_m=corridor_m,
                    outside_corridor=frozenset(pv.name for pv, _ in outside))
+
+
+CARRY_M = 200.0
+"""A PV in the model stays in the active set, from one state to the next, while the
+reference or the last plan passes within the clearance plus this (m) of it."""
+
+
+def carried(culling: Culling, names: frozenset[str], paths: list[np.ndarray],
+            t_s: np.ndarray, clearance_m: float, carry_m: float = CARRY_M) -> frozenset[str]:
+    """Of the PVs ``names`` in reach (``culling.kept``), those ``paths`` pass near.
+
+    Near: within ``clearance_m + carry_m`` (:func:`near_misses`). The PVs a plan came near
+    stay in the model while it still matters, without a round to add them back each
+    cycle; the ones it has left behind give their slots up.
+    """
+    candidates = tuple((pv, 0.0) for pv in culling.kept if pv.name in names)
+    near: set[str] = set()
+    for x in paths:
+        near.update(near_misses(candidates, x, t_s, clearance_m + carry_m))
+    return frozenset(near)

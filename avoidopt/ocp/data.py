@@ -87,9 +87,7 @@ class OCPData:
                 continue
             value = getattr(self, f.name)
             if f.name == "pvs":
-                value = [{"name": pv.name, "atoms": [[a.norm, a.rows] for a in pv.atoms],
-                          "polar_zeros": _zeros(polar_blocks(pv)[1]),
-                          "round": pv.gauge_is_distance} for pv in value]
+                value = [{"name": pv.name, **pv_structure(pv)} for pv in value]
             elif f.name == "aircraft":
                 value = value.model_dump(mode="json")
             elif isinstance(value, np.ndarray):
@@ -106,6 +104,16 @@ class OCPData:
         """Reference trajectory: the discrete model from x0 with u0 held; ((N+1, 6), (N, 3))."""
         u = np.tile(self.u0, (self.N, 1))
         return simulate_held(self.aircraft, self.x0, u, self.dt_s, self.integrator), u
+
+
+def pv_structure(pv: CanonicalPV) -> dict[str, Any]:
+    """What of a PV shapes the NLP (plain JSON data).
+
+    Its atoms' norms and rows, where its polar map ``G`` is exactly zero, and whether it
+    keeps the gauge form (round).
+    """
+    return {"atoms": [[a.norm, a.rows] for a in pv.atoms],
+            "polar_zeros": _zeros(polar_blocks(pv)[1]), "round": pv.gauge_is_distance}
 
 
 def _zeros(G: np.ndarray) -> list[str]:

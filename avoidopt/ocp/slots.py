@@ -1,0 +1,148 @@
+"""Slots: a model built for PVs by shape type, so that a new active set needs no rebuild.
+
+The active set (:mod:`avoidopt.ocp.active`) changes as the aircraft flies on. A model whose
+PVs are its components by name would be rebuilt and recompiled at every change (at 61 PVs,
+1.75 s of Pyomo and 4.8 s of compile). Instead, when the active set is in force, the model
+is built for *slots*: slot ``k`` (named ``slot<k>`` in the model) has a *type*, what the
+NLP's structure holds of a PV (:func:`~avoidopt.ocp.data.pv_structure`: its atoms' norms and
+rows, where its polar map is exactly zero, whether it is round), and the PV's numbers
+(centre, velocity, ``G``, ``H``, Lipschitz constant, norm floor) are parameters. A PV of
+that type moves into a free slot by writing them: no rebuild and, the structure key being
+the slots' types, no compile.
+
+A slot no PV holds is *parked*: it holds a copy of a PV of its type placed
+:data:`PARK_DEPTH_M` below the ground, where no node, chord or terminal ray of a plan can
+come within the clearance of it (nodes stay above the ground, and the terminal ray, whose
+flight-path angle is bounded well away from -90 deg, passes tens of kilometres from it).
+A parked slot is no PV of the scene: it keeps no plan safe and is never reported; every
+PV of the scene is in a slot, or checked against the plan after the solve
+(:func:`~avoidopt.ocp.culling.near_misses`), and the certificate checks them all.
+
+The slots grow, with a rebuild, only when a type runs out: to half again what it needs
+(:data:`GROWTH`), so that the next few PVs of that type fit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections import Counter
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from avoidopt.ocp.data import pv_structure
+from avoidopt.shapes import CanonicalPV
+
+PARK_DEPTH_M = 50_000.0
+"""Depth (m) below the ground of a parked slot's PV."""
+
+GROWTH = 1.5
+"""A type that runs out of slots gets ``ceil(GROWTH * needed)`` at the rebuild."""
+
+
+def slot_type(pv: CanonicalPV) -> str:
+    """The type of slot that can hold ``pv`` (its structure, as a canonical JSON string)."""
+    return json.dumps(pv_structure(pv), sort_keys=True)
+
+
+def slot_name(k: int) -> str:
+    """The model's name for slot ``k``."""
+    return f"slot{k}"
+
+
+@dataclass(frozen=True)
+class Slots:
+    """A model's slots: the type of each and the PV it holds.
+
+    Attributes:
+        types: The type of each slot (:func:`slot_type`).
+        held: The name of the PV each slot holds, None where parked.
+        exemplars: A PV of each type, parked in the slots of that type no PV holds.
+        park_m: Where a parked PV's centre is (3,), m: :data:`PARK_DEPTH_M` below ground
+            under the aircraft's position when the slots were laid out.
+    """
+
+    types: tuple[str, ...]
+    held: tuple[str | None, ...]
+    exemplars: dict[str, CanonicalPV]
+    park_m: np.ndarray
+
+    @classmethod
+    def layout(cls, pvs: tuple[CanonicalPV, ...], types: dict[str, str], p0: np.ndarray,
+               growth: float = 1.0) -> Slots:
+        """Slots for ``pvs`` (``types``: each PV's type by name), ``growth`` times as many.
+
+        ``p0`` (3,), m: the aircraft's position, under which parked PVs are placed.
+
+        The slots of one type are together, types in order of first appearance, each
+        type's PVs in their order: the same PVs give the same layout.
+        """
+        need = Counter(types[pv.name] for pv in pvs)
+        order = list(dict.fromkeys(types[pv.name] for pv in pvs))
+        held: list[str | None] = []
+        slot_types: list[str] = []
+        for t in order:
+            names = [pv.name for pv in pvs if types[pv.name] == t]
+            room = max(need[t], math.ceil(growth * need[t]))
+            held += names + [None] * (room - len(names))
+            slot_types += [t] * room
+        exemplars = {t: next(pv for pv in pvs if types[pv.name] == t) for t in order}
+        park = np.array([float(p0[0]), float(p0[1]), -PARK_DEPTH_M])
+        return cls(tuple(slot_types), tuple(held), exemplars, park)
+
+    def place(self, pvs: tuple[CanonicalPV, ...], types: dict[str, str]) -> Slots | None:
+        """The slots holding exactly ``pvs``, with as few moves as can be; None if they do not fit.
+
+        A PV already in a slot stays there; the others take the first free slot of their
+        type; a slot whose PV is not among ``pvs`` is parked.
+        """
+        wanted = {pv.name for pv in pvs}
+        held: list[str | None] = [n if n in wanted else None for n in self.held]
+        there = {n for n in held if n is not None}
+        for pv in pvs:
+            if pv.name in there:
+                continue
+            t = types[pv.name]
+            free = next((k for k, (tk, n) in enumerate(zip(self.types, held, strict=True))
+                         if tk == t and n is None), None)
+            if free is None:
+                return None
+            held[free] = pv.name
+        return replace(self, held=tuple(held))
+
+    def model_pvs(self, pvs: tuple[CanonicalPV, ...]) -> tuple[CanonicalPV, ...]:
+        """The PVs the model's slots hold, named ``slot<k>``: ``pvs`` and the parked ones."""
+        by_name = {pv.name: pv for pv in pvs}
+        out = []
+        for k, (t, name) in enumerate(zip(self.types, self.held, strict=True)):
+            if name is None:
+                out.append(replace(self.exemplars[t], name=slot_name(k), center=self.park_m,
+                                   velocity=np.zeros(3)))
+            else:
+                out.append(replace(by_name[name], name=slot_name(k)))
+        return tuple(out)
+
+    def slot_of(self, name: str) -> str:
+        """The model's name of the slot holding PV ``name``."""
+        return slot_name(self.held.index(name))
+
+    def names(self, values: dict[str, object] | None) -> dict[str, object] | None:
+        """``values`` by slot, by the names of the PVs held (parked slots left out)."""
+        if values is None:
+            return None
+        return {n: values[slot_name(k)] for k, n in enumerate(self.held)
+                if n is not None and slot_name(k) in values}
+
+    @property
+    def parked(self) -> int:
+        """Number of slots no PV holds."""
+        return sum(n is None for n in self.held)
+
+    def digest(self) -> str:
+        """A short fingerprint of which PV each slot holds.
+
+        With the structure key: what a solve's point belongs to.
+        """
+        return hashlib.sha1(json.dumps(self.held).encode()).hexdigest()[:12]

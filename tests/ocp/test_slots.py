@@ -1,0 +1,108 @@
+"""Slots: a new active set takes free slots of the compiled model, no rebuild, same answers."""
+
+import numpy as np
+import yaml
+
+import avoidopt
+from avoidopt.ocp import resolve
+from avoidopt.ocp.slots import PARK_DEPTH_M, Slots, slot_type
+from avoidopt.records import build_record
+from avoidopt.scenario import validate_scenario
+from avoidopt.scenario.generate import city_grid
+from avoidopt.verify import certify
+from tests.conftest import ROOT
+
+BASE = yaml.safe_load((ROOT / "scenarios" / "hemisphere.yaml").read_text())
+
+
+def _pvs(*specs):
+    return resolve(validate_scenario({**BASE, "prohibited_volumes": list(specs)},
+                                     "generated.yaml")).pvs
+
+
+BOX = {"kind": "box", "size_m": [40.0, 40.0, 60.0]}
+BALL = {"kind": "ball", "radius_m": 30.0}
+
+
+def test_place_keeps_slots_fills_free_ones_of_the_type_and_parks_the_rest():
+    a, b, c, d, e = _pvs(*({**BOX, "name": n, "center_m": [100.0 * k, 0.0, 30.0]}
+                           for k, n in enumerate("abcd")),
+                         {**BALL, "name": "e", "center_m": [0.0, 500.0, 200.0]})
+    types = {pv.name: slot_type(pv) for pv in (a, b, c, d, e)}
+    assert types["a"] == types["d"] != types["e"]
+    slots = Slots.layout((a, b, e), types, np.array([5.0, 6.0, 150.0]), growth=1.5)
+    # boxes: 2 needed, 3 slots; the ball: 1 needed, ceil(1.5) = 2 slots
+    assert slots.held == ("a", "b", None, "e", None) and slots.parked == 2
+    moved = slots.place((b, c, d), types)
+    assert moved.held == ("c", "b", "d", None, None)  # b stays; c, d take the free slots
+    assert slots.place((a, b, c, d), types) is None  # a fourth box does not fit
+    model = moved.model_pvs((b, c, d))
+    assert [pv.name for pv in model] == [f"slot{k}" for k in range(5)]
+    assert np.array_equal(model[0].center, c.center) and np.array_equal(model[2].center, d.center)
+    for parked in model[3:]:  # the parked ball, far below the ground under the aircraft
+        assert parked.kind == "ball" and tuple(parked.center) == (5.0, 6.0, -PARK_DEPTH_M)
+    assert moved.names({"slot0": 1, "slot1": 2, "slot2": 3, "slot3": 4}) == {
+        "c": 1, "b": 2, "d": 3}
+
+
+def _district_problem():
+    # 100 low buildings about the start (so the active set is in force) and six 90 m
+    # towers under the track: at 110 m each is within the clearance (25 m) of the
+    # reference while the aircraft is short of it, and leaves the set once it is behind
+    filler = city_grid(10, 10, spacing_m=130.0, origin_m=(-1500.0, -2500.0),
+                       height_m=(20.0, 30.0), seed=3)
+    towers = [{"name": f"tower{k}", "kind": "box", "center_m": [x, 0.0, 45.0],
+               "size_m": [40.0, 40.0, 90.0]}
+              for k, x in enumerate((700.0, 1000.0, 2300.0, 2600.0, 2900.0, 3400.0))]
+    data = {**BASE, "initial_state": {**BASE["initial_state"], "zc_m": 110.0},
+            "initial_input": {"mu_deg": 0.0},
+            "prohibited_volumes": BASE["prohibited_volumes"] + towers + filler}
+    return avoidopt.compile(validate_scenario(data, "district.yaml"))
+
+
+def test_a_changing_active_set_is_placed_without_a_rebuild_and_answers_the_same():
+    problem = _district_problem()
+    assert problem.slots is not None and len(problem.slots.held) == 7
+    first = problem.solve(init="reference")
+    assert first.status == "optimal"
+    nlp, model = problem.nlp, problem.model
+    sets, solved = [problem.model_pv_names], [first]
+    for k in (5, 10, 25):  # along the plan: the towers passed leave the active set
+        solved.append(problem.solve(x0=first.x[k], u0=first.u[k], t0_s=float(first.t_s[k]),
+                                    init="reference"))
+        sets.append(problem.model_pv_names)
+    # back to the start: the towers left behind come back into their parked slots
+    back = problem.solve(x0=first.x0, u0=first.u0, t0_s=0.0, init="reference")
+    solved.append(back)
+    assert len(set(sets)) >= 2 and problem.model_pv_names == sets[0]
+    assert problem.nlp is nlp and problem.model is model  # never rebuilt
+    assert any(None in sol.slots for sol in solved)  # some solves had parked slots
+    # parked slots change nothing: the same PVs in other slots, the same plan
+    assert back.status == "optimal" and back.iterations == first.iterations
+    assert abs(back.objective - first.objective) <= 1e-9 * abs(first.objective)
+    assert np.max(np.abs(back.x - first.x)) < 1e-6
+    for sol in solved:
+        assert sol.status == "optimal"
+        held = {n for n in sol.slots if n is not None}
+        # duals by the PVs' names, never a slot's; parked slots are reported nowhere
+        assert set(sol.eta) == held and not any(n.startswith("slot") for n in sol.eta)
+        record = build_record(sol)
+        assert {pv["name"] for pv in record["prohibited_volumes"] if pv["in_model"]} == held
+        cert = certify(record)
+        assert cert["passed"] and len(cert["clearance"]["pvs"]) == 107
+
+
+def test_a_point_for_other_pvs_in_the_same_slots_is_not_adopted():
+    problem = _district_problem()
+    sol = problem.solve()
+    key = problem.solve_key
+    assert key.startswith(problem.nlp.key + "/")
+    other = _district_problem()
+    assert other.adopt(sol.ipopt, sol.init, key, sol.x0, sol.u0, 0.0) is not None
+    # the same slots holding other PVs: a point for those is not this problem's
+    for k in (5, 10):
+        far = problem.solve(x0=sol.x[k], u0=sol.u[k], t0_s=float(sol.t_s[k]),
+                            init="reference")
+    assert far.nlp_key == sol.nlp_key and far.slots != sol.slots
+    assert problem.solve_key != key
+    assert other.adopt(far.ipopt, far.init, problem.solve_key, sol.x0, sol.u0, 0.0) is None
