@@ -26,7 +26,7 @@ from avoidopt.errors import ScenarioError
 from avoidopt.guess import FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
 from avoidopt.nlp import IpoptResult, load_into_model, solve_nlp
 from avoidopt.ocp import readout
-from avoidopt.ocp.culling import near_misses
+from avoidopt.ocp.culling import Culling, near_misses
 from avoidopt.ocp.initial import apply_separating_duals, turn_trajectory
 from avoidopt.records.guess import as_guess
 from avoidopt.scenario import Scenario, load_scenario
@@ -228,7 +228,7 @@ class AvoidanceProblem(CompiledProblem):
             rounds = (*rounds, tuple(pv.name for pv in culling.kept if pv.name not in before))
             self.culling = replace(culling, added=tuple(added), rounds=rounds)
             self._place(self.culling.kept, f"the plan coming near culled {', '.join(hits)}")
-        sol.culling = self.culling
+        sol.culling = self._culling_now()
         return sol
 
     def adopt(self, res: IpoptResult, label: str, key: str, x0: np.ndarray, u0: np.ndarray,
@@ -248,10 +248,16 @@ class AvoidanceProblem(CompiledProblem):
         sol = self._solution(res, label)
         if near_misses(self.culling.dropped, sol.x, sol.t_s, self.tightening.clearance_m):
             return None
-        sol.culling = self.culling
+        sol.culling = self._culling_now()
         sol.inside = self._inside()
         return sol
 
+
+    def _culling_now(self) -> Culling:
+        """The culling, with the model's slots: how many, and how many no PV held."""
+        if self.slots is None:
+            return self.culling
+        return replace(self.culling, slots=len(self.slots.held), parked=self.slots.parked)
 
     def _solution(self, res: IpoptResult, label: str) -> Solution:
         m, d, nlp = self.model, self.data, self.nlp

@@ -73,6 +73,8 @@ class Culling:
         corridor_m: The active set's corridor width (m), if one was used
             (:mod:`avoidopt.ocp.active`).
         outside_corridor: Names of the dropped PVs in reach, left out of the active set.
+        slots: The model's slots (:mod:`avoidopt.ocp.slots`), None for a model of PVs by
+            name; ``parked`` of them held no PV.
     """
 
     reach_m: float
@@ -82,6 +84,8 @@ class Culling:
     rounds: tuple[tuple[str, ...], ...] = ()
     corridor_m: float | None = None
     outside_corridor: frozenset[str] = frozenset()
+    slots: int | None = None
+    parked: int = 0
 
     def reason(self, name: str) -> str:
         """Why the dropped PV ``name`` is safe to leave out."""
@@ -98,6 +102,7 @@ class Culling:
             "added": list(self.added),
             "rounds": [list(r) for r in self.rounds],
             "corridor_m": self.corridor_m,
+            "slots": None if self.slots is None else {"count": self.slots, "parked": self.parked},
         }
 
 

@@ -88,6 +88,7 @@ def test_a_changing_active_set_is_placed_without_a_rebuild_and_answers_the_same(
         assert set(sol.eta) == held and not any(n.startswith("slot") for n in sol.eta)
         record = build_record(sol)
         assert {pv["name"] for pv in record["prohibited_volumes"] if pv["in_model"]} == held
+        assert record["culling"]["slots"] == {"count": 7, "parked": 7 - len(held)}
         cert = certify(record)
         assert cert["passed"] and len(cert["clearance"]["pvs"]) == 107
 
