@@ -238,12 +238,23 @@ class Solution:
         return state_frame(self.t_s, self.x, np.vstack([self.u, self.u_f]), angles)
 
 
+NOISE = 1e-12
+"""Values within this of zero (SI units, rad) are written as zero: the solver's 1e-17 residue
+of an exact zero (x(t0) = 0, wings level), far below any tolerance of the plan."""
+
+
+def denoise(a: np.ndarray) -> np.ndarray:
+    """``a`` with the entries within :data:`NOISE` of zero set to zero."""
+    a = np.asarray(a, float)
+    return np.where(np.abs(a) < NOISE, 0.0, a)
+
+
 def state_frame(t_s: np.ndarray, x: np.ndarray, u: np.ndarray, angles: str = "rad") -> Any:
     """States (n, 6) and inputs (n, 3) at times ``t_s`` (s) as a pandas DataFrame.
 
     Columns ``t_s``, ``xc_m``, ``yc_m``, ``zc_m``, ``gamma``, ``chi``, ``V_mps``,
     ``alpha``, ``mu``, ``throttle``; angles in ``_rad`` or, with ``angles="deg"``,
-    ``_deg``. Values within 1e-12 of zero are written as zero (no 1e-17 noise).
+    ``_deg``. Values within :data:`NOISE` of zero are written as zero (:func:`denoise`).
     """
     import pandas as pd
 
@@ -256,4 +267,4 @@ def state_frame(t_s: np.ndarray, x: np.ndarray, u: np.ndarray, angles: str = "ra
             f"chi_{angles}": x[:, 4] * scale, "V_mps": x[:, 5],
             f"alpha_{angles}": u[:, 0] * scale, f"mu_{angles}": u[:, 1] * scale,
             "throttle": u[:, 2]}
-    return pd.DataFrame({k: np.where(np.abs(v) < 1e-12, 0.0, v) for k, v in cols.items()})
+    return pd.DataFrame({k: denoise(v) for k, v in cols.items()})

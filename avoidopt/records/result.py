@@ -13,7 +13,7 @@ import numpy as np
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.nlp.library import build as ipopt_build
 from avoidopt.records.io import atomic_write_files, json_bytes, parquet_bytes
-from avoidopt.solution import Solution
+from avoidopt.solution import Solution, denoise
 
 SCHEMA_VERSION = 1
 """Version of the result record layout."""
@@ -40,12 +40,13 @@ def trajectory_columns(sol: Solution) -> dict[str, list[float]]:
     """Columns of the trajectory table, N + 1 rows.
 
     Inputs hold over the interval that starts at their node; the last row carries the
-    terminal input u_f.
+    terminal input u_f. Entries within :data:`~avoidopt.solution.NOISE` of zero are zero.
     """
     cols: dict[str, list[float]] = {"t": sol.t_s.tolist()}
+    x = denoise(sol.x)
     for n, s in enumerate(STATE_NAMES):
-        cols[s] = sol.x[:, n].tolist()
-    u_all = np.vstack([sol.u, sol.u_f])
+        cols[s] = x[:, n].tolist()
+    u_all = denoise(np.vstack([sol.u, sol.u_f]))
     for n, c in enumerate(INPUT_NAMES):
         cols[c] = u_all[:, n].tolist()
     return cols
@@ -120,7 +121,7 @@ def build_record(sol: Solution,
         "units": {"position": "m", "angle": "rad", "speed": "m/s", "time": "s",
                   "throttle": "fraction of T_max(z, V)"},
         "trajectory": trajectory_columns(sol),
-        "terminal_input": sol.u_f.tolist(),
+        "terminal_input": denoise(sol.u_f).tolist(),
         "reference": ref,
         "prohibited_volumes": _pvs(sol),
         "inside_at_start": list(sol.inside),

@@ -1,6 +1,7 @@
 import json
 import os
 
+import numpy as np
 import pytest
 
 from avoidopt.records import write_json
@@ -186,3 +187,15 @@ def test_a_full_disk_leaves_the_old_pair_whole(tmp_path, monkeypatch):
     assert (tmp_path / "a.parquet").read_bytes() == b"old a"
     assert (tmp_path / "b.json").read_bytes() == b"old b"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.parquet", "b.json"]
+
+
+def test_a_level_start_is_recorded_without_solver_residue(solved):
+    # hemisphere starts at x = y = 0, gamma = chi = 0 and ends wings level (mu_f = 0):
+    # Ipopt leaves 1e-17 there; the record writes the zeros the constraints ask for
+    problem, sol, record = solved("hemisphere")
+    assert np.max(np.abs(sol.x[0, [0, 1, 3, 4]])) < 1e-12
+    tr = record["trajectory"]
+    assert [tr[k][0] for k in ("xc", "yc", "gamma", "chi")] == [0.0, 0.0, 0.0, 0.0]
+    values = [v for k, col in tr.items() for v in col] + record["terminal_input"]
+    assert not [v for v in values if v != 0.0 and abs(v) < 1e-12]
+    assert tr["zc"][0] == sol.x[0, 2] and tr["V"][-1] == sol.x[-1, 5]  # the rest as solved
