@@ -64,6 +64,12 @@ def _program(region: Region, n: int, half_line: bool) -> _Program:
     return _PROGRAMS[key]
 
 
+CLARABEL_OPTIONS = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+"""Clarabel's tolerances, 100 times its defaults. The program minimises the sum of the
+segments' distances, so at the defaults one distance of a 51-segment program 660 m away
+came out 1.5 mm apart from one process to another (the same data, another
+canonicalisation order), more than the 0.1 mm the certificate is reproduced to."""
+
 INSIDE_CHECK_M = 1e-6
 """Segments whose conic distance is this small (m) are searched for their depth inside."""
 
@@ -138,7 +144,7 @@ def distances(region: Region, a: np.ndarray, e: np.ndarray, half_line: bool = Fa
             P.value = q
             B.value = np.tile(M, (n, 1))
     try:
-        prog.problem.solve(solver=cp.CLARABEL)
+        prog.problem.solve(solver=cp.CLARABEL, **CLARABEL_OPTIONS)
         solved = prog.problem.status == cp.OPTIMAL
     except (cp.error.SolverError, ZeroDivisionError, OverflowError, ValueError):
         # (a p-norm of very large order breaks cvxpy's power-cone expansion): the caller
