@@ -60,6 +60,7 @@ def campaign_figure(rows: list[dict[str, Any]], field: str = "simulation.init",
         if clear:
             ax_hist.hist(clear, bins=20, histtype="step", color=f"C{k}", label=name)
     ax_safe.set_xticks(range(len(names)), names)
+    ax_safe.set_xlim(-0.5, len(names) - 0.5)  # room for the counts beside the points
     ax_safe.set_ylim(max(0.0, min(lows) - 0.05), 1.02)
     ax_safe.set_ylabel("safe episodes (95 % Wilson interval)")
     ax_safe.set_xlabel(field)
@@ -73,6 +74,9 @@ def campaign_figure(rows: list[dict[str, Any]], field: str = "simulation.init",
     ax_hist.axvline(0.0, color="r", lw=1, label="PV boundary")
     ax_hist.set_xlabel("smallest clearance of an episode (m)")
     ax_hist.set_ylabel("episodes")
+    from matplotlib.ticker import MaxNLocator
+
+    ax_hist.yaxis.set_major_locator(MaxNLocator(integer=True))  # whole episodes
     ax_hist.legend(fontsize=8)
     if title:
         fig.suptitle(title)

@@ -168,7 +168,13 @@ def _set_box(ax, lo: np.ndarray, hi: np.ndarray) -> None:
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
-    ax.set_box_aspect(tuple(np.maximum(hi - lo, 1e-9)))
+    span = np.maximum(hi - lo, 1e-9)
+    ax.set_box_aspect(tuple(span))
+    from matplotlib.ticker import MaxNLocator
+
+    # ticks in proportion to each axis's drawn length: a flat box keeps its z labels apart
+    for axis, n in zip((ax.xaxis, ax.yaxis, ax.zaxis), 8.0 * span / span.max(), strict=True):
+        axis.set_major_locator(MaxNLocator(nbins=max(2, round(float(n))), min_n_ticks=2))
     ax.set_xlabel("$x_c$ (m)")
     ax.set_ylabel("$y_c$ (m)")
     ax.set_zlabel("altitude (m)")
@@ -302,11 +308,11 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
         ax.plot(t, scale * np.asarray(ref[key]), color="0.55", lw=1, label="reference")
         ax.plot(t, scale * np.asarray(tr[key]), color="tab:blue", label="plan")
         _bounds(ax, t, lim, np.asarray(tr[key]), _STATE_INDEX[key], scale, "x")
-        ax.set_ylabel(label)
+        _label(ax, label, key)
     for ax, (key, label, scale) in zip(panels[6:], _INPUT_PANELS, strict=True):
         ax.step(t, scale * np.asarray(tr[key]), where="post", color="tab:blue", label="plan")
         _bounds(ax, t, lim, np.asarray(tr[key]), _INPUT_INDEX[key], scale, "u")
-        ax.set_ylabel(label)
+        _label(ax, label, key)
         ax.set_xlabel("t (s)")
     panels[0].legend(fontsize=7)
     fig.suptitle(f"{record['scenario']['name']}: {record['status']}, {record['iterations']} "
@@ -315,6 +321,20 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig
+
+
+def _label(ax, label: str, key: str) -> None:
+    """The panel's label, and a y range of at least 1 m, deg or m/s (0.01 of throttle).
+
+    A straight flight's y_c drifts by micrometres: drawn at its own scale, that residue
+    would fill the panel.
+    """
+    ax.set_ylabel(label)
+    lo, hi = ax.get_ylim()
+    least = 0.01 if key == "throttle" else 1.0
+    if hi - lo < least:
+        mid = 0.5 * (lo + hi)
+        ax.set_ylim(mid - 0.5 * least, mid + 0.5 * least)
 
 
 def _by_mode(ax, u: np.ndarray, v: np.ndarray, override: np.ndarray, **kw: Any) -> None:
@@ -353,15 +373,16 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     _by_mode(profile, _along(x), x[:, 2], override)
     for p in plans:
         plan.plot(p[:, 0], p[:, 1], color="tab:orange", lw=1, ls="--")
-    lim = record.get("limits")
+    nominal = record.get("bounds")  # the scenario's bounds, the same at every sample
+    lim = None if nominal is None else {k: [v] * len(t) for k, v in nominal.items()}
     for ax, (key, label, scale) in zip(panels[:6], _STATE_PANELS, strict=True):
         _by_mode(ax, t, scale * np.asarray(f[key]), override)
         _bounds(ax, t, lim, np.asarray(f[key]), _STATE_INDEX[key], scale, "x")
-        ax.set_ylabel(label)
+        _label(ax, label, key)
     for ax, (key, label, scale) in zip(panels[6:], _INPUT_PANELS, strict=True):
         _by_mode(ax, t, scale * np.asarray(f[key]), override)
         _bounds(ax, t, lim, np.asarray(f[key]), _INPUT_INDEX[key], scale, "u")
-        ax.set_ylabel(label)
+        _label(ax, label, key)
         ax.set_xlabel("t (s)")
     for ax in panels:
         if trig is not None:

@@ -95,6 +95,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
                   "throttle": "fraction of T_max(z, V)"},
         "horizon": {"N": problem.scene.N, "dt_s": problem.scene.dt_s,
                     "integrator": problem.scene.integrator},
+        "bounds": _nominal_bounds(problem.scene),
         "trigger_time_s": episode.trigger_time_s,
         "triggers": episode.triggers,
         "flown": flown,
@@ -135,3 +136,16 @@ def write_episode(record: dict[str, Any], outdir: Path) -> Path:
     atomic_write_files([(Path(outdir) / "flown.parquet", parquet_bytes(record["flown"])),
                         (path, json_bytes(record))])
     return path
+
+
+def _nominal_bounds(scene) -> dict[str, list[float | None]]:
+    """The scenario's nominal state and input bounds (SI, rad; None: none), for figures.
+
+    Each solve of the episode had its own envelope (widened about an extreme start); the
+    flown path is drawn against these.
+    """
+    def row(a) -> list[float | None]:
+        return [float(v) if np.isfinite(v) else None for v in a]
+
+    return {"x_lb": row(scene.x_lb), "x_ub": row(scene.x_ub), "u_lb": row(scene.u_lb),
+            "u_ub": row(scene.u_ub)}
