@@ -23,3 +23,18 @@ def test_notebook_runs(path):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
               if o.output_type == "error"]
     assert not errors
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_the_rendered_copy_is_of_this_notebook(path):
+    # docs/notebooks/ holds each notebook run with its outputs (notebooks/render.py): its
+    # code must be the notebook's, so a changed notebook is rendered again
+    copy = ROOT / "docs" / "notebooks" / path.name
+    assert copy.is_file(), f"run python notebooks/render.py {path.stem}"
+    nb, rendered = nbformat.read(path, as_version=4), nbformat.read(copy, as_version=4)
+    assert [c.source for c in nb.cells] == [c.source for c in rendered.cells], \
+        f"docs/notebooks/{path.name} is stale: run python notebooks/render.py {path.stem}"
+    code = [c for c in rendered.cells if c.cell_type == "code"]
+    assert all(c.get("outputs") is not None for c in code) and any(c.outputs for c in code)
+    assert not [o for c in code for o in c.outputs if o.output_type == "error"]
+    assert rendered.metadata["avoidopt"]["source"] == f"notebooks/{path.name}"
