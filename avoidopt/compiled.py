@@ -69,6 +69,9 @@ class CompiledProblem:
         self._types: dict[str, str] = {}  # slot type of each PV placed, by name
         self._culled_at: tuple | None = None  # the state the culling is of
         self._slot_pvs: tuple[CanonicalPV, ...] = ()  # with slots: the PVs the model holds
+        self.changes = {"rebuilds": 0, "placements": 0}
+        """How often the model was built anew, and how often a new set of PVs only took
+        slots (:mod:`avoidopt.ocp.slots`)."""
         self.last_path: np.ndarray | None = None
         """Node states (N + 1, 6), SI, of the last plan found, for the active set's
         corridor (:mod:`avoidopt.ocp.active`)."""
@@ -141,6 +144,7 @@ class CompiledProblem:
             self.slots = Slots.layout(self.data.pvs, self._types_of(pvs), self.x0[:3], growth)
             self._slot_pvs = self.slots.model_pvs(pvs)
         built = self.model_data
+        self.changes["rebuilds"] += 1
         t = time.perf_counter()
         self.model = ocp.build_model(built, name=self.scenario.label)
         self._set_condition()
@@ -173,6 +177,7 @@ class CompiledProblem:
                     if placed.held[k] != self.slots.held[k]:
                         ocp.set_pv(self.model, pv)
                 self.slots = placed
+                self.changes["placements"] += 1
                 self.data = replace(self.data, pvs=tuple(pvs))
                 self._slot_pvs = model_pvs
                 return

@@ -17,6 +17,7 @@ import statistics
 import time
 from typing import Any
 
+import numpy as np
 import yaml
 
 from avoidopt._resources import builtin_scenario
@@ -93,3 +94,35 @@ def dense_report(repeat: int = 3) -> list[dict[str, Any]]:
         with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
             rows.append(pool.submit(case, label, repeat).result())
     return rows
+
+
+def city_episode(n: int, z_m: float, duration_s: float, deadline: str = "wall"
+                 ) -> dict[str, Any]:
+    """A receding-horizon episode level through the city of ``n`` buildings at ``z_m`` (m).
+
+    Wings level (mu 0), default simulation settings otherwise (``deadline`` ``wall``: 1.2 s
+    of wall time a cycle; ``iterations`` for a run that repeats on any machine): low
+    enough and the active set changes along the track. Returns the late cycles, the solve
+    and cycle wall times, and how often the model was rebuilt and how often a new set only
+    took slots (``docs/2026-12-22-slots.md``).
+    """
+    from avoidopt.control import simulate
+    from avoidopt.problem import AvoidanceProblem
+    from avoidopt.scenario import validate_scenario
+
+    raw = _city(n)
+    raw["initial_state"] = {**raw["initial_state"], "zc_m": float(z_m)}
+    raw["initial_input"] = {"mu_deg": 0.0}
+    raw["simulation"] = {"duration_s": float(duration_s), "cycle_s": 1.2, "deadline": deadline}
+    problem = AvoidanceProblem(validate_scenario(raw, f"<city-{n} at {z_m} m>"))
+    built = problem.changes["rebuilds"]
+    ep = simulate(problem)
+    solve = [c.solve_s for c in ep.cycles]
+    wall = [c.wall_s for c in ep.cycles]
+    return {"case": f"city-{n} at {z_m:g} m, {duration_s:g} s", "cycles": len(ep.cycles),
+            "late": sum(c.late for c in ep.cycles), "triggers": len(ep.triggers),
+            "solve_s_p95": float(np.percentile(solve, 95)), "solve_s_max": max(solve),
+            "cycle_s_p95": float(np.percentile(wall, 95)), "cycle_s_max": max(wall),
+            "slots": None if problem.slots is None else len(problem.slots.held),
+            "rebuilds": problem.changes["rebuilds"] - built,
+            "placements": problem.changes["placements"]}
