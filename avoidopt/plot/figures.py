@@ -65,8 +65,10 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]], radii: dict[str, float]
     near_lo, near_hi = lo - 0.1 * span, hi + 0.1 * span
     for pv in pvs:
         c, r = np.asarray(pv["center"], float), radii[pv["name"]]
-        if np.isfinite(r) and np.all(c + r >= near_lo) and np.all(c - r <= near_hi):
-            lo, hi = np.minimum(lo, c - r), np.maximum(hi, c + r)
+        half = np.full(3, r) if np.isfinite(r) else _column_half_width(pv)
+        if half is not None and np.all(c + half >= near_lo) and np.all(c - half <= near_hi):
+            k = np.isfinite(half)  # a column widens x and y, not the altitude
+            lo[k], hi[k] = np.minimum(lo, c - half)[k], np.maximum(hi, c + half)[k]
     lo = np.maximum(lo, near_lo - span)
     hi = np.minimum(hi, near_hi + span)
     pad = 0.05 * float(np.max(hi - lo))
@@ -101,6 +103,25 @@ def _radius_m(pv: dict[str, Any]) -> float:
     return float("inf")
 
 
+def _column_half_width(pv: dict[str, Any]) -> np.ndarray | None:
+    """Half-widths (m) of an unbounded vertical column (an infinite cylinder) about its centre.
+
+    One norm atom with no z in it, ``||H_xy d_xy||_q <= 1``: its x-y extent as in
+    :func:`_radius_m`, infinite upwards and downwards. None for any other unbounded PV.
+    """
+    atoms = pv.get("atoms", [])
+    if len(atoms) != 1 or atoms[0].get("norm") == "halfspace":
+        return None
+    H = np.asarray(atoms[0]["H"], float)
+    if H.shape[1] != 3 or np.any(H[:, 2] != 0.0) or H.shape[0] < 2:
+        return None
+    smallest = float(np.linalg.svd(H[:, :2], compute_uv=False).min())
+    if smallest <= 0:
+        return None
+    r = H.shape[0] ** max(0.0, 0.5 - 1.0 / float(atoms[0]["norm"])) / smallest
+    return np.array([r, r, np.inf])
+
+
 def _radii(pvs: list[dict[str, Any]]) -> dict[str, float]:
     """:func:`_radius_m` of every PV, once per figure."""
     return {pv["name"]: _radius_m(pv) for pv in pvs}
@@ -115,7 +136,10 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.nda
         c = np.asarray(pv["center"], float)
         v = np.asarray(pv.get("velocity", [0, 0, 0]), float)
         r = radii[pv["name"]]
+        column = None if np.isfinite(r) else _column_half_width(pv)
         reach = r if np.isfinite(r) else 2 * (hi - lo)  # an unbounded one: the old margin
+        if column is not None:  # an infinite cylinder: its x-y extent, any altitude
+            reach = np.where(np.isfinite(column), column, reach)
         if np.any(c + reach < lo) or np.any(c - reach > hi):
             continue  # outside the view
         moving = bool(np.any(v)) and t_end_s is not None
@@ -129,8 +153,9 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.nda
             X, Y, Z = pv_surface(pv, lo, hi, t_s)
             ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.12 if moving else 0.25,
                             linewidth=0, shade=True)
-        if len(pvs) <= 30:  # a city's names would hide it
-            ax.text(*(c + t_s * v), pv["name"], fontsize=7, color="darkred")
+        at = np.clip(c + t_s * v, lo, hi)  # an infinite column's centre lies on the ground
+        if len(pvs) <= 30 and np.allclose(at[:2], (c + t_s * v)[:2]):  # a city's would hide it
+            ax.text(*at, pv["name"], fontsize=7, color="darkred")
         if moving:
             track = c + np.outer(np.linspace(t_s, t_end_s, 20), v)
             ax.plot(*track.T, color="darkred", lw=1, ls=":")
@@ -287,7 +312,12 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     t = np.asarray(tr["t"], float)
     pvs = record["prohibited_volumes"]
     radii = _radii(pvs)
-    lo, hi = _box(np.vstack([x[:, :3], xr[:, :3]]), pvs, radii)
+    # the view holds the first stretch of the terminal ray (a quarter of the flight's
+    # length), so the PVs the ray passes near are in it too
+    first = _ray(x[-1])
+    length = float(np.linalg.norm(first[1] - first[0]))
+    ahead = first[0] + (first[1] - first[0]) * min(1.0, 0.25 * _along(x)[-1] / max(length, 1e-9))
+    lo, hi = _box(np.vstack([x[:, :3], xr[:, :3], ahead]), pvs, radii)
     ray = _ray(x[-1], lo, hi)
     closest = {pv["name"]: float(t[pv["min_gauge_node"]]) for pv in pvs
                if "min_gauge_node" in pv}
