@@ -51,12 +51,41 @@ each (about 12 ms) for every building of a district flown over would take second
 Buea campus at 60 m over 15 m roofs: 1,230 programs, 15 s; with the faces' bound, none)."""
 
 
-def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, Any]:
+RAY_FAR_GAUGE = 2.0
+"""A PV whose bounding ball gives a gauge of at least this along the whole terminal ray
+is recorded with that bound (``exact: false``) instead of the ray's searched minimum."""
+
+
+def _ray_gauge_bound(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t_s: float,
+                     radius_m: float) -> float:
+    """A lower bound on the gauge along the ray ``p + s (v - v_pv)``, s >= 0, of a PV.
+
+    The PV lies within ``radius_m`` of its centre, so a point at distance ``D`` from the
+    centre has gauge at least ``D / radius_m``: the bound is the ray's closest approach
+    to the centre over the radius (0 when the radius is unknown).
+    """
+    if not np.isfinite(radius_m) or radius_m <= 0.0:
+        return 0.0
+    vel = np.asarray(pv.get("velocity", [0.0, 0.0, 0.0]), float)
+    d = np.asarray(p, float) - (np.asarray(pv["center"], float) + t_s * vel)
+    w = np.asarray(v, float) - vel
+    ww = float(w @ w)
+    s = max(0.0, -float(d @ w) / ww) if ww > 0.0 else 0.0
+    return float(np.linalg.norm(d + s * w)) / radius_m
+
+
+def check_record(record: dict[str, Any], tol: float = GAUGE_TOL,
+                 radii: dict[str, float] | None = None) -> dict[str, Any]:
     """Check every node and the terminal ray of a record against every recorded PV.
+
+    ``radii`` (m, by name): a ball about each recorded centre holding the PV (the
+    verifier's regions of the record); a PV whose ball keeps the whole ray at a gauge of
+    :data:`RAY_FAR_GAUGE` or more gets that bound, not a search (10,000 buildings: 8 s).
 
     Returns:
         ``{"nodes": {...}, "terminal_ray": {...}, "passed": bool}`` with, per PV, the
-        smallest node gauge and the smallest gauge along the terminal ray.
+        smallest node gauge and the smallest gauge along the terminal ray (``exact``:
+        searched, or the bound).
     """
     tr = record["trajectory"]
     t = np.asarray(tr["t"], float)
@@ -67,8 +96,12 @@ def check_record(record: dict[str, Any], tol: float = GAUGE_TOL) -> dict[str, An
         g = pv_gauge(pv, p, t)
         nodes[pv["name"]] = {"min_gauge": float(g.min()), "node": int(g.argmin()),
                              "passed": bool(g.min() >= 1.0 - tol)}
-        r = ray_min_gauge(pv, p[-1], v_N, t0_s=float(t[-1]))
-        ray[pv["name"]] = {"min_gauge": r, "passed": bool(r >= 1.0 - tol)}
+        r = _ray_gauge_bound(pv, p[-1], v_N, float(t[-1]),
+                             (radii or {}).get(pv["name"], float("inf")))
+        exact = r < RAY_FAR_GAUGE
+        if exact:
+            r = ray_min_gauge(pv, p[-1], v_N, t0_s=float(t[-1]))
+        ray[pv["name"]] = {"min_gauge": r, "exact": exact, "passed": bool(r >= 1.0 - tol)}
     passed = all(v["passed"] for v in nodes.values()) and all(v["passed"] for v in ray.values())
     return {"tolerance": tol, "nodes": nodes, "terminal_ray": ray, "passed": passed}
 
@@ -234,7 +267,7 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         regions = [rg.from_record(pv, t0) for pv in record["prohibited_volumes"]]
         aircraft = aircraft_of(record)
         asked = asked_margin(safety.get("margin_m"))
-        cert = check_record(record, tol)
+        cert = check_record(record, tol, {r.name: r.radius_m for r in regions})
         # a clearance asked for is part of the claim: missing or negative, nothing is shown
         cert["margin"] = {"margin_m": safety.get("margin_m"), "passed": asked is not None}
         margin = 0.0 if asked is None else asked

@@ -138,3 +138,35 @@ def test_verify_command(solved, tmp_path):
         assert res.exit_code == 2 and msg in res.output and "Traceback" not in res.output
     res = runner.invoke(app, ["verify", str(tmp_path / "missing.json")])
     assert res.exit_code == 2 and "cannot read" in res.output
+
+
+def _ball_pv(name, center, radius):
+    return {"name": name, "kind": "ball", "center": list(map(float, center)),
+            "velocity": [0.0, 0.0, 0.0],
+            "atoms": [{"norm": "2", "H": (np.eye(3) / radius).tolist()}]}
+
+
+def test_a_pv_far_from_the_ray_gets_a_sound_bound_and_one_on_it_the_search(solved):
+    from avoidopt.verify import certify
+
+    _, _, rec = solved("hemisphere")
+    tr = rec["trajectory"]
+    p_N = np.array([tr[k][-1] for k in ("xc", "yc", "zc")])
+    g, c, V = (tr[k][-1] for k in ("gamma", "chi", "V"))
+    d = np.array([np.cos(g) * np.cos(c), np.cos(g) * np.sin(c), np.sin(g)])
+    side = np.cross(d, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    record = copy.deepcopy({k: v for k, v in rec.items() if k != "certificate"})
+    # 2 km off the ray's line, and 50 km down the ray right on it (the ray enters it)
+    far = _ball_pv("far", p_N + 3000.0 * d + 2000.0 * side, 100.0)
+    on = _ball_pv("on", p_N + 50_000.0 * d, 100.0)
+    record["prohibited_volumes"] += [far, on]
+    cert = certify(record)
+    ray = cert["terminal_ray"]
+    assert ray["far"]["exact"] is False and ray["far"]["passed"]
+    searched = ray_min_gauge(far, p_N, V * d, t0_s=float(tr["t"][-1]))
+    assert 2.0 <= ray["far"]["min_gauge"] <= searched  # a lower bound, and close
+    assert searched - ray["far"]["min_gauge"] < 0.1 * searched
+    assert ray["on"]["exact"] is True and not ray["on"]["passed"]
+    assert not cert["passed"]
+    assert ray["dome"]["passed"]  # behind the ray: bounded too
