@@ -56,7 +56,7 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]], radii: dict[str, float]
          ) -> tuple[np.ndarray, np.ndarray]:
     """A box around the paths and the bounded parts of the PVs they pass near.
 
-    From the ground to a little above the highest point; PVs within a tenth of the
+    From the ground to a tenth above the highest point; PVs within a tenth of the
     paths' extent (or overlapping it) widen it by their bounding box, but not beyond
     twice the paths' extent (a tower's infinite height, a far building).
     """
@@ -72,8 +72,10 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]], radii: dict[str, float]
     lo = np.maximum(lo, near_lo - span)
     hi = np.minimum(hi, near_hi + span)
     pad = 0.05 * float(np.max(hi - lo))
+    top = max(hi[2], float(points[:, 2].max()))
     lo, hi = lo - pad, hi + pad
-    lo[2], hi[2] = 0.0, max(hi[2], float(points[:, 2].max()) + pad)
+    # upwards a tenth of the height (a long flat view gets no tall margin of its length)
+    lo[2], hi[2] = 0.0, top + max(0.1 * top, 20.0)
     return lo, hi
 
 
@@ -200,8 +202,8 @@ def _set_box(ax, lo: np.ndarray, hi: np.ndarray) -> None:
     # ticks in proportion to each axis's drawn length: a flat box keeps its z labels apart
     for axis, n in zip((ax.xaxis, ax.yaxis, ax.zaxis), 8.0 * span / span.max(), strict=True):
         axis.set_major_locator(MaxNLocator(nbins=max(2, round(float(n))), min_n_ticks=2))
-    ax.set_xlabel("$x_c$ (m)")
-    ax.set_ylabel("$y_c$ (m)")
+    ax.set_xlabel("$x_c$ (m)", labelpad=12)
+    ax.set_ylabel("$y_c$ (m)", labelpad=10)
     ax.set_zlabel("altitude (m)")
 
 
@@ -312,11 +314,13 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     t = np.asarray(tr["t"], float)
     pvs = record["prohibited_volumes"]
     radii = _radii(pvs)
-    # the view holds the first stretch of the terminal ray (a quarter of the flight's
-    # length), so the PVs the ray passes near are in it too
+    # the view holds the first stretch of the terminal ray seen from above (a quarter of
+    # the flight's length, at the last node's altitude: a climbing ray does not make the
+    # view tall), so the PVs the ray passes near are in it too
     first = _ray(x[-1])
     length = float(np.linalg.norm(first[1] - first[0]))
     ahead = first[0] + (first[1] - first[0]) * min(1.0, 0.25 * _along(x)[-1] / max(length, 1e-9))
+    ahead[2] = x[-1, 2]
     lo, hi = _box(np.vstack([x[:, :3], xr[:, :3], ahead]), pvs, radii)
     ray = _ray(x[-1], lo, hi)
     closest = {pv["name"]: float(t[pv["min_gauge_node"]]) for pv in pvs
