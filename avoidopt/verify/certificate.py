@@ -71,7 +71,7 @@ def _ray_gauge_bound(pv: dict[str, Any], p: np.ndarray, v: np.ndarray, t_s: floa
     w = np.asarray(v, float) - vel
     ww = float(w @ w)
     s = max(0.0, -float(d @ w) / ww) if ww > 0.0 else 0.0
-    return float(np.linalg.norm(d + s * w)) / radius_m
+    return float(np.linalg.norm(d + s * w) / radius_m)
 
 
 def check_record(record: dict[str, Any], tol: float = GAUGE_TOL,
@@ -98,7 +98,7 @@ def check_record(record: dict[str, Any], tol: float = GAUGE_TOL,
                              "passed": bool(g.min() >= 1.0 - tol)}
         r = _ray_gauge_bound(pv, p[-1], v_N, float(t[-1]),
                              (radii or {}).get(pv["name"], float("inf")))
-        exact = r < RAY_FAR_GAUGE
+        exact = bool(r < RAY_FAR_GAUGE)
         if exact:
             r = ray_min_gauge(pv, p[-1], v_N, t0_s=float(t[-1]))
         ray[pv["name"]] = {"min_gauge": r, "exact": exact, "passed": bool(r >= 1.0 - tol)}

@@ -1,4 +1,5 @@
 import copy
+import json
 
 import numpy as np
 import pytest
@@ -140,10 +141,10 @@ def test_verify_command(solved, tmp_path):
     assert res.exit_code == 2 and "cannot read" in res.output
 
 
-def _ball_pv(name, center, radius):
+def _ball_pv(name, center, radius, norm="2"):
     return {"name": name, "kind": "ball", "center": list(map(float, center)),
             "velocity": [0.0, 0.0, 0.0],
-            "atoms": [{"norm": "2", "H": (np.eye(3) / radius).tolist()}]}
+            "atoms": [{"norm": norm, "H": (np.eye(3) / radius).tolist()}]}
 
 
 def test_a_pv_far_from_the_ray_gets_a_sound_bound_and_one_on_it_the_search(solved):
@@ -159,14 +160,17 @@ def test_a_pv_far_from_the_ray_gets_a_sound_bound_and_one_on_it_the_search(solve
     record = copy.deepcopy({k: v for k, v in rec.items() if k != "certificate"})
     # 2 km off the ray's line, and 50 km down the ray right on it (the ray enters it)
     far = _ball_pv("far", p_N + 3000.0 * d + 2000.0 * side, 100.0)
+    cube = _ball_pv("cube", p_N + 3000.0 * d - 2000.0 * side, 100.0, norm="inf")
     on = _ball_pv("on", p_N + 50_000.0 * d, 100.0)
-    record["prohibited_volumes"] += [far, on]
-    cert = certify(record)
+    record["prohibited_volumes"] += [far, cube, on]
+    cert = json.loads(json.dumps(certify(record)))  # as written: plain JSON types
     ray = cert["terminal_ray"]
     assert ray["far"]["exact"] is False and ray["far"]["passed"]
     searched = ray_min_gauge(far, p_N, V * d, t0_s=float(tr["t"][-1]))
     assert 2.0 <= ray["far"]["min_gauge"] <= searched  # a lower bound, and close
     assert searched - ray["far"]["min_gauge"] < 0.1 * searched
+    cubed = ray_min_gauge(cube, p_N, V * d, t0_s=float(tr["t"][-1]))
+    assert ray["cube"]["exact"] is False and 2.0 <= ray["cube"]["min_gauge"] <= cubed
     assert ray["on"]["exact"] is True and not ray["on"]["passed"]
     assert not cert["passed"]
     assert ray["dome"]["passed"]  # behind the ray: bounded too
