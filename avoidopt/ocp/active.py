@@ -38,10 +38,8 @@ def corridor(culling: Culling, paths: list[np.ndarray], t_s: np.ndarray, clearan
     """
     if len(culling.kept) <= active_above:
         return culling
-    candidates = tuple((pv, 0.0) for pv in culling.kept if pv.name not in always)
-    near: set[str] = set()
-    for x in paths:
-        near.update(near_misses(candidates, x, t_s, clearance_m + corridor_m))
+    near = _near(tuple(pv for pv in culling.kept if pv.name not in always), paths, t_s,
+                 clearance_m + corridor_m)
     inside = tuple(pv for pv in culling.kept if pv.name in always or pv.name in near)
     left = [pv for pv in culling.kept if pv.name not in always and pv.name not in near]
     tf_s = float(t_s[-1] - t_s[0])
@@ -68,8 +66,15 @@ def carried(culling: Culling, names: frozenset[str], paths: list[np.ndarray],
     stay in the model while it still matters, without a round to add them back each
     cycle; the ones it has left behind give their slots up.
     """
-    candidates = tuple((pv, 0.0) for pv in culling.kept if pv.name in names)
+    return _near(tuple(pv for pv in culling.kept if pv.name in names), paths, t_s,
+                 clearance_m + carry_m)
+
+
+def _near(pvs: tuple, paths: list[np.ndarray], t_s: np.ndarray, limit_m: float
+          ) -> frozenset[str]:
+    """Names of ``pvs`` some path's nodes, chords or terminal ray come within ``limit_m`` of."""
+    candidates = tuple((pv, 0.0) for pv in pvs)
     near: set[str] = set()
     for x in paths:
-        near.update(near_misses(candidates, x, t_s, clearance_m + carry_m))
+        near.update(near_misses(candidates, x, t_s, limit_m))
     return frozenset(near)
