@@ -98,11 +98,17 @@ def _radius_m(pv: dict[str, Any]) -> float:
     atoms = pv.get("atoms", [])
     if len(atoms) == 1 and atoms[0].get("norm") != "halfspace":
         H = np.asarray(atoms[0]["H"], float)
-        q = float(atoms[0]["norm"])
-        smallest = float(np.linalg.svd(H, compute_uv=False).min()) if H.shape[0] >= 3 else 0.0
-        if smallest > 0:
-            return H.shape[0] ** max(0.0, 0.5 - 1.0 / q) / smallest
+        if H.shape[0] >= 3:
+            return _atom_radius(H, atoms[0]["norm"])
     return float("inf")
+
+
+def _atom_radius(H: np.ndarray, norm: str) -> float:
+    """Radius (m) of ``||H d||_q <= 1``: ``rows^max(0, 1/2 - 1/q) / sigma_min(H)``, or inf."""
+    smallest = float(np.linalg.svd(H, compute_uv=False).min())
+    if smallest <= 0:
+        return float("inf")
+    return H.shape[0] ** max(0.0, 0.5 - 1.0 / float(norm)) / smallest
 
 
 def _column_half_width(pv: dict[str, Any]) -> np.ndarray | None:
@@ -117,11 +123,8 @@ def _column_half_width(pv: dict[str, Any]) -> np.ndarray | None:
     H = np.asarray(atoms[0]["H"], float)
     if H.shape[1] != 3 or np.any(H[:, 2] != 0.0) or H.shape[0] < 2:
         return None
-    smallest = float(np.linalg.svd(H[:, :2], compute_uv=False).min())
-    if smallest <= 0:
-        return None
-    r = H.shape[0] ** max(0.0, 0.5 - 1.0 / float(atoms[0]["norm"])) / smallest
-    return np.array([r, r, np.inf])
+    r = _atom_radius(H[:, :2], atoms[0]["norm"])
+    return None if not np.isfinite(r) else np.array([r, r, np.inf])
 
 
 def _radii(pvs: list[dict[str, Any]]) -> dict[str, float]:
