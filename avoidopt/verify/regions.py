@@ -115,9 +115,8 @@ class Region:
                 grad = (di @ M.T) @ M  # the 2-norm's gradient direction (any q: a direction)
                 gn = np.linalg.norm(grad, axis=1, keepdims=True)
                 gdir = np.where(gn > 0, grad / np.where(gn > 0, gn, 1.0), DIRECTIONS[0])
-                exits = _norm_exit(q, M, di, DIRECTIONS)
-                own = np.array([_norm_exit(q, M, di[k:k + 1], gdir[k:k + 1])[0, 0]
-                                for k in range(len(di))])
+                exits = _norm_exit(q, M, di[:, None, :], DIRECTIONS[None, :, :])
+                own = _norm_exit(q, M, di, gdir)
                 best[inside] = np.minimum(exits.min(axis=1), own)
             out.append(np.where(inside, best, -self.excess(d)))
         return np.min(out, axis=0)
@@ -132,18 +131,18 @@ EXIT_MAX_M = 1e7
 
 
 def _norm_exit(q: float, M: np.ndarray, d: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Distance (m) from inside offsets ``d`` (n, 3) along unit ``u`` (k, 3) to the boundary.
+    """Distance (m) from inside offsets ``d`` along unit directions ``u`` to the boundary.
 
-    The part is ``||M d||_q <= 1``.
+    ``d`` and ``u`` are (..., 3) and broadcast together; the result has their shape
+    without the last axis. The part is ``||M d||_q <= 1``.
     ``||M (d + t u)||_q`` is convex in t and below 1 at t = 0, so the exit is its one root
     beyond 0 (bisection to 1e-9 of the bracket); inf where it lies beyond
     :data:`EXIT_MAX_M`.
     """
     def g(t: np.ndarray) -> np.ndarray:
-        x = d[:, None, :] + t[..., None] * u[None, :, :]
-        return np.linalg.norm(x @ M.T, ord=q, axis=-1)
+        return np.linalg.norm((d + t[..., None] * u) @ M.T, ord=q, axis=-1)
 
-    lo = np.zeros((len(d), len(u)))
+    lo = np.zeros(np.broadcast_shapes(d.shape, u.shape)[:-1])
     hi = np.full_like(lo, EXIT_MAX_M)
     far = g(hi) <= 1.0
     for _ in range(80):
