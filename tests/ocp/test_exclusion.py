@@ -11,7 +11,6 @@ ratio.
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 import pyomo.environ as pyo
 import pytest
@@ -19,6 +18,7 @@ import pytest
 import avoidopt
 from avoidopt.verify.distance import distances
 from avoidopt.verify.regions import from_scenario
+from tests.ocp.conic import direction, nearest_polar, support
 from tests.ocp.test_polar import _accepted, one_pv_case
 
 KINDS = {
@@ -46,30 +46,9 @@ def case(request, tmp_path_factory):
     return one_pv_case(tmp_path_factory.mktemp("exclusion"), KINDS[request.param])
 
 
-def _direction(region, p):
-    d = cp.Variable(3)
-    inside = [cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b
-              for kind, a, b in region.parts]
-    cp.Problem(cp.Minimize(cp.norm(d - (p - region.ref))), inside).solve(solver=cp.CLARABEL)
-    v = p - (region.ref + d.value)
-    return v / np.linalg.norm(v)
-
-
 def _witness(G, blocks, n_t, y):
     """Polar coordinates (w, t) in the model's parameterisation with G w nearest ``y``."""
-    w = cp.Variable(G.shape[1])
-    t = cp.Variable(max(n_t, 1), nonneg=True)
-    cons = [cp.sum(t) <= 1]
-    for b in blocks:
-        blk = w[b.start:b.start + b.size]
-        if b.nonneg:
-            cons.append(blk >= 0)
-        cons.append(cp.norm(blk, b.q) <= (t[b.atom] if n_t else 1.0))
-    scale = 1.0 / np.linalg.norm(y)
-    prob = cp.Problem(cp.Minimize(cp.norm(scale * (G @ w - y)) + 1e-9 * cp.norm(w)), cons)
-    prob.solve(solver=cp.CLARABEL)
-    assert prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-    w = np.asarray(w.value)
+    w, t = nearest_polar(G, blocks, n_t, y)
     for b in blocks:  # the solver's last digits: back onto the nonnegative coordinates
         if b.nonneg:
             w[b.start:b.start + b.size] = np.maximum(w[b.start:b.start + b.size], 0.0)
@@ -111,15 +90,15 @@ def _place(m, p, w, t):
         v.set_value(float(t[k]), skip_validation=True)
 
 
-def _accepted_clearance(m, row) -> float:
-    """The largest ``m.clearance_m`` (m) the row accepts at the current point."""
+def _accepted_clearance(m, row, tol_m: float = 1e-7) -> float:
+    """The largest ``m.clearance_m`` (m, to ``tol_m``) the row accepts at the current point."""
     def ok(cl):
         m.clearance_m.set_value(cl)
         return pyo.value(row.body) >= pyo.value(row.lower) - 1e-12
     if not ok(0.0):
         return -np.inf
     lo, hi = 0.0, 1e5
-    for _ in range(80):
+    while hi - lo > tol_m:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if ok(mid) else (lo, mid)
     return lo
@@ -139,7 +118,7 @@ def test_the_supporting_plane_asks_exactly_the_distance(case):
                                np.zeros((1, 3))).distance_m[0])
         if dist < 1.0:
             continue
-        q = p - dist * _direction(region, p)
+        q = p - dist * direction(region, p)
         nrm = p - q
         # the best polar point (the supporting plane at q), or the model's nearest to it:
         # the closest point is known to the conic solver's accuracy only
@@ -163,19 +142,11 @@ def test_no_polar_point_asks_less_than_the_distance(case):
         for _ in range(6):
             # a polar point: a random y in G's range scaled onto the polar set (support 1)
             y = G @ np.abs(rng.normal(size=G.shape[1]))
-            _place_accepted(m, p, *_witness(G, blocks, n_t, y / _support(region, y, c)))
+            h = support(region, y, c) * (1 + 1e-6)  # just inside the polar set
+            _place_accepted(m, p, *_witness(G, blocks, n_t, y / h))
             accepted = _accepted_clearance(m, m.node_exclusion[0, "s"])
             if np.isfinite(accepted):
                 assert accepted <= max(dist, 0.0) + 1e-3
-
-
-def _support(region, y, c):
-    d = cp.Variable(3)
-    inside = [cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b
-              for kind, a, b in region.parts]
-    prob = cp.Problem(cp.Maximize(y @ (d + region.ref - c)), inside)
-    prob.solve(solver=cp.CLARABEL)
-    return float(prob.value) * (1 + 1e-6)
 
 
 def test_round_pvs_keep_the_gauge_form_and_others_the_distance_form(case):

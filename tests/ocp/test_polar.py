@@ -11,7 +11,6 @@ and that separates the point.
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 import pyomo.environ as pyo
 import pytest
@@ -22,7 +21,8 @@ from avoidopt.ocp.initial import SEPARATING_SCALE, apply_separating_duals
 from avoidopt.scenario import load_scenario
 from avoidopt.shapes import polar_blocks
 from avoidopt.verify.distance import distances
-from avoidopt.verify.regions import Region, from_scenario
+from avoidopt.verify.regions import from_scenario
+from tests.ocp.conic import direction, exact_polar, support
 
 KINDS = {
     "2-norm (ellipsoid)": "{name: s, kind: ellipsoid, center_m: [0, 0, 400], "
@@ -86,21 +86,6 @@ def _accepted(m, tol=1e-9) -> bool:
     return True
 
 
-def _inside(region: Region, d: cp.Variable) -> list:
-    """cvxpy constraints: the offset ``d`` from the region's reference point is in it."""
-    return [cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b
-            for kind, a, b in region.parts]
-
-
-def _support(region: Region, y: np.ndarray, c: np.ndarray) -> float:
-    """sup { y.(p - c) : p in the region } with cvxpy (the verifier's own set)."""
-    d = cp.Variable(3)
-    prob = cp.Problem(cp.Maximize(y @ (d + region.ref - c)), _inside(region, d))
-    prob.solve(solver=cp.CLARABEL)
-    assert prob.status == cp.OPTIMAL
-    return float(prob.value)
-
-
 def _set(m, w: np.ndarray, t: np.ndarray) -> None:
     ws = [v for (i, j, a), v in m.y_w.items() if i == 0]
     for v, val in zip(ws, w, strict=True):
@@ -128,7 +113,7 @@ def test_sampled_polar_points_satisfy_lemma_2(case):
         _set(m, lo * w, t)
         assert _accepted(m) and lo > 0
         y = np.array([pyo.value(m.y[0, "s", d]) for d in m.D])
-        h = _support(region, y, c)
+        h = support(region, y, c)
         assert h <= 1.0 + 1e-6
         best = max(best, h)
     # the lifted coordinates map boundary points inside C° too (w+ and w- cancelling, atom
@@ -144,37 +129,19 @@ def test_points_outside_are_separated_by_a_polar_point(case):
         if dist.distance_m[0] < 1.0:
             continue
         # the supporting hyperplane at the closest point q: n.(x - q) <= 0 on C
-        q = p - dist.distance_m[0] * _direction(region, p)
+        q = p - dist.distance_m[0] * direction(region, p)
         n = p - q
         # (shrunk by 1e-3: the closest point is known to the conic solver's accuracy only)
         y = n / float(n @ (q - c)) / (1 + 1e-3)
         # a witness in the model's coordinates (cvxpy); the model's rows are the judge
-        w = cp.Variable(G.shape[1])
-        t = cp.Variable(max(n_t, 1), nonneg=True)
-        cons = [G @ w == y, cp.sum(t) <= 1]
-        for b in blocks:
-            blk = w[b.start:b.start + b.size]
-            tk = t[b.atom] if n_t else 1.0
-            if b.nonneg:
-                cons.append(blk >= 0)
-            cons.append(cp.norm(blk, b.q) <= tk)
-        cp.Problem(cp.Minimize(cp.norm(w)), cons).solve(solver=cp.CLARABEL)
-        _set(m, np.asarray(w.value), np.asarray(t.value)[:n_t])
+        w, t = exact_polar(G, blocks, n_t, y)
+        _set(m, w, t[:n_t])
         assert _accepted(m, tol=1e-7), p
         y_model = np.array([pyo.value(m.y[0, "s", d]) for d in m.D])
         assert np.allclose(y_model, y, atol=1e-9 + 1e-6 * np.abs(y).max())
         assert float(y_model @ (p - c)) > 1.0
         tested += 1
     assert tested >= 10
-
-
-def _direction(region: Region, p: np.ndarray) -> np.ndarray:
-    """Unit vector from the closest point of the region to ``p``."""
-    d = cp.Variable(3)
-    cp.Problem(cp.Minimize(cp.norm(d - (p - region.ref))), _inside(region, d)).solve(
-        solver=cp.CLARABEL)
-    v = p - (region.ref + d.value)
-    return v / np.linalg.norm(v)
 
 
 def test_separating_duals_are_polar_points_that_separate(case):
@@ -196,4 +163,4 @@ def test_separating_duals_are_polar_points_that_separate(case):
         y = np.array([pyo.value(m.y[0, "s", d]) for d in m.D])
         assert float(y @ (mid - c)) == pytest.approx(SEPARATING_SCALE * float(pv.gauge(mid)),
                                                      rel=1e-9)
-        assert _support(region, y, c) <= SEPARATING_SCALE + 1e-6
+        assert support(region, y, c) <= SEPARATING_SCALE + 1e-6
