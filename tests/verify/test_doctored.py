@@ -4,21 +4,22 @@ from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
+from avoidopt.cli import app
 from avoidopt.verify import certify
 from tests.conftest import ROOT
 
 
 def _verify(tmp_path, record, *extra):
+    """``avoidopt verify`` of the record, written to a file (in-process: the CLI's own code;
+    ``tests/test_safety.py`` runs the command in its own process)."""
     path = tmp_path / "result.json"
     path.write_text(json.dumps(record))
-    return subprocess.run([sys.executable, "-m", "avoidopt", "verify", str(path), *extra],
-                          capture_output=True, text=True)
+    return CliRunner().invoke(app, ["verify", str(path), *extra])
 
 
 def test_the_honest_record_passes_with_and_without_its_scenario(solved, tmp_path):
@@ -28,7 +29,7 @@ def test_the_honest_record_passes_with_and_without_its_scenario(solved, tmp_path
     assert cert["passed"], cert
     assert set(cert["clearance"]["pvs"]) == {"dome", "mast"}
     assert _verify(tmp_path, rec, "--scenario",
-                   str(ROOT / "scenarios" / "hemisphere-cylinder.yaml")).returncode == 0
+                   str(ROOT / "scenarios" / "hemisphere-cylinder.yaml")).exit_code == 0
 
 
 def test_a_node_moved_inside_a_pv_is_rejected(solved, tmp_path):
@@ -44,7 +45,7 @@ def test_a_node_moved_inside_a_pv_is_rejected(solved, tmp_path):
     assert cert["clearance"]["pvs"]["dome"]["min_m"] < 0  # inside, by its depth
     assert not cert["nodes"]["dome"]["passed"]
     res = _verify(tmp_path, bad, "--scenario", str(ROOT / "scenarios" / "hemisphere.yaml"))
-    assert res.returncode == 1, res.stdout
+    assert res.exit_code == 1, res.stdout
 
 
 def test_a_banked_terminal_input_is_rejected(solved, tmp_path):
@@ -58,7 +59,7 @@ def test_a_banked_terminal_input_is_rejected(solved, tmp_path):
     assert not cert["steady"]["passed"]
     assert abs(cert["steady"]["chi_dot_rps"]) > 1e-3
     assert not cert["passed"]
-    assert _verify(tmp_path, bad).returncode == 1
+    assert _verify(tmp_path, bad).exit_code == 1
 
 
 def test_a_pv_removed_from_the_record_is_caught_with_the_scenario(solved, tmp_path):
@@ -71,7 +72,7 @@ def test_a_pv_removed_from_the_record_is_caught_with_the_scenario(solved, tmp_pa
     assert not cert["passed"]
     res = _verify(tmp_path, bad, "--scenario",
                   str(ROOT / "scenarios" / "hemisphere-cylinder.yaml"))
-    assert res.returncode == 1 and "mast" in res.stdout
+    assert res.exit_code == 1 and "mast" in res.stdout
 
 
 def test_a_plan_through_a_pv_the_record_never_saw_fails_against_the_scenario(solved, tmp_path):
@@ -184,7 +185,7 @@ def test_a_second_pv_of_the_same_name_on_the_path_is_rejected(solved, tmp_path):
     bad["prohibited_volumes"].insert(0, on_path)  # first, so the far one wins by name
     cert = certify(bad)
     assert not cert["passed"] and cert["record"]["duplicate_pv_names"] == ["dome"]
-    assert _verify(tmp_path, bad).returncode == 1
+    assert _verify(tmp_path, bad).exit_code == 1
 
 
 def test_an_inverted_terminal_input_is_rejected(solved, tmp_path):
@@ -211,7 +212,7 @@ def test_a_negative_or_missing_margin_is_rejected(solved, tmp_path, margin):
         bad["safety"]["margin_m"] = margin
     cert = certify(bad)
     assert not cert["passed"] and not cert["margin"]["passed"]
-    assert _verify(tmp_path, bad).returncode == 1
+    assert _verify(tmp_path, bad).exit_code == 1
 
 
 def test_a_record_without_limits_is_rejected(solved):
@@ -242,7 +243,8 @@ def test_a_huge_p_norm_ball_is_refused_at_input_and_survived_in_a_record(tmp_pat
     far["atoms"] = [{"norm": "3000.0", "H": (np.eye(3) / 100.0).tolist()}]
     bad["prohibited_volumes"].append(far)
     res = _verify(tmp_path, bad)
-    assert res.returncode in (0, 1) and "Traceback" not in res.stderr
+    assert res.exit_code in (0, 1) and "Traceback" not in res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit)
 
 
 # ---- with --scenario, the scenario's own limits and start, not the record's ----
