@@ -210,6 +210,30 @@ def _set_box(ax, lo: np.ndarray, hi: np.ndarray) -> None:
     ax.set_zlabel("altitude (m)")
 
 
+def _clear_axis_labels(fig, ax, passes: int = 5, step_pt: float = 6.0) -> None:
+    """Push the 3-D view's x and y labels off their tick labels.
+
+    mplot3d puts an axis label at the middle of its edge, a ``labelpad`` out, and the tick
+    labels where the view puts them: a tick near the middle can sit under the label. The
+    view alone is drawn to place them (not the whole figure and its layout: a tenth of
+    the cost), and a label that overlaps a tick label moves out by ``step_pt`` points, up to
+    ``passes`` times.
+    """
+    renderer = fig.canvas.get_renderer()
+    for _ in range(passes):
+        ax.draw(renderer)
+        moved = False
+        for axis in (ax.xaxis, ax.yaxis):
+            label = axis.label.get_window_extent(renderer)
+            if any(label.overlaps(tick.label1.get_window_extent(renderer))
+                   for tick in axis.get_major_ticks()
+                   if tick.label1.get_visible() and tick.label1.get_text()):
+                axis.labelpad += step_pt
+                moved = True
+        if not moved:
+            return
+
+
 def _ray(x_N: np.ndarray, lo: np.ndarray | None = None,
          hi: np.ndarray | None = None) -> np.ndarray:
     """The terminal ray from ``x_N``: :data:`RAY_SECONDS` of flight, cut at the box."""
@@ -355,6 +379,7 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     fig.suptitle(f"{record['scenario']['name']}: {record['status']}, {record['iterations']} "
                  f"iterations, {record['timings']['solve_s']:.3f} s"
                  + _clearance_title(record))
+    _clear_axis_labels(fig, ax3)
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig
@@ -430,6 +455,7 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
                  f"{'none' if trig is None else f'{trig:.1f} s'}, {record['solves']['count']} "
                  f"solves, {'safe' if record.get('safe') else 'NOT SAFE'}; smallest flown "
                  f"gauge {mg.get('min_gauge', float('nan')):.4f} ({mg.get('pv', '-')})")
+    _clear_axis_labels(fig, ax3)
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig

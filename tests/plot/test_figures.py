@@ -1,6 +1,7 @@
 """Figures are drawn from records alone, for results and episodes."""
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from avoidopt.cli import app
@@ -46,6 +47,27 @@ def test_the_3d_view_is_to_scale_and_fitted_to_the_flight(solved):
     assert profile.collections  # the dome's section under the track
     assert "gamma" in fig.axes[6].get_ylabel() and "$" in fig.axes[6].get_ylabel()
     assert "clearance 25.1 m (asked 23.8 m)" in fig._suptitle.get_text()
+
+
+def _touching_tick_labels(fig, ax) -> list[str]:
+    """The 3-D view's axes whose label overlaps one of its tick labels, as laid out."""
+    fig.draw_without_rendering()
+    renderer = fig.canvas.get_renderer()
+    return [name for name, axis in (("x", ax.xaxis), ("y", ax.yaxis))
+            if any(axis.label.get_window_extent(renderer).overlaps(
+                tick.label1.get_window_extent(renderer)) for tick in axis.get_major_ticks()
+                if tick.label1.get_visible() and tick.label1.get_text())]
+
+
+@pytest.mark.parametrize("name", ["hemisphere", "urban"])
+def test_the_3d_axis_labels_clear_their_tick_labels(solved, tmp_path, name):
+    """The x label sat on the middle tick label of both views (it is placed at the edge's
+    middle); the figure as written has every 3-D axis label clear of its ticks."""
+    from avoidopt.plot import plot_result
+
+    _, _, rec = solved(name)
+    fig = plot_result(rec, tmp_path / "figure.png")
+    assert _touching_tick_labels(fig, fig.axes[0]) == []
 
 
 def test_plot_command_writes_a_figure(solved, tmp_path):
