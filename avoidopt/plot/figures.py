@@ -204,7 +204,7 @@ def _set_box(ax, lo: np.ndarray, hi: np.ndarray) -> None:
 
     # ticks in proportion to each axis's drawn length: a flat box keeps its z labels apart
     for axis, n in zip((ax.xaxis, ax.yaxis, ax.zaxis), 8.0 * span / span.max(), strict=True):
-        axis.set_major_locator(MaxNLocator(nbins=max(2, round(float(n))), min_n_ticks=2))
+        axis.set_major_locator(MaxNLocator(nbins=max(1, round(float(n))), min_n_ticks=2))
     ax.set_xlabel("$x_c$ (m)", labelpad=12)
     ax.set_ylabel("$y_c$ (m)", labelpad=10)
     ax.set_zlabel("altitude (m)")
