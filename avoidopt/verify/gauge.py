@@ -16,13 +16,27 @@ GAUGE_TOL = 1e-6
 """Allowed shortfall of a gauge below 1 (Ipopt's constraint tolerance and bound relaxation)."""
 
 
+def norm_q(x: np.ndarray, q: float) -> np.ndarray:
+    """``||x||_q`` along the last axis, for any order ``q >= 1`` (inf included).
+
+    Scaled by the largest entry first: numpy's own sum of powers overflows to inf for a
+    large order (a p = 3000 ball's gauge 30 m outside it came out inf, with a warning).
+    """
+    x = np.abs(np.asarray(x, float))
+    if q in (1.0, 2.0) or np.isinf(q):
+        return np.linalg.norm(x, ord=q, axis=-1)
+    top = x.max(axis=-1, keepdims=True)
+    scale = np.where(top > 0.0, top, 1.0)
+    return top[..., 0] * np.sum((x / scale) ** q, axis=-1) ** (1.0 / q)
+
+
 def atom_gauge(norm: str, H: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Gauge of offsets ``d`` (..., 3) for one atom given by its norm name and matrix."""
     hd = d @ np.asarray(H, float).T
     if norm == "halfspace":
         return np.maximum(hd.max(axis=-1), 0.0)
     order = np.inf if norm == "inf" else float(norm)
-    return np.linalg.norm(hd, ord=order, axis=-1)
+    return norm_q(hd, order)
 
 
 def pv_gauge(pv: dict[str, Any], p: np.ndarray, t_s: np.ndarray | float = 0.0) -> np.ndarray:

@@ -23,6 +23,8 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
+from avoidopt.verify.gauge import norm_q
+
 Part = tuple[str, float, np.ndarray] | tuple[str, np.ndarray, np.ndarray]
 
 
@@ -69,7 +71,7 @@ class Region:
                 q, M = float(a), b
                 r = M.shape[0]
                 lip = np.linalg.norm(M, 2) * (r ** (1.0 / q - 0.5) if q < 2 else 1.0)
-                out.append((np.linalg.norm(d @ M.T, ord=q, axis=-1) - 1.0) / lip)
+                out.append((norm_q(d @ M.T, q) - 1.0) / lip)
             else:
                 out.append((d @ a.T - b).max(axis=-1))
         return np.max(out, axis=0)
@@ -108,7 +110,7 @@ class Region:
                 out.append((b - d @ a.T).min(axis=-1))
                 continue
             q, M = float(a), b
-            inside = np.linalg.norm(d @ M.T, ord=q, axis=-1) <= 1.0
+            inside = norm_q(d @ M.T, q) <= 1.0
             best = np.zeros(len(d))
             if inside.any():
                 di = d[inside]
@@ -140,7 +142,7 @@ def _norm_exit(q: float, M: np.ndarray, d: np.ndarray, u: np.ndarray) -> np.ndar
     :data:`EXIT_MAX_M`.
     """
     def g(t: np.ndarray) -> np.ndarray:
-        return np.linalg.norm((d + t[..., None] * u) @ M.T, ord=q, axis=-1)
+        return norm_q((d + t[..., None] * u) @ M.T, q)
 
     lo = np.zeros(np.broadcast_shapes(d.shape, u.shape)[:-1])
     hi = np.full_like(lo, EXIT_MAX_M)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -242,9 +243,17 @@ def test_a_huge_p_norm_ball_is_refused_at_input_and_survived_in_a_record(tmp_pat
     far["name"], far["center"] = "far", [1500.0, 3000.0, 150.0]
     far["atoms"] = [{"norm": "3000.0", "H": (np.eye(3) / 100.0).tolist()}]
     bad["prohibited_volumes"].append(far)
-    res = _verify(tmp_path, bad)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's sum of 3000th powers overflowed to inf
+        res = _verify(tmp_path, bad)
+        cert = certify(bad)
     assert res.exit_code in (0, 1) and "Traceback" not in res.output
     assert res.exception is None or isinstance(res.exception, SystemExit)
+    # the gauge itself, not inf: a 3000-norm lies within 3^(1/3000) above the max-norm
+    tr = bad["trajectory"]
+    d = np.column_stack([tr["xc"], tr["yc"], tr["zc"]]) - far["center"]
+    top = float(np.abs(d / 100.0).max(axis=1).min())
+    assert top <= cert["nodes"]["far"]["min_gauge"] <= top * 3 ** (1 / 3000) + 1e-12
 
 
 # ---- with --scenario, the scenario's own limits and start, not the record's ----
