@@ -167,30 +167,71 @@ def _segment_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a + lam[:, None] * d, axis=1)
 
 
-def _segment_min_gauge(pv: CanonicalPV, a: np.ndarray, b: np.ndarray,
-                       iterations: int = 80) -> np.ndarray:
-    """Smallest gauge along each segment ``c + [a_k, b_k]`` (offsets from the centre).
+def _convex_floor(lo: np.ndarray, x1: np.ndarray, x2: np.ndarray, hi: np.ndarray,
+                  glo: np.ndarray, g1: np.ndarray, g2: np.ndarray, ghi: np.ndarray
+                  ) -> np.ndarray:
+    """A lower bound on a convex function over ``[lo, hi]`` from four of its values.
 
-    The gauge is convex along a segment: golden-section search on every segment at once.
+    The values are at ``lo < x1 < x2 < hi``, elementwise; the bound is -inf where two
+    points are too close to tell. Outside the interval of a secant, a convex function
+    lies above the secant: on ``[lo, x1]`` and ``[x2, hi]`` above that of ``x1, x2``; on
+    ``[x1, x2]`` above those of ``lo, x1`` and of ``x2, hi``, whose larger is least at an
+    end or where they cross.
+    """
+    w0, w1, w2 = x1 - lo, x2 - x1, hi - x2
+    ok = (w0 > 1e-12) & (w1 > 1e-12) & (w2 > 1e-12)
+    s0 = (g1 - glo) / np.where(ok, w0, 1.0)
+    s1 = (g2 - g1) / np.where(ok, w1, 1.0)
+    s2 = (ghi - g2) / np.where(ok, w2, 1.0)
+    outer = np.minimum(np.minimum(g1, g1 - s1 * w0), np.minimum(g2, g2 + s1 * w2))
+
+    def upper(x: np.ndarray) -> np.ndarray:  # the larger of the two outer secants at x
+        return np.maximum(g1 + s0 * (x - x1), g2 + s2 * (x - x2))
+
+    cross = np.clip(x1 + (g2 - g1 - s2 * w1) / np.where(s0 != s2, s0 - s2, 1.0), x1, x2)
+    inner = np.minimum(np.minimum(upper(x1), upper(x2)), upper(cross))
+    return np.where(ok, np.minimum(outer, inner), -np.inf)
+
+
+def _segments_reach(pv: CanonicalPV, a: np.ndarray, b: np.ndarray, gauge_max: float,
+                    iterations: int = 80) -> bool:
+    """Whether the gauge comes down to ``gauge_max`` on some segment ``c + [a_k, b_k]``.
+
+    ``a``, ``b`` are offsets from the centre. The gauge is convex along a segment:
+    golden-section search on every segment at once, ended as soon as a point has gauge
+    ``<= gauge_max`` (yes) or every segment's :func:`_convex_floor` lies above it (no).
+    A segment still open after ``iterations`` is judged by the least gauge found on it.
     """
     phi = (np.sqrt(5.0) - 1.0) / 2.0
-    lo, hi = np.zeros(len(a)), np.ones(len(a))
+    a = np.asarray(a, float)
+    d = np.asarray(b, float) - a
 
     def g(lam: np.ndarray) -> np.ndarray:
-        return pv.gauge(pv.center + a + lam[:, None] * (b - a))
+        return pv.gauge(pv.center + a + lam[:, None] * d)
 
+    lo, hi = np.zeros(len(a)), np.ones(len(a))
+    glo, ghi = g(lo), g(hi)
     x1, x2 = hi - phi * (hi - lo), lo + phi * (hi - lo)
     g1, g2 = g(x1), g(x2)
+    above = gauge_max * (1.0 + 1e-12) + 1e-12  # a floor above this rules the segment out
     for _ in range(iterations):
-        left = g1 <= g2
-        hi = np.where(left, x2, hi)
-        lo = np.where(left, lo, x1)
-        x2n = np.where(left, x1, lo + phi * (hi - lo))
+        if min(glo.min(), ghi.min(), g1.min(), g2.min()) <= gauge_max:
+            return True
+        open_ = _convex_floor(lo, x1, x2, hi, glo, g1, g2, ghi) <= above
+        if not open_.any():
+            return False
+        a, d = a[open_], d[open_]
+        lo, x1, x2, hi = lo[open_], x1[open_], x2[open_], hi[open_]
+        glo, g1, g2, ghi = glo[open_], g1[open_], g2[open_], ghi[open_]
+        left = g1 <= g2  # the least point lies in [lo, x2], else in [x1, hi]
+        lo, glo = np.where(left, lo, x1), np.where(left, glo, g1)
+        hi, ghi = np.where(left, x2, hi), np.where(left, g2, ghi)
         x1n = np.where(left, hi - phi * (hi - lo), x2)
+        x2n = np.where(left, x1, lo + phi * (hi - lo))
         gn = g(np.where(left, x1n, x2n))
         g1, g2 = np.where(left, gn, g2), np.where(left, g1, gn)
         x1, x2 = x1n, x2n
-    return np.minimum.reduce([g1, g2, g(np.zeros(len(a))), g(np.ones(len(a)))])
+    return bool(min(g1.min(), g2.min()) <= gauge_max)
 
 
 def _ball_candidates(pvs: list[CanonicalPV], p: np.ndarray, t: np.ndarray, v_N: np.ndarray,
@@ -250,11 +291,11 @@ def near_misses(dropped: tuple[tuple[CanonicalPV, float], ...], x: np.ndarray, t
     for pv in _ball_candidates(candidates, p, t, v_N, limit) if candidates else []:
         rel = p - (pv.center + t[:, None] * pv.velocity)  # offsets in the PV's frame
         near = _segment_distance(rel[:-1], rel[1:]) - pv.radius_m <= limit
-        if np.any(near):
-            gmin = _segment_min_gauge(pv, rel[:-1][near], rel[1:][near])
-            if np.any((gmin - 1.0) / pv.lipschitz <= limit):
-                hits.append(pv.name)
-                continue
+        # the gauge bound (gauge - 1) / L on the distance, at most the limit somewhere
+        if np.any(near) and _segments_reach(pv, rel[:-1][near], rel[1:][near],
+                                            1.0 + limit * pv.lipschitz):
+            hits.append(pv.name)
+            continue
         w = v_N - pv.velocity
         ww = float(w @ w)
         s = max(0.0, -float(rel[-1] @ w) / ww) if ww > 0 else 0.0

@@ -144,6 +144,74 @@ def test_no_near_pv_is_missed_in_scenes_nobody_designed():
     assert checked >= 40  # the scenes do come near PVs (53 of 1600 here)
 
 
+def test_the_convex_floor_never_lies_above_the_minimum():
+    """``_convex_floor`` from four values of a convex function: at most its least value
+    over the bracket (checked on a fine grid), for 2,000 random convex functions (a
+    quadratic plus a kink) and brackets."""
+    from avoidopt.ocp.culling import _convex_floor
+
+    rng = np.random.default_rng(3)
+    n = 2000
+    q, c, k, m, off = (rng.uniform(0, 5, n), rng.uniform(-1, 2, n), rng.uniform(0, 3, n),
+                       rng.uniform(-1, 2, n), rng.uniform(-1, 1, n))
+
+    def f(x):
+        return q * (x - c) ** 2 + k * np.abs(x - m) + off
+
+    pts = np.sort(rng.uniform(-1, 2, (4, n)), axis=0)
+    lo, x1, x2, hi = pts
+    floor = _convex_floor(lo, x1, x2, hi, f(lo), f(x1), f(x2), f(hi))
+    grid = lo + np.linspace(0, 1, 4001)[:, None] * (hi - lo)
+    least = f(grid).min(axis=0)
+    assert np.all(floor <= least + 1e-12)
+    # and not vacuous: on brackets 1 cm wide (the search's, late on) within 5 cm of it
+    lo, x1, x2, hi = lo + 0.01 * (pts - lo) / (hi - lo)
+    floor = _convex_floor(lo, x1, x2, hi, f(lo), f(x1), f(x2), f(hi))
+    least = f(lo + np.linspace(0, 1, 4001)[:, None] * (hi - lo)).min(axis=0)
+    assert np.all(floor <= least + 1e-12) and np.all(floor >= least - 0.05)
+
+
+def test_segments_reach_decides_as_the_least_gauge_does():
+    """``_segments_reach`` (the early-ending search behind ``near_misses``) says yes exactly
+    when the least gauge along some segment is at most the threshold: thresholds just
+    below and just above the least gauge found independently (a 2,001-point grid refined
+    by scipy), for balls of every norm, boxes, cylinders and a sliver polytope."""
+    from scipy.optimize import minimize_scalar
+
+    from avoidopt.ocp.culling import _segments_reach
+    from avoidopt.shapes import Box, Polytope, rotation
+
+    rng = np.random.default_rng(5)
+    shapes = [NormBall(np.zeros(3), [200, 120, 60], p, rotation(0.3, 0.2, 0.1))
+              for p in (1.0, 2.0, 3.5, np.inf)]
+    shapes += [Box(np.zeros(3), [2, 400, 60], rotation(0.7)), Cylinder([0, 0], 80, 0, 40),
+               Polytope.from_vertices(np.array([[-100, -80, 0], [150, -60, 0], [20, 140, 0],
+                                                [0, 0, 3.0], [-60, 40, 1.0]]))]
+    decided = 0
+    for n, shape in enumerate(shapes):
+        pv = shape.canonical(f"s{n}")
+        for _ in range(12):
+            a = rng.normal(scale=400, size=(3, 3))
+            b = a + rng.normal(scale=300, size=(3, 3))
+
+            grid = np.linspace(0, 1, 2001)
+            least = np.inf
+            for k in range(3):
+                def along(t, k=k, a=a, b=b, pv=pv):
+                    return pv.gauge(pv.center + a[k] + np.atleast_1d(t)[:, None] * (b[k] - a[k]))
+
+                line = along(grid)
+                j = int(line.argmin())
+                best = minimize_scalar(lambda t, along=along: float(along(t)[0]),
+                                       bounds=(grid[max(j - 1, 0)], grid[min(j + 1, 2000)]),
+                                       method="bounded", options={"xatol": 1e-12})
+                least = min(least, float(line.min()), float(best.fun))
+            assert _segments_reach(pv, a, b, least * (1 + 1e-6) + 1e-9)
+            assert not _segments_reach(pv, a, b, least * (1 - 1e-6) - 1e-9)
+            decided += 1
+    assert decided == 12 * len(shapes)
+
+
 def _building(name, x, y, roof, width=2.0):
     box = {"name": name, "kind": "box", "center_m": [x, y, roof / 2],
            "size_m": [width, 40.0, roof]}
