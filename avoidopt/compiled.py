@@ -24,6 +24,8 @@ from avoidopt import ocp
 from avoidopt.extension import ModelWatch
 from avoidopt.nlp.cache import compile_cached, structure_key
 from avoidopt.nlp.codegen import attach_library
+from avoidopt.nlp.compile import CompiledNLP
+from avoidopt.nlp.ipopt import IpoptResult, load_into_model
 from avoidopt.ocp.active import carried, corridor
 from avoidopt.ocp.culling import Culling, cull, reach_radius_m
 from avoidopt.ocp.envelope import envelope
@@ -61,6 +63,7 @@ class CompiledProblem:
         self._soft: CompiledProblem | None = None
         self._hard: CompiledProblem | None = None  # the hard problem of a soft twin
         self._exclusive = 0  # depth of exclusive(): the model is avoidopt's alone
+        self._unwritten: tuple[CompiledNLP, IpoptResult] | None = None  # see _load
         self.scene: ocp.OCPData = ocp.resolve(scenario)  # every PV of the scene
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
@@ -365,6 +368,28 @@ class CompiledProblem:
             yield self
         finally:
             self._exclusive -= 1
+            if not self._exclusive:
+                self._write_multipliers()
+                if self._soft is not None:
+                    self._soft._write_multipliers()
+
+    def _load(self, res: IpoptResult) -> None:
+        """Ipopt's answer into the model: its values, and its multipliers into the suffixes.
+
+        Inside :meth:`exclusive` (an episode's solves) the multipliers wait until it ends:
+        nothing there reads the suffixes, and writing them took 0.4 s a solve with 80
+        slots (a Pyomo map entry per row and variable). The model then holds those of
+        its last solve, as after a single one.
+        """
+        held = self._exclusive or (self._hard is not None and self._hard._exclusive)
+        load_into_model(self.model, self.nlp, res, multipliers=not held)
+        self._unwritten = (self.nlp, res) if held else None
+
+    def _write_multipliers(self) -> None:
+        """The multipliers :meth:`_load` held back, if the NLP they are of is the model's."""
+        if self._unwritten is not None and self._unwritten[0] is self.nlp:
+            load_into_model(self.model, self.nlp, self._unwritten[1], values=False)
+        self._unwritten = None
 
 
     def _inside(self) -> tuple[str, ...]:

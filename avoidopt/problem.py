@@ -24,7 +24,7 @@ from avoidopt.compiled import CompiledProblem
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
 from avoidopt.guess import FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
-from avoidopt.nlp import IpoptResult, load_into_model, solve_nlp
+from avoidopt.nlp import IpoptResult, solve_nlp
 from avoidopt.ocp import readout
 from avoidopt.ocp.culling import Culling, near_misses
 from avoidopt.ocp.initial import apply_separating_duals, turn_trajectory
@@ -212,7 +212,7 @@ class AvoidanceProblem(CompiledProblem):
                                 mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
                                 option_source=self.scenario.source,
                                 frontend=self.frontend, stop=self.stop)
-            load_into_model(self.model, self.nlp, res)
+            self._load(res)
             sol = self._solution(res, label)
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,
                                self.tightening.clearance_m)
@@ -244,7 +244,7 @@ class AvoidanceProblem(CompiledProblem):
         self.set_state(x0, u0, t0_s)
         if key != self.solve_key or len(res.x) != self.nlp.n or self.watch.extensions:
             return None
-        load_into_model(self.model, self.nlp, res)
+        self._load(res)
         sol = self._solution(res, label)
         if near_misses(self.culling.dropped, sol.x, sol.t_s, self.tightening.clearance_m):
             return None

@@ -89,6 +89,23 @@ def test_exclusive_checks_the_model_on_entry_and_once_more_after_it(problem):
     assert after.x[-1, 2] < 290.0
 
 
+def test_the_multipliers_reach_the_suffixes_at_once_or_when_exclusive_ends(problem):
+    """A single solve fills ``model.dual`` at once; inside exclusive() (an episode) the
+    suffixes wait, empty, until it ends, then hold the last solve's multipliers."""
+    m = problem.model
+    sol = problem.solve()
+    assert [m.dual[c] for c in problem.nlp.constraints] == sol.ipopt.mult_g.tolist()
+    with problem.exclusive():
+        first = problem.solve(init="zero")
+        assert len(m.dual) == len(m.ipopt_zL_out) == 0  # none of another solve's either
+        last = problem.solve(x0=first.x[3], u0=first.u[3])
+        assert pyo.value(m.x[50, "zc"]) == last.x[50, 2]  # the values, though, at once
+    assert [m.dual[c] for c in problem.nlp.constraints] == last.ipopt.mult_g.tolist()
+    assert [m.ipopt_zL_out[v] for v in problem.nlp.variables] == last.ipopt.mult_x_L.tolist()
+    assert [m.ipopt_zU_out[v] for v in problem.nlp.variables] == (
+        -last.ipopt.mult_x_U).tolist()
+
+
 def test_an_episode_checks_the_model_once():
     problem = avoidopt.compile("four-cylinders-trap")
     calls = []

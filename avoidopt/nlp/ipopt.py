@@ -334,20 +334,26 @@ def _solve_native(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray,
         callback_s=ans.eval_s, callback_calls=ans.calls, frontend="c")
 
 
-def load_into_model(model: pyo.ConcreteModel, nlp: CompiledNLP, result: IpoptResult) -> None:
+def load_into_model(model: pyo.ConcreteModel, nlp: CompiledNLP, result: IpoptResult,
+                    values: bool = True, multipliers: bool = True) -> None:
     """Write primal values and multipliers back into the Pyomo model.
 
     Constraint multipliers go to the IMPORT suffix ``model.dual``; bound multipliers to
     ``model.ipopt_zL_out`` and ``model.ipopt_zU_out``, as after Pyomo's own Ipopt interface.
+    ``values`` or ``multipliers`` false leaves that part out; without multipliers the
+    suffixes are emptied (no stale entries of another solve).
     """
-    for v, val in zip(nlp.variables, result.x, strict=True):
-        v.set_value(float(val), skip_validation=True)
+    if values:
+        for v, val in zip(nlp.variables, result.x, strict=True):
+            v.set_value(float(val), skip_validation=True)
     for name in ("dual", "ipopt_zL_out", "ipopt_zU_out"):
         if not hasattr(model, name):
             model.add_component(name, pyo.Suffix(direction=pyo.Suffix.IMPORT))
     model.dual.clear()
     model.ipopt_zL_out.clear()
     model.ipopt_zU_out.clear()
+    if not multipliers:
+        return
     for con, lam in zip(nlp.constraints, result.mult_g, strict=True):
         model.dual[con] = float(lam)
     for v, zl, zu in zip(nlp.variables, result.mult_x_L, result.mult_x_U, strict=True):
