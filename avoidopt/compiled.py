@@ -175,16 +175,54 @@ class CompiledProblem:
         if self.slots is not None and self.culling.corridor_m is not None:
             placed = self.slots.place(pvs, self._types_of(pvs))
             if placed is not None:
-                model_pvs = placed.model_pvs(pvs)
-                for k, pv in enumerate(model_pvs):
-                    if placed.held[k] != self.slots.held[k]:
-                        ocp.set_pv(self.model, pv)
-                self.slots = placed
-                self.changes["placements"] += 1
-                self.data = replace(self.data, pvs=tuple(pvs))
-                self._slot_pvs = model_pvs
+                self._occupy(placed, tuple(pvs))
                 return
         self._build(pvs, reason, GROWTH)
+
+    def _occupy(self, placed: Slots, pvs: tuple) -> None:
+        """Make ``placed`` (the same slots, another assignment of ``pvs``) the model's.
+
+        Only the slots whose PV changed are written (parameters: no rebuild).
+        """
+        assert self.slots is not None and placed.types == self.slots.types
+        model_pvs = placed.model_pvs(pvs)
+        for k, pv in enumerate(model_pvs):
+            if placed.held[k] != self.slots.held[k]:
+                ocp.set_pv(self.model, pv)
+        self.slots = placed
+        self.changes["placements"] += 1
+        self.data = replace(self.data, pvs=pvs)
+        self._slot_pvs = model_pvs
+
+    def _follow(self, held: tuple[str | None, ...]) -> bool:
+        """Hold the scene's PVs in the slots as ``held`` names them (another process's).
+
+        Only where the slots are the same (count and type of each) and every name is a
+        PV of this scene of its slot's type; the PVs the model held and ``held`` does not
+        are left out as the active set leaves PVs out (checked against the plan after a
+        solve, with a distance bound of 0). Returns whether the model now holds ``held``.
+        """
+        if self.slots is None or tuple(held) == self.slots.held:
+            return self.slots is not None
+        by_name = {pv.name: pv for pv in self.scene_pvs}
+        names = [n for n in held if n is not None]
+        if (len(held) != len(self.slots.held) or len(set(names)) != len(names)
+                or any(n not in by_name for n in names)):
+            return False
+        pvs = tuple(by_name[n] for n in names)
+        types = self._types_of(pvs)
+        if any(n is not None and types[n] != t
+               for n, t in zip(held, self.slots.types, strict=True)):
+            return False
+        before = self.data.pvs
+        self._occupy(replace(self.slots, held=tuple(held)), pvs)
+        left = tuple((pv, 0.0) for pv in before if pv.name not in names)
+        c = self.culling
+        self.culling = replace(
+            c, kept=pvs,
+            dropped=left + tuple((pv, d) for pv, d in c.dropped if pv.name not in names),
+            outside_corridor=(c.outside_corridor | {pv.name for pv, _ in left}) - set(names))
+        return True
 
     def _write_pv(self, pv: CanonicalPV) -> None:
         """Write ``pv``'s numbers into the model (into its slot, with slots)."""

@@ -232,16 +232,20 @@ class AvoidanceProblem(CompiledProblem):
         return sol
 
     def adopt(self, res: IpoptResult, label: str, key: str, x0: np.ndarray, u0: np.ndarray,
-              t0_s: float) -> Solution | None:
+              t0_s: float, held: tuple[str | None, ...] | None = None) -> Solution | None:
         """The solution of ``res``: this problem solved from ``x0``, ``u0`` at ``t0_s`` elsewhere.
 
         Another process (:mod:`avoidopt.control.second`) solved a copy of this problem and
         sent Ipopt's answer; it is loaded into this model as if solved here. None when the
         NLP solved there is not this one (``key``, the :attr:`solve_key` there: a culled PV
         was re-added on one side, or their slots hold other PVs), or when its plan comes near
-        a PV left out of this model.
+        a PV left out of this model. ``held``, the PV each slot held there: where the slots
+        are alike, this model first holds this scene's PVs of those names as there did
+        (each process's active set has its own history).
         """
         self.set_state(x0, u0, t0_s)
+        if key != self.solve_key and held is not None and self._follow(tuple(held)):
+            self._culled_at = None  # the next set_state culls afresh
         if key != self.solve_key or len(res.x) != self.nlp.n or self.watch.extensions:
             return None
         self._load(res)

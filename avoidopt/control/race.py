@@ -82,7 +82,8 @@ class Race:
             sol.init = f"{theirs} ({answer.error}) beside {sol.init}"
             return sol
         solved = problem.soft_twin if soft else problem
-        other = solved.adopt(answer.result, answer.label, answer.key, x, u, t0_s)
+        other = solved.adopt(answer.result, answer.label, answer.key, x, u, t0_s,
+                             answer.held)
         if other is None:
             sol.init = f"{theirs} (another NLP: not used) beside {sol.init}"
             return sol

@@ -57,6 +57,8 @@ class Answer:
         wall_s: Wall time of the solve in the helper (s).
         cpu_s: The helper's CPU time in it (s).
         error: Why the helper could not solve (empty when it did).
+        held: The PV each slot of the helper's model held (``Slots.held``), None without
+            slots: the loop's model holds the same before adopting the answer.
     """
 
     result: Any
@@ -65,6 +67,7 @@ class Answer:
     wall_s: float
     cpu_s: float
     error: str = ""
+    held: tuple[str | None, ...] | None = None
 
 
 class SecondGuess:
@@ -238,7 +241,8 @@ def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
                     flags[STOP_LOOP] = 1
                 solved = problem.soft_twin if soft else problem
                 reply = Answer(sol.ipopt, sol.init, solved.solve_key,
-                               time.perf_counter() - start, time.process_time() - cpu)
+                               time.perf_counter() - start, time.process_time() - cpu,
+                               held=None if solved.slots is None else solved.slots.held)
             except Exception as exc:  # noqa: BLE001 - a failed attempt, not a crash
                 reply = Answer(None, "", "", time.perf_counter() - start,
                                time.process_time() - cpu, f"{type(exc).__name__}: {exc}")

@@ -107,3 +107,37 @@ def test_a_point_for_other_pvs_in_the_same_slots_is_not_adopted():
     assert far.nlp_key == sol.nlp_key and far.slots != sol.slots
     assert problem.solve_key != key
     assert other.adopt(far.ipopt, far.init, problem.solve_key, sol.x0, sol.u0, 0.0) is None
+
+
+def test_a_point_for_other_pvs_is_adopted_once_the_slots_hold_them_as_there():
+    """Each process's active set has its own history: given the slots' assignment there
+    (``held``), this problem holds its own PVs of those names the same way first, and the
+    point is then this model's: the same plan, checked against the PVs it left out, and
+    certified. A ``held`` naming no PV of the scene, a PV of another slot type, or one PV
+    twice is refused, and so is the point."""
+    problem = _district_problem()
+    sol = problem.solve()
+    for k in (5, 10):
+        far = problem.solve(x0=sol.x[k], u0=sol.u[k], t0_s=float(sol.t_s[k]),
+                            init="reference")
+    held, key = problem.slots.held, problem.solve_key
+    x0, u0, t0 = sol.x[10], sol.u[10], float(sol.t_s[10])
+    for forged in (tuple("nosuch" if n is not None and n.startswith("tower") else n
+                         for n in held),
+                   tuple(reversed(held)),
+                   tuple(held[0] if n is not None else None for n in held)):
+        other = _district_problem()
+        other.solve()
+        if forged != held:
+            assert other.adopt(far.ipopt, far.init, key, x0, u0, t0, forged) is None
+    other = _district_problem()
+    other.solve()
+    assert other.slots.held != held
+    assert other.adopt(far.ipopt, far.init, key, x0, u0, t0) is None  # without held
+    there = other.adopt(far.ipopt, far.init, key, x0, u0, t0, held)
+    assert there is not None and other.slots.held == held and other.solve_key == key
+    assert np.array_equal(there.x, far.x)
+    left = {pv.name for pv, _ in other.culling.dropped}
+    assert not left & {n for n in held if n is not None}
+    assert len(left) + len(other.data.pvs) == len(other.scene.pvs)
+    assert certify(build_record(there))["passed"]
