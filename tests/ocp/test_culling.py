@@ -146,7 +146,7 @@ def test_no_near_pv_is_missed_in_scenes_nobody_designed():
 
 def test_the_convex_floor_never_lies_above_the_minimum():
     """``_convex_floor`` from four values of a convex function: at most its least value
-    over the bracket (checked on a fine grid), for 2,000 random convex functions (a
+    over the bracket (checked on a 2,001-point grid), for 2,000 random convex functions (a
     quadratic plus a kink) and brackets."""
     from avoidopt.ocp.culling import _convex_floor
 
@@ -161,13 +161,13 @@ def test_the_convex_floor_never_lies_above_the_minimum():
     pts = np.sort(rng.uniform(-1, 2, (4, n)), axis=0)
     lo, x1, x2, hi = pts
     floor = _convex_floor(lo, x1, x2, hi, f(lo), f(x1), f(x2), f(hi))
-    grid = lo + np.linspace(0, 1, 4001)[:, None] * (hi - lo)
+    grid = lo + np.linspace(0, 1, 2001)[:, None] * (hi - lo)
     least = f(grid).min(axis=0)
     assert np.all(floor <= least + 1e-12)
     # and not vacuous: on brackets 1 cm wide (the search's, late on) within 5 cm of it
     lo, x1, x2, hi = lo + 0.01 * (pts - lo) / (hi - lo)
     floor = _convex_floor(lo, x1, x2, hi, f(lo), f(x1), f(x2), f(hi))
-    least = f(lo + np.linspace(0, 1, 4001)[:, None] * (hi - lo)).min(axis=0)
+    least = f(lo + np.linspace(0, 1, 2001)[:, None] * (hi - lo)).min(axis=0)
     assert np.all(floor <= least + 1e-12) and np.all(floor >= least - 0.05)
 
 

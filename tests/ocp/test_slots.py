@@ -122,17 +122,15 @@ def test_a_point_for_other_pvs_is_adopted_once_the_slots_hold_them_as_there():
                             init="reference")
     held, key = problem.slots.held, problem.solve_key
     x0, u0, t0 = sol.x[10], sol.u[10], float(sol.t_s[10])
+    other = _district_problem()
+    other.solve()
+    assert other.slots.held != held
     for forged in (tuple("nosuch" if n is not None and n.startswith("tower") else n
                          for n in held),
                    tuple(reversed(held)),
                    tuple(held[0] if n is not None else None for n in held)):
-        other = _district_problem()
-        other.solve()
-        if forged != held:
-            assert other.adopt(far.ipopt, far.init, key, x0, u0, t0, forged) is None
-    other = _district_problem()
-    other.solve()
-    assert other.slots.held != held
+        assert forged != held
+        assert other.adopt(far.ipopt, far.init, key, x0, u0, t0, forged) is None
     assert other.adopt(far.ipopt, far.init, key, x0, u0, t0) is None  # without held
     there = other.adopt(far.ipopt, far.init, key, x0, u0, t0, held)
     assert there is not None and other.slots.held == held and other.solve_key == key
