@@ -38,6 +38,7 @@ from avoidopt.warmstart import (
     multipliers,
     same_nlp,
     shifted_multipliers,
+    without_slots,
 )
 
 
@@ -60,13 +61,19 @@ class AvoidanceProblem(CompiledProblem):
         """
         guess = as_guess(init, self.scenario.source)
         label = self._apply_guess(guess)
-        if self.slots is not None and isinstance(guess, Shift | Warm) and label != Reference.label:
-            before = guess.solution.slots or ()
-            moved = tuple(pv for k, pv in enumerate(self.model_data.pvs)
-                          if k >= len(before) or before[k] != self.slots.held[k])
+        if isinstance(guess, Shift | Warm) and label != Reference.label:
+            moved = self._moved_slots(guess.solution)
             if moved:
                 apply_separating_duals(self.model, replace(self.model_data, pvs=moved))
         return label
+
+    def _moved_slots(self, sol: Solution) -> tuple:
+        """The model's slot PVs (``slot<k>``) that hold another PV than when ``sol`` was solved."""
+        if self.slots is None:
+            return ()
+        before = sol.slots or ()
+        return tuple(pv for k, pv in enumerate(self.model_data.pvs)
+                     if k >= len(before) or before[k] != self.slots.held[k])
 
     def _apply_guess(self, guess: Any) -> str:
         """Apply a guess (:meth:`initialise`); the label of the guess used."""
@@ -203,6 +210,9 @@ class AvoidanceProblem(CompiledProblem):
                 warm = shifted_multipliers(self.model, self.nlp, guess.solution,
                                            guess.steps(self.data.dt_s))
                 warm_options = SHIFTED_WARM_START_OPTIONS
+            if warm is not None and applied:
+                warm = without_slots(self.nlp, warm, {pv.name for pv in
+                                                      self._moved_slots(guess.solution)})
             if warm is None:
                 res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source,
                                 frontend=self.frontend, stop=self.stop)

@@ -63,3 +63,50 @@ def shifted_multipliers(model, nlp: CompiledNLP, sol: Solution, steps: int) -> M
     return (shift_values(model, nlp.constraints, mult_g, steps),
             shift_values(model, nlp.variables, zl, steps),
             shift_values(model, nlp.variables, zu, steps))
+
+
+_SLOT_ENTRIES: dict[int, tuple[CompiledNLP, dict[str, tuple[np.ndarray, np.ndarray]]]] = {}
+"""Per NLP (by identity): each slot's rows and variables, found once."""
+
+
+def _slot_entries(nlp: CompiledNLP) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Positions of the rows and the variables indexed by each slot (``slot<k>``) of ``nlp``."""
+    hit = _SLOT_ENTRIES.get(id(nlp))
+    if hit is not None and hit[0] is nlp:
+        return hit[1]
+
+    def by_slot(items: list) -> dict[str, list[int]]:
+        out: dict[str, list[int]] = {}
+        for n, item in enumerate(items):
+            idx = item.index()
+            for k in idx if isinstance(idx, tuple) else (idx,):
+                if isinstance(k, str) and k.startswith("slot"):
+                    out.setdefault(k, []).append(n)
+        return out
+
+    rows, cols = by_slot(nlp.constraints), by_slot(nlp.variables)
+    entries = {k: (np.array(rows.get(k, []), dtype=int), np.array(cols.get(k, []), dtype=int))
+               for k in set(rows) | set(cols)}
+    if len(_SLOT_ENTRIES) >= 4:  # the hard and soft NLPs in use, and a few before them
+        _SLOT_ENTRIES.pop(next(iter(_SLOT_ENTRIES)))
+    _SLOT_ENTRIES[id(nlp)] = (nlp, entries)
+    return entries
+
+
+def without_slots(nlp: CompiledNLP, warm: Multipliers, slots: set[str]) -> Multipliers:
+    """``warm`` with the multipliers of the rows and variables of ``slots`` at zero.
+
+    A slot that holds another PV than in the solution the multipliers come from
+    (:mod:`avoidopt.ocp.slots`): they were the other PV's. Its primal start is its
+    separating duals (:meth:`~avoidopt.problem.AvoidanceProblem.initialise`).
+    """
+    if not slots:
+        return warm
+    entries = _slot_entries(nlp)
+    mult_g, zl, zu = (np.array(a, dtype=float) for a in warm)
+    for k in slots:
+        rows, cols = entries.get(k, (np.zeros(0, int), np.zeros(0, int)))
+        mult_g[rows] = 0.0
+        zl[cols] = 0.0
+        zu[cols] = 0.0
+    return mult_g, zl, zu

@@ -139,3 +139,33 @@ def test_a_point_for_other_pvs_is_adopted_once_the_slots_hold_them_as_there():
     assert not left & {n for n in held if n is not None}
     assert len(left) + len(other.data.pvs) == len(other.scene.pvs)
     assert certify(build_record(there))["passed"]
+
+
+def test_a_slot_holding_another_pv_starts_from_no_multipliers():
+    """``shift-duals`` after the active set changed: the rows and variables of a slot that
+    holds another PV than in the solution shifted start at multiplier zero (they were the
+    other PV's); every other multiplier is the shifted one."""
+    from avoidopt.warmstart import shifted_multipliers, without_slots
+
+    problem = _district_problem()
+    sol = problem.solve()
+    for k in (5, 10):
+        far = problem.solve(x0=sol.x[k], u0=sol.u[k], t0_s=float(sol.t_s[k]),
+                            init="reference")
+    moved = {f"slot{k}" for k, (a, b) in enumerate(zip(sol.slots, far.slots, strict=True))
+             if a != b}
+    assert moved and far.nlp_key == sol.nlp_key
+    shifted = shifted_multipliers(problem.model, problem.nlp, sol, 3)
+    mult_g, zl, zu = without_slots(problem.nlp, shifted, moved)
+
+    def of(items):
+        return np.array([any(k in moved for k in (i.index() if isinstance(i.index(), tuple)
+                                                  else (i.index(),)))
+                         for i in items])
+
+    rows, cols = of(problem.nlp.constraints), of(problem.nlp.variables)
+    assert rows.any() and cols.any()
+    assert not mult_g[rows].any() and not zl[cols].any() and not zu[cols].any()
+    assert np.array_equal(mult_g[~rows], shifted[0][~rows])
+    assert np.array_equal(zl[~cols], shifted[1][~cols])
+    assert np.array_equal(zu[~cols], shifted[2][~cols])
