@@ -300,9 +300,15 @@ def from_scenario(path: str) -> tuple[list[Region], Any]:
     """
     # the input layer only, not the optimiser; loaded here, as a record needs none of it
     from avoidopt.scenario import load_scenario
-    from avoidopt.scenario.footprints import footprint_prisms
 
     sc = load_scenario(path)
+    return regions_of(sc), sc
+
+
+def regions_of(sc: Any) -> list[Region]:
+    """Every PV of a loaded scenario as regions, from its own descriptions and footprints."""
+    from avoidopt.scenario.footprints import footprint_prisms
+
     regions = []
     for i, spec in enumerate(sc.prohibited_volumes):
         regions.append(from_spec(spec, spec.name or f"{spec.kind}-{i}"))
@@ -310,4 +316,4 @@ def from_scenario(path: str) -> tuple[list[Region], Any]:
     for imp in sc.footprints:
         for name, xy, z0, h in footprint_prisms(imp, base):
             regions.append(prism(name, xy, z0, h))
-    return regions, sc
+    return regions

@@ -1,0 +1,114 @@
+"""The fast signed distances: against the conic programs, the index against brute force."""
+
+import numpy as np
+import pytest
+
+from avoidopt.verify.clearance import Clearance, Segments
+from avoidopt.verify.distance import distances
+from avoidopt.verify.regions import Region, from_scenario, prism
+from tests.conftest import ROOT
+
+
+def _shipped_regions():
+    regions = []
+    for name in ("urban", "city-block", "hemisphere", "hemisphere-cylinder", "polyhedron"):
+        regions += from_scenario(str(ROOT / "scenarios" / f"{name}.yaml"))[0]
+    # extreme aspect ratios: a 1 m x 2 km wall turned 37 deg, a needle, a thin sliver
+    regions.append(prism("wall", np.array([[0, 0], [2000, 0], [2000, 1], [0, 1]]) @ np.array(
+        [[np.cos(0.65), np.sin(0.65)], [-np.sin(0.65), np.cos(0.65)]]), 0.0, 300.0))
+    regions.append(prism("needle", np.array([[0, 0], [0.5, 0], [0.5, 0.5], [0, 0.5]]),
+                         10.0, 900.0))
+    regions.append(prism("sliver", np.array([[0, 0], [500, 2], [1000, 0]]), 0.0, 40.0))
+    return regions
+
+
+def test_closed_forms_are_the_conic_distance_and_never_above_it():
+    """Outside: within 3 mm of Clarabel's distance and never more than 0.1 mm above it
+    (a lower bound); inside: zero or less, as the conic program says. Lower-bound kinds
+    never exceed it."""
+    regions = _shipped_regions()
+    C = Clearance(regions)
+    assert {"prism", "disc", "cap", "bound"} <= set(C.kind)
+    rng = np.random.default_rng(7)
+    for k, r in enumerate(regions):
+        scale = min(r.radius_m, 2000.0) if np.isfinite(r.radius_m) else 300.0
+        a = r.ref + rng.normal(0, 1.2 * scale, (24, 3))
+        b = a + rng.normal(0, 0.4 * scale, (24, 3))
+        mine = C.segment_min(np.full(24, k), a, b, np.zeros(24), np.zeros(24))
+        conic = distances(r, a - r.ref, b - a)
+        assert conic.solved
+        out = conic.distance_m > 1e-3
+        assert np.all(mine[out] <= conic.distance_m[out] + 1e-4), r.name
+        assert np.all(mine[~out] <= 1e-3), r.name
+        if C.kind[k] != "bound":
+            assert np.all(mine[out] >= conic.distance_m[out] - 3e-3), r.name
+
+
+def test_a_hemisphere_is_its_closed_form_at_chosen_points():
+    """A 250 m dome on the ground: beside it, above it, under the ground, inside it."""
+    dome = Region("dome", np.zeros(3), (("norm", 2.0, np.eye(3) / 250.0),
+                                        ("half", np.array([[0.0, 0.0, -1.0]]), np.zeros(1))),
+                  radius_m=250.0)
+    C = Clearance([dome])
+    assert C.kind[0] == "cap"
+    p = np.array([[400.0, 0, 0], [0, 0, 300.0], [100.0, 0, -30.0], [300.0, 0, -40.0],
+                  [0, 0, 100.0], [0, 0, 5.0]])
+    got = C.signed(np.zeros(len(p), int), p, np.zeros(len(p)))
+    assert got == pytest.approx([150.0, 50.0, 30.0, np.hypot(50.0, 40.0), -100.0, -5.0])
+
+
+def test_the_index_misses_no_region_of_a_dense_field():
+    """Nearest by the index equals the least over every region, on 3,000 boxes of a field
+    (rotated, 5-150 m tall) and paths low through it."""
+    rng = np.random.default_rng(3)
+    regions = []
+    for i in range(3000):
+        c = rng.uniform(-3000, 3000, 2)
+        w, d = rng.uniform(8, 60, 2)
+        ang = rng.uniform(0, np.pi)
+        R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        xy = c + np.array([[-w, -d], [w, -d], [w, d], [-w, d]]) / 2 @ R.T
+        regions.append(prism(f"b{i}", xy, 0.0, float(rng.uniform(5, 150))))
+    C = Clearance(regions)
+    p = np.cumsum(rng.normal(0, 40, (120, 3)), axis=0) + [-2000.0, 0.0, 80.0]
+    seg = Segments.path(p, np.arange(len(p)) * 0.4)
+    near = C.nearest(seg, 50.0)
+    n = len(seg)
+    every = np.full(n, np.inf)
+    for k in range(len(regions)):
+        v = C.segment_min(np.full(n, k), seg.a, seg.b, seg.t_a, seg.t_b)
+        every = np.minimum(every, v)
+    within = every < 50.0
+    assert within.any() and (~within).any()
+    assert near.distance_m[within] == pytest.approx(every[within], abs=1e-9)
+    assert np.all(~np.isfinite(near.distance_m[~within]) | (near.distance_m[~within] >= 50.0))
+
+
+def test_the_ray_reaches_a_box_far_down_it_and_passes_one_beside_it():
+    """A level ray at 100 m meets a 150 m tower 40 km ahead (nothing nearer), and keeps
+    the distance from one 80 m to its side."""
+    ahead = prism("ahead", np.array([[40000, -20], [40040, -20], [40040, 20], [40000, 20]]),
+                  0.0, 150.0)
+    beside = prism("beside", np.array([[5000, 80], [5040, 80], [5040, 120], [5000, 120]]),
+                   0.0, 150.0)
+    C = Clearance([ahead, beside])
+    seg = C.ray_segments(np.array([0.0, 0.0, 100.0]), np.array([130.0, 0.0, 0.0]), 0.0, 30.0)
+    near = C.nearest(seg, 30.0)
+    assert near.distance_m.min() < 0.0 and C.names[near.region[np.argmin(near.distance_m)]] \
+        == "ahead"
+    seg = C.ray_segments(np.array([0.0, 0.0, 100.0]), np.array([130.0, 0.0, 0.0]), 0.0, 100.0)
+    rows = dict((C.names[r], d) for r, d, _, _ in C.per_region(seg, 100.0))
+    assert rows["beside"] == pytest.approx(80.0, abs=1e-3)
+
+
+def test_a_moving_region_is_met_where_it_is_at_the_segment_time():
+    """A ball flying at 100 m/s along x meets a point waiting at x = 1 km after 10 s."""
+    ball = Region("intruder", np.zeros(3), (("norm", 2.0, np.eye(3) / 50.0),),
+                  velocity=np.array([100.0, 0.0, 0.0]), radius_m=50.0)
+    C = Clearance([ball])
+    p = np.array([[1000.0, 0.0, 0.0], [1000.0, 0.0, 0.0]])
+    seg = Segments(p[:1], p[1:], np.array([0.0]), np.array([20.0]))
+    near = C.nearest(seg, 10.0)
+    assert -50.0 - 0.01 <= near.distance_m[0] <= -50.0
+    seg = Segments(p[:1], p[1:], np.array([0.0]), np.array([5.0]))
+    assert C.nearest(seg, 1000.0).distance_m[0] == pytest.approx(450.0, abs=1e-3)
