@@ -413,6 +413,9 @@ def episode_summary(record: dict[str, Any], path: Path) -> dict[str, Any]:
         "deadline_misses": record["deadline_misses"], "probe_misses": record["probe_misses"],
         "second_guess": record.get("second_guess", {}).get("used"),
         "min_gauge": record["min_gauge"], "safe": record["safe"],
+        "clearance": {k: v for k, v in (record.get("clearance") or {}).items()
+                      if k != "closest"},
+        "backstop": record.get("backstop"),
         "episode": str(path),
     }
 
@@ -446,8 +449,33 @@ def episode_table(record: dict[str, Any], path: Path) -> Table:
     if "second_guess" in record:
         sg = record["second_guess"]
         t.add_row("second guess", f"{sg['used']} ({sg['why']})")
-    for name, g in record["min_gauge_per_pv"].items():
-        t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
-    t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")
+    bs = record.get("backstop") or {}
+    if bs.get("enabled"):
+        c = bs["cycle_s"]
+        cost = ("" if c["p95"] is None else
+                f"{1e3 * c['p95']:.0f} / {1e3 * c['max']:.0f} ms a cycle (p95 / max); ")
+        engaged = "; ".join(f"{e['escape']} at {e['t_s']:.1f} s ({e['why']})"
+                            for e in bs["engagements"]) or "never engaged"
+        replaced = bs.get("replaced_by_nlp") or []
+        t.add_row("backstop", cost + engaged + (
+            f"; an NLP plan took over at {replaced[0]:.1f} s" if replaced else ""))
+    cl = record.get("clearance")
+    if cl is None:  # a record from before the verdict in metres
+        for name, g in record["min_gauge_per_pv"].items():
+            t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
+        t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")
+    else:
+        for row in cl["closest"]:
+            t.add_row(f"flown clearance {row['pv']}",
+                      f"{row['min_m']:.1f} m at {row['t_s']:.1f} s"
+                      + ("" if row["exact"] else " (lower bound)"))
+        o = cl["others"]
+        if o["count"]:
+            t.add_row(f"flown clearance, {o['count']} other PV(s)",
+                      f">= {o['min_m']:.1f} m")
+        t.add_row("flown path", (f"safe: {cl['min_m']:.1f} m from {cl['pv']}, "
+                                 f"{cl['margin_m']:.1f} m asked" if cl["safe"] else
+                                 f"NOT SAFE: {cl['min_m']:.1f} m from {cl['pv']} at "
+                                 f"{cl['t_s']:.1f} s, {cl['margin_m']:.1f} m asked"))
     t.add_row("episode", str(path))
     return t

@@ -5,9 +5,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from avoidopt.control.plan import Flown, Plan
 from avoidopt.scenario.simulation import Simulation
 from avoidopt.solution import state_frame
+from avoidopt.verify.clearance import Clearance, Segments
+
+CLOSEST_LISTED = 12
+"""PVs listed by name in an episode's clearance; the rest are one line (count, nearest)."""
+VERDICT_TOL_M = 0.05
+"""The flown path is safe when it keeps the clearance asked less this (m): Ipopt's
+constraint tolerance on the plans flown, in metres."""
+VERDICT_REACH_M = 200.0
+"""PVs within the clearance plus this (m) of the flown path are measured exactly."""
 
 if TYPE_CHECKING:
     from avoidopt.problem import AvoidanceProblem
@@ -42,6 +53,10 @@ class Cycle:
     nothing it found is flown."""
     adopted: bool = False
     """Its plan became the plan flown."""
+    backstop: dict[str, Any] | None = None
+    """The backstop's library from this cycle's plan start: the best escape, its
+    clearance (m) and PV, how many escapes clear now and one cycle on, its wall time (s);
+    ``engaged`` and ``why`` when it was flown."""
 
     def to_record(self) -> dict[str, Any]:
         """JSON form."""
@@ -65,6 +80,9 @@ class Episode:
     second_guess_why: str = ""
     """Why (``simulation.second_guess``, or what :func:`~avoidopt.control.second.racing`
     found for ``auto``)."""
+    clearance: dict[str, Any] | None = None
+    """The flown path's clearance (m) from every PV, on its chords
+    (:func:`flown_clearance`)."""
 
     @property
     def trigger_time_s(self) -> float | None:
@@ -82,3 +100,27 @@ class Episode:
         frame["mode"] = self.flown.mode
         frame["tracking_error_m"] = self.flown.tracking_error_m
         return frame
+
+
+def flown_clearance(clearance: Clearance, flown: Flown, margin_m: float) -> dict[str, Any]:
+    """How close the flown path came to the PVs, in metres, on the chords between samples.
+
+    Returns ``{"margin_m", "min_m", "pv", "t_s", "exact", "safe", "closest": [{"pv",
+    "min_m", "t_s", "exact"}] (the :data:`CLOSEST_LISTED` nearest), "others": {"count",
+    "min_m"}}``; ``safe`` when ``min_m >= margin_m - VERDICT_TOL_M``. A PV farther than
+    the clearance plus :data:`VERDICT_REACH_M` is counted with that as its distance.
+    """
+    p = np.array(flown.x, float)[:, :3]
+    t = np.asarray(flown.t, float)
+    seg = Segments.path(p, t)
+    reach = margin_m + VERDICT_REACH_M
+    rows = [{"pv": clearance.names[r], "min_m": d, "t_s": float(seg.t_a[i]), "exact": ex}
+            for r, d, i, ex in clearance.per_region(seg, reach)]
+    top = rows[0] if rows else {"pv": None, "min_m": reach, "t_s": None, "exact": True}
+    rest = rows[CLOSEST_LISTED:]
+    return {"margin_m": float(margin_m), "min_m": float(top["min_m"]), "pv": top["pv"],
+            "t_s": top["t_s"], "exact": bool(top["exact"]),
+            "safe": bool(top["min_m"] >= margin_m - VERDICT_TOL_M),
+            "closest": rows[:CLOSEST_LISTED],
+            "others": {"count": len(clearance) - min(len(rows), CLOSEST_LISTED),
+                       "min_m": float(rest[0]["min_m"]) if rest else float(reach)}}

@@ -11,6 +11,7 @@ from avoidopt.ocp import OCPData
 from avoidopt.ocp.culling import balls
 from avoidopt.scenario.simulation import Simulation
 from avoidopt.shapes import CanonicalPV
+from avoidopt.verify.clearance import Clearance, Segments
 
 
 def _sampled_near(pvs: tuple[CanonicalPV, ...], p: np.ndarray, t_s: np.ndarray
@@ -45,15 +46,23 @@ class Flight:
         self.tracker = (FeedbackTracker(self.track, data)
                         if self.track.mode == "feedback" else None)
         self.flown = Flown()
+        self.clearance: Clearance | None = None
+        """The scene's regions for the threat test (the loop sets them)."""
 
     def time_to_entry(self, x: np.ndarray, u: np.ndarray,
                       t0_s: float) -> tuple[float, str] | None:
-        """Time (s) until the reference from ``x`` (input ``u`` held) enters a PV, and its name.
+        """Time (s) until the reference comes within the clearance asked of a PV; its name.
 
-        None when it stays outside every PV for one horizon.
+        The reference flies from ``x`` with the input ``u`` held. It is sampled every
+        ``min(sample_s, 0.1)`` s and judged on its chords (:mod:`avoidopt.verify.clearance`),
+        not its samples: a wall thinner than a sample's travel is seen. None when it
+        keeps the clearance for one horizon. Without a :attr:`clearance` (a Flight
+        made on its own), by the samples' gauges.
         """
         t_rel = samples(0.0, self.tf_s, min(self.settings.sample_s, 0.1))
         _, path = fly(self.ac, x, u, self.tf_s, t_rel)
+        if self.clearance is not None:
+            return self._first_within(path[:, :3], t0_s + t_rel, t0_s)
         first = None
         scene = self.data.pvs
         for pv in _sampled_near(scene, path[:, :3], t0_s + t_rel):
@@ -71,6 +80,17 @@ class Flight:
             if first is None or t_in < first[0]:
                 first = (t_in, pv.name)
         return first
+
+    def _first_within(self, p: np.ndarray, t: np.ndarray, t0_s: float
+                      ) -> tuple[float, str] | None:
+        """The first chord of the path ``p`` (times ``t``) within the clearance of a PV."""
+        margin = self.data.margin_m
+        near = self.clearance.nearest(Segments.path(p, t), margin)
+        within = np.flatnonzero(near.distance_m < margin)
+        if within.size == 0:
+            return None
+        k = int(within[0])
+        return float(t[k] - t0_s), self.clearance.names[int(near.region[k])]
 
     def limit(self, u: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
         """The pilot's command within the input bounds and the rate limits over a cycle."""

@@ -36,8 +36,15 @@ from typing import Any
 import numpy as np
 
 from avoidopt.aircraft.simulate import fly
+from avoidopt.control.backstop import (
+    Backstop,
+    EscapeSolution,
+    Library,
+    plan_clearance,
+    scene_clearance,
+)
 from avoidopt.control.budget import Budget
-from avoidopt.control.episode import Cycle, Episode
+from avoidopt.control.episode import Cycle, Episode, flown_clearance
 from avoidopt.control.flight import Flight
 from avoidopt.control.pilot import make_pilot
 from avoidopt.control.plan import EPS_S, Flown, Plan, is_feasible, make_plan
@@ -47,6 +54,18 @@ from avoidopt.control.solves import CycleSolver
 from avoidopt.problem import AvoidanceProblem
 from avoidopt.scenario.simulation import Simulation
 from avoidopt.solution import Solution
+
+NLP_TOL_M = 0.05
+"""An NLP plan passes the backstop's check when its nodes, chords and terminal ray keep
+the clearance asked less this (m): Ipopt's constraint tolerance, in metres."""
+
+
+def _message(sol: Solution) -> str:
+    """What a solve that gave no plan says: Ipopt's message, never "Unknown status"."""
+    msg = sol.message or ""
+    if not msg or "unknown status" in msg.lower():
+        return f"{sol.status} after {sol.iterations} iterations"
+    return msg
 
 
 @contextlib.contextmanager
@@ -95,6 +114,10 @@ class Simulator(CycleSolver):
         self.ac = self.data.aircraft
         self.pilot = make_pilot(self.settings.pilot, self.data, self.data.pvs)
         self.flight = Flight(self.data, self.settings)
+        self.clearance = scene_clearance(problem)
+        self.flight.clearance = self.clearance
+        self.backstop = (Backstop(self.data, self.clearance)
+                         if self.settings.backstop else None)
         # compiled now, not inside the first deadlines
         problem.wait_for_library()
         st = self.settings
@@ -145,7 +168,9 @@ class Simulator(CycleSolver):
                 self.progress(min(self.t, st.duration_s))
         return Episode(self.problem, st, self.init, self.flight.flown, self.cycles,
                        self.triggers, self.plans, time.perf_counter() - wall,
-                       self.second_guess, self.second_guess_why)
+                       self.second_guess, self.second_guess_why,
+                       flown_clearance(self.clearance, self.flight.flown,
+                                       self.data.margin_m))
 
     def _drain_helper(self) -> None:
         """Let a helper stopped last cycle finish.
@@ -175,9 +200,17 @@ class Simulator(CycleSolver):
                     sol.init, tte, None if threat is None else threat[1],
                     wall_s=budget.spent_s, cpu_s=budget.spent_cpu_s, late=late)
         fire = tte is not None and self._fires(cyc, tte, sol, late, budget, x_s, u, s)  # probe
-        cyc.message = "" if is_feasible(sol) else sol.message
+        escapes = self._escapes(cyc, x_s, u, s)  # the backstop, from s and one cycle on
+        # the backstop's last chance: no escape clears one cycle on, and no NLP plan is
+        # known to be ready then (the probe's)
+        if (tte is not None and escapes is not None and not escapes[1].any_clears
+                and self.ready is None):
+            if not fire:
+                cyc.backstop["why"] = "last chance: no escape clears one cycle on"
+            fire = True
+        cyc.message = "" if is_feasible(sol) else _message(sol)
         self.cycles.append(cyc)
-        flown, fire = self._decide(cyc, sol, ready, late, fire)  # decide
+        flown, fire = self._decide(cyc, sol, ready, late, fire, escapes)  # decide
         if fire and s < st.duration_s - EPS_S:  # fly: the override from s
             self.x = self.flight.fly_pilot(x, u, t, s)
             self._trigger(cyc, flown, sol, tte, s)
@@ -187,6 +220,34 @@ class Simulator(CycleSolver):
             self.x = self.flight.fly_pilot(x, u, t, t1)
             self.t = t1
         self.u_prev = u
+
+    def _escapes(self, cyc: Cycle, x_s: np.ndarray, u: np.ndarray,
+                 s: float) -> tuple[Library, Library] | None:
+        """The backstop's library from the plan's start ``s`` and from one cycle on."""
+        if self.backstop is None:
+            return None
+        st = self.settings
+        x_p = fly(self.ac, x_s, u, st.cycle_s)[1][-1]
+        now, nxt = self.backstop.assess([(x_s, u, s), (x_p, u, s + st.cycle_s)])
+        best = now.best
+        cyc.backstop = {"best": best.escape.name, "clearance_m": best.clearance_m,
+                        "pv": best.pv, "clears": len(now.clearing),
+                        "clears_next": len(nxt.clearing), "wall_s": now.wall_s}
+        return now, nxt
+
+    def _verified(self, sol: Solution | None) -> bool:
+        """Whether a feasible NLP plan keeps the clearance by the backstop's check.
+
+        Its nodes, chords and terminal ray, by :func:`~avoidopt.control.backstop.plan_clearance`
+        (code that shares nothing with the optimiser), to :data:`NLP_TOL_M`.
+        """
+        if not is_feasible(sol):
+            return False
+        if self.backstop is None or isinstance(sol, EscapeSolution):
+            return True
+        d, _, _ = plan_clearance(self.clearance, sol.x, sol.t0_s + sol.t_s,
+                                 self.data.margin_m)
+        return d >= self.data.margin_m - NLP_TOL_M
 
     def _fires(self, cyc: Cycle, tte: float, sol: Solution, late: bool, budget: Budget,
                x_s: np.ndarray, u: np.ndarray, s: float) -> bool:
@@ -224,16 +285,50 @@ class Simulator(CycleSolver):
         return fire
 
     def _decide(self, cyc: Cycle, sol: Solution, ready: Solution | None, late: bool,
-                fire: bool) -> tuple[Solution, bool]:
+                fire: bool, escapes: tuple[Library, Library] | None = None
+                ) -> tuple[Solution, bool]:
         """The plan to fly if the trigger fires, and whether it still does.
 
-        A late plan (deadline enforced) or a "no" gives way to the plan the last cycle's
-        probe found from this state; with none, a late plan lets the pilot fly on.
+        A late plan (deadline enforced), a "no" or a plan the backstop's check rejects
+        gives way to the plan the last cycle's probe found from this state; with none,
+        to the backstop's best escape. When no escape clears now but one does from the
+        next cycle's state, and the reference keeps the clearance until then, the
+        trigger waits a cycle for it; when none clears either way, the escape of least
+        penetration is flown (unless the NLP's least penetration keeps more). Without
+        the backstop a late plan lets the pilot fly on.
         """
+        if not fire:
+            return sol, fire
         enforced = late and self.settings.deadline != "none"
-        if fire and (enforced or not is_feasible(sol)) and ready is not None:
+        if not enforced and self._verified(sol):
+            return sol, fire
+        if self._verified(ready):
             return ready, fire
-        if fire and enforced:
+        if escapes is not None:
+            now, nxt = escapes
+            best = now.best
+            tte = cyc.time_to_entry_s
+            if (not best.clears and nxt.any_clears and tte is not None
+                    and tte > self.settings.cycle_s):
+                cyc.action = ("trigger due, no plan: the backstop waits a cycle (an escape "
+                              "clears from the next cycle's state)")
+                cyc.backstop["deferred"] = True
+                return sol, False
+            if not best.clears and not enforced and sol.x is not None and len(sol.x):
+                d, _, _ = plan_clearance(self.clearance, sol.x, sol.t0_s + sol.t_s,
+                                         self.data.margin_m)
+                if d > best.clearance_m:  # the NLP's least penetration keeps more
+                    return sol, fire
+            reasons = [("the NLP plan is late" if is_feasible(sol) else "the NLP solve is late")
+                       if enforced else "the NLP plan fails the check" if is_feasible(sol)
+                       else "no NLP plan"]
+            if cyc.probe and cyc.probe.get("late"):
+                reasons.append("the probe was late or skipped")
+            why = "; ".join(reasons)
+            cyc.backstop["engaged"] = True
+            cyc.backstop.setdefault("why", why)
+            return EscapeSolution(best, cyc.plan_t0_s, self.data.dt_s, self.ac), fire
+        if enforced:
             cyc.action = "trigger due, plan late: the pilot flies on"
             return sol, False
         return sol, fire
@@ -246,10 +341,21 @@ class Simulator(CycleSolver):
         cyc.adopted = True
         if self.flight.tracker is not None:
             self.flight.tracker.reset()
+        backstop = isinstance(flown, EscapeSolution)
         self.triggers.append({"t_s": s, "plan_status": flown.status,
-                              "plan_from": "solve" if flown is sol else "probe",
+                              "plan_from": ("backstop" if backstop else "solve"
+                                            if flown is sol else "probe"),
                               "time_to_entry_s": tte, "threat_pv": cyc.threat_pv,
-                              "mode": self.settings.trigger.mode})
+                              "mode": self.settings.trigger.mode,
+                              **({"escape": flown.assessment.to_record(),
+                                  "why": cyc.backstop.get("why")} if backstop else {})})
+        if backstop:
+            a = flown.assessment
+            cyc.action = (f"trigger: backstop {a.escape.name} ({cyc.backstop.get('why')})"
+                          if a.clears else
+                          f"trigger: backstop {a.escape.name}, the least penetration "
+                          f"(no escape clears: {a.clearance_m:.1f} m from {a.pv})")
+            return
         cyc.action = ("trigger" if flown is sol and is_feasible(sol)
                       else "trigger without a plan" if flown is sol
                       else "trigger: the plan the last cycle's probe found")
@@ -267,14 +373,18 @@ class Simulator(CycleSolver):
             cyc = Cycle(t, s, "override", sol.status, sol.iterations,
                         sol.timings["solve_s"], sol.init, wall_s=budget.spent_s,
                         cpu_s=budget.spent_cpu_s, late=late)
+            escape = isinstance(plan.sol, EscapeSolution)
             if not is_feasible(sol):
                 cyc.action = "failed: kept the plan flown"
-                cyc.message = sol.message
+                cyc.message = _message(sol)
             elif late and st.deadline != "none":
                 cyc.action = "late: kept the plan flown"
-            elif (st.replan or not is_feasible(plan.sol)) and s <= t1 + EPS_S:
-                # the new plan starts at s; a plan replaces a least penetration
-                cyc.action = "adopted" if st.replan else "adopted: a plan at last"
+            elif (escape or not is_feasible(plan.sol)) and not self._verified(sol):
+                cyc.action = "the plan fails the check: kept the plan flown"
+            elif (st.replan or escape or not is_feasible(plan.sol)) and s <= t1 + EPS_S:
+                # the new plan starts at s; a plan replaces a least penetration or an escape
+                cyc.action = ("adopted" if st.replan else "adopted: an NLP plan replaces "
+                              "the backstop" if escape else "adopted: a plan at last")
                 x = self.flight.fly_plan(plan, t, s, x)
                 t = s
                 plan = self.plan = make_plan(sol, self.ac)

@@ -451,10 +451,13 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
             ax.axvline(trig, color="k", lw=0.8, ls="--")
     panels[0].legend(fontsize=7)
     mg = record.get("min_gauge") or {}
+    cl = record.get("clearance")
+    closest = (f"closest {cl['min_m']:.1f} m ({cl['pv'] or '-'}; {cl['margin_m']:.1f} m "
+               f"asked)" if cl else f"smallest flown gauge "
+               f"{mg.get('min_gauge', float('nan')):.4f} ({mg.get('pv', '-')})")
     fig.suptitle(f"{record['scenario']['name']} episode: trigger "
                  f"{'none' if trig is None else f'{trig:.1f} s'}, {record['solves']['count']} "
-                 f"solves, {'safe' if record.get('safe') else 'NOT SAFE'}; smallest flown "
-                 f"gauge {mg.get('min_gauge', float('nan')):.4f} ({mg.get('pv', '-')})")
+                 f"solves, {'safe' if record.get('safe') else 'NOT SAFE'}; {closest}")
     _clear_axis_labels(fig, ax3)
     if path is not None:
         fig.savefig(path, dpi=110)

@@ -102,7 +102,10 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "safety": {"margin_m": problem.scene.margin_m},
         "min_gauge": None if smallest is None else {"pv": smallest[0], **smallest[1]},
         "min_gauge_per_pv": gauges,
-        "safe": all(g["min_gauge"] >= 1.0 - 1e-6 for g in gauges.values()),
+        "clearance": episode.clearance,
+        "safe": (episode.clearance["safe"] if episode.clearance is not None
+                 else all(g["min_gauge"] >= 1.0 - 1e-6 for g in gauges.values())),
+        "backstop": _backstop(episode),
         "tracking": {"mode": episode.settings.tracking.mode,
                      "max_error_m": float(err.max()) if err.size else None,
                      "rms_error_m": float(np.sqrt(np.mean(err**2))) if err.size else None},
@@ -125,6 +128,22 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "wall_s": episode.wall_s,
         "versions": package_versions(),
     }
+
+
+def _backstop(episode: Episode) -> dict[str, Any]:
+    """The backstop's part of an episode: its cost per cycle and every engagement."""
+    walls = [c.backstop["wall_s"] for c in episode.cycles if c.backstop]
+    engaged = [{"t_s": tr["t_s"], "escape": tr["escape"]["escape"],
+                "clearance_m": tr["escape"]["clearance_m"], "pv": tr["escape"]["pv"],
+                "clears": tr["escape"]["clears"], "why": tr.get("why")}
+               for tr in episode.triggers if tr.get("plan_from") == "backstop"]
+    return {"enabled": episode.settings.backstop,
+            "cycle_s": {"p50": float(np.percentile(walls, 50)) if walls else None,
+                        "p95": float(np.percentile(walls, 95)) if walls else None,
+                        "max": float(np.max(walls)) if walls else None},
+            "engagements": engaged,
+            "replaced_by_nlp": [c.t for c in episode.cycles
+                                if c.action.startswith("adopted: an NLP plan replaces")]}
 
 
 def write_episode(record: dict[str, Any], outdir: Path) -> Path:

@@ -173,6 +173,11 @@ class Simulation(Frozen):
     flying the triggering plan to its end, as the paper does. A plan of least
     penetration, flown when no plan was found, gives way to the first feasible plan
     either way."""
+    backstop: bool = True
+    """Fly the recovery backstop's escapes every cycle (:mod:`avoidopt.control.backstop`)
+    and engage the best when a threat is known and no NLP plan is ready in time: at the
+    backstop's own last chance, or when the probe was late or skipped. ``false``: the
+    loop as the paper has it, where a late plan lets the pilot fly on."""
     sample_s: float = Field(0.05, gt=0.0, le=1.0)
     """Spacing (s) of the recorded flown path."""
     tracking: Tracking = Field(default_factory=Tracking)

@@ -198,12 +198,17 @@ def test_no_late_plan_is_ever_flown(tmp_path):
     cycles = ep["cycles"]
     assert ep["deadline"] == {"mode": "iterations", "deadline_s": 1.2, "iterations": 24}
     assert ep["deadline_misses"] == sum(c["late"] for c in cycles) > 0
-    assert not [c for c in cycles if c["adopted"] and c["late"]]
+    # a late cycle that took over flew the backstop's escape, not its own late plan
+    assert not [c for c in cycles if c["adopted"] and c["late"]
+                and not (c["backstop"] or {}).get("engaged")]
     assert all(c["iterations"] <= 24 for c in cycles)
-    for c in cycles:
+    for c in cycles:  # a late trigger cycle flies the backstop's escape, never its plan
         if c["late"] and c["action"].startswith("trigger"):
-            assert c["action"] == "trigger due, plan late: the pilot flies on"
+            assert c["action"].startswith("trigger: backstop") and c["backstop"]["engaged"]
     assert len(ep["plans"]) == sum(c["adopted"] for c in cycles)
+    for trig, plan in zip(ep["triggers"], ep["plans"], strict=False):
+        if trig["plan_from"] == "backstop":
+            assert plan["status"].startswith("backstop")
 
 
 def test_deadline_none_keeps_every_plan_and_counts_late_ones(tmp_path):
@@ -287,15 +292,23 @@ def _trap_130(tmp_path, **simulation):
     return path
 
 
-@pytest.mark.parametrize("fallback", ["soft", "hard"])
+@pytest.mark.parametrize("fallback", ["soft", "hard", "hard-no-backstop"])
 def test_with_no_plan_the_first_cycle_flies_the_least_penetration(tmp_path, fallback):
     """Where no plan exists, the soft fallbacks say so inside the first cycle's budget and
     the override flies their plan of least penetration at once; the hard fallbacks spend
-    the budget without an answer, and the pilot flies on into the trap."""
-    _, ep = _simulate(tmp_path, _trap_130(tmp_path, fallback=fallback))
+    the budget without an answer, and the backstop's escape is flown (without the
+    backstop, the pilot flies on into the trap)."""
+    backstop = fallback != "hard-no-backstop"
+    _, ep = _simulate(tmp_path, _trap_130(tmp_path, fallback=fallback.split("-")[0],
+                                          backstop=backstop))
     first = ep["cycles"][0]
-    if fallback == "hard":
+    if not backstop:
         assert first["late"] and first["action"] == "trigger due, plan late: the pilot flies on"
+        return
+    if fallback == "hard":
+        assert first["late"] and first["action"].startswith("trigger: backstop")
+        assert first["backstop"]["engaged"] and ep["triggers"][0]["plan_from"] == "backstop"
+        assert ep["backstop"]["engagements"][0]["t_s"] == pytest.approx(1.2)
         return
     assert not first["late"] and first["action"] == "trigger without a plan"
     assert first["status"] == "infeasible" and "soft reference (infeasible" in first["init"]
@@ -352,7 +365,25 @@ def test_a_late_trigger_cycle_flies_the_plan_its_probe_found(tmp_path, monkeypat
     assert np.allclose(at_s, plan.nodes[0], atol=1e-2)
     _check_flown_outside(json.loads(json.dumps(build_episode_record(ep), default=float)))
 
-    ep = run(ready=False)
+    ep = run(ready=False)  # no plan in hand: the backstop's escape is flown
+    cyc = next(c for c in ep.cycles if abs(c.plan_t0_s - s) < 1e-9)
+    assert cyc.action.startswith("trigger: backstop") and cyc.adopted
+    assert ep.triggers[0]["plan_from"] == "backstop" and ep.clearance["safe"]
+
+    # without the backstop, the paper's loop: the pilot flies on
+    off = problem.scenario.simulation.model_copy(update={"backstop": False})
+    sim = Simulator(problem, off)
+    solve = sim.solve
+
+    def late(x, u, t0_s, keep=True, budget=None):
+        sol = solve(x, u, t0_s, keep=keep, budget=budget)
+        if abs(t0_s - s) < 1e-9 and budget is not None:
+            budget.answered = False
+        return sol
+
+    monkeypatch.setattr(sim, "solve", late)
+    monkeypatch.setattr(sim, "_ready_at", lambda *args: None)
+    ep = sim.run()
     cyc = next(c for c in ep.cycles if abs(c.plan_t0_s - s) < 1e-9)
     assert cyc.action == "trigger due, plan late: the pilot flies on" and not cyc.adopted
 
@@ -384,7 +415,9 @@ def test_a_cycle_that_lost_the_processor_is_counted_as_starved(tmp_path, monkeyp
         monkeypatch.setattr(problem, name, slow_first(getattr(problem, name)))
     rec = build_episode_record(Simulator(problem).run())
     first = rec["cycles"][0]
-    assert first["late"] and not first["adopted"]
+    # its late plan is not flown (the threat is known and the probe had no time: the
+    # backstop's escape is)
+    assert first["late"] and (not first["adopted"] or first["backstop"]["engaged"])
     assert first["wall_s"] > 1.3 and first["cpu_s"] < 0.5 * first["wall_s"]
     assert starved(first) and rec["deadline_misses_starved"] >= 1
     assert rec["deadline_misses_starved"] <= rec["deadline_misses"]
