@@ -1,0 +1,33 @@
+# A real dense district with towers: 1,492 OpenStreetMap footprints of east Midtown
+# Manhattan (Kips Bay / Murray Hill) with the city's own height tags (1,227 outlines with
+# `height`, 202 tower parts; roofs to 174 m), 5,113 convex prisms after the split
+# (manhattan-midtown.README.md: source, licence and attribution).
+# A B767 level at 100 m, wings level, heading east at American Copper West (165 m), with a
+# 130 m ceiling: the way out is around the towers, not over them.
+name: manhattan-midtown
+description: Low pass at 100 m among the towers of a real dense district (issues 44, 45)
+aircraft: b767-300
+initial_state:
+  xc_m: -2000.0
+  yc_m: 182.0
+  zc_m: 100.0
+  gamma_deg: 0.0
+  chi_deg: 0.0
+  V_mps: 130.0
+initial_input:
+  mu_deg: 0.0
+bounds:
+  z_min_m: 60.0
+  z_max_m: 130.0
+  terminal_z_min_m: 60.0
+footprints:
+  - file: manhattan-midtown.geojson
+    coordinates: lonlat
+    origin_lonlat: [-73.975, 40.743]
+    default_height_m: 15.0
+simulation:
+  duration_s: 30.0
+  pilot:
+    kind: constant
+  trigger:
+    mode: last_chance
