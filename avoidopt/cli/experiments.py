@@ -37,6 +37,11 @@ def bench(
                                         help="Benchmark SolverFactory('avoidopt') on a "
                                              "generic Pyomo model (1,000 and 10,000 "
                                              "constraints) instead.")] = False,
+    backstop: Annotated[bool, typer.Option("--backstop",
+                                           help="The recovery backstop's cost per cycle "
+                                                "(p50, p95, max) at 100, 1,000 and 5,000 "
+                                                "PVs and on a real district instead.")
+                        ] = False,
     wide: Annotated[bool, typer.Option("--wide", help="Every column (about 220 wide): "
                                                       "sizes, shares, spreads, fronts.")
                     ] = False,
@@ -65,6 +70,17 @@ def bench(
                 render.print_wide(out, render.rows_table(
                     f"SolverFactory('avoidopt'): compile, solve, re-solve (median of {repeat}; "
                     "baseline: Pyomo's NL writer)", rows))
+            return EXIT_OK
+        if backstop:
+            from avoidopt.experiments.backstop_bench import backstop_report
+
+            rows = backstop_report(repeat)
+            if as_json:
+                print(json.dumps({"backstop": rows}, indent=1))
+            else:
+                render.print_wide(out, render.rows_table(
+                    f"backstop: wall time per cycle, the library from two states ({repeat} "
+                    "passes along the reference)", rows))
             return EXIT_OK
         if scaling:
             tables = scaling_report(repeat)
