@@ -96,6 +96,8 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "horizon": {"N": problem.scene.N, "dt_s": problem.scene.dt_s,
                     "integrator": problem.scene.integrator},
         "bounds": _nominal_bounds(problem.scene),
+        "rates": {"u_rate_per_s": problem.scene.u_rate.tolist(),
+                  "gamma_rate_rps": float(problem.scene.gamma_rate_rps)},
         "trigger_time_s": episode.trigger_time_s,
         "triggers": episode.triggers,
         "flown": flown,

@@ -34,6 +34,11 @@ from avoidopt.verify.continuous import Flown, aircraft_of, between_nodes, fly
 from avoidopt.verify.distance import distances
 from avoidopt.verify.envelope import scenario_limits
 from avoidopt.verify.eom import PointMass
+from avoidopt.verify.flown_limits import (
+    check_flown_limits,
+    record_limits,
+    scenario_episode_limits,
+)
 from avoidopt.verify.gauge import GAUGE_TOL, pv_gauge, ray_min_gauge
 from avoidopt.verify.limits import check_limits
 
@@ -366,8 +371,11 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
     * ``timing``: samples from 0 to the episode's end, never farther apart than the
       sampling step (the scenario's with ``scenario``);
     * ``dynamics``: each sample is where the verifier's own equations of motion take the
-      sample before under its recorded input, to :data:`EPISODE_DEFECT_TOL_M` plus the
-      wind's drift;
+      sample before under its recorded input, in the tracking settings' wind and with
+      their thrust factor, to :data:`EPISODE_DEFECT_TOL_M`;
+    * ``limits``: every sample's input within the bounds, its changes within the rates,
+      the path above the ground and an override within the altitude bounds
+      (:mod:`avoidopt.verify.flown_limits`);
     * ``clearance``: the exact distance (m, cvxpy) from every PV (the scenario's with
       ``scenario``, else the record's) to the chords between samples, less how far the
       integrated path strays from them and the dynamics mismatch, against the clearance
@@ -395,14 +403,21 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
                            "duplicate_pv_names": dup}
     out["timing"] = _episode_timing(t, sim)
     keys = ("t", "xc", "yc", "zc", "gamma", "chi", "V", "alpha", "mu", "throttle")
-    flown = fly({"trajectory": {k: f[k] for k in keys}}, aircraft)
-    wind = float(np.linalg.norm((sim.get("tracking") or {}).get("wind_mps", [0, 0, 0])))
-    allowed = EPISODE_DEFECT_TOL_M + wind * np.diff(t)
-    k = int(np.argmax(flown.defect_m - allowed)) if len(t) > 1 else 0
+    tracking = sim.get("tracking") or {}
+    wind = np.asarray(tracking.get("wind_mps", [0.0, 0.0, 0.0]), float)
+    factor = float(tracking.get("thrust_factor", 1.0))
+    # the true aircraft of the episode: in the scenario's wind, with its engine
+    flown = fly({"trajectory": {k: f[k] for k in keys}}, aircraft, wind, factor)
+    k = int(np.argmax(flown.defect_m)) if len(t) > 1 else 0
     out["dynamics"] = {"max_mismatch_m": float(flown.defect_m.max(initial=0.0)),
                        "where": f"sample {k}, t = {t[k]:.2f} s" if len(t) > 1 else "",
-                       "tolerance_m": EPISODE_DEFECT_TOL_M, "wind_mps": wind,
-                       "passed": bool(np.all(flown.defect_m <= allowed))}
+                       "tolerance_m": EPISODE_DEFECT_TOL_M, "wind_mps": wind.tolist(),
+                       "thrust_factor": factor,
+                       "passed": bool(np.all(flown.defect_m <= EPISODE_DEFECT_TOL_M))}
+    lim = scenario_episode_limits(sc) if sc is not None else record_limits(record)
+    horizon = record.get("horizon") or {}
+    out["limits"] = check_flown_limits(record, lim, float(sim.get("cycle_s", 1.2) or 1.2),
+                                       float(horizon.get("dt_s", 0.4) or 0.4))
     out["clearance"] = _episode_clearance(regions, p, t, flown, margin)
     if sc is not None:
         x0 = sc.initial_state.as_array()
@@ -413,7 +428,7 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
         missing = [r.name for r in regions if r.name not in pvs]
         out["missing_from_record"] = missing
     parts = [all(v["passed"] for v in pvs.values()), not dup, out["timing"]["passed"],
-             out["dynamics"]["passed"], out["clearance"]["passed"]]
+             out["dynamics"]["passed"], out["clearance"]["passed"], out["limits"]["passed"]]
     if sc is not None:
         parts += [out["start"]["passed"], not out["missing_from_record"]]
     out["passed"] = bool(all(parts))

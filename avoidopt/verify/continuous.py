@@ -50,8 +50,13 @@ class Flown:
     deviation_m: np.ndarray
 
 
-def fly(record: dict[str, Any], aircraft: dict[str, Any] | None = None) -> Flown:
-    """Integrate every interval of a record from its start node under its input."""
+def fly(record: dict[str, Any], aircraft: dict[str, Any] | None = None,
+        wind_mps: np.ndarray | None = None, thrust_factor: float = 1.0) -> Flown:
+    """Integrate every interval of a record from its start node under its input.
+
+    With ``wind_mps`` (3,) and ``thrust_factor``: in that wind, with that engine (the true
+    aircraft of an episode's tracking settings).
+    """
     model = PointMass(aircraft or aircraft_of(record))
     tr = record["trajectory"]
     t = np.asarray(tr["t"], float)
@@ -60,7 +65,8 @@ def fly(record: dict[str, Any], aircraft: dict[str, Any] | None = None) -> Flown
     s = np.linspace(0.0, 1.0, SAMPLES_PER_INTERVAL + 1)
     dt = np.diff(t)
     # every interval at once: (N, 6) states, the same number of RK4 steps each
-    paths = model.flow(x[:-1], u[:-1], dt[:, None], SAMPLES_PER_INTERVAL)  # (S + 1, N, 6)
+    paths = model.flow(x[:-1], u[:-1], dt[:, None], SAMPLES_PER_INTERVAL,
+                       wind_mps=wind_mps, thrust_factor=thrust_factor)  # (S + 1, N, 6)
     paths = np.transpose(paths, (1, 0, 2))
     p = paths[..., :3]
     chord = x[:-1, None, :3] + s[None, :, None] * (x[1:, None, :3] - x[:-1, None, :3])

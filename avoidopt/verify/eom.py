@@ -73,8 +73,13 @@ class PointMass:
                  + (0.23 + 0.19 * np.sqrt(b)) * X * mach**2)
         return lapse * self.static_thrust_n
 
-    def rates(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Time derivative of the state; ``x`` (..., 6), ``u`` (..., 3)."""
+    def rates(self, x: np.ndarray, u: np.ndarray, wind_mps: np.ndarray | None = None,
+              thrust_factor: float = 1.0) -> np.ndarray:
+        """Time derivative of the state; ``x`` (..., 6), ``u`` (..., 3).
+
+        ``wind_mps`` (3,) is added to the position rates (the air mass moves);
+        ``thrust_factor`` scales the thrust (a true engine stronger or weaker than the model).
+        """
         x, u = np.asarray(x, float), np.asarray(u, float)
         z, gam, chi, V = x[..., 2], x[..., 3], x[..., 4], x[..., 5]
         alpha, mu, tp = u[..., 0], u[..., 1], u[..., 2]
@@ -82,34 +87,40 @@ class PointMass:
         q_s = 0.5 * rho * V**2 * self.area_m2
         cl = self.cl0 + self.cla * alpha
         lift, drag = q_s * cl, q_s * (self.cd0 + self.k * cl**2)
-        thrust = tp * self.thrust_max_n(z, V)
+        thrust = thrust_factor * tp * self.thrust_max_n(z, V)
         m, g = self.mass_kg, GRAVITY_MPS2
         up = lift + thrust * np.sin(alpha)
+        w = np.zeros(3) if wind_mps is None else np.asarray(wind_mps, float)
         return np.stack([
-            V * np.cos(gam) * np.cos(chi),
-            V * np.cos(gam) * np.sin(chi),
-            V * np.sin(gam),
+            V * np.cos(gam) * np.cos(chi) + w[0],
+            V * np.cos(gam) * np.sin(chi) + w[1],
+            V * np.sin(gam) + w[2],
             (up * np.cos(mu) - m * g * np.cos(gam)) / (m * V),
             up * np.sin(mu) / (m * V * np.cos(gam)),
             (thrust * np.cos(alpha) - drag - m * g * np.sin(gam)) / m,
         ], axis=-1)
 
-    def step(self, x: np.ndarray, u: np.ndarray, dt_s: float, method: str) -> np.ndarray:
+    def step(self, x: np.ndarray, u: np.ndarray, dt_s: float, method: str,
+             wind_mps: np.ndarray | None = None, thrust_factor: float = 1.0) -> np.ndarray:
         """One step of the named explicit scheme: ``euler``, ``rk2`` (midpoint) or ``rk4``."""
-        k1 = self.rates(x, u)
+        def r(xx: np.ndarray) -> np.ndarray:
+            return self.rates(xx, u, wind_mps, thrust_factor)
+
+        k1 = r(x)
         if method == "euler":
             return x + dt_s * k1
         if method == "rk2":
-            return x + dt_s * self.rates(x + 0.5 * dt_s * k1, u)
+            return x + dt_s * r(x + 0.5 * dt_s * k1)
         if method == "rk4":
-            k2 = self.rates(x + 0.5 * dt_s * k1, u)
-            k3 = self.rates(x + 0.5 * dt_s * k2, u)
-            k4 = self.rates(x + dt_s * k3, u)
+            k2 = r(x + 0.5 * dt_s * k1)
+            k3 = r(x + 0.5 * dt_s * k2)
+            k4 = r(x + dt_s * k3)
             return x + dt_s / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         raise ValueError(f"unknown integrator {method!r}")
 
     def flow(self, x: np.ndarray, u: np.ndarray, dt_s: float | np.ndarray, samples: int,
-             substeps: int = FLOW_SUBSTEPS) -> np.ndarray:
+             substeps: int = FLOW_SUBSTEPS, wind_mps: np.ndarray | None = None,
+             thrust_factor: float = 1.0) -> np.ndarray:
         """The true path over one interval: ``samples + 1`` states from ``x`` to ``dt_s``.
 
         Classical RK4 with ``substeps`` steps between samples (see
@@ -122,6 +133,6 @@ class PointMass:
         out = [cur]
         for _ in range(samples):
             for _ in range(substeps):
-                cur = self.step(cur, u, h, "rk4")
+                cur = self.step(cur, u, h, "rk4", wind_mps, thrust_factor)
             out.append(cur)
         return np.array(out)

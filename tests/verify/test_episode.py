@@ -120,3 +120,62 @@ def test_a_namesake_pv_fails_an_episode(episode):
     cert = check_episode(bad)
     assert not cert["passed"] and cert["duplicate_pv_names"] == [bad["prohibited_volumes"][0]
                                                                  ["name"]]
+
+
+def test_the_honest_episode_keeps_its_limits(episode):
+    """Inputs within their bounds, changes within their rates, above the ground."""
+    cert = check_episode(episode)
+    assert cert["limits"]["checked"] and cert["limits"]["passed"], cert["limits"]
+    assert check_episode(episode, scenario=TRAP)["limits"]["passed"]
+
+
+def test_an_episode_flown_below_the_ground_fails(episode):
+    """The whole flight moved 137 m under the ground (z = 0): the altitude check."""
+    bad = copy.deepcopy(episode)
+    f = bad["flown"]
+    f["zc"] = [z - f["zc"][0] - 137.0 for z in f["zc"]]
+    cert = check_episode(bad)
+    assert not cert["passed"] and not cert["limits"]["altitude"]["passed"]
+    assert "below the ground" in cert["limits"]["altitude"]["where"]
+
+
+def test_a_70_degree_bank_at_throttle_2_5_fails(episode):
+    """14 s at 70 deg bank and throttle 2.5, the path rewritten to match (flown by the
+    verifier's own model, so that the dynamics agree): the bounds and rates say no."""
+    from avoidopt.verify.continuous import aircraft_of
+    from avoidopt.verify.eom import PointMass
+
+    bad = copy.deepcopy(episode)
+    f = bad["flown"]
+    t = np.asarray(f["t"])
+    model = PointMass(aircraft_of(bad))
+    keys = ("xc", "yc", "zc", "gamma", "chi", "V")
+    x = np.array([f[k][0] for k in keys])
+    for k in range(1, len(t)):
+        if 2.0 <= t[k - 1] < 16.0:
+            f["mu"][k - 1], f["throttle"][k - 1] = np.radians(70.0), 2.5
+        u = np.array([f["alpha"][k - 1], f["mu"][k - 1], f["throttle"][k - 1]])
+        x = model.flow(x, u, t[k] - t[k - 1], 1, 8)[-1]
+        for j, key in enumerate(keys):
+            f[key][k] = float(x[j])
+    cert = check_episode(bad)
+    assert cert["dynamics"]["passed"]  # the doctored path is flyable ...
+    lim = cert["limits"]  # ... but not within the scenario's limits
+    assert not cert["passed"] and not lim["bounds"]["passed"] and not lim["rates"]["passed"]
+    assert lim["bounds"]["max_violation"] == pytest.approx(1.5, abs=1e-5)  # 2.5 vs 1
+
+
+def test_a_sideways_slide_in_a_tailwind_fails_the_dynamics(episode):
+    """A 20 m/s tailwind in the tracking settings; every sample moved 1 m further to the
+    side than the one before: the wind is integrated, not a 1 m allowance in any direction."""
+    bad = copy.deepcopy(episode)
+    bad["simulation"]["tracking"]["wind_mps"] = [20.0, 0.0, 0.0]
+    f = bad["flown"]
+    t = np.asarray(f["t"])
+    f["xc"] = [x + 20.0 * ti for x, ti in zip(f["xc"], t, strict=True)]  # the wind's drift
+    honest = check_episode(bad)
+    assert honest["dynamics"]["passed"], honest["dynamics"]
+    f["yc"] = [y + 1.0 * k for k, y in enumerate(f["yc"])]
+    cert = check_episode(bad)
+    assert not cert["passed"] and not cert["dynamics"]["passed"]
+    assert 0.9 < cert["dynamics"]["max_mismatch_m"] < 1.1
