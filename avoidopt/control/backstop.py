@@ -162,19 +162,22 @@ class EscapeSolution:
     Feasible when the escape clears; its status says which escape it is.
     """
 
-    def __init__(self, a: Assessment, t0_s: float, dt_s: float, aircraft: Any = None):
+    def __init__(self, a: Assessment, t0_s: float, dt_s: float, aircraft: Any = None,
+                 rate: np.ndarray | None = None):
         self.assessment = a
         self.x = a.nodes
         self.u = a.inputs
         self.u_f = a.inputs[-1].copy()
-        """The input handed back at the end: the trim of the final state, wings level
-        (the terminal ray's steady flight), where one exists; else the last input."""
-        if aircraft is not None:
+        """The input handed back at the end: toward the trim of the final state, wings
+        level (the terminal ray's steady flight), by at most one interval's rates
+        (``rate``, per s); the last input where no trim exists."""
+        if aircraft is not None and rate is not None:
             try:
                 alpha, thr = trim(aircraft, a.nodes[-1], 0.0)
-                self.u_f = np.array([alpha, 0.0, thr])
             except ValueError:
-                pass
+                return
+            step = rate * dt_s  # within one interval's rate of the last input
+            self.u_f = np.clip([alpha, 0.0, thr], self.u_f - step, self.u_f + step)
         self.t_s = np.arange(len(a.nodes)) * dt_s
         self.t0_s = t0_s
         self.iterations = 0

@@ -327,7 +327,8 @@ class Simulator(CycleSolver):
             why = "; ".join(reasons)
             cyc.backstop["engaged"] = True
             cyc.backstop.setdefault("why", why)
-            return EscapeSolution(best, cyc.plan_t0_s, self.data.dt_s, self.ac), fire
+            return EscapeSolution(best, cyc.plan_t0_s, self.data.dt_s, self.ac,
+                                  self.data.u_rate), fire
         if enforced:
             cyc.action = "trigger due, plan late: the pilot flies on"
             return sol, False
