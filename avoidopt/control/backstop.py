@@ -138,6 +138,10 @@ class Library:
     t0_s: float
     escapes: list[Assessment]
     wall_s: float = 0.0
+    """Wall time (s) of the call that flew and checked it (all its starts together)."""
+    cpu_s: float = 0.0
+    """The process's CPU time (s) in that call: well below ``wall_s``, the machine ran
+    something else."""
 
     @property
     def clearing(self) -> list[Assessment]:
@@ -312,7 +316,7 @@ class Backstop:
 
     def assess(self, starts: list[tuple[np.ndarray, np.ndarray, float]]) -> list[Library]:
         """Fly and check the library from each ``(state, input before, t0_s)``."""
-        wall = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         d = self.data
         x0 = np.array([s[0] for s in starts], float)
         u0 = np.array([s[1] for s in starts], float)
@@ -359,9 +363,9 @@ class Backstop:
                     float(seg.t_a[j]), bool(near.exact[j]), ok,
                     ok and c >= self.margin_m + BUFFER_M, nodes[b, e], inputs[b, e]))
             libs.append(Library(starts[b][2], out))
-        spent = time.perf_counter() - wall
+        spent, spent_cpu = time.perf_counter() - wall, time.process_time() - cpu
         for lib in libs:
-            lib.wall_s = spent
+            lib.wall_s, lib.cpu_s = spent, spent_cpu
         return libs
 
     def _in_envelope(self, nodes: np.ndarray, inputs: np.ndarray) -> np.ndarray:

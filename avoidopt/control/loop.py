@@ -232,7 +232,8 @@ class Simulator(CycleSolver):
         best = now.best
         cyc.backstop = {"best": best.escape.name, "clearance_m": best.clearance_m,
                         "pv": best.pv, "clears": len(now.clearing),
-                        "clears_next": len(nxt.clearing), "wall_s": now.wall_s}
+                        "clears_next": len(nxt.clearing), "wall_s": now.wall_s,
+                        "cpu_s": now.cpu_s}
         return now, nxt
 
     def _verified(self, sol: Solution | None) -> bool:
@@ -245,6 +246,8 @@ class Simulator(CycleSolver):
             return False
         if self.backstop is None or isinstance(sol, EscapeSolution):
             return True
+        if not np.all(np.isfinite(sol.x)):
+            return False
         d, _, _ = plan_clearance(self.clearance, sol.x, sol.t0_s + sol.t_s,
                                  self.data.margin_m)
         return d >= self.data.margin_m - NLP_TOL_M
@@ -314,7 +317,8 @@ class Simulator(CycleSolver):
                               "clears from the next cycle's state)")
                 cyc.backstop["deferred"] = True
                 return sol, False
-            if not best.clears and not enforced and sol.x is not None and len(sol.x):
+            if (not best.clears and not enforced and sol.x is not None and len(sol.x)
+                    and np.all(np.isfinite(sol.x))):
                 d, _, _ = plan_clearance(self.clearance, sol.x, sol.t0_s + sol.t_s,
                                          self.data.margin_m)
                 if d > best.clearance_m:  # the NLP's least penetration keeps more

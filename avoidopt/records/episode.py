@@ -135,6 +135,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
 def _backstop(episode: Episode) -> dict[str, Any]:
     """The backstop's part of an episode: its cost per cycle and every engagement."""
     walls = [c.backstop["wall_s"] for c in episode.cycles if c.backstop]
+    cpus = [c.backstop.get("cpu_s", 0.0) for c in episode.cycles if c.backstop]
     engaged = [{"t_s": tr["t_s"], "escape": tr["escape"]["escape"],
                 "clearance_m": tr["escape"]["clearance_m"], "pv": tr["escape"]["pv"],
                 "clears": tr["escape"]["clears"], "why": tr.get("why")}
@@ -143,6 +144,8 @@ def _backstop(episode: Episode) -> dict[str, Any]:
             "cycle_s": {"p50": float(np.percentile(walls, 50)) if walls else None,
                         "p95": float(np.percentile(walls, 95)) if walls else None,
                         "max": float(np.max(walls)) if walls else None},
+            "cpu_s": {"p95": float(np.percentile(cpus, 95)) if cpus else None,
+                      "max": float(np.max(cpus)) if cpus else None},
             "engagements": engaged,
             "replaced_by_nlp": [c.t for c in episode.cycles
                                 if c.action.startswith("adopted: an NLP plan replaces")]}

@@ -165,3 +165,17 @@ def test_an_episode_through_a_thin_wall_is_not_safe(tmp_path):
     assert ep["clearance"]["pv"] == "wall" and ep["clearance"]["min_m"] < 0.0
     assert ep["min_gauge"]["min_gauge"] > 1.0  # the samples alone would have passed it
     assert 2.95 < ep["clearance"]["t_s"] < 3.1
+
+
+def test_a_cycle_message_never_reads_unknown_status():
+    from types import SimpleNamespace
+
+    from avoidopt.control.loop import _message
+
+    sol = SimpleNamespace(message="Unknown status", status="time_limit", iterations=0)
+    assert _message(sol) == "time_limit after 0 iterations"
+    sol = SimpleNamespace(message="", status="infeasible", iterations=41)
+    assert _message(sol) == "infeasible after 41 iterations"
+    sol = SimpleNamespace(message="Converged to a locally infeasible point.",
+                          status="infeasible", iterations=41)
+    assert _message(sol) == sol.message
