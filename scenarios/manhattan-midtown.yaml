@@ -20,6 +20,11 @@ bounds:
   z_min_m: 60.0
   z_max_m: 130.0
   terminal_z_min_m: 60.0
+solver:
+  # a model of this district's C library built for 20-40 min at up to 7 GB of gcc each
+  # (measured 2026-12-24: six at once held 21 GB of this machine's 24, beyond the commands
+  # that started them; issue 45): CasADi's virtual machine instead
+  codegen: false
 footprints:
   - file: manhattan-midtown.geojson
     coordinates: lonlat
