@@ -128,7 +128,8 @@ def test_feedback_tracking_in_wind_stays_within_a_margin():
     from avoidopt.verify import check_episode
 
     cert = check_episode(ep)
-    assert cert["passed"] and cert["dynamics"]["wind_mps"] == 10.0
+    assert cert["passed"] and cert["dynamics"]["wind_mps"] == [0.0, -10.0, 0.0]
+    assert cert["dynamics"]["max_mismatch_m"] <= 0.05  # the wind integrated, no allowance
     assert cert["clearance"]["margin_m"] == pytest.approx(23.785)
 
 
