@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 import yaml
 from typer.testing import CliRunner
 
@@ -179,3 +180,43 @@ def test_a_cycle_message_never_reads_unknown_status():
     sol = SimpleNamespace(message="Converged to a locally infeasible point.",
                           status="infeasible", iterations=41)
     assert _message(sol) == sol.message
+
+
+def test_an_nlp_plan_replaces_the_escape_as_soon_as_one_is_ready(tmp_path, monkeypatch):
+    """Only the first threat cycle's solve and probe are late: the escape flies from there,
+    and the next cycle's NLP plan, on time and passing the backstop's check, replaces it."""
+    import avoidopt
+    from avoidopt.control.loop import Simulator
+    from avoidopt.records.episode import build_episode_record
+    from avoidopt.scenario import load_scenario
+
+    scenario = _scenario(tmp_path, "four-cylinders-trap", duration_s=12.0)
+    problem = avoidopt.compile(load_scenario(scenario))
+    sim = Simulator(problem)
+    solve, probe = sim.solve, sim.probe
+    first = {}
+
+    def late_once(x, u, t0_s, keep=True, budget=None):
+        sol = solve(x, u, t0_s, keep=keep, budget=budget)
+        if budget is not None and abs(first.setdefault("t0", t0_s) - t0_s) < 1e-9:
+            budget.answered = False
+        return sol
+
+    def late_probe(x, u, t0_s, budget):
+        sol = probe(x, u, t0_s, budget)
+        if abs(t0_s - sim.settings.cycle_s - first.get("t0", -1.0)) < 1e-9:
+            budget.answered = False
+        return sol
+
+    monkeypatch.setattr(sim, "solve", late_once)
+    monkeypatch.setattr(sim, "probe", late_probe)
+    ep = sim.run()
+    assert ep.triggers[0]["plan_from"] == "backstop"
+    replaced = [c for c in ep.cycles if c.action.startswith("adopted: an NLP plan replaces")]
+    assert replaced and replaced[0].adopted and not replaced[0].late
+    assert replaced[0].plan_t0_s == pytest.approx(ep.triggers[0]["t_s"] + 1.2)
+    record = json.loads(json.dumps(build_episode_record(ep), default=float))
+    assert record["backstop"]["replaced_by_nlp"] == [pytest.approx(replaced[0].t)]
+    assert record["plans"][1]["status"] == "optimal" and record["safe"]
+    assert _independent_clearance(scenario, record["flown"]) >= record["clearance"]["margin_m"] \
+        - 1e-3
