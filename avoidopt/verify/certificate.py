@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from avoidopt.verify import regions as rg
+from avoidopt.verify.clearance import Clearance
 from avoidopt.verify.continuous import Flown, aircraft_of, between_nodes, fly
 from avoidopt.verify.distance import distances
 from avoidopt.verify.envelope import scenario_limits
@@ -167,10 +168,15 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
                                * w) - region.radius_m)
         seg, lam, exact = _chord_distances(region, a, e, margin_m)
         path = seg - flown.deviation_m
+        ray_method = "ball bound"
         if miss <= margin_m + EXACT_WITHIN_M:
             r = distances(region, rel[-1], w, half_line=True)
-            ray_m = float(r.distance_m[0]) if r.solved else float(miss)
-            exact = exact and r.solved
+            if r.solved:
+                ray_m, ray_method = float(r.distance_m[0]), "conic"
+            else:  # a bound that falls short is no verdict: the closed-form search instead
+                ray_m, closed = _ray_closed_form(region, p[-1], v_N, float(t[-1]), margin_m)
+                ray_method = "closed form" if closed else "lower bound"
+                exact = exact and closed
         else:
             ray_m = float(miss)
         k = int(np.argmin(path))
@@ -178,13 +184,28 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
         worst = min(float(path[k]), ray_m)
         out[region.name] = {
             "chords_m": float(seg.min()), "path_m": float(path[k]),
-            "ray_m": ray_m, "min_m": worst, "exact": bool(exact),
+            "ray_m": ray_m, "ray_method": ray_method, "min_m": worst, "exact": bool(exact),
             "where": "terminal ray" if ray_m < path[k] else
             f"interval {k}, t = {where_t - t[0]:.2f} s",
             "passed": bool(worst >= margin_m - tol_m)}
     achieved = min((v["min_m"] for v in out.values()), default=float("inf"))
     return {"margin_m": margin_m, "tolerance_m": tol_m, "achieved_m": achieved, "pvs": out,
             "passed": all(v["passed"] for v in out.values())}
+
+
+def _ray_closed_form(region: rg.Region, p: np.ndarray, v: np.ndarray, t0_s: float,
+                     margin_m: float) -> tuple[float, bool]:
+    """Least distance (m) of the terminal ray ``p + tau v`` from the region, closed form.
+
+    For a region whose conic program fails: :mod:`avoidopt.verify.clearance` along the
+    ray's pieces (a lower bound to 6e-7 of a piece; exact for a closed form; the reach when
+    nothing is nearer), and whether it is a closed form.
+    """
+    c = Clearance([region])
+    reach = margin_m + EXACT_WITHIN_M
+    near = c.nearest(c.ray_segments(p, v, t0_s, reach), reach)
+    d = float(near.distance_m.min())
+    return (d if np.isfinite(d) else reach), bool(c.kind[0] != "bound")
 
 
 def steady(record: dict[str, Any], aircraft: dict[str, Any]) -> dict[str, Any]:

@@ -174,3 +174,34 @@ def test_a_pv_far_from_the_ray_gets_a_sound_bound_and_one_on_it_the_search(solve
     assert ray["on"]["exact"] is True and not ray["on"]["passed"]
     assert not cert["passed"]
     assert ray["dome"]["passed"]  # behind the ray: bounded too
+
+
+def test_a_failed_conic_ray_program_is_no_verdict_the_closed_form_runs(solved, monkeypatch):
+    """The terminal ray of hemisphere-cylinder passes the mast (the paper's Fig. 8). When
+    the half-line's conic program fails, the ray is measured in closed form instead of
+    falling back on the bounding ball (a bound is no verdict): the same distance to 3 mm,
+    the record says which method was used, and the honest plan still passes."""
+    import avoidopt.verify.certificate as certificate
+    from avoidopt.verify import certify
+    from avoidopt.verify.distance import Distances
+
+    _, _, rec = solved("hemisphere-cylinder")
+    record = copy.deepcopy({k: v for k, v in rec.items() if k != "certificate"})
+    conic = certify(record)["clearance"]["pvs"]
+    real = certificate.distances
+
+    def failing(region, a, e, half_line=False):
+        if half_line:
+            return Distances(np.full(len(np.atleast_2d(a)), np.nan), np.zeros(1), False)
+        return real(region, a, e, half_line)
+
+    monkeypatch.setattr(certificate, "distances", failing)
+    cert = certify(record)
+    pvs = cert["clearance"]["pvs"]
+    measured = [n for n, v in pvs.items() if conic[n]["ray_method"] == "conic"]
+    assert measured, "the ray comes near some PV"
+    for name in measured:
+        assert pvs[name]["ray_method"] == "closed form" and pvs[name]["exact"]
+        assert pvs[name]["ray_m"] <= conic[name]["ray_m"] + 1e-4  # a lower bound ...
+        assert pvs[name]["ray_m"] == pytest.approx(conic[name]["ray_m"], abs=3e-3)  # ... tight
+    assert cert["clearance"]["passed"] and cert["passed"]
