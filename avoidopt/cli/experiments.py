@@ -20,6 +20,15 @@ from avoidopt.errors import InputError
 from avoidopt.errors import Problem as InputProblem
 
 
+def _rows_out(key: str, rows: list[dict], as_json: bool, title: str) -> int:
+    """Print a report's rows as JSON (under ``key``) or as one wide table."""
+    if as_json:
+        print(json.dumps({key: rows}, indent=1))
+    else:
+        render.print_wide(out, render.rows_table(title, rows))
+    return EXIT_OK
+
+
 @app.command()
 def bench(
     scenarios: Annotated[list[str] | None,
@@ -63,25 +72,15 @@ def bench(
         if pyomo:
             from avoidopt.experiments.pyomo_bench import pyomo_report
 
-            rows = pyomo_report(repeat=repeat)
-            if as_json:
-                print(json.dumps({"pyomo": rows}, indent=1))
-            else:
-                render.print_wide(out, render.rows_table(
-                    f"SolverFactory('avoidopt'): compile, solve, re-solve (median of {repeat}; "
-                    "baseline: Pyomo's NL writer)", rows))
-            return EXIT_OK
+            return _rows_out("pyomo", pyomo_report(repeat=repeat), as_json,
+                             f"SolverFactory('avoidopt'): compile, solve, re-solve (median of "
+                             f"{repeat}; baseline: Pyomo's NL writer)")
         if backstop:
             from avoidopt.experiments.backstop_bench import backstop_report
 
-            rows = backstop_report(repeat)
-            if as_json:
-                print(json.dumps({"backstop": rows}, indent=1))
-            else:
-                render.print_wide(out, render.rows_table(
-                    f"backstop: wall time per cycle, the library from two states ({repeat} "
-                    "passes along the reference)", rows))
-            return EXIT_OK
+            return _rows_out("backstop", backstop_report(repeat), as_json,
+                             f"backstop: wall time per cycle, the library from two states "
+                             f"({repeat} passes along the reference)")
         if scaling:
             tables = scaling_report(repeat)
             if as_json:

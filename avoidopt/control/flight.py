@@ -8,25 +8,8 @@ from avoidopt.aircraft.simulate import flight_path, fly
 from avoidopt.control.plan import EPS_S, Flown, Plan, samples
 from avoidopt.control.tracking import FeedbackTracker
 from avoidopt.ocp import OCPData
-from avoidopt.ocp.culling import balls
 from avoidopt.scenario.simulation import Simulation
-from avoidopt.shapes import CanonicalPV
 from avoidopt.verify.clearance import Clearance, Segments
-
-
-def _sampled_near(pvs: tuple[CanonicalPV, ...], p: np.ndarray, t_s: np.ndarray
-                  ) -> list[CanonicalPV]:
-    """The PVs (at scene time 0) whose bounding ball holds a sample ``p[k]`` at ``t_s[k]``.
-
-    Only those can have a sample inside them; all PVs at once, in blocks of samples.
-    """
-    b = balls(pvs)
-    near = np.zeros(len(pvs), bool)
-    for lo in range(0, len(p), 32):
-        c = b.centers[None] + t_s[lo:lo + 32, None, None] * b.velocities[None]
-        d = np.linalg.norm(p[lo:lo + 32, None, :] - c, axis=2)
-        near |= (d <= b.radii[None]).any(axis=0)
-    return [pvs[k] for k in np.flatnonzero(near | ~np.isfinite(b.radii)).tolist()]
 
 
 class Flight:
@@ -35,10 +18,12 @@ class Flight:
     Args:
         data: The scene's resolved numbers (aircraft, PVs, bounds, rate limits).
         settings: Episode settings (sampling, cycle, tracking).
+        clearance: The scene's regions, indexed, for the threat test.
     """
 
-    def __init__(self, data: OCPData, settings: Simulation):
+    def __init__(self, data: OCPData, settings: Simulation, clearance: Clearance):
         self.data = data
+        self.clearance = clearance
         self.settings = settings
         self.ac = data.aircraft
         self.tf_s = data.N * data.dt_s
@@ -46,8 +31,6 @@ class Flight:
         self.tracker = (FeedbackTracker(self.track, data)
                         if self.track.mode == "feedback" else None)
         self.flown = Flown()
-        self.clearance: Clearance | None = None
-        """The scene's regions for the threat test (the loop sets them)."""
 
     def time_to_entry(self, x: np.ndarray, u: np.ndarray,
                       t0_s: float) -> tuple[float, str] | None:
@@ -56,30 +39,11 @@ class Flight:
         The reference flies from ``x`` with the input ``u`` held. It is sampled every
         ``min(sample_s, 0.1)`` s and judged on its chords (:mod:`avoidopt.verify.clearance`),
         not its samples: a wall thinner than a sample's travel is seen. None when it
-        keeps the clearance for one horizon. Without a :attr:`clearance` (a Flight
-        made on its own), by the samples' gauges.
+        keeps the clearance for one horizon.
         """
         t_rel = samples(0.0, self.tf_s, min(self.settings.sample_s, 0.1))
         _, path = fly(self.ac, x, u, self.tf_s, t_rel)
-        if self.clearance is not None:
-            return self._first_within(path[:, :3], t0_s + t_rel, t0_s)
-        first = None
-        scene = self.data.pvs
-        for pv in _sampled_near(scene, path[:, :3], t0_s + t_rel):
-            pv = pv.at(t0_s)
-            g = pv.gauge(path[:, :3], t_rel)
-            inside = np.nonzero(g < 1.0)[0]
-            if inside.size == 0:
-                continue
-            k = int(inside[0])
-            if k == 0:
-                t_in = 0.0
-            else:  # linear in the gauge between the samples either side of the entry
-                a = (g[k - 1] - 1.0) / (g[k - 1] - g[k])
-                t_in = float(t_rel[k - 1] + a * (t_rel[k] - t_rel[k - 1]))
-            if first is None or t_in < first[0]:
-                first = (t_in, pv.name)
-        return first
+        return self._first_within(path[:, :3], t0_s + t_rel, t0_s)
 
     def _first_within(self, p: np.ndarray, t: np.ndarray, t0_s: float
                       ) -> tuple[float, str] | None:

@@ -113,9 +113,8 @@ class Simulator(CycleSolver):
         self.data = problem.scene
         self.ac = self.data.aircraft
         self.pilot = make_pilot(self.settings.pilot, self.data, self.data.pvs)
-        self.flight = Flight(self.data, self.settings)
         self.clearance = scene_clearance(problem)
-        self.flight.clearance = self.clearance
+        self.flight = Flight(self.data, self.settings, self.clearance)
         self.backstop = (Backstop(self.data, self.clearance)
                          if self.settings.backstop else None)
         # compiled now, not inside the first deadlines
