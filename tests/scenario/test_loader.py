@@ -31,7 +31,7 @@ def test_every_shipped_scenario_loads_and_its_reference_penetrates(path):
     sc = load_scenario(path)
     data = resolve(sc)
     x_ref, _ = data.reference()
-    gauges = [min(pv.gauge(x_ref[i, :3], t) for i, t in enumerate(data.t_s)) for pv in sc.pvs]
+    gauges = [float(pv.gauge(x_ref[:, :3], data.t_s).min()) for pv in sc.pvs]
     if sc.simulation.pilot.kind == "pursuit":  # the threat comes later, once the pilot turns
         assert min(gauges) > 1.0
         return
