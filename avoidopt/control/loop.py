@@ -198,8 +198,9 @@ class Simulator(CycleSolver):
         cyc = Cycle(t, s, "pilot", sol.status, sol.iterations, sol.timings["solve_s"],
                     sol.init, tte, None if threat is None else threat[1],
                     wall_s=budget.spent_s, cpu_s=budget.spent_cpu_s, late=late)
-        fire = tte is not None and self._fires(cyc, tte, sol, late, budget, x_s, u, s)  # probe
-        escapes = self._escapes(cyc, x_s, u, s)  # the backstop, from s and one cycle on
+        x_p = fly(self.ac, x_s, u, st.cycle_s)[1][-1]  # the state one cycle on
+        fire = tte is not None and self._fires(cyc, tte, sol, late, budget, x_p, u, s)  # probe
+        escapes = self._escapes(cyc, x_s, x_p, u, s)  # the backstop, from s and one cycle on
         # the backstop's last chance: no escape clears one cycle on, and no NLP plan is
         # known to be ready then (the probe's)
         if (tte is not None and escapes is not None and not escapes[1].any_clears
@@ -220,13 +221,12 @@ class Simulator(CycleSolver):
             self.t = t1
         self.u_prev = u
 
-    def _escapes(self, cyc: Cycle, x_s: np.ndarray, u: np.ndarray,
+    def _escapes(self, cyc: Cycle, x_s: np.ndarray, x_p: np.ndarray, u: np.ndarray,
                  s: float) -> tuple[Library, Library] | None:
-        """The backstop's library from the plan's start ``s`` and from one cycle on."""
+        """The backstop's library from the plan's start ``x_s`` (at ``s``) and from ``x_p``."""
         if self.backstop is None:
             return None
         st = self.settings
-        x_p = fly(self.ac, x_s, u, st.cycle_s)[1][-1]
         now, nxt = self.backstop.assess([(x_s, u, s), (x_p, u, s + st.cycle_s)])
         best = now.best
         cyc.backstop = {"best": best.escape.name, "clearance_m": best.clearance_m,
@@ -252,12 +252,12 @@ class Simulator(CycleSolver):
         return d >= self.data.margin_m - NLP_TOL_M
 
     def _fires(self, cyc: Cycle, tte: float, sol: Solution, late: bool, budget: Budget,
-               x_s: np.ndarray, u: np.ndarray, s: float) -> bool:
+               x_p: np.ndarray, u: np.ndarray, s: float) -> bool:
         """Whether the trigger fires at ``s`` under a threat ``tte`` (s) away; probes if asked.
 
-        ``last_chance`` probes the state one cycle on, unless this cycle's own solve said a
-        converged "no" or left no time; a probe that finds a plan in time is kept ready
-        for the next cycle.
+        ``last_chance`` probes the state one cycle on (``x_p``), unless this cycle's own
+        solve said a converged "no" or left no time; a probe that finds a plan in time is
+        kept ready for the next cycle.
         """
         st = self.settings
         if st.trigger.mode == "time_to_entry":
@@ -269,7 +269,6 @@ class Simulator(CycleSolver):
         if budget.exhausted:  # no time to confirm a plan one cycle on
             cyc.probe = {"t0_s": s + st.cycle_s, "status": "not run", "late": True}
             return True
-        x_p = fly(self.ac, x_s, u, st.cycle_s)[1][-1]
         spent, cpu = budget.spent_s, budget.spent_cpu_s
         probe = self.probe(x_p, u, s + st.cycle_s, budget)
         cyc.probe = {"t0_s": s + st.cycle_s, "kind": st.trigger.probe,
