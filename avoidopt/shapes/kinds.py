@@ -218,12 +218,44 @@ class Polytope:
 
     @classmethod
     def extruded(cls, footprint_xy_m, base_z_m: float, height_m: float) -> Polytope:
-        """Prism of a convex footprint (n x 2, m) between ``base_z_m`` and base + ``height_m``."""
+        """Prism of a convex footprint (n x 2, m) between ``base_z_m`` and base + ``height_m``.
+
+        Built in the plane: the footprint's edges are the side faces, the base and roof the
+        other two. Its centre is the vertices' mean (as :meth:`from_vertices` takes it); the
+        sliver test reads the depth of that centre (a lower bound of the inradius) and solves
+        the Chebyshev program only when the bound is short.
+        """
+        from scipy.spatial import ConvexHull, QhullError
+
         F = np.asarray(footprint_xy_m, dtype=float)
         h = float(_positive("height_m", np.array([height_m]))[0])
-        V = np.vstack([np.column_stack([F, np.full(len(F), base_z_m)]),
-                       np.column_stack([F, np.full(len(F), base_z_m + h)])])
-        return cls.from_vertices(V, kind="prism")
+        if F.ndim != 2 or F.shape[1] != 2 or F.shape[0] < 3:
+            raise ShapeError(f"footprint must be (n >= 3) x 2, got shape {F.shape}")
+        if not (np.all(np.isfinite(F)) and np.isfinite(base_z_m)):
+            raise ShapeError("footprint and base must be finite")
+        try:
+            hull = ConvexHull(F)
+        except QhullError as exc:
+            raise ShapeError("footprint is degenerate (collinear): no 2-D hull") from exc
+        inner = sorted(set(range(len(F))) - set(hull.vertices.tolist()))
+        if inner:
+            raise ShapeError(f"vertex set is not convex: vertices {inner} lie inside the hull")
+        side = hull.equations  # unit outward normals n with n.p + e <= 0 inside
+        A = np.zeros((len(side) + 2, 3))
+        A[:-2, :2] = side[:, :2]
+        A[-2, 2], A[-1, 2] = 1.0, -1.0
+        b = np.concatenate([-side[:, 2], [base_z_m + h, -base_z_m]])
+        center = np.append(F[hull.vertices].mean(axis=0), base_z_m + h / 2.0)
+        corners = F[hull.vertices] - center[:2]
+        radius = float(np.hypot(np.linalg.norm(corners, axis=1).max(), h / 2.0))
+        depth = float(np.min(b - A @ center))  # the ball about the centre this deep is inside
+        floor = max(MIN_INRADIUS_M, 1e-6 * radius)
+        if depth < floor:
+            _, inradius = chebyshev_center(A, b)
+            if inradius < floor:  # a sliver: gauges lose precision
+                raise ShapeError(f"vertices are nearly coplanar: the largest ball inside the "
+                                 f"hull has radius {inradius:.3g} m")
+        return cls(A, b, center, "prism", radius, base_z_m + h)
 
     def canonical(self, name: str) -> CanonicalPV:
         """Lower to one halfspace block ``H (p - c) <= 1``."""

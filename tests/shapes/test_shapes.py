@@ -130,3 +130,57 @@ def test_rotation_is_yaw_after_pitch_after_roll(yaw, pitch, roll):
     R = rotation(yaw, pitch, roll)
     assert np.allclose(R, expected, atol=1e-14)
     assert np.allclose(R @ R.T, np.eye(3), atol=1e-14)
+
+
+@st.composite
+def footprints(draw):
+    """A convex footprint (its hull's vertices), at any aspect ratio, with a base and height."""
+    from scipy.spatial import ConvexHull
+
+    n = draw(st.integers(3, 12))
+    scale = np.array(draw(st.tuples(st.floats(0.5, 300.0), st.floats(0.5, 300.0))))
+    pts = np.array(draw(st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1)),
+                                 min_size=n, max_size=n))) * scale
+    try:
+        hull = ConvexHull(pts)
+    except Exception:  # collinear draws
+        pts = np.array([[0.0, 0.0], [scale[0], 0.0], [0.0, scale[1]]])
+        hull = ConvexHull(pts)
+    return pts[hull.vertices], draw(st.floats(-10.0, 80.0)), draw(st.floats(1.0, 400.0))
+
+
+@given(footprints())
+def test_prism_built_in_the_plane_is_the_hull_of_its_corners(fp):
+    # Polytope.extruded builds its faces from the 2-D hull; the 3-D hull of the prism's
+    # corners (what it was built from before) must give the same faces, centre and radius
+    F, base, h = fp
+    V = np.vstack([np.column_stack([F, np.full(len(F), base)]),
+                   np.column_stack([F, np.full(len(F), base + h)])])
+    try:
+        hull3 = Polytope.from_vertices(V, kind="prism")
+    except ShapeError:  # a sliver: the plane construction must refuse it too
+        with pytest.raises(ShapeError):
+            Polytope.extruded(F, base, h)
+        return
+    prism = Polytope.extruded(F, base, h)
+
+    def planes(p):
+        return sorted(map(tuple, np.round(np.hstack([p.A, p.b[:, None]]), 6)))
+
+    assert planes(prism) == planes(hull3)
+    assert np.allclose(prism.center_m, hull3.center_m)
+    assert prism.radius_m == pytest.approx(hull3.radius_m, rel=1e-12)
+    assert prism.top_m == pytest.approx(base + h)
+    pts = np.random.default_rng(0).uniform(V.min(0) - 5, V.max(0) + 5, (100, 3))
+    assert np.array_equal(prism.canonical("a").contains(pts), hull3.canonical("b").contains(pts))
+
+
+def test_thin_prism_is_refused_and_a_collinear_footprint_too():
+    sliver = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 1e-4], [0.0, 1e-4]])
+    with pytest.raises(ShapeError, match="coplanar"):
+        Polytope.extruded(sliver, 0.0, 50.0)
+    with pytest.raises(ShapeError, match="degenerate"):
+        Polytope.extruded(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]), 0.0, 10.0)
+    # a long thin (1 m x 400 m) but honest footprint is kept: its centre is 0.5 m deep
+    long = np.array([[0.0, 0.0], [400.0, 0.0], [400.0, 1.0], [0.0, 1.0]])
+    assert Polytope.extruded(long, 0.0, 30.0).radius_m > 200.0
