@@ -75,6 +75,7 @@ class CompiledProblem:
         self.changes = {"rebuilds": 0, "placements": 0}
         """How often the model was built anew, and how often a new set of PVs only took
         slots (:mod:`avoidopt.ocp.slots`)."""
+        self._backstop: tuple | None = None  # (scene PVs, Backstop) for the escape guess
         self.last_path: np.ndarray | None = None
         """Node states (N + 1, 6), SI, of the last plan found, for the active set's
         corridor (:mod:`avoidopt.ocp.active`)."""
@@ -157,6 +158,46 @@ class CompiledProblem:
                                                  self.scenario.solver.codegen)
         self.watch = ModelWatch(self.model)  # the user's changes to it from now on
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
+
+    def best_escape(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+        """The backstop's best escape from x(t0), u(t0): nodes, inputs, terminal input, name.
+
+        Flown and checked by :class:`~avoidopt.control.backstop.Backstop` (the scene's
+        regions indexed once, again after the scene changes).
+        """
+        from avoidopt.control.backstop import Backstop, EscapeSolution, scene_clearance
+
+        if self._backstop is None or self._backstop[0] is not self.scene.pvs:
+            self._backstop = (self.scene.pvs, Backstop(self.scene, scene_clearance(self)))
+        best = self._backstop[1].assess([(self.x0, self.u0, self.t0_s)])[0].best
+        d = self.scene
+        u_f = EscapeSolution(best, self.t0_s, d.dt_s, d.aircraft, np.asarray(d.u_rate)).u_f
+        return best.nodes, best.inputs, u_f, best.escape.name
+
+    def _apply_escape(self) -> str:
+        """Start the model at the best escape with separating duals; the guess's label."""
+        from avoidopt.ocp.initial import apply_separating_duals
+
+        x, u, u_f, name = self.best_escape()
+        ocp.apply_trajectory(self.model, x, u, u_f)
+        apply_separating_duals(self.model, self.model_data)
+        return f"escape:{name}"
+
+    def _cover(self, path: np.ndarray, rounds: tuple) -> tuple:
+        """Hold the active set's PVs near ``path`` (node states) too; returns the rounds.
+
+        The PVs that join (if any) are one more round of the culling's ``rounds``.
+        """
+        if self.culling.corridor_m is None:
+            return rounds
+        before = self.model_pv_names
+        culling = self._cull(before, (path,))
+        joined = tuple(pv.name for pv in culling.kept if pv.name not in before)
+        if joined:
+            rounds = (*rounds, joined)
+            self.culling = replace(culling, added=self.culling.added, rounds=rounds)
+            self._place(self.culling.kept, "the escape guess passing near culled PVs")
+        return rounds
 
     @property
     def model_data(self) -> ocp.OCPData:

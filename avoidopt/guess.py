@@ -4,6 +4,8 @@
 * :class:`Separating`: the reference with the duals that separate its nodes best;
 * :class:`Zero`: every variable at zero;
 * :class:`Turn`: the reference with the bank rolled to one side at the rate limit;
+* :class:`Escape`: the backstop's best escape manoeuvre, flown from x(t0), with the duals
+  that separate its nodes (a first guess that already goes round what is ahead);
 * :class:`FromRecord`: the trajectory of a ``result.json`` record;
 * :class:`Warm`: a previous :class:`~avoidopt.solution.Solution` of the same NLP, with its
   multipliers (a primal-dual warm start);
@@ -64,6 +66,19 @@ class Turn:
 
 
 @dataclass(frozen=True)
+class Escape:
+    """The backstop's best escape from x(t0) (:mod:`avoidopt.control.backstop`), separating duals.
+
+    Every escape of the library is flown from the state with the aircraft's own equations
+    and checked against every PV of the scene; the one that clears by the most (with none
+    clearing, the one of least penetration) is the guess, its duals the polar points that
+    separate its nodes and chords. A solve's ``init`` names the escape: ``escape:slow-right``.
+    """
+
+    label = "escape"
+
+
+@dataclass(frozen=True)
 class FromRecord:
     """A trajectory read from a result record (:func:`avoidopt.records.read_guess`).
 
@@ -120,5 +135,5 @@ class Shift:
         return "shift-duals" if self.duals else "shift"
 
 
-Guess = Reference | Separating | Zero | Turn | FromRecord | Warm | Shift
+Guess = Reference | Separating | Zero | Turn | Escape | FromRecord | Warm | Shift
 """Any initial guess."""

@@ -23,7 +23,7 @@ from avoidopt import ocp
 from avoidopt.compiled import CompiledProblem
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
-from avoidopt.guess import FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
+from avoidopt.guess import Escape, FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
 from avoidopt.nlp import IpoptResult, solve_nlp
 from avoidopt.ocp import readout
 from avoidopt.ocp.culling import Culling, near_misses
@@ -103,6 +103,8 @@ class AvoidanceProblem(CompiledProblem):
                 ocp.apply_zero(m)
             case Turn():
                 ocp.apply_trajectory(m, *turn_trajectory(d, self.x0, self.u0, guess.side))
+            case Escape():
+                return self._apply_escape()
             case FromRecord():
                 if guess.x.shape != (d.N + 1, 6):
                     raise ScenarioError([InputProblem(
@@ -144,7 +146,6 @@ class AvoidanceProblem(CompiledProblem):
         if soft_fallback and not sol.is_feasible and sol.termination != "time_limit":
             return self._solve_soft(options, f"hard solve ended {sol.status}", inside, sol)
         return sol
-
 
     @property
     def soft_twin(self) -> AvoidanceProblem:
@@ -200,6 +201,8 @@ class AvoidanceProblem(CompiledProblem):
         opts = self._options(options)
         added: list[str] = list(self.culling.added)
         rounds = self.culling.rounds
+        if isinstance(guess, Escape):  # the active set about the escape too: it starts there
+            rounds = self._cover(self.best_escape()[0], rounds)
         while True:  # ends: every round moves at least one culled PV into the model
             label = self.initialise(guess)
             applied = label != Reference.label  # else it fell back to the reference
@@ -265,7 +268,6 @@ class AvoidanceProblem(CompiledProblem):
         sol.culling = self._culling_now()
         sol.inside = self._inside()
         return sol
-
 
     def _culling_now(self) -> Culling:
         """The culling, with the model's slots: how many, and how many no PV held."""

@@ -32,7 +32,7 @@ def solve(
                                                 help="Folder for result.json (default "
                                                      "results/<scenario>).")] = None,
     init: Annotated[str | None,
-                    typer.Option(help="reference, separating, zero, turn:1, turn:-1, or a "
+                    typer.Option(help="reference, separating, zero, turn:1, turn:-1, escape, or a "
                                       "result.json path.")] = None,
     as_json: AsJson = False,
     debug: Debug = False,

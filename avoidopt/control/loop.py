@@ -117,6 +117,8 @@ class Simulator(CycleSolver):
         self.flight = Flight(self.data, self.settings, self.clearance)
         self.backstop = (Backstop(self.data, self.clearance)
                          if self.settings.backstop else None)
+        if self.backstop is not None:  # the escape guess flies the same library
+            problem._backstop = (problem.scene.pvs, self.backstop)
         # compiled now, not inside the first deadlines
         problem.wait_for_library()
         st = self.settings

@@ -10,11 +10,22 @@ import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.errors import Problem, ScenarioError
-from avoidopt.guess import FromRecord, Guess, Reference, Separating, Shift, Turn, Warm, Zero
+from avoidopt.guess import (
+    Escape,
+    FromRecord,
+    Guess,
+    Reference,
+    Separating,
+    Shift,
+    Turn,
+    Warm,
+    Zero,
+)
 from avoidopt.solution import Solution
 
 NAMED: dict[str, Guess] = {"reference": Reference(), "separating": Separating(),
-                           "zero": Zero(), "turn:1": Turn(1), "turn:-1": Turn(-1)}
+                           "zero": Zero(), "turn:1": Turn(1), "turn:-1": Turn(-1),
+                           "escape": Escape()}
 """The guesses a scenario's ``init`` names by a word (the schema's ``INIT_NAMES``)."""
 
 
@@ -47,10 +58,10 @@ def as_guess(init: Any, source: str | Path | None = None) -> Guess:
     """The guess ``init`` names.
 
     That is a guess, a :class:`~avoidopt.solution.Solution` (a warm start),
-    ``reference``, ``separating``, ``zero``, ``turn:1``, ``turn:-1``, a result record
+    ``reference``, ``separating``, ``zero``, ``turn:1``, ``turn:-1``, ``escape``, a result record
     (dict) or the path of one (relative to the folder of ``source``, the scenario file).
     """
-    if isinstance(init, Reference | Separating | Zero | Turn | FromRecord | Warm | Shift):
+    if isinstance(init, Reference | Separating | Zero | Turn | Escape | FromRecord | Warm | Shift):
         return init
     if isinstance(init, Solution):
         return Warm(init)
