@@ -278,6 +278,9 @@ def _radius(parts: tuple[Part, ...]) -> float:
     ``||M^-1||_2`` times the Euclidean size of the unit q-ball (1 for q <= 2, sqrt 3 above).
     """
     best = float("inf")
+    norms = [(a, b) for kind, a, b in parts if kind == "norm"]
+    if len(norms) > 1:  # rank-deficient atoms whose rows together have full rank
+        best = _stacked_radius(norms)
     for kind, a, b in parts:
         if kind == "half":
             try:
@@ -290,6 +293,21 @@ def _radius(parts: tuple[Part, ...]) -> float:
             size = 1.0 if float(a) <= 2 else np.sqrt(3.0)
             best = min(best, float(np.linalg.norm(np.linalg.inv(b), 2)) * size)
     return best
+
+
+def _stacked_radius(norms: list[tuple[float, np.ndarray]]) -> float:
+    """Radius (m) from norm atoms together: ``|d| <= sqrt(sum_k c_k^2) / sigma_min(M)``.
+
+    ``M`` stacks the atoms' rows; in the set ``||H_k d||_q <= 1``, so ``||H_k d||_2 <= c_k``
+    with ``c_k = 1`` for q <= 2 and ``sqrt(rows_k)`` above (a finite cylinder: a disc and a
+    slab, neither bounded alone). Inf when the stacked rows leave a direction free.
+    """
+    M = np.vstack([H for _, H in norms])
+    sigma = np.linalg.svd(M, compute_uv=False)
+    if len(sigma) < 3 or sigma[-1] <= 1e-12 * sigma[0]:
+        return float("inf")
+    c2 = sum(1.0 if float(q) <= 2 else float(H.shape[0]) for q, H in norms)
+    return float(np.sqrt(c2) / sigma[-1])
 
 
 def from_scenario(path: str) -> tuple[list[Region], Any]:
