@@ -29,6 +29,7 @@ from avoidopt.nlp.ipopt import IpoptResult, load_into_model
 from avoidopt.ocp.active import carried, corridor
 from avoidopt.ocp.culling import Culling, cull, reach_radius_m
 from avoidopt.ocp.envelope import envelope
+from avoidopt.ocp.reach import first_rows, reach_holds
 from avoidopt.ocp.slots import GROWTH, Slots, slot_type
 from avoidopt.ocp.tightening import Tightening, tightening
 from avoidopt.scenario import Scenario, scenario_hash
@@ -76,6 +77,7 @@ class CompiledProblem:
         """How often the model was built anew, and how often a new set of PVs only took
         slots (:mod:`avoidopt.ocp.slots`)."""
         self._backstop: tuple | None = None  # (scene PVs, Backstop) for the escape guess
+        self._rows_by_reach = True  # until a plan leaves the reach (_reach_held)
         self.last_path: np.ndarray | None = None
         """Node states (N + 1, 6), SI, of the last plan found, for the active set's
         corridor (:mod:`avoidopt.ocp.active`)."""
@@ -145,7 +147,8 @@ class CompiledProblem:
         self.data: ocp.OCPData = replace(self.scene, pvs=tuple(pvs), soft_penalty=penalty)
         self.slots = None
         if self.culling.corridor_m is not None:
-            self.slots = Slots.layout(self.data.pvs, self._types_of(pvs), self.x0[:3], growth)
+            self.slots = Slots.layout(self.data.pvs, self._types_of(pvs), self.x0[:3], growth,
+                                      self._need(pvs))
             self._slot_pvs = self.slots.model_pvs(pvs)
         built = self.model_data
         self.changes["rebuilds"] += 1
@@ -159,50 +162,44 @@ class CompiledProblem:
         self.watch = ModelWatch(self.model)  # the user's changes to it from now on
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
 
-    def best_escape(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-        """The backstop's best escape from x(t0), u(t0): nodes, inputs, terminal input, name.
-
-        Flown and checked by :class:`~avoidopt.control.backstop.Backstop` (the scene's
-        regions indexed once, again after the scene changes).
-        """
-        from avoidopt.control.backstop import Backstop, EscapeSolution, scene_clearance
-
-        if self._backstop is None or self._backstop[0] is not self.scene.pvs:
-            self._backstop = (self.scene.pvs, Backstop(self.scene, scene_clearance(self)))
-        best = self._backstop[1].assess([(self.x0, self.u0, self.t0_s)])[0].best
-        d = self.scene
-        u_f = EscapeSolution(best, self.t0_s, d.dt_s, d.aircraft, np.asarray(d.u_rate)).u_f
-        return best.nodes, best.inputs, u_f, best.escape.name
-
-    def _apply_escape(self) -> str:
-        """Start the model at the best escape with separating duals; the guess's label."""
-        from avoidopt.ocp.initial import apply_separating_duals
-
-        x, u, u_f, name = self.best_escape()
-        ocp.apply_trajectory(self.model, x, u, u_f)
-        apply_separating_duals(self.model, self.model_data)
-        return f"escape:{name}"
-
-    def _cover(self, path: np.ndarray, rounds: tuple) -> tuple:
-        """Hold the active set's PVs near ``path`` (node states) too; returns the rounds.
-
-        The PVs that join (if any) are one more round of the culling's ``rounds``.
-        """
-        if self.culling.corridor_m is None:
-            return rounds
-        before = self.model_pv_names
-        culling = self._cull(before, (path,))
-        joined = tuple(pv.name for pv in culling.kept if pv.name not in before)
-        if joined:
-            rounds = (*rounds, joined)
-            self.culling = replace(culling, added=self.culling.added, rounds=rounds)
-            self._place(self.culling.kept, "the escape guess passing near culled PVs")
-        return rounds
+    def _culling_now(self) -> Culling:
+        """The culling, with the model's slots: how many, and how many no PV held."""
+        if self.slots is None:
+            return self.culling
+        return replace(self.culling, slots=len(self.slots.held), parked=self.slots.parked)
 
     @property
     def model_data(self) -> ocp.OCPData:
-        """What the model holds: :attr:`data`, with slots their PVs (``slot<k>``, parked too)."""
-        return self.data if self.slots is None else replace(self.data, pvs=self._slot_pvs)
+        """What the model holds: :attr:`data`; with slots, their PVs and first rows."""
+        if self.slots is None:
+            return self.data
+        return replace(self.data, pvs=self._slot_pvs, rows_from=self.slots.firsts)
+
+    def _need(self, pvs: tuple) -> dict[str, int] | None:
+        """Each PV's first row from x(t0) (:mod:`avoidopt.ocp.reach`); None: every row.
+
+        With the active set in force and ``culling.rows_by_reach``, until a plan left the
+        reach (:meth:`_reach_held`).
+        """
+        if not (self.scenario.culling.rows_by_reach and self._rows_by_reach):
+            return None
+        d = self.scene
+        return first_rows(tuple(pvs), self.x0[:3], self.envelope.speed_max_mps, d.dt_s, d.N,
+                          self.tightening.clearance_m)
+
+    def _reach_held(self, x: np.ndarray) -> bool:
+        """Whether a plan (node states) kept within the reach the rows were left out by.
+
+        If not, the rows are no longer left out: the model is built again with every row
+        and False returned (solve again).
+        """
+        if self.slots is None or not self.slots.firsts or not any(self.slots.firsts):
+            return True
+        if reach_holds(x, self.x0[:3], self.envelope.speed_max_mps, self.scene.dt_s):
+            return True
+        self._rows_by_reach = False
+        self._build(self.data.pvs, "a plan beyond the reach its rows were left out by")
+        return False
 
     def _types_of(self, pvs: tuple) -> dict[str, str]:
         """The slot type of every PV placed so far, ``pvs`` among them, by name."""
@@ -214,7 +211,7 @@ class CompiledProblem:
     def _place(self, pvs: tuple, reason: str) -> None:
         """Put ``pvs`` in the model: into its slots if they fit, else a rebuild with room."""
         if self.slots is not None and self.culling.corridor_m is not None:
-            placed = self.slots.place(pvs, self._types_of(pvs))
+            placed = self.slots.place(pvs, self._types_of(pvs), self._need(pvs))
             if placed is not None:
                 self._occupy(placed, tuple(pvs))
                 return
@@ -252,8 +249,10 @@ class CompiledProblem:
             return False
         pvs = tuple(by_name[n] for n in names)
         types = self._types_of(pvs)
-        if any(n is not None and types[n] != t
-               for n, t in zip(held, self.slots.types, strict=True)):
+        need = self._need(pvs)
+        if any(n is not None and (types[n] != t or (need is not None
+                                                    and self.slots.first(k) > need[n]))
+               for k, (n, t) in enumerate(zip(held, self.slots.types, strict=True))):
             return False
         before = self.data.pvs
         self._occupy(replace(self.slots, held=tuple(held)), pvs)
@@ -353,9 +352,12 @@ class CompiledProblem:
         """The culling at the new state, and the PVs in the model after it."""
         if self.slots is not None:  # the active set carries over while in reach
             culling = self._cull(frozenset(), carry=self.model_pv_names)
-            if {pv.name for pv in culling.kept} != self.model_pv_names:
+            need = self._need(self.data.pvs)
+            closer = need is not None and not self.slots.fit(need)
+            if {pv.name for pv in culling.kept} != self.model_pv_names or closer:
                 self.culling = culling
-                self._place(culling.kept, "a PV joining the active set")
+                self._place(culling.kept, "a PV closer than its slot's first row"
+                            if closer else "a PV joining the active set")
             else:
                 self.culling = replace(culling, kept=self.data.pvs)
             return

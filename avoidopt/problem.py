@@ -26,7 +26,7 @@ from avoidopt.errors import ScenarioError
 from avoidopt.guess import Escape, FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
 from avoidopt.nlp import IpoptResult, solve_nlp
 from avoidopt.ocp import readout
-from avoidopt.ocp.culling import Culling, near_misses
+from avoidopt.ocp.culling import near_misses
 from avoidopt.ocp.initial import apply_separating_duals, turn_trajectory
 from avoidopt.records.guess import as_guess
 from avoidopt.scenario import Scenario, load_scenario
@@ -104,7 +104,8 @@ class AvoidanceProblem(CompiledProblem):
             case Turn():
                 ocp.apply_trajectory(m, *turn_trajectory(d, self.x0, self.u0, guess.side))
             case Escape():
-                return self._apply_escape()
+                from avoidopt.control.backstop import apply_escape
+                return apply_escape(self)
             case FromRecord():
                 if guess.x.shape != (d.N + 1, 6):
                     raise ScenarioError([InputProblem(
@@ -202,7 +203,8 @@ class AvoidanceProblem(CompiledProblem):
         added: list[str] = list(self.culling.added)
         rounds = self.culling.rounds
         if isinstance(guess, Escape):  # the active set about the escape too: it starts there
-            rounds = self._cover(self.best_escape()[0], rounds)
+            from avoidopt.control.backstop import cover_escape
+            rounds = cover_escape(self, rounds)
         while True:  # ends: every round moves at least one culled PV into the model
             label = self.initialise(guess)
             applied = label != Reference.label  # else it fell back to the reference
@@ -227,6 +229,8 @@ class AvoidanceProblem(CompiledProblem):
                                 frontend=self.frontend, stop=self.stop)
             self._load(res)
             sol = self._solution(res, label)
+            if not self._reach_held(sol.x):
+                continue  # built again with every row: solve again
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,
                                self.tightening.clearance_m)
             if sol.is_feasible and not hits:
@@ -263,17 +267,12 @@ class AvoidanceProblem(CompiledProblem):
             return None
         self._load(res)
         sol = self._solution(res, label)
-        if near_misses(self.culling.dropped, sol.x, sol.t_s, self.tightening.clearance_m):
+        if (not self._reach_held(sol.x)
+                or near_misses(self.culling.dropped, sol.x, sol.t_s, self.tightening.clearance_m)):
             return None
         sol.culling = self._culling_now()
         sol.inside = self._inside()
         return sol
-
-    def _culling_now(self) -> Culling:
-        """The culling, with the model's slots: how many, and how many no PV held."""
-        if self.slots is None:
-            return self.culling
-        return replace(self.culling, slots=len(self.slots.held), parked=self.slots.parked)
 
     def _solution(self, res: IpoptResult, label: str) -> Solution:
         m, d, nlp = self.model, self.data, self.nlp

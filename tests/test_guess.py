@@ -49,8 +49,10 @@ def test_the_schema_accepts_exactly_the_named_guesses():
 def test_escape_guess_starts_at_the_escape_flown_and_outside_every_pv():
     import numpy as np
 
+    from avoidopt.control.backstop import best_escape
+
     problem = avoidopt.compile("four-cylinders-trap")
-    x, u, u_f, name = problem.best_escape()
+    x, u, u_f, name = best_escape(problem)
     label = problem.initialise("escape")
     assert label == f"escape:{name}"
     m = problem.model

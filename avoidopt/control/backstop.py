@@ -25,7 +25,7 @@ its bounds and its rate limit. The nodes are integrated with RK4 at
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -435,3 +435,47 @@ def plan_clearance(clearance: Clearance, x: np.ndarray, t_s: np.ndarray,
         return limit, None, float(t_s[0])
     return (float(near.distance_m[j]), clearance.names[int(near.region[j])],
             float(seg.t_a[j]))
+
+
+def best_escape(problem: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """A problem's best escape from its x(t0), u(t0): nodes, inputs, terminal input, name.
+
+    Flown and checked by a :class:`Backstop` of the problem's scene (its regions indexed
+    once, again after the scene changes; the loop's own when it has one).
+    """
+    held = problem._backstop
+    if held is None or held[0] is not problem.scene.pvs:
+        held = problem._backstop = (problem.scene.pvs,
+                                    Backstop(problem.scene, scene_clearance(problem)))
+    best = held[1].assess([(problem.x0, problem.u0, problem.t0_s)])[0].best
+    d = problem.scene
+    u_f = EscapeSolution(best, problem.t0_s, d.dt_s, d.aircraft, np.asarray(d.u_rate)).u_f
+    return best.nodes, best.inputs, u_f, best.escape.name
+
+
+def apply_escape(problem: Any) -> str:
+    """Start a problem's model at its best escape, with separating duals; the guess's label."""
+    from avoidopt.ocp import apply_trajectory
+    from avoidopt.ocp.initial import apply_separating_duals
+
+    x, u, u_f, name = best_escape(problem)
+    apply_trajectory(problem.model, x, u, u_f)
+    apply_separating_duals(problem.model, problem.model_data)
+    return f"escape:{name}"
+
+
+def cover_escape(problem: Any, rounds: tuple) -> tuple:
+    """Widen a problem's active set about its best escape too; returns the culling's rounds.
+
+    The PVs that join (if any) are one more round of ``rounds``.
+    """
+    if problem.culling.corridor_m is None:
+        return rounds
+    before = problem.model_pv_names
+    culling = problem._cull(before, (best_escape(problem)[0],))
+    joined = tuple(pv.name for pv in culling.kept if pv.name not in before)
+    if joined:
+        rounds = (*rounds, joined)
+        problem.culling = replace(culling, added=problem.culling.added, rounds=rounds)
+        problem._place(problem.culling.kept, "the escape guess passing near culled PVs")
+    return rounds

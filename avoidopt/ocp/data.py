@@ -69,6 +69,14 @@ class OCPData:
     between_nodes: bool = False
     soft_penalty: float | None = None
     """Exclusions with slack and this L1 penalty (the soft problem); None: hard."""
+    rows_from: tuple[int, ...] = ()
+    """Per PV (in the order of ``pvs``), the first node with node and chord rows (and
+    duals): the nodes before it cannot come near that PV (:func:`~avoidopt.ocp.reach.rows_from`).
+    Empty: every node has rows for every PV."""
+
+    def first_row(self, k: int) -> int:
+        """The first node with rows for the ``k``-th PV (0 without :attr:`rows_from`)."""
+        return int(self.rows_from[k]) if self.rows_from else 0
 
     VALUE_FIELDS: ClassVar[frozenset[str]] = frozenset(
         {"x0", "u0", "x_lb", "x_ub", "u_lb", "u_ub", "xN_lb", "xN_ub", "margin_m"})

@@ -104,7 +104,7 @@ def slack(m: pyo.ConcreteModel, var, *idx):
 def add_exclusions(m: pyo.ConcreteModel, data: OCPData) -> None:
     """Slack variables (soft problem), ``node_exclusion`` and ``segment_exclusion``."""
     m.is_soft = data.soft_penalty is not None
-    m.s_node = pyo.Var(m.I if m.is_soft else [], m.J, bounds=(0.0, None), initialize=0.0)
+    m.s_node = pyo.Var(m.IJ if m.is_soft else [], bounds=(0.0, None), initialize=0.0)
     m.s_ray = pyo.Var(m.J if m.is_soft else [], bounds=(0.0, None), initialize=0.0)
     rows = {pv.name: pv.atoms[0].rows for pv in data.pvs}
 
@@ -117,7 +117,7 @@ def add_exclusions(m: pyo.ConcreteModel, data: OCPData) -> None:
         y = node_dual(m, i, j)
         return keeps_clearance(m, j, separation(m, data, i, j, y), y, slack(m, m.s_node, i, j))
 
-    m.node_exclusion = pyo.Constraint(m.I, m.J, rule=node_exclusion)
+    m.node_exclusion = pyo.Constraint(m.IJ, rule=node_exclusion)
 
     # between nodes: y_k also separates node k + 1, so the chord of interval k is outside;
     # the path strays from its chord by at most the sagitta and defect bounds, which the
@@ -127,5 +127,5 @@ def add_exclusions(m: pyo.ConcreteModel, data: OCPData) -> None:
         return keeps_clearance(m, j, separation(m, data, k + 1, j, y), y,
                                slack(m, m.s_node, k, j))
 
-    m.segment_exclusion = pyo.Constraint(
-        m.K if data.between_nodes else [], m.J_dual, rule=segment_exclusion)
+    m.segment_exclusion = pyo.Constraint(m.KJ if data.between_nodes else [],
+                                         rule=segment_exclusion)

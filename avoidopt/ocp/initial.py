@@ -145,10 +145,17 @@ def turn_trajectory(data: OCPData, x0: np.ndarray, u0: np.ndarray,
     return simulate_held(data.aircraft, x0, u, data.dt_s, data.integrator), u
 
 
+BY_NODE = frozenset({"y_w", "y_t", "y", "node_exclusion", "segment_exclusion", "node_polar",
+                     "node_polar_box", "node_polar_total", "s_node"})
+"""Components indexed by the sparse (node, PV, ...) pairs (:func:`avoidopt.ocp.polar.by_node`)."""
+
+
 def _node_indexed(m: pyo.ConcreteModel, comp: Any) -> bool:
     """Whether the first index of a component is a node or an interval (it moves with a shift)."""
     if not comp.is_indexed():
         return False
+    if comp.local_name in BY_NODE:  # sparse (node, PV) pairs: the node first
+        return True
     first = next(iter(comp.index_set().subsets()))
     return any(first is s for s in (m.I, m.K, m.I_u))
 
@@ -206,9 +213,8 @@ def apply_separating_duals(m: pyo.ConcreteModel, data: OCPData) -> None:
             d = np.vstack([0.5 * (d[:-1] + d[1:]), d[-1:]])
         blocks, _ = polar_blocks(pv)
         for i in m.I:
-            w, t = _separating(pv, blocks, d[i])
-            if j in m.J_dual:
-                _set_polar(m.y_w, m.y_t, (i, j), w, t)
+            if j in m.J_dual and i >= m.first_row[j]:
+                _set_polar(m.y_w, m.y_t, (i, j), *_separating(pv, blocks, d[i]))
         _set_polar(m.eta_w, m.eta_t, (j,), *_separating(pv, blocks, node_d[N]))
 
 

@@ -118,6 +118,12 @@ def add_sets(m: pyo.ConcreteModel, data: OCPData, lay: dict[str, PolarLayout]) -
     m.GW = pyo.Set(dimen=3, ordered=True, initialize=[
         (j, a, d) for j in m.J for n, d in enumerate(AXES)
         for a in np.flatnonzero(m.polar_pattern[j][n]).tolist()])
+    # the (node, PV) pairs with rows: from each PV's first node on (ocp.reach), node-major
+    m.first_row = {pv.name: data.first_row(k) for k, pv in enumerate(data.pvs)}
+    m.IJ = pyo.Set(dimen=2, ordered=True, initialize=[
+        (i, j) for i in range(data.N + 1) for j in m.J if i >= m.first_row[j]])
+    m.KJ = pyo.Set(dimen=2, ordered=True, initialize=[
+        (k, j) for k in range(data.N) for j in m.J_dual if k >= m.first_row[j]])
 
 
 def add_parameters(m: pyo.ConcreteModel, data: OCPData) -> None:

@@ -98,6 +98,16 @@ def layout(pv: CanonicalPV) -> PolarLayout:
     return PolarLayout(tuple(blocks), G)
 
 
+def by_node(m: pyo.ConcreteModel, entries: list[tuple]) -> list[tuple]:
+    """``(i, *entry)`` for every node ``i`` and entry (a PV first), from the PV's first row on.
+
+    Node-major, as the product ``m.I x entries`` was: with every first row at 0, the same
+    indices in the same order.
+    """
+    first = m.first_row
+    return [(i, *e) for i in m.I for e in entries if i >= first[e[0]]]
+
+
 def add_polar_variables(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> None:
     """``y_w``, ``eta_w``, atom scales ``y_t``, ``eta_t`` and the expressions ``y``, ``eta``.
 
@@ -111,14 +121,15 @@ def add_polar_variables(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> No
     def w_bounds(_, *idx):
         return lay[idx[-2]].bounds(idx[-1])
 
-    m.y_w = pyo.Var(m.I, [(j, a) for (j, a) in m.W if j in m.J_dual], bounds=w_bounds,
-                    initialize=0.0)
+    m.y_w = pyo.Var(by_node(m, [(j, a) for (j, a) in m.W if j in m.J_dual]),
+                    bounds=w_bounds, initialize=0.0)
     m.eta_w = pyo.Var(m.W, bounds=w_bounds, initialize=0.0)
-    m.y_t = pyo.Var(m.I, [(j, k) for (j, k) in m.T if j in m.J_dual], bounds=(0.0, 1.0),
-                    initialize=0.0)
+    m.y_t = pyo.Var(by_node(m, [(j, k) for (j, k) in m.T if j in m.J_dual]),
+                    bounds=(0.0, 1.0), initialize=0.0)
     m.eta_t = pyo.Var(m.T, bounds=(0.0, 1.0), initialize=0.0)
-    m.y = pyo.Expression(m.I, m.J_dual, m.D, rule=lambda _, i, j, d: sum(
-        m.pv_G[j, a, d] * m.y_w[i, j, a] for a in terms[j, d]))
+    m.y = pyo.Expression(by_node(m, [(j, d) for j in m.J_dual for d in m.D]),
+                         rule=lambda _, i, j, d: sum(
+                             m.pv_G[j, a, d] * m.y_w[i, j, a] for a in terms[j, d]))
     m.eta = pyo.Expression(m.J, m.D, rule=lambda _, j, d: sum(
         m.pv_G[j, a, d] * m.eta_w[j, a] for a in terms[j, d]))
 
@@ -137,14 +148,14 @@ def _rows(lay: dict[str, PolarLayout], js) -> tuple[list, list]:
 def add_node_polar(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> None:
     """Every node dual ``y_i`` in its PV's polar set: rows, boxes and the atom total."""
     atoms, boxed = _rows(lay, m.J_dual)
-    m.node_polar = pyo.Constraint(m.I, atoms, rule=lambda _, i, j, k: _polar_row(
+    m.node_polar = pyo.Constraint(by_node(m, atoms), rule=lambda _, i, j, k: _polar_row(
         lay[j], k, lambda a: m.y_w[i, j, a], lambda kk: m.y_t[i, j, kk]))
     m.SIGN = pyo.Set(initialize=(-1, 1))
     m.node_polar_box = pyo.Constraint(
-        m.I, boxed, m.SIGN,
+        by_node(m, [(j, a, s) for j, a in boxed for s in m.SIGN]),
         rule=lambda _, i, j, a, s: s * m.y_w[i, j, a] <= m.y_t[i, j, lay[j].block_of(a).atom])
     m.node_polar_total = pyo.Constraint(
-        m.I, [j for j in m.J_dual if not lay[j].single],
+        by_node(m, [(j,) for j in m.J_dual if not lay[j].single]),
         rule=lambda _, i, j: sum(m.y_t[i, j, k] for k in range(len(lay[j].blocks))) <= 1.0)
 
 

@@ -26,7 +26,9 @@ def duals(m: pyo.ConcreteModel) -> tuple[dict[str, np.ndarray], dict[str, np.nda
     axis = {d: n for n, d in enumerate(m.D)}
     for (j, a, d), g in m.pv_G.items():  # the nonzero entries; the rest are exact zeros
         G[j][a, axis[d]] = g.value
-    y = {j: np.array([[m.y_w[i, j, a].value for a in range(len(G[j]))] for i in m.I]) @ G[j]
+    first = getattr(m, "first_row", {})
+    y = {j: np.array([[m.y_w[i, j, a].value if i >= first.get(j, 0) else 0.0
+                       for a in range(len(G[j]))] for i in m.I]) @ G[j]
          for j in m.J_dual}
     eta = {j: np.array([m.eta_w[j, a].value for a in range(len(G[j]))]) @ G[j] for j in m.J}
     return y, eta
@@ -36,5 +38,7 @@ def slacks(m: pyo.ConcreteModel) -> dict[str, float] | None:
     """Largest exclusion slack per PV (gauge units) of the soft problem; None if hard."""
     if not m.is_soft:
         return None
-    return {j: max([pyo.value(m.s_node[i, j]) for i in m.I] + [pyo.value(m.s_ray[j])])
-            for j in m.J}
+    worst = {j: pyo.value(m.s_ray[j]) for j in m.J}
+    for (_, j), v in m.s_node.items():
+        worst[j] = max(worst[j], pyo.value(v))
+    return worst

@@ -20,6 +20,12 @@ PV of the scene is in a slot, or checked against the plan after the solve
 
 The slots grow, with a rebuild, only when a type runs out: to half again what it needs
 (:data:`GROWTH`), so that the next few PVs of that type fit.
+
+A slot has rows from its *first row* on (:mod:`avoidopt.ocp.reach`): a PV laid out in a
+slot gets :data:`~avoidopt.ocp.reach.LOOKAHEAD_NODES` before its own first row, rounded
+down to a multiple of :data:`~avoidopt.ocp.reach.TIER_NODES`. A PV fits a slot of its
+type whose first row is at or before its own; closing in, it moves to one that is earlier
+(the spares of a type sit one tier before its PVs').
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from avoidopt.ocp.data import pv_structure
+from avoidopt.ocp.reach import LOOKAHEAD_NODES, TIER_NODES, tier
 from avoidopt.shapes import CanonicalPV
 
 PARK_DEPTH_M = 50_000.0
@@ -45,6 +52,23 @@ GROWTH = 1.5
 def slot_type(pv: CanonicalPV) -> str:
     """The type of slot that can hold ``pv`` (its structure, as a canonical JSON string)."""
     return json.dumps(pv_structure(pv), sort_keys=True)
+
+
+def _firsts(types: list[str], held: list[str | None], need: dict[str, int]) -> tuple[int, ...]:
+    """First rows of laid-out slots: a PV's, less the lookahead, tiered; a spare's a tier less.
+
+    A PV's slot starts :data:`LOOKAHEAD_NODES` before its own first row. The spares of a
+    type go with its PVs in order of first row, earliest first: room for those PVs to move
+    to once they close in by a tier more.
+    """
+    out = [0 if n is None else tier(max(0, need[n] - LOOKAHEAD_NODES)) for n in held]
+    for t in dict.fromkeys(types):
+        ks = [k for k, tk in enumerate(types) if tk == t]
+        own = sorted(out[k] for k in ks if held[k] is not None)
+        spares = [k for k in ks if held[k] is None]
+        for k, f in zip(spares, own, strict=False):
+            out[k] = tier(max(0, f - TIER_NODES))
+    return tuple(out)
 
 
 def slot_name(k: int) -> str:
@@ -68,49 +92,68 @@ class Slots:
     held: tuple[str | None, ...]
     exemplars: dict[str, CanonicalPV]
     park_m: np.ndarray
+    firsts: tuple[int, ...] = ()
+    """The first node with rows of each slot (empty: node 0 for all)."""
+
+    def first(self, k: int) -> int:
+        """Slot ``k``'s first node with rows."""
+        return self.firsts[k] if self.firsts else 0
 
     @classmethod
     def layout(cls, pvs: tuple[CanonicalPV, ...], types: dict[str, str], p0: np.ndarray,
-               growth: float = 1.0) -> Slots:
+               growth: float = 1.0, need: dict[str, int] | None = None) -> Slots:
         """Slots for ``pvs`` (``types``: each PV's type by name), ``growth`` times as many.
 
         ``p0`` (3,), m: the aircraft's position, under which parked PVs are placed.
+        ``need``: each PV's first row (:func:`~avoidopt.ocp.reach.first_rows`); None:
+        every slot has every row.
 
         The slots of one type are together, types in order of first appearance, each
         type's PVs in their order: the same PVs give the same layout.
         """
-        need = Counter(types[pv.name] for pv in pvs)
         order = list(dict.fromkeys(types[pv.name] for pv in pvs))
+        count = Counter(types[pv.name] for pv in pvs)
         held: list[str | None] = []
         slot_types: list[str] = []
         for t in order:
             names = [pv.name for pv in pvs if types[pv.name] == t]
-            room = max(need[t], math.ceil(growth * need[t]))
+            room = max(count[t], math.ceil(growth * count[t]))
             held += names + [None] * (room - len(names))
             slot_types += [t] * room
         exemplars = {t: next(pv for pv in pvs if types[pv.name] == t) for t in order}
         park = np.array([float(p0[0]), float(p0[1]), -PARK_DEPTH_M])
-        return cls(tuple(slot_types), tuple(held), exemplars, park)
+        firsts = () if need is None else _firsts(slot_types, held, need)
+        return cls(tuple(slot_types), tuple(held), exemplars, park, firsts)
 
-    def place(self, pvs: tuple[CanonicalPV, ...], types: dict[str, str]) -> Slots | None:
+    def place(self, pvs: tuple[CanonicalPV, ...], types: dict[str, str],
+              need: dict[str, int] | None = None) -> Slots | None:
         """The slots holding exactly ``pvs``, with as few moves as can be; None if they do not fit.
 
-        A PV already in a slot stays there; the others take the first free slot of their
-        type; a slot whose PV is not among ``pvs`` is parked.
+        A PV already in a slot stays there while the slot's first row is at or before its
+        own (``need``; None: node 0); the others take the free slot of their type with the
+        latest first row that is; a slot whose PV is not among ``pvs`` is parked.
         """
+        def own(name: str) -> int:
+            return 0 if need is None else need[name]
+
         wanted = {pv.name for pv in pvs}
-        held: list[str | None] = [n if n in wanted else None for n in self.held]
+        held: list[str | None] = [n if n in wanted and self.first(k) <= own(n) else None
+                                  for k, n in enumerate(self.held)]
         there = {n for n in held if n is not None}
         for pv in pvs:
             if pv.name in there:
                 continue
             t = types[pv.name]
-            free = next((k for k, (tk, n) in enumerate(zip(self.types, held, strict=True))
-                         if tk == t and n is None), None)
-            if free is None:
+            fits = [k for k, (tk, n) in enumerate(zip(self.types, held, strict=True))
+                    if tk == t and n is None and self.first(k) <= own(pv.name)]
+            if not fits:
                 return None
-            held[free] = pv.name
+            held[max(fits, key=self.first)] = pv.name  # the latest first row: fewest rows
         return replace(self, held=tuple(held))
+
+    def fit(self, need: dict[str, int]) -> bool:
+        """Whether every PV held is in a slot whose first row is at or before its own."""
+        return all(n is None or self.first(k) <= need[n] for k, n in enumerate(self.held))
 
     def model_pvs(self, pvs: tuple[CanonicalPV, ...]) -> tuple[CanonicalPV, ...]:
         """The PVs the model's slots hold, named ``slot<k>``: ``pvs`` and the parked ones."""

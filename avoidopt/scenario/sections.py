@@ -202,6 +202,10 @@ class CullingOptions(Frozen):
     in a district flown over, none (measured on the Buea campus at 60 m over 15 m roofs:
     0 PVs and 8 iterations against 147 PVs and 28 iterations at 50 m, 790 and 36 at
     300 m)."""
+    rows_by_reach: bool = True
+    """With the active set in force, give a PV node and chord rows only from the first
+    node that can come near it within the clearance (:mod:`avoidopt.ocp.reach`; the
+    terminal ray's always). ``false``: every node has rows for every PV in the model."""
 
 
 class Safety(Frozen):
