@@ -34,6 +34,7 @@ from avoidopt.ocp.slots import GROWTH, Slots, slot_type
 from avoidopt.ocp.tightening import Tightening, tightening
 from avoidopt.scenario import Scenario, scenario_hash
 from avoidopt.shapes import CanonicalPV
+from avoidopt.warmstart import same_nlp
 
 LIBRARY_WAIT_S = 300.0
 """Longest wait (s) for a background build of the C library
@@ -161,6 +162,24 @@ class CompiledProblem:
                                                  self.scenario.solver.codegen)
         self.watch = ModelWatch(self.model)  # the user's changes to it from now on
         self.timings = {"build_s": build_s, "compile_s": self.nlp.compile_s}
+
+    def _values_by_name(self, sol) -> dict[str, float] | None:
+        """The point of ``sol`` by variable name, if it solved a problem of this family.
+
+        The family is this problem, its soft twin and (for a twin) its hard problem. Their
+        variables are named alike; the twin adds the slacks. With slots, also a solution of
+        this scenario before a rebuild, by the names it kept (``initialise`` restarts the
+        duals of slots that hold another PV now).
+        """
+        for p in (self, self._soft, self._hard):
+            if p is not None and same_nlp(p.nlp, sol):
+                return dict(zip((v.name for v in p.nlp.variables), sol.ipopt.x.tolist(),
+                                strict=True))
+        names = getattr(sol, "var_names", None)
+        if (names is not None and len(names) == len(sol.ipopt.x)
+                and sol.context.scenario_hash == self.scenario_hash):
+            return dict(zip(names, sol.ipopt.x.tolist(), strict=True))
+        return None
 
     def _culling_now(self) -> Culling:
         """The culling, with the model's slots: how many, and how many no PV held."""

@@ -170,18 +170,6 @@ class AvoidanceProblem(CompiledProblem):
         twin.set_state(x0, u0, t0_s)
         return twin.solve(init=init, options=options, soft_fallback=False)
 
-    def _values_by_name(self, sol: Solution) -> dict[str, float] | None:
-        """The point of ``sol`` by variable name, if it solved a problem of this family.
-
-        The family is this problem, its soft twin and (for a twin) its hard problem. Their
-        variables are named alike; the twin adds the slacks.
-        """
-        for p in (self, self._soft, self._hard):
-            if p is not None and same_nlp(p.nlp, sol):
-                return dict(zip((v.name for v in p.nlp.variables), sol.ipopt.x.tolist(),
-                                strict=True))
-        return None
-
     def _solve_soft(self, options: dict[str, Any] | None, why: str, inside: tuple[str, ...],
                     hard: Solution | None = None) -> Solution:
         self.soft_twin.set_state(self.x0, self.u0, self.t0_s)
@@ -289,6 +277,7 @@ class AvoidanceProblem(CompiledProblem):
                         {**self.timings, "solve_s": res.solve_s, "callback_s": res.callback_s},
                         res, ctx, self.tightening, nlp_key=nlp.key,
                         slots=None if self.slots is None else self.slots.held, t0_s=self.t0_s,
+                        var_names=None if self.slots is None else nlp.variable_names(),
                         x0=self.x0.copy(), u0=self.u0.copy(), backend=nlp.backend)
 
 

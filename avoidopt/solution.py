@@ -197,6 +197,9 @@ class Solution:
     backend: str = "sx"
     """How the NLP's functions were evaluated: ``sx`` (CasADi's virtual machine) or ``c``
     (the generated library); the iterates are the same either way."""
+    var_names: tuple[str, ...] | None = field(default=None, repr=False)
+    """With slots, the names of the NLP's variables in order: a shift from this solution
+    after the model was rebuilt reads its point by name."""
 
     @property
     def frontend(self) -> str:

@@ -278,6 +278,12 @@ class CompiledNLP:
     library: str = ""
     """Path of the generated C library the functions come from (backend ``c``)."""
 
+    def variable_names(self) -> tuple[str, ...]:
+        """The variables' Pyomo names, in NLP order (computed once)."""
+        if getattr(self, "_names", None) is None:
+            self._names = tuple(v.name for v in self.variables)
+        return self._names
+
     def read_scaling(self, model: pyo.ConcreteModel) -> None:
         """Take user scaling from the model's ``scaling_factor`` suffix, if it has one."""
         suffix = getattr(model, "scaling_factor", None)

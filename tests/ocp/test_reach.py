@@ -94,3 +94,18 @@ def test_closing_in_moves_a_pv_to_earlier_rows_and_every_plan_is_certified():
         assert sol.status == "optimal"
         assert problem.slots.fit(problem._need(problem.data.pvs))
         assert certify(build_record(sol))["passed"]
+
+
+def test_a_shift_survives_the_rebuild_of_a_pv_closing_in():
+    """A tower closing in past its slot's first row rebuilds the model; the plan in hand,
+    shifted, still starts the next solve (by variable name), not the reference."""
+    from avoidopt.guess import Shift
+
+    problem = _district_problem()
+    first = problem.solve()
+    k = 10
+    shifted = problem.solve(x0=first.x[k], u0=first.u[k], t0_s=float(first.t_s[k]),
+                            init=Shift(first, float(first.t_s[k])))
+    assert shifted.nlp_key != first.nlp_key  # rebuilt: other first rows
+    assert shifted.init == f"shift:{k}" and shifted.status == "optimal"
+    assert certify(build_record(shifted))["passed"]
