@@ -20,6 +20,10 @@ bounds:
   z_min_m: 60.0
   z_max_m: 130.0
   terminal_z_min_m: 60.0
+culling:
+  # rows only where they can bind (avoidopt/ocp/reach.py), measured here 2026-12-24:
+  # first solve 22.4 -> 16.2 s; the low-pass episode 25 -> 18 of 25 cycles late
+  rows_by_reach: true
 solver:
   # a model of this district's C library built for 20-40 min at up to 7 GB of gcc each
   # (measured 2026-12-24: six at once held 21 GB of this machine's 24, beyond the commands

@@ -202,10 +202,12 @@ class CullingOptions(Frozen):
     in a district flown over, none (measured on the Buea campus at 60 m over 15 m roofs:
     0 PVs and 8 iterations against 147 PVs and 28 iterations at 50 m, 790 and 36 at
     300 m)."""
-    rows_by_reach: bool = True
+    rows_by_reach: bool = False
     """With the active set in force, give a PV node and chord rows only from the first
     node that can come near it within the clearance (:mod:`avoidopt.ocp.reach`; the
-    terminal ray's always). ``false``: every node has rows for every PV in the model."""
+    terminal ray's always). Smaller models, but in an episode a PV closing in past its
+    slot's rows rebuilds the model when no slot with earlier rows is free (a 1,000-building
+    city at 100 m: 3 rebuilds in 7 cycles, against none): off unless a scenario asks."""
 
 
 class Safety(Frozen):

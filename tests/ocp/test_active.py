@@ -23,8 +23,8 @@ def test_a_district_flown_over_stays_out_of_the_model_and_is_certified():
     # 100 buildings of 40-80 m under the path at 150 m, short of the dome
     district = city_grid(10, 10, spacing_m=130.0, origin_m=(0.0, -700.0),
                          height_m=(40.0, 80.0))
-    # every row for the dome's slot: the model is then the hemisphere's own
-    problem = avoidopt.compile(_scene(district, culling={"rows_by_reach": False}))
+    # every row for the dome's slot (the default): the model is then the hemisphere's own
+    problem = avoidopt.compile(_scene(district))
     assert problem.model_pv_names == {"dome"}
     alone = avoidopt.compile("hemisphere").solve()
     sol = problem.solve()
@@ -32,7 +32,7 @@ def test_a_district_flown_over_stays_out_of_the_model_and_is_certified():
     assert sol.iterations == alone.iterations
     assert abs(sol.objective - alone.objective) <= 1e-9 * abs(alone.objective)
     # rows by reach leave out the dome's first nodes, which cannot bind: the same optimum
-    pruned = avoidopt.compile(_scene(district)).solve()
+    pruned = avoidopt.compile(_scene(district, culling={"rows_by_reach": True})).solve()
     assert pruned.status == "optimal" and pruned.nlp_key != sol.nlp_key
     assert abs(pruned.objective - alone.objective) <= 1e-6 * abs(alone.objective)
     assert np.max(np.abs(pruned.x[:, :3] - alone.x[:, :3])) < 0.05

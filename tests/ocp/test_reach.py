@@ -51,7 +51,7 @@ def test_a_district_plan_with_rows_by_reach_keeps_the_clearance_at_every_node_le
     """The district of the slot tests: its model leaves each tower's early nodes out; the
     plan keeps the clearance there anyway (measured, not assumed), stays within the reach,
     and the certificate passes on every PV."""
-    problem = _district_problem()
+    problem = _district_problem(rows_by_reach=True)
     sol = problem.solve()
     assert sol.status == "optimal"
     firsts = dict(zip((pv.name for pv in problem.model_data.pvs), problem.slots.firsts,
@@ -73,7 +73,7 @@ def test_a_district_plan_with_rows_by_reach_keeps_the_clearance_at_every_node_le
 
 
 def test_a_plan_beyond_the_reach_rebuilds_the_model_with_every_row():
-    problem = _district_problem()
+    problem = _district_problem(rows_by_reach=True)
     sol = problem.solve()
     assert any(problem.slots.firsts)
     wild = sol.x.copy()
@@ -87,7 +87,7 @@ def test_closing_in_moves_a_pv_to_earlier_rows_and_every_plan_is_certified():
     """Along the plan the towers ahead come closer: each PV the model holds is always in a
     slot whose rows start at or before its own first row (moved, or the model rebuilt),
     and every plan is certified against every PV of the scene."""
-    problem = _district_problem()
+    problem = _district_problem(rows_by_reach=True)
     first = problem.solve()
     for k in (5, 10, 25):
         sol = problem.solve(x0=first.x[k], u0=first.u[k], t0_s=float(first.t_s[k]))
@@ -101,7 +101,7 @@ def test_a_shift_survives_the_rebuild_of_a_pv_closing_in():
     shifted, still starts the next solve (by variable name), not the reference."""
     from avoidopt.guess import Shift
 
-    problem = _district_problem()
+    problem = _district_problem(rows_by_reach=True)
     first = problem.solve()
     k = 10
     shifted = problem.solve(x0=first.x[k], u0=first.u[k], t0_s=float(first.t_s[k]),

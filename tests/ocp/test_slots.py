@@ -45,7 +45,7 @@ def test_place_keeps_slots_fills_free_ones_of_the_type_and_parks_the_rest():
         "c": 1, "b": 2, "d": 3}
 
 
-def _district_problem(rows_by_reach: bool = True):
+def _district_problem(rows_by_reach: bool = False):
     # 100 low buildings about the start (so the active set is in force) and six 90 m
     # towers under the track: at 110 m each is within the clearance (25 m) of the
     # reference while the aircraft is short of it, and leaves the set once it is behind
@@ -62,9 +62,7 @@ def _district_problem(rows_by_reach: bool = True):
 
 
 def test_a_changing_active_set_is_placed_without_a_rebuild_and_answers_the_same():
-    # every row for every slot: with rows by reach, a tower closing in 10 s along needs a
-    # slot with earlier rows, and a layout without spares rebuilds (tests/ocp/test_reach.py)
-    problem = _district_problem(rows_by_reach=False)
+    problem = _district_problem()
     assert problem.slots is not None and len(problem.slots.held) == 7
     first = problem.solve(init="reference")
     assert first.status == "optimal"
@@ -97,11 +95,11 @@ def test_a_changing_active_set_is_placed_without_a_rebuild_and_answers_the_same(
 
 
 def test_a_point_for_other_pvs_in_the_same_slots_is_not_adopted():
-    problem = _district_problem(rows_by_reach=False)  # the same slots along the plan
+    problem = _district_problem()
     sol = problem.solve()
     key = problem.solve_key
     assert key.startswith(problem.nlp.key + "/")
-    other = _district_problem(rows_by_reach=False)
+    other = _district_problem()
     assert other.adopt(sol.ipopt, sol.init, key, sol.x0, sol.u0, 0.0) is not None
     # the same slots holding other PVs: a point for those is not this problem's
     for k in (5, 10):
@@ -117,16 +115,15 @@ def test_a_point_for_other_pvs_is_adopted_once_the_slots_hold_them_as_there():
     (``held``), this problem holds its own PVs of those names the same way first, and the
     point is then this model's: the same plan, checked against the PVs it left out, and
     certified. A ``held`` naming no PV of the scene, a PV of another slot type, or one PV
-    twice is refused, and so is the point. (Every row in both: with rows by reach, the
-    first rows of two processes' slots agree only where their rebuilds did.)"""
-    problem = _district_problem(rows_by_reach=False)
+    twice is refused, and so is the point."""
+    problem = _district_problem()
     sol = problem.solve()
     for k in (5, 10):
         far = problem.solve(x0=sol.x[k], u0=sol.u[k], t0_s=float(sol.t_s[k]),
                             init="reference")
     held, key = problem.slots.held, problem.solve_key
     x0, u0, t0 = sol.x[10], sol.u[10], float(sol.t_s[10])
-    other = _district_problem(rows_by_reach=False)
+    other = _district_problem()
     other.solve()
     assert other.slots.held != held
     for forged in (tuple("nosuch" if n is not None and n.startswith("tower") else n
@@ -151,7 +148,7 @@ def test_a_slot_holding_another_pv_starts_from_no_multipliers():
     other PV's); every other multiplier is the shifted one."""
     from avoidopt.warmstart import shifted_multipliers, without_slots
 
-    problem = _district_problem(rows_by_reach=False)  # the same slots along the plan
+    problem = _district_problem()
     sol = problem.solve()
     for k in (5, 10):
         far = problem.solve(x0=sol.x[k], u0=sol.u[k], t0_s=float(sol.t_s[k]),
