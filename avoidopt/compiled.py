@@ -217,7 +217,11 @@ class CompiledProblem:
         if reach_holds(x, self.x0[:3], self.envelope.speed_max_mps, self.scene.dt_s):
             return True
         self._rows_by_reach = False
-        self._build(self.data.pvs, "a plan beyond the reach its rows were left out by")
+        try:
+            self._build(self.data.pvs, "a plan beyond the reach its rows were left out by")
+        except BaseException:  # not rebuilt (a model the user extended): rows still left out
+            self._rows_by_reach = True
+            raise
         return False
 
     def _types_of(self, pvs: tuple) -> dict[str, str]:
@@ -268,9 +272,8 @@ class CompiledProblem:
             return False
         pvs = tuple(by_name[n] for n in names)
         types = self._types_of(pvs)
-        need = self._need(pvs)
-        if any(n is not None and (types[n] != t or (need is not None
-                                                    and self.slots.first(k) > need[n]))
+        need = self._need(pvs) or {}
+        if any(n is not None and (types[n] != t or self.slots.first(k) > need.get(n, 0))
                for k, (n, t) in enumerate(zip(held, self.slots.types, strict=True))):
             return False
         before = self.data.pvs
@@ -371,8 +374,7 @@ class CompiledProblem:
         """The culling at the new state, and the PVs in the model after it."""
         if self.slots is not None:  # the active set carries over while in reach
             culling = self._cull(frozenset(), carry=self.model_pv_names)
-            need = self._need(self.data.pvs)
-            closer = need is not None and not self.slots.fit(need)
+            closer = not self.slots.fit(self._need(self.data.pvs))
             if {pv.name for pv in culling.kept} != self.model_pv_names or closer:
                 self.culling = culling
                 self._place(culling.kept, "a PV closer than its slot's first row"

@@ -71,7 +71,7 @@ class OCPData:
     """Exclusions with slack and this L1 penalty (the soft problem); None: hard."""
     rows_from: tuple[int, ...] = ()
     """Per PV (in the order of ``pvs``), the first node with node and chord rows (and
-    duals): the nodes before it cannot come near that PV (:func:`~avoidopt.ocp.reach.rows_from`).
+    duals): the nodes before it cannot come near that PV (:func:`~avoidopt.ocp.reach.first_rows`).
     Empty: every node has rows for every PV."""
 
     def first_row(self, k: int) -> int:

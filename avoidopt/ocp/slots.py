@@ -151,9 +151,13 @@ class Slots:
             held[max(fits, key=self.first)] = pv.name  # the latest first row: fewest rows
         return replace(self, held=tuple(held))
 
-    def fit(self, need: dict[str, int]) -> bool:
-        """Whether every PV held is in a slot whose first row is at or before its own."""
-        return all(n is None or self.first(k) <= need[n] for k, n in enumerate(self.held))
+    def fit(self, need: dict[str, int] | None) -> bool:
+        """Whether every PV held is in a slot whose first row is at or before its own.
+
+        ``need`` None: every PV needs every row (a slot with later rows does not fit).
+        """
+        return all(n is None or self.first(k) <= (0 if need is None else need[n])
+                   for k, n in enumerate(self.held))
 
     def model_pvs(self, pvs: tuple[CanonicalPV, ...]) -> tuple[CanonicalPV, ...]:
         """The PVs the model's slots hold, named ``slot<k>``: ``pvs`` and the parked ones."""

@@ -109,3 +109,35 @@ def test_a_shift_survives_the_rebuild_of_a_pv_closing_in():
     assert shifted.nlp_key != first.nlp_key  # rebuilt: other first rows
     assert shifted.init == f"shift:{k}" and shifted.status == "optimal"
     assert certify(build_record(shifted))["passed"]
+
+
+def test_a_model_the_user_extended_never_solves_with_rows_a_pv_closing_in_needs():
+    """Found by a review: a rebuild the user's extension refuses must not leave the rows
+    out for good. A plan beyond the reach raises, and so does a solve from closer in (its
+    tower needs rows the model lacks); neither is an unsafe plan called optimal."""
+    import pyomo.environ as pyo
+    import pytest
+
+    from avoidopt.errors import ModelChangedError
+    from avoidopt.scenario import validate_scenario
+    from tests.ocp.test_slots import BASE
+
+    tower = {"name": "tower", "kind": "box", "center_m": [1500.0, 0.0, 200.0],
+             "size_m": [40.0, 40.0, 400.0]}
+    data = {**BASE, "initial_input": {"mu_deg": 0.0}, "prohibited_volumes": [tower],
+            "culling": {"rows_by_reach": True, "active_above": 0}}
+    import avoidopt
+
+    problem = avoidopt.compile(validate_scenario(data, "tower.yaml"))
+    assert problem.slots.firsts[0] > 0
+    problem.model.extra = pyo.Constraint(expr=problem.model.x[50, "zc"] >= -1e5)
+    problem.sync()
+    wild = problem.x_ref.copy()
+    wild[1, 0] += 5000.0
+    with pytest.raises(ModelChangedError):
+        problem._reach_held(wild)
+    assert problem._rows_by_reach and problem.slots.firsts[0] > 0
+    closer = problem.x0.copy()
+    closer[0] = 900.0
+    with pytest.raises(ModelChangedError, match="closer than its slot's first row"):
+        problem.solve(x0=closer, u0=problem.u0, t0_s=900.0 / 130.0)
