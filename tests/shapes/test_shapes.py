@@ -12,6 +12,7 @@ from avoidopt.shapes import (
     rotation,
     support,
 )
+from avoidopt.shapes.kinds import MIN_INRADIUS_M, chebyshev_center
 
 angles = st.floats(-np.pi, np.pi)
 sizes = st.floats(20.0, 400.0)
@@ -158,9 +159,16 @@ def test_prism_built_in_the_plane_is_the_hull_of_its_corners(fp):
                    np.column_stack([F, np.full(len(F), base + h)])])
     try:
         hull3 = Polytope.from_vertices(V, kind="prism")
-    except ShapeError:  # a sliver: the plane construction must refuse it too
-        with pytest.raises(ShapeError):
-            Polytope.extruded(F, base, h)
+    except ShapeError:
+        try:
+            prism = Polytope.extruded(F, base, h)
+        except ShapeError:
+            return  # both refuse
+        # the 3-D hull refused what the plane construction keeps (Qhull's precision on a
+        # thin or nearly collinear corner set): it must be a real prism, not a sliver
+        _, inradius = chebyshev_center(prism.A, prism.b)
+        assert inradius >= max(MIN_INRADIUS_M, 1e-6 * prism.radius_m)
+        assert np.all(prism.b[:, None] + 1e-9 * (1.0 + np.abs(V).max()) >= prism.A @ V.T)
         return
     prism = Polytope.extruded(F, base, h)
 
