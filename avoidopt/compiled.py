@@ -78,6 +78,7 @@ class CompiledProblem:
         """How often the model was built anew, and how often a new set of PVs only took
         slots (:mod:`avoidopt.ocp.slots`)."""
         self._backstop: tuple | None = None  # (scene PVs, Backstop) for the escape guess
+        self.edited: dict[str, CanonicalPV] = {}  # PVs set or moved from Python, by name
         self._rows_by_reach = True  # until a plan leaves the reach (_reach_held)
         self.last_path: np.ndarray | None = None
         """Node states (N + 1, 6), SI, of the last plan found, for the active set's
@@ -166,10 +167,8 @@ class CompiledProblem:
     def _values_by_name(self, sol) -> dict[str, float] | None:
         """The point of ``sol`` by variable name, if it solved a problem of this family.
 
-        The family is this problem, its soft twin and (for a twin) its hard problem. Their
-        variables are named alike; the twin adds the slacks. With slots, also a solution of
-        this scenario before a rebuild, by the names it kept (``initialise`` restarts the
-        duals of slots that hold another PV now).
+        The family: this problem, its soft twin (with slacks) and a twin's hard problem;
+        with slots, also this scenario's solutions before a rebuild, by the names they kept.
         """
         for p in (self, self._soft, self._hard):
             if p is not None and same_nlp(p.nlp, sol):
@@ -408,6 +407,7 @@ class CompiledProblem:
                                                    for p in self.scene.pvs))
         self._moving = any(p.is_moving for p in self.scene.pvs)
         self._types.pop(pv.name, None)  # its shape, and so its slot type, may be another
+        self.edited[pv.name] = pv
         self._culled_at = None  # another scene: cull again
         if pv.name in self.model_pv_names:
             placed = pv.at(self.t0_s)

@@ -150,10 +150,12 @@ class AvoidanceProblem(CompiledProblem):
 
     @property
     def soft_twin(self) -> AvoidanceProblem:
-        """The soft problem of the same scenario (built on first use)."""
+        """The soft problem of the same scene (built on first use, with the PVs set since)."""
         if self._soft is None:
-            self._soft = AvoidanceProblem(self.scenario, soft=True)
-            self._soft._hard = self
+            twin = AvoidanceProblem(self.scenario, soft=True)
+            for pv in self.edited.values():  # set or moved from Python before the twin
+                twin.set_pv(pv)
+            self._soft, twin._hard = twin, self
         return self._soft
 
     def solve_least_penetration(self, x0: np.ndarray, u0: np.ndarray, t0_s: float,

@@ -75,3 +75,37 @@ def test_least_penetration_from_a_shift_finds_the_hard_plan(dome):
     # the same optimum, up to what slacks within their tolerance can buy: 1e-6 of gauge
     # on each of the hundreds of exclusion rows, at their multipliers
     assert soft.objective == pytest.approx(hard.objective, abs=1e-3)
+
+
+def test_a_soft_twin_built_after_an_edit_from_python_holds_the_edited_pv():
+    """Issue 46, item 2: the soft twin is built on first use; built after ``move_pv`` or
+    ``set_pv``, it must hold the PVs as edited, not the scenario's. Before the fix, a start
+    moved inside the dome came back optimal, safe and certified (the record listed the
+    dome where it was)."""
+    import numpy as np
+
+    from avoidopt.shapes import NormBall
+    from avoidopt.verify import certify
+
+    problem = avoidopt.compile("hemisphere")
+    problem.move_pv("dome", center_m=np.zeros(3))  # the start is now inside it
+    assert problem._soft is None
+    sol = problem.solve()
+    dome = next(pv for pv in problem.scene.pvs if pv.name == "dome")
+    assert float(dome.gauge(sol.x[:1, :3])[0]) < 1.0
+    assert sol.status != "optimal" and not sol.safety.safe
+    record = build_record(sol)
+    listed = next(pv for pv in record["prohibited_volumes"] if pv["name"] == "dome")
+    assert listed["center"] == [0.0, 0.0, 0.0]
+    assert not certify(record)["passed"]
+    # a ball set in the path before the twin exists: whatever the answer, it is the ball's
+    problem = avoidopt.compile("hemisphere")
+    ball = NormBall(np.array([3000.0, 0.0, 150.0]), np.full(3, 1500.0)).canonical("dome")
+    problem.set_pv(ball)
+    sol = problem.solve(options={"max_iter": 60})
+    record = build_record(sol)
+    listed = next(pv for pv in record["prohibited_volumes"] if pv["name"] == "dome")
+    assert listed["center"] == [3000.0, 0.0, 150.0]
+    clear = float(ball.distance_lower_bound_m(sol.x[:, :3]).min())
+    assert not (sol.status == "optimal" and sol.safety.safe) or clear >= 23.0
+    assert certify(record)["passed"] == (sol.status == "optimal" and sol.safety.safe)
