@@ -19,6 +19,9 @@ def trajectory(m: pyo.ConcreteModel) -> tuple[np.ndarray, np.ndarray, np.ndarray
 def duals(m: pyo.ConcreteModel) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Node duals ``y`` per dual-form PV, (N + 1, 3) in 1/m, and terminal duals ``eta`` (3,).
 
+    Before a PV's first row (:mod:`avoidopt.ocp.reach`) the model has no dual: ``y`` is
+    0 there, which separates nothing (those nodes are out of the PV's reach instead).
+
     ``y = G w`` from the polar coordinates, without evaluating Pyomo expressions (that
     took 10 % of a hemisphere solve).
     """
