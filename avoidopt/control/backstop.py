@@ -441,16 +441,23 @@ def best_escape(problem: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
     """A problem's best escape from its x(t0), u(t0): nodes, inputs, terminal input, name.
 
     Flown and checked by a :class:`Backstop` of the problem's scene (its regions indexed
-    once, again after the scene changes; the loop's own when it has one).
+    once, again after the scene changes; the loop's own when it has one), once per state:
+    the guess asks for it again in every round of a solve.
     """
     held = problem._backstop
     if held is None or held[0] is not problem.scene.pvs:
         held = problem._backstop = (problem.scene.pvs,
                                     Backstop(problem.scene, scene_clearance(problem)))
+    at = (problem.x0.tobytes(), problem.u0.tobytes(), problem.t0_s)
+    cached = getattr(problem, "_escape_at", None)
+    if cached is not None and cached[0] == at and cached[1] is held[1]:
+        return cached[2]
     best = held[1].assess([(problem.x0, problem.u0, problem.t0_s)])[0].best
     d = problem.scene
     u_f = EscapeSolution(best, problem.t0_s, d.dt_s, d.aircraft, np.asarray(d.u_rate)).u_f
-    return best.nodes, best.inputs, u_f, best.escape.name
+    out = (best.nodes, best.inputs, u_f, best.escape.name)
+    problem._escape_at = (at, held[1], out)
+    return out
 
 
 def apply_escape(problem: Any) -> str:
