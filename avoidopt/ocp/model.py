@@ -46,7 +46,13 @@ from avoidopt.ocp.data import OCPData
 from avoidopt.ocp.dynamics import add_dynamics, add_rates
 from avoidopt.ocp.envelope import Envelope, envelope
 from avoidopt.ocp.exclusion import AXES, add_exclusions, norm_floor
-from avoidopt.ocp.polar import PolarLayout, add_node_polar, add_polar_variables, layout
+from avoidopt.ocp.polar import (
+    PolarLayout,
+    add_node_polar,
+    add_polar_variables,
+    by_node,
+    layout,
+)
 from avoidopt.ocp.terminal import add_terminal
 from avoidopt.ocp.tightening import tightening
 from avoidopt.shapes import TwoNormAtom
@@ -120,8 +126,7 @@ def add_sets(m: pyo.ConcreteModel, data: OCPData, lay: dict[str, PolarLayout]) -
         for a in np.flatnonzero(m.polar_pattern[j][n]).tolist()])
     # the (node, PV) pairs with rows: from each PV's first node on (ocp.reach), node-major
     m.first_row = {pv.name: data.first_row(k) for k, pv in enumerate(data.pvs)}
-    m.IJ = pyo.Set(dimen=2, ordered=True, initialize=[
-        (i, j) for i in range(data.N + 1) for j in m.J if i >= m.first_row[j]])
+    m.IJ = pyo.Set(dimen=2, ordered=True, initialize=by_node(m, [(j,) for j in m.J]))
     m.KJ = pyo.Set(dimen=2, ordered=True, initialize=[
         (k, j) for k in range(data.N) for j in m.J_dual if k >= m.first_row[j]])
 
