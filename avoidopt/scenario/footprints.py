@@ -301,7 +301,7 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
         except (ValueError, ShapeError, IndexError, TypeError) as exc:
             problems.append(Problem(file, at, str(exc) or type(exc).__name__))
             continue
-        name = _unique_name(props, feat, spec, path, i, taken)
+        name = _unique_name(props, feat, spec, path, i, taken, len(pieces))
         b = Building(name, tuple(_vertices(p) for p in pieces), base, roof, at)
         taken.update(b.piece_names())
         taken.add(name)
@@ -321,18 +321,26 @@ def _list(items: list[str], most: int = 8) -> str:
 
 
 def _unique_name(props: dict, feat: dict, spec: FootprintImport, path: Path, index: int,
-                 taken: set[str]) -> str:
-    """The feature's name, made unique (blank or repeated: with its id or index)."""
+                 taken: set[str], pieces: int = 1) -> str:
+    """The feature's name, made unique (blank or repeated: with its id or index).
+
+    A name is free when it and every one of its ``pieces`` names (``<name>/k``) are: a PV
+    called ``blk/1`` keeps a split ``blk`` from naming its first piece the same.
+    """
+    def free(name: str) -> bool:
+        own = [name] if pieces == 1 else [name] + [f"{name}/{k}" for k in range(1, pieces + 1)]
+        return not any(n in taken for n in own)
+
     label = props.get(spec.name_property) if spec.name_property else None
     label = str(label).strip().replace("/", "-") if label is not None else ""
     ident = _feature_id(feat, props, spec) or str(index)
     candidates = [label] if label else []
     candidates += [f"{label or path.stem}-{ident}", f"{label or path.stem}-{index}"]
     for name in candidates:
-        if name not in taken:
+        if free(name):
             return name
     k = 2
-    while f"{candidates[-1]}-{k}" in taken:
+    while not free(f"{candidates[-1]}-{k}"):
         k += 1
     return f"{candidates[-1]}-{k}"
 
@@ -362,14 +370,16 @@ def import_footprints(spec: FootprintImport, where: str, file: str, base_dir: Pa
     return pvs, problems, warnings
 
 
-def footprint_prisms(spec: FootprintImport, base_dir: Path | None
+def footprint_prisms(spec: FootprintImport, base_dir: Path | None, taken: set[str]
                      ) -> list[tuple[str, np.ndarray, float, float]]:
     """The prisms of a (valid) footprint import, as plain numbers.
 
     Each is ``(name, footprint_xy_m, base_z_m, height_m)``: a convex piece's corners
     (n x 2, m, local tangent-plane coordinates), its base and its height above the base.
+    ``taken`` holds the names already used (the scenario's PVs and earlier imports, as the
+    loader carries them) and is extended with the new ones: the names are the loader's.
     """
-    found, _, _ = buildings(spec, "footprints", "<scenario>", base_dir, set())
+    found, _, _ = buildings(spec, "footprints", "<scenario>", base_dir, taken)
     return [(name, xy, b.base_m, b.roof_m - b.base_m) for b in found
             for name, xy in zip(b.piece_names(), b.pieces, strict=True)]
 

@@ -298,6 +298,7 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
             imported |= {pv.name for pv in new}
             problems += bad
             warnings += warn
+        problems += _clashes(pvs, file)
     problems += _target_problems(data, file, lines, imported)
     if problems:
         raise ScenarioError(problems)
@@ -308,6 +309,14 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
     scenario._aircraft = aircraft
     scenario._name = scenario.name or default_name or "scenario"
     return scenario
+
+
+def _clashes(pvs: list, file: str) -> list[Problem]:
+    """Two PVs of one name, whatever made them (records and certificates go by name)."""
+    seen: set[str] = set()
+    twice = sorted({pv.name for pv in pvs if pv.name in seen or seen.add(pv.name)})
+    return [Problem(file, "footprints", f"two prohibited volumes are named {n!r}; rename one")
+            for n in twice]
 
 
 def _target_problems(data: dict, file: str, lines: Mapping,

@@ -182,7 +182,7 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
         k = int(np.argmin(path))
         where_t = float(t[k] + lam[k] * (t[min(k + 1, len(t) - 1)] - t[k]))
         worst = min(float(path[k]), ray_m)
-        out[region.name] = {
+        out[_key(out, region.name)] = {
             "chords_m": float(seg.min()), "path_m": float(path[k]),
             "ray_m": ray_m, "ray_method": ray_method, "min_m": worst, "exact": bool(exact),
             "where": "terminal ray" if ray_m < path[k] else
@@ -191,6 +191,14 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
     achieved = min((v["min_m"] for v in out.values()), default=float("inf"))
     return {"margin_m": margin_m, "tolerance_m": tol_m, "achieved_m": achieved, "pvs": out,
             "passed": all(v["passed"] for v in out.values())}
+
+
+def _key(out: dict[str, Any], name: str) -> str:
+    """``name``, or ``name #k`` when a result is already kept under it: none is overwritten."""
+    key, k = name, 2
+    while key in out:
+        key, k = f"{name} #{k}", k + 1
+    return key
 
 
 def _ray_closed_form(region: rg.Region, p: np.ndarray, v: np.ndarray, t0_s: float,
@@ -467,8 +475,9 @@ def _episode_clearance(regions: list[rg.Region], p: np.ndarray, t: np.ndarray, f
         seg, _, exact = _chord_distances(region, a, e, margin or 0.0)
         path = seg - stray
         k = int(np.argmin(path))
-        out[region.name] = {"min_m": float(path[k]), "t_s": float(t[k]), "exact": bool(exact),
-                            "passed": margin is not None and bool(path[k] >= margin - tol_m)}
+        ok = margin is not None and bool(path[k] >= margin - tol_m)
+        out[_key(out, region.name)] = {"min_m": float(path[k]), "t_s": float(t[k]),
+                                       "exact": bool(exact), "passed": ok}
     achieved = min((v["min_m"] for v in out.values()), default=float("inf"))
     return {"margin_m": margin, "tolerance_m": tol_m, "achieved_m": achieved, "pvs": out,
             "passed": margin is not None and all(v["passed"] for v in out.values())}

@@ -324,14 +324,28 @@ def from_scenario(path: str) -> tuple[list[Region], Any]:
 
 
 def regions_of(sc: Any) -> list[Region]:
-    """Every PV of a loaded scenario as regions, from its own descriptions and footprints."""
+    """Every PV of a loaded scenario as regions, from its own descriptions and footprints.
+
+    Names follow the loader's one chain: a PV's own name (else ``<kind>-<index>``), then
+    each import's buildings named after every name before them, so a shed called like a
+    PV is renamed here as it is in the record.
+
+    Raises:
+        ValueError: Two regions with one name (results are reported by name).
+    """
     from avoidopt.scenario.footprints import footprint_prisms
 
     regions = []
     for i, spec in enumerate(sc.prohibited_volumes):
         regions.append(from_spec(spec, spec.name or f"{spec.kind}-{i}"))
+    taken = {r.name for r in regions}
     base = Path(sc.source).parent
     for imp in sc.footprints:
-        for name, xy, z0, h in footprint_prisms(imp, base):
+        for name, xy, z0, h in footprint_prisms(imp, base, taken):
             regions.append(prism(name, xy, z0, h))
+    seen: set[str] = set()
+    for r in regions:
+        if r.name in seen:
+            raise ValueError(f"two prohibited volumes named {r.name!r}")
+        seen.add(r.name)
     return regions
