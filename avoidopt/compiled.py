@@ -30,8 +30,9 @@ from avoidopt.ocp.active import carried, corridor
 from avoidopt.ocp.culling import Culling, cull, reach_radius_m
 from avoidopt.ocp.envelope import envelope
 from avoidopt.ocp.reach import first_rows, reach_holds
-from avoidopt.ocp.slots import GROWTH, Slots, slot_type
+from avoidopt.ocp.slots import Slots, slot_type
 from avoidopt.ocp.tightening import Tightening, tightening
+from avoidopt.placement import SlotPlacement
 from avoidopt.scenario import Scenario, scenario_hash
 from avoidopt.shapes import CanonicalPV
 from avoidopt.warmstart import same_nlp
@@ -41,7 +42,7 @@ LIBRARY_WAIT_S = 300.0
 (:meth:`CompiledProblem.wait_for_library`)."""
 
 
-class CompiledProblem:
+class CompiledProblem(SlotPlacement):
     """A scenario's Pyomo model and compiled NLP, in step with x(t0), u(t0), t0 and its PVs.
 
     Attributes:
@@ -150,7 +151,10 @@ class CompiledProblem:
         self.slots = None
         if self.culling.corridor_m is not None:
             self.slots = Slots.layout(self.data.pvs, self._types_of(pvs), self.x0[:3], growth,
-                                      self._need(pvs))
+                                      self._need(pvs), heading_rad=float(self.x0[4]))
+            if not self.slots.park_clear(self.x0[:3], self.reach_m, self.tightening.clearance_m):
+                self.slots = Slots.layout(self.data.pvs, self._types, self.x0[:3], 1.0,
+                                          self._need(pvs))  # no free slot to park
             self._slot_pvs = self.slots.model_pvs(pvs)
         built = self.model_data
         self.changes["rebuilds"] += 1
@@ -222,75 +226,6 @@ class CompiledProblem:
             self._rows_by_reach = True
             raise
         return False
-
-    def _types_of(self, pvs: tuple) -> dict[str, str]:
-        """The slot type of every PV placed so far, ``pvs`` among them, by name."""
-        for pv in pvs:
-            if pv.name not in self._types:
-                self._types[pv.name] = slot_type(pv)
-        return self._types
-
-    def _place(self, pvs: tuple, reason: str) -> None:
-        """Put ``pvs`` in the model: into its slots if they fit, else a rebuild with room."""
-        if self.slots is not None and self.culling.corridor_m is not None:
-            placed = self.slots.place(pvs, self._types_of(pvs), self._need(pvs))
-            if placed is not None:
-                self._occupy(placed, tuple(pvs))
-                return
-        self._build(pvs, reason, GROWTH)
-
-    def _occupy(self, placed: Slots, pvs: tuple) -> None:
-        """Make ``placed`` (the same slots, another assignment of ``pvs``) the model's.
-
-        Only the slots whose PV changed are written (parameters: no rebuild).
-        """
-        assert self.slots is not None and placed.types == self.slots.types
-        model_pvs = placed.model_pvs(pvs)
-        for k, pv in enumerate(model_pvs):
-            if placed.held[k] != self.slots.held[k]:
-                ocp.set_pv(self.model, pv)
-        self.slots = placed
-        self.changes["placements"] += 1
-        self.data = replace(self.data, pvs=pvs)
-        self._slot_pvs = model_pvs
-
-    def _follow(self, held: tuple[str | None, ...]) -> bool:
-        """Hold the scene's PVs in the slots as ``held`` names them (another process's).
-
-        Only where the slots are the same (count and type of each) and every name is a
-        PV of this scene of its slot's type; the PVs the model held and ``held`` does not
-        are left out as the active set leaves PVs out (checked against the plan after a
-        solve, with a distance bound of 0). Returns whether the model now holds ``held``.
-        """
-        if self.slots is None or tuple(held) == self.slots.held:
-            return self.slots is not None
-        by_name = {pv.name: pv for pv in self.scene_pvs}
-        names = [n for n in held if n is not None]
-        if (len(held) != len(self.slots.held) or len(set(names)) != len(names)
-                or any(n not in by_name for n in names)):
-            return False
-        pvs = tuple(by_name[n] for n in names)
-        types = self._types_of(pvs)
-        need = self._need(pvs) or {}
-        if any(n is not None and (types[n] != t or self.slots.first(k) > need.get(n, 0))
-               for k, (n, t) in enumerate(zip(held, self.slots.types, strict=True))):
-            return False
-        before = self.data.pvs
-        self._occupy(replace(self.slots, held=tuple(held)), pvs)
-        left = tuple((pv, 0.0) for pv in before if pv.name not in names)
-        c = self.culling
-        self.culling = replace(
-            c, kept=pvs,
-            dropped=left + tuple((pv, d) for pv, d in c.dropped if pv.name not in names),
-            outside_corridor=(c.outside_corridor | {pv.name for pv, _ in left}) - set(names))
-        return True
-
-    def _write_pv(self, pv: CanonicalPV) -> None:
-        """Write ``pv``'s numbers into the model (into its slot, with slots)."""
-        if self.slots is None:
-            ocp.set_pv(self.model, pv)
-            return
-        ocp.set_pv(self.model, replace(pv, name=self.slots.slot_of(pv.name)))
 
     @property
     def solve_key(self) -> str:
@@ -367,6 +302,7 @@ class CompiledProblem:
         if at != self._culled_at:  # the same state again (the race's adopt): culled already
             self._recull()
             self._culled_at = at
+        self._park_clear()
         self._set_condition()
 
     def _recull(self) -> None:
@@ -438,7 +374,6 @@ class CompiledProblem:
             center_m, float)
         self.set_pv(replace(pv, center=now - self.t0_s * v, velocity=v))
 
-
     def sync(self) -> None:
         """Compile the user's changes to ``model`` since the last solve, if any.
 
@@ -492,7 +427,6 @@ class CompiledProblem:
         if self._unwritten is not None and self._unwritten[0] is self.nlp:
             load_into_model(self.model, self.nlp, self._unwritten[1], values=False)
         self._unwritten = None
-
 
     def _inside(self) -> tuple[str, ...]:
         """The PVs that x(t0) lies inside (gauge below 1)."""

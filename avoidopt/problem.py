@@ -219,8 +219,8 @@ class AvoidanceProblem(CompiledProblem):
                                 frontend=self.frontend, stop=self.stop)
             self._load(res)
             sol = self._solution(res, label)
-            if not self._reach_held(sol.x):
-                continue  # built again with every row: solve again
+            if not (self._reach_held(sol.x) and self._park_held(sol.x, sol.t_s)):
+                continue  # built again with every row, or parked again: solve again
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,
                                self.tightening.clearance_m)
             if sol.is_feasible and not hits:
@@ -257,7 +257,7 @@ class AvoidanceProblem(CompiledProblem):
             return None
         self._load(res)
         sol = self._solution(res, label)
-        if (not self._reach_held(sol.x)
+        if (not (self._reach_held(sol.x) and self._park_held(sol.x, sol.t_s))
                 or near_misses(self.culling.dropped, sol.x, sol.t_s, self.tightening.clearance_m)):
             return None
         sol.culling = self._culling_now()

@@ -11,12 +11,17 @@ that type moves into a free slot by writing them: no rebuild and, the structure 
 the slots' types, no compile.
 
 A slot no PV holds is *parked*: it holds a copy of a PV of its type placed
-:data:`PARK_DEPTH_M` below the ground, where no node, chord or terminal ray of a plan can
-come within the clearance of it (nodes stay above the ground, and the terminal ray, whose
-flight-path angle is bounded well away from -90 deg, passes tens of kilometres from it).
-A parked slot is no PV of the scene: it keeps no plan safe and is never reported; every
-PV of the scene is in a slot, or checked against the plan after the solve
-(:func:`~avoidopt.ocp.culling.near_misses`), and the certificate checks them all.
+:data:`PARK_M` behind the aircraft and as far below the ground (:func:`park_point`). A
+bounded PV there is out of every plan's way (nodes stay above the ground, and the terminal
+ray, whose flight-path angle is bounded well away from -90 deg, passes tens of kilometres
+from it); so is an infinite vertical cylinder, a column standing behind the aircraft (right
+under it, it would be the column the aircraft flies in). It is checked, not assumed: at
+each new state the whole reach must keep :data:`PARK_CLEAR_M` beyond the clearance from
+every parked PV, and so must each plan's nodes, chords and terminal ray, else the slots
+are parked again behind the plan (:meth:`Slots.repark`). A parked slot is no PV of the
+scene: it keeps no plan safe and is never reported; every PV of the scene is in a slot, or
+checked against the plan after the solve (:func:`~avoidopt.ocp.culling.near_misses`), and
+the certificate checks them all.
 
 The slots grow, with a rebuild, only when a type runs out: to half again what it needs
 (:data:`GROWTH`), so that the next few PVs of that type fit.
@@ -42,8 +47,21 @@ from avoidopt.ocp.data import pv_structure
 from avoidopt.ocp.reach import LOOKAHEAD_NODES, TIER_NODES, tier
 from avoidopt.shapes import CanonicalPV
 
-PARK_DEPTH_M = 50_000.0
-"""Depth (m) below the ground of a parked slot's PV."""
+PARK_M = 50_000.0
+"""How far (m) behind the aircraft, and below the ground, a parked slot's PV is put."""
+PARK_CLEAR_M = 1_000.0
+"""How much farther (m) than the clearance every node of the reach, and every node, chord
+and terminal ray of a plan, must keep from a parked slot's PV."""
+
+
+def park_point(p0: np.ndarray, heading_rad: float) -> np.ndarray:
+    """Where parked PVs are centred (3,), m: behind the aircraft and below the ground.
+
+    :data:`PARK_M` behind ``p0`` (the aircraft's position, m, flying at ``heading_rad``)
+    and :data:`PARK_M` below the ground.
+    """
+    return np.array([float(p0[0]) - PARK_M * np.cos(heading_rad),
+                     float(p0[1]) - PARK_M * np.sin(heading_rad), -PARK_M])
 
 GROWTH = 1.5
 """A type that runs out of slots gets ``ceil(GROWTH * needed)`` at the rebuild."""
@@ -84,8 +102,7 @@ class Slots:
         types: The type of each slot (:func:`slot_type`).
         held: The name of the PV each slot holds, None where parked.
         exemplars: A PV of each type, parked in the slots of that type no PV holds.
-        park_m: Where a parked PV's centre is (3,), m: :data:`PARK_DEPTH_M` below ground
-            under the aircraft's position when the slots were laid out.
+        park_m: Where a parked PV's centre is (3,), m (:func:`park_point`).
     """
 
     types: tuple[str, ...]
@@ -101,10 +118,12 @@ class Slots:
 
     @classmethod
     def layout(cls, pvs: tuple[CanonicalPV, ...], types: dict[str, str], p0: np.ndarray,
-               growth: float = 1.0, need: dict[str, int] | None = None) -> Slots:
+               growth: float = 1.0, need: dict[str, int] | None = None,
+               heading_rad: float = 0.0) -> Slots:
         """Slots for ``pvs`` (``types``: each PV's type by name), ``growth`` times as many.
 
-        ``p0`` (3,), m: the aircraft's position, under which parked PVs are placed.
+        ``p0`` (3,), m, and ``heading_rad``: the aircraft's position and heading, behind
+        which parked PVs are placed (:func:`park_point`).
         ``need``: each PV's first row (:func:`~avoidopt.ocp.reach.first_rows`); None:
         every slot has every row.
 
@@ -121,7 +140,7 @@ class Slots:
             held += names + [None] * (room - len(names))
             slot_types += [t] * room
         exemplars = {t: next(pv for pv in pvs if types[pv.name] == t) for t in order}
-        park = np.array([float(p0[0]), float(p0[1]), -PARK_DEPTH_M])
+        park = park_point(p0, heading_rad)
         firsts = () if need is None else _firsts(slot_types, held, need)
         return cls(tuple(slot_types), tuple(held), exemplars, park, firsts)
 
@@ -165,11 +184,35 @@ class Slots:
         out = []
         for k, (t, name) in enumerate(zip(self.types, self.held, strict=True)):
             if name is None:
-                out.append(replace(self.exemplars[t], name=slot_name(k), center=self.park_m,
-                                   velocity=np.zeros(3)))
+                out.append(self._parked(k, t))
             else:
                 out.append(replace(by_name[name], name=slot_name(k)))
         return tuple(out)
+
+    def parked_pvs(self) -> tuple[CanonicalPV, ...]:
+        """The PVs of the parked slots, as the model holds them (named ``slot<k>``)."""
+        return tuple(self._parked(k, t)
+                     for k, (t, n) in enumerate(zip(self.types, self.held, strict=True))
+                     if n is None)
+
+    def _parked(self, k: int, t: str) -> CanonicalPV:
+        """Slot ``k``'s PV when parked: its type's exemplar at :attr:`park_m`, at rest."""
+        return replace(self.exemplars[t], name=slot_name(k), center=self.park_m,
+                       velocity=np.zeros(3))
+
+    def park_clear(self, p0: np.ndarray, reach_m: float, clearance_m: float) -> bool:
+        """Whether the reach is clear of every parked PV.
+
+        Every point within ``reach_m`` of ``p0`` (m) must keep :data:`PARK_CLEAR_M`
+        beyond ``clearance_m`` from it: the gauge's bound ``(g - 1) / L`` on the distance.
+        """
+        need = clearance_m + PARK_CLEAR_M + reach_m
+        return all((pv.gauge(np.asarray(p0, float)) - 1.0) / pv.lipschitz > need
+                   for pv in self.parked_pvs())
+
+    def repark(self, p0: np.ndarray, heading_rad: float) -> Slots:
+        """The same slots, parked behind ``p0`` (m) at ``heading_rad`` (:func:`park_point`)."""
+        return replace(self, park_m=park_point(p0, heading_rad))
 
     def slot_of(self, name: str) -> str:
         """The model's name of the slot holding PV ``name``."""

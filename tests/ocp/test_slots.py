@@ -5,7 +5,7 @@ import yaml
 
 import avoidopt
 from avoidopt.ocp import resolve
-from avoidopt.ocp.slots import PARK_DEPTH_M, Slots, slot_type
+from avoidopt.ocp.slots import Slots, park_point, slot_type
 from avoidopt.records import build_record
 from avoidopt.scenario import validate_scenario
 from avoidopt.scenario.generate import city_grid
@@ -39,8 +39,10 @@ def test_place_keeps_slots_fills_free_ones_of_the_type_and_parks_the_rest():
     model = moved.model_pvs((b, c, d))
     assert [pv.name for pv in model] == [f"slot{k}" for k in range(5)]
     assert np.array_equal(model[0].center, c.center) and np.array_equal(model[2].center, d.center)
-    for parked in model[3:]:  # the parked ball, far below the ground under the aircraft
-        assert parked.kind == "ball" and tuple(parked.center) == (5.0, 6.0, -PARK_DEPTH_M)
+    for parked in model[3:]:  # the parked ball, far behind the aircraft and below ground
+        assert parked.kind == "ball"
+        assert np.array_equal(parked.center, park_point(np.array([5.0, 6.0, 150.0]), 0.0))
+        assert parked.center[0] < -40_000.0 and parked.center[2] < -40_000.0
     assert moved.names({"slot0": 1, "slot1": 2, "slot2": 3, "slot3": 4}) == {
         "c": 1, "b": 2, "d": 3}
 
