@@ -70,6 +70,8 @@ class CompiledProblem(SlotPlacement):
         self.scene: ocp.OCPData = ocp.resolve(scenario)  # every PV of the scene
         self.x0, self.u0 = self.scene.x0, self.scene.u0
         self.t0_s = 0.0  # time of x0 on the scene's clock: where moving PVs are
+        self.standing = (self.x0, self.u0, self.t0_s)
+        """x(t0), u(t0) and t0 (s) a solve given none starts from (:meth:`set_state`)."""
         self._moving = any(pv.is_moving for pv in self.scene.pvs)
         self.slots: Slots | None = None
         self._types: dict[str, str] = {}  # slot type of each PV placed, by name
@@ -281,9 +283,16 @@ class CompiledProblem(SlotPlacement):
                   t0_s: float | None = None) -> None:
         """Set x(t0) and u(t0) (SI, rad), the time t0 (s), and recompute the reference.
 
-        ``t0_s`` places moving PVs (centre + velocity * t0) and is kept until set again.
+        ``t0_s`` places moving PVs (centre + velocity * t0). The state is kept until set
+        again: a solve given no state starts from it (from the scenario's until then).
         No rebuild, unless the new position brings a left-out PV within reach.
         """
+        self._move_to(x0, u0, t0_s)
+        self.standing = (self.x0, self.u0, self.t0_s)
+
+    def _move_to(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
+                 t0_s: float | None = None) -> None:
+        """:meth:`set_state` for one solve: the standing state stays as it was."""
         self.x0 = self.x0 if x0 is None else np.asarray(x0, float)
         self.u0 = self.u0 if u0 is None else np.asarray(u0, float)
         self._bounds()
@@ -358,7 +367,7 @@ class CompiledProblem(SlotPlacement):
                     self._slot_pvs = self.slots.model_pvs(pvs)
             except ValueError:  # another zero pattern: another structure
                 self._build(pvs, f"PV {pv.name!r} changing shape")
-        self.set_state()  # bounds, culling and reference with the new scene
+        self._move_to()  # bounds, culling and reference with the new scene
         if self._soft is not None:
             self._soft.set_pv(pv)
 

@@ -120,20 +120,26 @@ class AvoidanceProblem(CompiledProblem):
     def solve(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
               init: Any = None, options: dict[str, Any] | None = None,
               t0_s: float | None = None, soft_fallback: bool | None = None) -> Solution:
-        """Solve from x(t0) = ``x0`` with pilot input ``u0`` (defaults: the scenario's).
+        """Solve from x(t0) = ``x0`` with pilot input ``u0`` at ``t0_s``.
+
+        What is not given is the standing state's: the last :meth:`set_state`'s, else the
+        scenario's. A state given here is for this solve only.
 
         Args:
             x0: Initial state (6,), SI units, angles in rad.
             u0: Initial input (3,): alpha (rad), mu (rad), throttle.
             init: Initial guess (default: the scenario's ``init``); see :meth:`initialise`.
             options: Ipopt options on top of the scenario's.
-            t0_s: Time of ``x0`` on the scene's clock (s), for moving PVs (default: as before).
+            t0_s: Time of ``x0`` on the scene's clock (s), for moving PVs.
             soft_fallback: When no safe plan is found, or x(t0) lies inside a PV, solve the
                 soft problem instead (default: the scenario's ``solver.soft_fallback``).
         """
         self.sync()
-        if x0 is not None or u0 is not None or t0_s is not None:
-            self.set_state(x0, u0, t0_s)
+        want = [v if v is not None else s for v, s in zip((x0, u0, t0_s), self.standing,
+                                                           strict=True)]
+        if not all(np.array_equal(w, c) for w, c in zip(want, (self.x0, self.u0, self.t0_s),
+                                                        strict=True)):
+            self._move_to(*want)  # this solve's state; the standing one stays
         self._use_library()
         if soft_fallback is None:  # the soft twin would not have the user's extensions
             soft_fallback = (self.scenario.solver.soft_fallback and not self.soft

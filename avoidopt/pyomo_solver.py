@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import sys
 import time
 from typing import Any
@@ -212,6 +213,8 @@ class AvoidoptSolver:
                 variables, SOS, logical constraints, undiscretised derivatives) or an
                 unsupported expression, named.
             avoidopt.errors.InputError: An option Ipopt rejects.
+            ValueError: A mutable parameter or fixed variable that is not a finite number
+                (NaN in a bound would drop the constraint).
         """
         from avoidopt.nlp import solve_nlp  # first use: cyipopt loads here
 
@@ -224,6 +227,7 @@ class AvoidoptSolver:
             raise ValueError("solve() needs a model, or set_instance(model) first")
         t0 = time.perf_counter()
         nlp = self._compiled(model)
+        _refuse_nonfinite(nlp)
         merged = {**self.options, **(options or {})}
         if tee:
             merged.setdefault("print_level", 5)
@@ -254,6 +258,26 @@ class AvoidoptSolver:
                     results._smap = smap
         results.solver.wallclock_time = time.perf_counter() - t0
         return results
+
+
+def _refuse_nonfinite(nlp: Any) -> None:
+    """Every parameter and fixed variable the NLP reads must be a finite number.
+
+    Ipopt takes a NaN bound for none: ``x >= p`` with ``p`` NaN would be dropped and the
+    answer called optimal.
+    """
+    def finite(v: Any) -> bool:
+        try:
+            return math.isfinite(float(v))
+        except (TypeError, ValueError):
+            return False
+
+    values = [getattr(p, "value", None) for p in nlp.params]
+    bad = [(p.name, v) for p, v in zip(nlp.params, values, strict=True) if not finite(v)]
+    if bad:
+        more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+        raise ValueError(f"{bad[0][0]} is {bad[0][1]}{more}: mutable parameters and fixed "
+                         "variables must be finite numbers")
 
 
 def _is_kernel(model: Any) -> bool:

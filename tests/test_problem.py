@@ -107,3 +107,20 @@ def test_a_solution_is_a_dataframe_with_units_in_its_columns():
     deg = sol.to_dataframe(angles="deg")
     assert np.allclose(deg["chi_deg"], np.degrees(df["chi_rad"]))
     assert deg["gamma_deg"].iloc[0] == 0.0  # a level start: no 1e-17 noise
+
+
+def test_a_solve_given_no_state_starts_from_the_scenarios_not_the_last_solves():
+    """Issue 46, item 5: the README's sequence, ``solve(x0=...)`` then ``solve(init=...)``."""
+    from avoidopt.guess import Turn
+
+    problem = avoidopt.compile("hemisphere")
+    sol = problem.solve()
+    later = problem.solve(x0=sol.x[3], u0=sol.u[3], t0_s=1.2, init="zero")
+    assert np.allclose(later.x[0], sol.x[3])
+    turned = problem.solve(init=Turn(-1))
+    assert np.allclose(turned.x[0], problem.scene.x0, atol=1e-9)  # the scenario's, t0 = 0
+    assert np.array_equal(turned.u0, problem.scene.u0) and turned.t0_s == 0.0
+    problem.set_state(x0=sol.x[5], u0=sol.u[5], t0_s=2.0)  # a standing state: kept
+    assert np.allclose(problem.solve().x[0], sol.x[5], atol=1e-9)
+    assert np.allclose(problem.solve(x0=sol.x[6]).x[0], sol.x[6], atol=1e-9)
+    assert np.allclose(problem.solve().x[0], sol.x[5], atol=1e-9)

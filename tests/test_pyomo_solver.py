@@ -382,3 +382,22 @@ def test_a_non_finite_value_at_the_start_is_a_status_naming_it_not_a_crash(front
     assert res.returncode == 0, res.stderr[-500:]
     assert "invalid number" in res.stdout and "At the start point constraint c is nan" in \
         res.stdout
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_a_non_finite_parameter_is_an_error_not_a_dropped_constraint(bad):
+    """Issue 46, item 6: ``x >= p`` with ``p`` NaN was dropped and the answer optimal."""
+    m = pyo.ConcreteModel()
+    m.p = pyo.Param(initialize=2.0, mutable=True)
+    m.x = pyo.Var(initialize=5.0)
+    m.c = pyo.Constraint(expr=m.x >= m.p)
+    m.o = pyo.Objective(expr=m.x**2)
+    opt = pyo.SolverFactory("avoidopt")
+    assert opt.solve(m).solver.termination_condition == TerminationCondition.optimal
+    assert pyo.value(m.x) == pytest.approx(2.0, abs=1e-6)
+    m.p = bad  # a re-solve of the same instance
+    with pytest.raises(ValueError, match=r"p is (nan|inf|-inf): mutable parameters"):
+        opt.solve(m)
+    fresh = m.clone()  # and a first solve
+    with pytest.raises(ValueError, match="must be finite numbers"):
+        pyo.SolverFactory("avoidopt").solve(fresh)
