@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
+import pickle
 import time
 from collections.abc import Iterator
 from dataclasses import replace
@@ -82,6 +84,7 @@ class CompiledProblem(SlotPlacement):
         slots (:mod:`avoidopt.ocp.slots`)."""
         self._backstop: tuple | None = None  # (scene PVs, Backstop) for the escape guess
         self.edited: dict[str, CanonicalPV] = {}  # PVs set or moved from Python, by name
+        self._scene_key: str | None = None  # see scene_key
         self._rows_by_reach = True  # until a plan leaves the reach (_reach_held)
         self.last_path: np.ndarray | None = None
         """Node states (N + 1, 6), SI, of the last plan found, for the active set's
@@ -231,11 +234,22 @@ class CompiledProblem(SlotPlacement):
 
     @property
     def solve_key(self) -> str:
-        """What a solve's point belongs to: the NLP's structure key and which PV each slot holds.
+        """What a solve's point belongs to: the NLP, its slots' PVs and the scene's PVs.
 
-        A point of another assignment of the same slots is a point for other PVs.
+        The NLP's structure key, which PV each slot holds, and :attr:`scene_key`. A point
+        of another assignment of the same slots, or of a scene edited otherwise, is a
+        point for other PVs.
         """
-        return self.nlp.key if self.slots is None else f"{self.nlp.key}/{self.slots.digest()}"
+        slots = "" if self.slots is None else f"/{self.slots.digest()}"
+        return f"{self.nlp.key}{slots}/{self.scene_key}"
+
+    @property
+    def scene_key(self) -> str:
+        """A fingerprint of every PV of the scene, names and numbers, as edited from Python."""
+        if self._scene_key is None:
+            self._scene_key = hashlib.sha1(pickle.dumps(self.scene.pvs, protocol=4)
+                                           ).hexdigest()[:12]
+        return self._scene_key
 
     def _set_condition(self) -> None:
         self.x_ref, self.u_ref = ocp.set_initial_condition(
@@ -353,6 +367,7 @@ class CompiledProblem(SlotPlacement):
         self._moving = any(p.is_moving for p in self.scene.pvs)
         self._types.pop(pv.name, None)  # its shape, and so its slot type, may be another
         self.edited[pv.name] = pv
+        self._scene_key = None
         self._culled_at = None  # another scene: cull again
         if pv.name in self.model_pv_names:
             placed = pv.at(self.t0_s)

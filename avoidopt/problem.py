@@ -180,8 +180,11 @@ class AvoidanceProblem(CompiledProblem):
 
     def _solve_soft(self, options: dict[str, Any] | None, why: str, inside: tuple[str, ...],
                     hard: Solution | None = None) -> Solution:
-        self.soft_twin.set_state(self.x0, self.u0, self.t0_s)
-        return solve_soft(self.soft_twin, options, why, inside, hard)
+        twin = self.soft_twin
+        if twin.scene_key != self.scene_key:  # an answer about other PVs is no answer
+            raise RuntimeError("the soft problem's PVs are not the scene's")
+        twin.set_state(self.x0, self.u0, self.t0_s)
+        return solve_soft(twin, options, why, inside, hard)
 
     def _options(self, options: dict[str, Any] | None) -> dict[str, Any]:
         opts = dict(self.scenario.solver.ipopt)

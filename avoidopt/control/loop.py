@@ -134,7 +134,8 @@ class Simulator(CycleSolver):
         if race:
             try:
                 self.second = shared_second_guess()
-                self.second.load(problem.scenario, problem.scenario_hash)
+                self.second.load(problem.scenario, f"{problem.scenario_hash}/{problem.scene_key}",
+                                 tuple(problem.edited.values()))
             except (OSError, RuntimeError) as exc:
                 self.second = None
                 self.second_guess_why = f"no helper process ({exc})"

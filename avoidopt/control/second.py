@@ -86,12 +86,15 @@ class SecondGuess:
         self.loaded: str | None = None  # hash of the scenario the helper has compiled
         self.pending = False  # a solve whose answer has not been read
 
-    def load(self, scenario: Any, key: str) -> None:
-        """Have the helper compile ``scenario`` (``key``: its hash), unless it has it."""
+    def load(self, scenario: Any, key: str, edits: tuple = ()) -> None:
+        """Have the helper compile ``scenario`` with the PVs ``edits`` set, unless it has it.
+
+        ``key``: what it is (the scenario's hash and the scene's key, with the edits).
+        """
         if self.loaded == key:
             return
         self.drain()
-        self._send(("load", scenario))
+        self._send(("load", scenario, tuple(edits)))
         reply = self._receive()
         if reply != "ready":
             raise RuntimeError(f"the second-guess process could not load the scenario: {reply}")
@@ -220,6 +223,8 @@ def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
             try:
                 held.close()
                 problem = AvoidanceProblem(message[1])
+                for pv in message[2]:  # edited from Python in the loop's process
+                    problem.set_pv(pv)
                 problem.wait_for_library()
                 problem.soft_twin.wait_for_library()
                 held.enter_context(problem.exclusive())

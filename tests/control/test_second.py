@@ -35,7 +35,7 @@ def problem():
 @pytest.fixture(scope="module")
 def helper(problem):
     h = SecondGuess()
-    h.load(problem.scenario, problem.scenario_hash)
+    h.load(problem.scenario, f"{problem.scenario_hash}/{problem.scene_key}")
     yield h
     h.close()
     assert h.proc.poll() is not None  # it ended when its input closed
