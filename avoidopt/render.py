@@ -286,6 +286,17 @@ def campaign_summary_table(title: str, groups: list[dict[str, Any]],
 
 # ---- verify ----
 
+def _placement_row(row, placement: dict[str, Any] | None) -> None:
+    """Imported buildings where their raw footprints put them (the verifier's projection)."""
+    if placement and placement["imports"]:
+        bad = placement["misplaced"]
+        worst = max(i.get("worst_m", float("inf")) for i in placement["imports"])
+        row("buildings where their footprints are", f"worst {worst:.2f} m" + (
+            f"; misplaced {', '.join(bad[:5])}" + (f" and {len(bad) - 5} more"
+                                                   if len(bad) > 5 else "") if bad else ""),
+            placement["passed"])
+
+
 def _verify_result_rows(row, cert: dict[str, Any]) -> None:
     sc = cert.get("scenario")
     if sc is not None:
@@ -295,6 +306,7 @@ def _verify_result_rows(row, cert: dict[str, Any]) -> None:
             not sc["missing_from_record"])
         row("initial state and horizon as in the scenario", "",
             sc["initial_state_matches"] and sc["horizon_matches"])
+        _placement_row(row, sc.get("placement"))
     for part in ("nodes", "terminal_ray"):
         for name, v in cert.get(part, {}).items():
             row(f"{part.replace('_', ' ')} {name}", f"min gauge {v['min_gauge']:.6f}",
@@ -359,6 +371,7 @@ def verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
         if "start" in cert:
             row("start as in the scenario", f"{cert['start']['max_difference']:.2e}",
                 cert["start"]["passed"])
+        _placement_row(row, cert.get("placement"))
         cl = cert["clearance"]
         asked = "none given" if cl["margin_m"] is None else f"{cl['margin_m']:.2f} m"
         for name, v in cl["pvs"].items():

@@ -2,8 +2,12 @@
 
 * **Coordinates**: local metres; WGS84 longitude/latitude projected onto the tangent plane
   at a stated origin (east, north; the ellipsoid's meridian and prime-vertical radii at the
-  origin, good to centimetres over a few kilometres); or any CRS pyproj knows, taken to
-  WGS84 first.
+  origin, the longitude difference wrapped across the antimeridian; 0.1 m from a true
+  azimuthal projection 1 km out, 1 m 3 km out, at London's 51.5 deg of latitude);
+  or any CRS pyproj knows, taken to WGS84 first. Checked at the boundary
+  (:mod:`~avoidopt.scenario.coordinates`): projected metres declared as degrees,
+  degrees declared as metres, buildings far from the origin or beyond
+  :data:`~avoidopt.scenario.fields.MAX_LENGTH_M` are refused, one line per import.
 * **Shape**: a footprint is a shapely polygon, inner rings (courtyards) honoured. An
   invalid one (self-intersecting) is repaired with ``make_valid`` or refused; one of zero
   area is refused. A non-convex or holed footprint is split into convex pieces that
@@ -18,6 +22,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 from dataclasses import dataclass
@@ -27,13 +32,15 @@ from typing import Any
 import numpy as np
 
 from avoidopt.errors import Problem, ShapeError
+from avoidopt.scenario.coordinates import (
+    CoordinateError,
+    check_local,
+    check_lonlat,
+    lonlat_to_local,
+)
 from avoidopt.scenario.volumes import FootprintImport
 from avoidopt.shapes import CanonicalPV, Polytope
 
-WGS84_A_M = 6378137.0
-"""WGS84 semi-major axis (m)."""
-WGS84_E2 = 6.69437999014e-3
-"""WGS84 first eccentricity squared."""
 FOOT_M = 0.3048
 """One international foot (m)."""
 CONVEX_RTOL = 1e-9
@@ -41,17 +48,6 @@ CONVEX_RTOL = 1e-9
 MIN_PIECE_AREA_RTOL = 1e-9
 """Triangles of a split below this share of the footprint's area are slivers of
 collinear vertices (zero area up to rounding): merged, never a prism of their own."""
-
-
-def lonlat_to_local(lonlat: np.ndarray, origin_lonlat: np.ndarray) -> np.ndarray:
-    """Longitude/latitude (deg, n x 2) to east/north metres on the tangent plane at the origin."""
-    lon0, lat0 = np.radians(origin_lonlat)
-    s = np.sin(lat0)
-    w = np.sqrt(1.0 - WGS84_E2 * s * s)
-    n_radius = WGS84_A_M / w  # prime vertical
-    m_radius = WGS84_A_M * (1.0 - WGS84_E2) / w**3  # meridian
-    d = np.radians(np.asarray(lonlat, float)) - [lon0, lat0]
-    return np.column_stack([n_radius * np.cos(lat0) * d[:, 0], m_radius * d[:, 1]])
 
 
 _LENGTH = re.compile(r"^\s*([+-]?\d+(?:[.,]\d+)?)\s*(m|metres?|meters?|ft|feet|')?\s*"
@@ -191,16 +187,35 @@ def _geometry(geometry: Any, spec: FootprintImport) -> Any:
     xy = shapely.get_coordinates(geom)
     if not len(xy) or not np.all(np.isfinite(xy)):
         raise ValueError("coordinates must be finite")
+    if spec.coordinates == "lonlat":
+        check_lonlat(xy)
     if spec.coordinates == "crs":
-        from pyproj import Transformer
-
-        to_wgs84 = Transformer.from_crs(spec.crs, "EPSG:4326", always_xy=True)
+        to_wgs84 = _to_wgs84(str(spec.crs))
         geom = shapely.transform(geom, lambda c: np.column_stack(to_wgs84.transform(
             c[:, 0], c[:, 1])))
+        if not np.all(np.isfinite(shapely.get_coordinates(geom))):
+            raise ValueError(f"coordinates outside {spec.crs}'s area cannot be taken to WGS84")
     if spec.coordinates in ("lonlat", "crs"):
         origin = np.asarray(spec.origin_lonlat, float)
         geom = shapely.transform(geom, lambda c: lonlat_to_local(c, origin))
     return geom
+
+
+@functools.lru_cache(maxsize=8)
+def _to_wgs84(crs: str) -> Any:
+    """The transformer from ``crs`` to WGS84 longitude/latitude (pyproj; made once per CRS).
+
+    Raises:
+        CoordinateError: For a CRS pyproj does not know.
+    """
+    from pyproj import Transformer
+    from pyproj.exceptions import ProjError
+
+    try:
+        return Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    except ProjError as exc:
+        raise CoordinateError(f"crs {crs!r} is unknown to pyproj ({exc})",
+                              "give an EPSG code (EPSG:32632) or a PROJ string") from None
 
 
 def _polygons(geom: Any, spec: FootprintImport, warn: list[str]) -> list[Any]:
@@ -231,6 +246,7 @@ class Building:
         base_m: Base above ground (m).
         roof_m: Roof above ground (m).
         where: Key path of the feature, for problems.
+        feature: Index of the feature in the FeatureCollection.
     """
 
     name: str
@@ -238,6 +254,7 @@ class Building:
     base_m: float
     roof_m: float
     where: str
+    feature: int = -1
 
     def piece_names(self) -> list[str]:
         """``name`` for a single piece, else ``name/1``, ``name/2``, ..."""
@@ -260,6 +277,8 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
 
     ``taken`` holds the PV names already used; it is extended with the new ones.
     """
+    import shapely
+
     path = geojson_path(spec.file, base_dir)
     try:
         data = spec.geojson if spec.geojson is not None else json.loads(
@@ -276,6 +295,7 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
     problems: list[Problem] = []
     repaired: list[Problem] = []
     hulls: list[str] = []
+    misplaced: dict[str, tuple[str, list[int]]] = {}  # remedy -> (first message, features)
     for i, feat in enumerate(features):
         at = f"{where}: {path.name} feature {i}"
         feat = feat if isinstance(feat, dict) else {}
@@ -286,6 +306,7 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
             base, roof = heights_m(props, spec)
             geom = _geometry(feat.get("geometry"), spec)
             polys = _polygons(geom, spec, warn)
+            check_local(shapely.get_coordinates(geom), sum(p.area for p in polys), spec)
             pieces = []
             for poly in polys:
                 if _is_convex(poly):
@@ -298,15 +319,22 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
                     hulls.append(at)
                 else:
                     pieces.extend(convex_pieces(poly))
+        except CoordinateError as exc:
+            misplaced.setdefault(exc.remedy, (str(exc), []))[1].append(i)
+            continue
         except (ValueError, ShapeError, IndexError, TypeError) as exc:
             problems.append(Problem(file, at, str(exc) or type(exc).__name__))
             continue
         name = _unique_name(props, feat, spec, path, i, taken, len(pieces))
-        b = Building(name, tuple(_vertices(p) for p in pieces), base, roof, at)
+        b = Building(name, tuple(_vertices(p) for p in pieces), base, roof, at, i)
         taken.update(b.piece_names())
         taken.add(name)
         out.append(b)
         repaired.extend(Problem(file, at, f"{name!r}: {w}") for w in warn)
+    for msg, idx in misplaced.values():  # one line for an import's every feature
+        plural = "s" if len(idx) > 1 else ""
+        problems.append(Problem(file, f"{where}: {path.name} feature{plural} "
+                                f"{_list([str(k) for k in idx])}", msg))
     if hulls:  # one line for them all
         plural = "s" if len(hulls) > 1 else ""
         repaired.append(Problem(file, f"{where}: {path.name}", f"{len(hulls)} non-convex "
@@ -371,16 +399,17 @@ def import_footprints(spec: FootprintImport, where: str, file: str, base_dir: Pa
 
 
 def footprint_prisms(spec: FootprintImport, base_dir: Path | None, taken: set[str]
-                     ) -> list[tuple[str, np.ndarray, float, float]]:
+                     ) -> list[tuple[str, np.ndarray, float, float, int]]:
     """The prisms of a (valid) footprint import, as plain numbers.
 
-    Each is ``(name, footprint_xy_m, base_z_m, height_m)``: a convex piece's corners
-    (n x 2, m, local tangent-plane coordinates), its base and its height above the base.
+    Each is ``(name, footprint_xy_m, base_z_m, height_m, feature)``: a convex piece's
+    corners (n x 2, m, local tangent-plane coordinates), its base and its height above the
+    base, and the index of the feature it is a piece of.
     ``taken`` holds the names already used (the scenario's PVs and earlier imports, as the
     loader carries them) and is extended with the new ones: the names are the loader's.
     """
     found, _, _ = buildings(spec, "footprints", "<scenario>", base_dir, taken)
-    return [(name, xy, b.base_m, b.roof_m - b.base_m) for b in found
+    return [(name, xy, b.base_m, b.roof_m - b.base_m, b.feature) for b in found
             for name, xy in zip(b.piece_names(), b.pieces, strict=True)]
 
 

@@ -6,7 +6,7 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from avoidopt.scenario.fields import (
     MAX_SPEED_MPS,
@@ -245,6 +245,26 @@ class FootprintImport(Frozen):
     invalid: Literal["repair", "error"] = "repair"
     """A self-intersecting footprint: repaired (shapely's ``make_valid``, with a warning)
     or an error. A footprint of zero area is always an error."""
+
+    @field_validator("origin_lonlat")
+    @classmethod
+    def _origin_on_earth(cls, v: list[float] | None) -> list[float] | None:
+        if v is None:
+            return v
+        lon, lat = v
+        if abs(lon) > 360.0 or abs(lat) > 360.0:
+            raise ValueError(f"[{lon:g}, {lat:g}] is no longitude/latitude: origin_lonlat is "
+                             "[longitude, latitude] in degrees, not projected metres")
+        if not -90.0 <= lat <= 90.0:
+            raise ValueError(f"latitude {lat:g} is beyond +-90 deg: origin_lonlat is "
+                             "[longitude, latitude]")
+        if abs(lat) == 90.0:
+            raise ValueError("a pole has no east: a tangent plane there maps no footprint; "
+                             "put origin_lonlat off it, near the buildings")
+        if not -180.0 <= lon <= 180.0:
+            raise ValueError(f"longitude {lon:g} is beyond +-180 deg: write it within "
+                             f"[-180, 180] ({(lon + 180.0) % 360.0 - 180.0:g})")
+        return v
 
     @model_validator(mode="after")
     def _origin(self) -> FootprintImport:

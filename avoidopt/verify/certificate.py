@@ -15,8 +15,10 @@ What is checked (every part is in ``passed``):
 * ``between_nodes``: the gauges along the re-integrated path (``enforced`` says whether
   the optimiser constrained the chords; the path must stay out either way);
 * ``limits``: initial state, discrete dynamics, bounds and rates;
-* ``scenario`` (with a scenario): every PV of the scenario is in the record, and the record's
-  initial state and horizon are the scenario's.
+* ``scenario`` (with a scenario): every PV of the scenario is in the record, the record's
+  initial state and horizon are the scenario's, and every imported building is where the
+  raw footprint file puts it by the verifier's own projection (``placement``,
+  :mod:`~avoidopt.verify.placement`).
 
 The equations of motion, the gauges and the PV sets are the verifier's own
 (:mod:`~avoidopt.verify.eom`, :mod:`~avoidopt.verify.gauge`, :mod:`~avoidopt.verify.regions`).
@@ -42,6 +44,7 @@ from avoidopt.verify.flown_limits import (
 )
 from avoidopt.verify.gauge import GAUGE_TOL, pv_gauge, ray_min_gauge
 from avoidopt.verify.limits import check_limits
+from avoidopt.verify.placement import check_placement
 
 CLEARANCE_TOL_M = 0.01
 """Allowed shortfall (m) of a clearance: the optimiser's constraint tolerance in metres
@@ -275,9 +278,11 @@ def _scenario_checks(record: dict[str, Any], sc: Any, regions: list[rg.Region]) 
     horizon_ok = (int(h["N"]) == sc.horizon.N and h["integrator"] == sc.horizon.integrator
                   and abs(float(h["dt_s"]) - dt) <= 1e-12 * dt and len(t) == sc.horizon.N + 1
                   and bool(np.all(np.abs(t - dt * np.arange(len(t))) <= 1e-9 * dt)))
+    placed = check_placement(sc, regions)
     return {"file": sc.source, "pvs": len(regions), "missing_from_record": missing,
             "initial_state_matches": x0_ok, "horizon_matches": bool(horizon_ok),
-            "passed": not missing and x0_ok and bool(horizon_ok)}
+            "placement": placed,
+            "passed": not missing and x0_ok and bool(horizon_ok) and placed["passed"]}
 
 
 def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None = None
@@ -410,7 +415,9 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
       integrated path strays from them and the dynamics mismatch, against the clearance
       the aircraft needs: half its wing span, or ``safety.margin_m`` if smaller (the
       scenario's, else the record's; a larger margin is the planner's allowance);
-    * ``start`` (with ``scenario``): the first sample is the scenario's initial state.
+    * ``start`` (with ``scenario``): the first sample is the scenario's initial state;
+    * ``placement`` (with ``scenario``): every imported building where its raw footprint
+      puts it (:mod:`~avoidopt.verify.placement`).
     """
     sc = None
     if scenario is not None:
@@ -456,10 +463,12 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
                                               <= 1e-6 * np.maximum(1.0, np.abs(x0))))}
         missing = [r.name for r in regions if r.name not in pvs]
         out["missing_from_record"] = missing
+        out["placement"] = check_placement(sc, regions)
     parts = [all(v["passed"] for v in pvs.values()), not dup, out["timing"]["passed"],
              out["dynamics"]["passed"], out["clearance"]["passed"], out["limits"]["passed"]]
     if sc is not None:
-        parts += [out["start"]["passed"], not out["missing_from_record"]]
+        parts += [out["start"]["passed"], not out["missing_from_record"],
+                  out["placement"]["passed"]]
     out["passed"] = bool(all(parts))
     return out
 

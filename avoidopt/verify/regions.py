@@ -29,6 +29,21 @@ Part = tuple[str, float, np.ndarray] | tuple[str, np.ndarray, np.ndarray]
 
 
 @dataclass(frozen=True)
+class Placed:
+    """A prism of a footprint import, as the loader placed it.
+
+    Attributes:
+        imp: Index of the import in the scenario's ``footprints``.
+        feature: Index of the feature in its FeatureCollection.
+        footprint_xy: The prism's corners (n x 2, m, local coordinates).
+    """
+
+    imp: int
+    feature: int
+    footprint_xy: np.ndarray
+
+
+@dataclass(frozen=True)
 class Region:
     """A convex PV for the verifier.
 
@@ -39,6 +54,8 @@ class Region:
         velocity: Velocity (3,), m/s.
         t_ref_s: Scene time (s) at which the reference point is at ``ref``.
         radius_m: Radius (m) of a ball about ``ref`` holding the set (inf if unbounded).
+        placed: For a prism of a footprint import, where the loader placed it
+            (:class:`Placed`), which :mod:`~avoidopt.verify.placement` checks.
     """
 
     name: str
@@ -47,6 +64,7 @@ class Region:
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     t_ref_s: float = 0.0
     radius_m: float = float("inf")
+    placed: Placed | None = None
 
     def offsets(self, p: np.ndarray, t_s: np.ndarray | float) -> np.ndarray:
         """Offsets (..., 3) of positions ``p`` at scene times ``t_s`` from the moving ref."""
@@ -245,14 +263,15 @@ def from_spec(spec: Any, name: str) -> Region:
 
 
 def prism(name: str, footprint_xy: np.ndarray, base_z_m: float, height_m: float,
-          velocity: np.ndarray | None = None) -> Region:
+          velocity: np.ndarray | None = None, placed: Placed | None = None) -> Region:
     """A convex footprint (n x 2, m) extruded from ``base_z_m`` by ``height_m``."""
     eq = ConvexHull(footprint_xy).equations
     A = np.vstack([np.column_stack([eq[:, :2], np.zeros(len(eq))]),
                    [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
     b = np.concatenate([-eq[:, 2], [base_z_m + height_m, -base_z_m]])
     ref = np.array([*footprint_xy.mean(axis=0), base_z_m + height_m / 2.0])
-    return _polytope(A, b, ref, name, velocity=np.zeros(3) if velocity is None else velocity)
+    return _polytope(A, b, ref, name, velocity=np.zeros(3) if velocity is None else velocity,
+                     placed=placed)
 
 
 def from_record(pv: dict[str, Any], t0_s: float = 0.0) -> Region:
@@ -328,7 +347,9 @@ def regions_of(sc: Any) -> list[Region]:
 
     Names follow the loader's one chain: a PV's own name (else ``<kind>-<index>``), then
     each import's buildings named after every name before them, so a shed called like a
-    PV is renamed here as it is in the record.
+    PV is renamed here as it is in the record. The loader's placement of the buildings is
+    kept (:attr:`Region.placed`) for :func:`~avoidopt.verify.placement.check_placement`,
+    which checks it against the raw file by its own projection.
 
     Raises:
         ValueError: Two regions with one name (results are reported by name).
@@ -340,9 +361,9 @@ def regions_of(sc: Any) -> list[Region]:
         regions.append(from_spec(spec, spec.name or f"{spec.kind}-{i}"))
     taken = {r.name for r in regions}
     base = Path(sc.source).parent
-    for imp in sc.footprints:
-        for name, xy, z0, h in footprint_prisms(imp, base, taken):
-            regions.append(prism(name, xy, z0, h))
+    for k, imp in enumerate(sc.footprints):
+        for name, xy, z0, h, feature in footprint_prisms(imp, base, taken):
+            regions.append(prism(name, xy, z0, h, placed=Placed(k, feature, xy)))
     seen: set[str] = set()
     for r in regions:
         if r.name in seen:
