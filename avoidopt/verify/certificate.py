@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from avoidopt.verify import regions as rg
-from avoidopt.verify.clearance import Clearance
+from avoidopt.verify.clearance import chord_distances, ray_distance
 from avoidopt.verify.continuous import Flown, aircraft_of, between_nodes, fly
 from avoidopt.verify.distance import distances
 from avoidopt.verify.envelope import scenario_limits
@@ -136,18 +136,24 @@ def _segment_lower_bound(region: rg.Region, a: np.ndarray, b: np.ndarray) -> np.
 
 
 def _chord_distances(region: rg.Region, a: np.ndarray, e: np.ndarray, margin_m: float
-                     ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``(distance (m), closest lam, exact)`` of the segments ``a + lam e`` from the region.
+                     ) -> tuple[np.ndarray, np.ndarray, bool, str]:
+    """``(distance (m), closest lam, exact, method)`` of the segments ``a + lam e``.
 
-    Exact (cvxpy) where the bounding ball comes within the margin plus
-    :data:`EXACT_WITHIN_M`, or where the conic solver fails: the ball's lower bound.
+    The bound (bounding ball, separating faces) where it keeps farther than the margin
+    plus :data:`EXACT_WITHIN_M`; else the exact distance (cvxpy); where the conic solver
+    fails, a bound that falls short is no verdict: the closed forms of
+    :func:`~avoidopt.verify.clearance.chord_distances` (exact to 6e-7 of a chord's length
+    for boxes, prisms, cylinders and hemispheres; a lower bound for the rest).
     """
     bound = _segment_lower_bound(region, a, a + e)
-    if float(bound.min()) <= margin_m + EXACT_WITHIN_M:
-        d = distances(region, a, e)
-        if d.solved:
-            return d.distance_m, d.lam, True
-    return bound, np.zeros(len(a)), False
+    if float(bound.min()) > margin_m + EXACT_WITHIN_M:
+        return bound, np.zeros(len(a)), False, "bound"
+    d = distances(region, a, e)
+    if d.solved:
+        return d.distance_m, d.lam, True, "conic"
+    found, closed = chord_distances(region, a, a + e)
+    return (np.maximum(found, bound), np.zeros(len(a)), closed,
+            "closed form" if closed else "lower bound")
 
 
 def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
@@ -169,24 +175,26 @@ def clearance(regions: list[rg.Region], record: dict[str, Any], flown: Flown,
         w = v_N - region.velocity
         miss = (np.linalg.norm(rel[-1] + max(0.0, -float(rel[-1] @ w) / max(float(w @ w), 1e-300))
                                * w) - region.radius_m)
-        seg, lam, exact = _chord_distances(region, a, e, margin_m)
+        seg, lam, chords_exact, chord_method = _chord_distances(region, a, e, margin_m)
         path = seg - flown.deviation_m
-        ray_method = "ball bound"
+        ray_method, ray_exact = "ball bound", False
         if miss <= margin_m + EXACT_WITHIN_M:
             r = distances(region, rel[-1], w, half_line=True)
             if r.solved:
-                ray_m, ray_method = float(r.distance_m[0]), "conic"
+                ray_m, ray_method, ray_exact = float(r.distance_m[0]), "conic", True
             else:  # a bound that falls short is no verdict: the closed-form search instead
-                ray_m, closed = _ray_closed_form(region, p[-1], v_N, float(t[-1]), margin_m)
-                ray_method = "closed form" if closed else "lower bound"
-                exact = exact and closed
+                ray_m, ray_exact = ray_distance(region, p[-1], v_N, float(t[-1]),
+                                                margin_m + EXACT_WITHIN_M)
+                ray_method = "closed form" if ray_exact else "lower bound"
         else:
             ray_m = float(miss)
         k = int(np.argmin(path))
         where_t = float(t[k] + lam[k] * (t[min(k + 1, len(t) - 1)] - t[k]))
         worst = min(float(path[k]), ray_m)
+        # exact when the part that gives the least is: the other's bound is above it
+        exact = ray_exact if ray_m < path[k] else chords_exact
         out[_key(out, region.name)] = {
-            "chords_m": float(seg.min()), "path_m": float(path[k]),
+            "chords_m": float(seg.min()), "chord_method": chord_method, "path_m": float(path[k]),
             "ray_m": ray_m, "ray_method": ray_method, "min_m": worst, "exact": bool(exact),
             "where": "terminal ray" if ray_m < path[k] else
             f"interval {k}, t = {where_t - t[0]:.2f} s",
@@ -202,21 +210,6 @@ def _key(out: dict[str, Any], name: str) -> str:
     while key in out:
         key, k = f"{name} #{k}", k + 1
     return key
-
-
-def _ray_closed_form(region: rg.Region, p: np.ndarray, v: np.ndarray, t0_s: float,
-                     margin_m: float) -> tuple[float, bool]:
-    """Least distance (m) of the terminal ray ``p + tau v`` from the region, closed form.
-
-    For a region whose conic program fails: :mod:`avoidopt.verify.clearance` along the
-    ray's pieces (a lower bound to 6e-7 of a piece; exact for a closed form; the reach when
-    nothing is nearer), and whether it is a closed form.
-    """
-    c = Clearance([region])
-    reach = margin_m + EXACT_WITHIN_M
-    near = c.nearest(c.ray_segments(p, v, t0_s, reach), reach)
-    d = float(near.distance_m.min())
-    return (d if np.isfinite(d) else reach), bool(c.kind[0] != "bound")
 
 
 def steady(record: dict[str, Any], aircraft: dict[str, Any]) -> dict[str, Any]:
@@ -481,12 +474,12 @@ def _episode_clearance(regions: list[rg.Region], p: np.ndarray, t: np.ndarray, f
     for region in regions:
         rel = region.offsets(p, t)
         a, e = rel[:-1], rel[1:] - rel[:-1]
-        seg, _, exact = _chord_distances(region, a, e, margin or 0.0)
+        seg, _, exact, method = _chord_distances(region, a, e, margin or 0.0)
         path = seg - stray
         k = int(np.argmin(path))
         ok = margin is not None and bool(path[k] >= margin - tol_m)
         out[_key(out, region.name)] = {"min_m": float(path[k]), "t_s": float(t[k]),
-                                       "exact": bool(exact), "passed": ok}
+                                       "exact": bool(exact), "method": method, "passed": ok}
     achieved = min((v["min_m"] for v in out.values()), default=float("inf"))
     return {"margin_m": margin, "tolerance_m": tol_m, "achieved_m": achieved, "pvs": out,
             "passed": margin is not None and all(v["passed"] for v in out.values())}

@@ -356,3 +356,34 @@ def _leave_box(p: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
     return max(out, 0.0) if np.isfinite(out) else RAY_FAR_M / max(np.linalg.norm(v), 1e-9)
 
 
+
+
+def chord_distances(region: Region, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Signed distances (m) of segments ``[a_k, b_k]`` (n, 3) from a region, without cvxpy.
+
+    ``a`` and ``b`` are offsets from the region's reference point in its own frame (where
+    it is at each end's time). Each value is a lower bound to 6e-7 of its segment's length
+    (the golden-section bracket: see the module); exact (True) where the region has a
+    closed form, a lower bound where it is a ``bound`` region.
+    """
+    still = Region(region.name, np.zeros(3), region.parts, radius_m=region.radius_m)
+    c = Clearance([still])
+    a, b = np.atleast_2d(np.asarray(a, float)), np.atleast_2d(np.asarray(b, float))
+    zeros = np.zeros(len(a))
+    return c.segment_min(np.zeros(len(a), int), a, b, zeros, zeros), bool(c.kind[0] != "bound")
+
+
+def ray_distance(region: Region, p: np.ndarray, v: np.ndarray, t0_s: float,
+                 reach_m: float) -> tuple[float, bool]:
+    """Least signed distance (m) of the half-line ``p + tau v`` (tau >= 0, s) from a region.
+
+    Without cvxpy: along the ray's pieces (a lower bound to 6e-7 of a piece), and whether
+    that is the distance: False for a ``bound`` region (its lower bound), and where
+    nothing is within ``reach_m`` (the value is then ``reach_m``, a bound).
+    """
+    c = Clearance([region])
+    near = c.nearest(c.ray_segments(p, v, t0_s, reach_m), reach_m)
+    d = float(near.distance_m.min())
+    if not np.isfinite(d):  # nothing within the reach: the reach is a bound, not a distance
+        return reach_m, False
+    return d, bool(c.kind[0] != "bound")

@@ -290,11 +290,16 @@ def from_record(pv: dict[str, Any], t0_s: float = 0.0) -> Region:
                   t0_s, _radius(tuple(parts)))
 
 
+RADIUS_RTOL = 1e-9
+"""Relative widening of a bounding ball's radius: exact radii (a box's corners, a
+cylinder's rim) stay bounds after rounding."""
+
+
 def _radius(parts: tuple[Part, ...]) -> float:
     """Radius (m) of a ball about the reference point holding the intersection (or inf).
 
     Each part bounds it on its own: a polytope by its vertices, a full-rank norm atom by
-    ``||M^-1||_2`` times the Euclidean size of the unit q-ball (1 for q <= 2, sqrt 3 above).
+    :func:`_atom_radius`.
     """
     best = float("inf")
     norms = [(a, b) for kind, a, b in parts if kind == "norm"]
@@ -309,9 +314,25 @@ def _radius(parts: tuple[Part, ...]) -> float:
             if np.all(np.isfinite(hs.intersections)):
                 best = min(best, float(np.linalg.norm(hs.intersections, axis=1).max()))
         elif b.shape == (3, 3) and abs(np.linalg.det(b)) > 1e-300:
-            size = 1.0 if float(a) <= 2 else np.sqrt(3.0)
-            best = min(best, float(np.linalg.norm(np.linalg.inv(b), 2)) * size)
-    return best
+            best = min(best, _atom_radius(float(a), np.linalg.inv(b)))
+    return best * (1.0 + RADIUS_RTOL)  # rounding: an exact radius is held outside
+
+
+def _atom_radius(q: float, inverse: np.ndarray) -> float:
+    """Radius (m) of the set ``||M d||_q <= 1`` about 0, ``inverse`` = ``M^-1`` (3 x 3).
+
+    The largest ``|M^-1 s|`` over the unit q-ball: at its vertices for q = 1 (the columns)
+    and q = inf (the eight corners of the cube), ``||M^-1||_2`` for q = 2 (all exact, as a
+    box's or a ball's own radius); otherwise ``||M^-1||_2`` times the unit q-ball's largest
+    Euclidean norm (1 below 2, ``3^(1/2 - 1/q)`` above).
+    """
+    if q == 1.0:
+        return float(np.linalg.norm(inverse, axis=0).max())
+    if q == np.inf:
+        corners = np.array([(i, j, k) for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+        return float(np.linalg.norm(corners @ inverse.T, axis=1).max())
+    size = 1.0 if q <= 2 else 3.0 ** (0.5 - 1.0 / q)
+    return float(np.linalg.norm(inverse, 2)) * size
 
 
 def _stacked_radius(norms: list[tuple[float, np.ndarray]]) -> float:
@@ -320,13 +341,29 @@ def _stacked_radius(norms: list[tuple[float, np.ndarray]]) -> float:
     ``M`` stacks the atoms' rows; in the set ``||H_k d||_q <= 1``, so ``||H_k d||_2 <= c_k``
     with ``c_k = 1`` for q <= 2 and ``sqrt(rows_k)`` above (a finite cylinder: a disc and a
     slab, neither bounded alone). Inf when the stacked rows leave a direction free.
+    Atoms whose row spaces are orthogonal (a cylinder's disc and slab) split ``d`` into
+    orthogonal parts, each within its atom's own radius in its subspace
+    (``||pinv(H_k)||_2`` times the unit q-ball's largest Euclidean norm): the root of
+    their sum of squares, a cylinder's ``hypot(r, h / 2)``, is used when smaller.
     """
     M = np.vstack([H for _, H in norms])
     sigma = np.linalg.svd(M, compute_uv=False)
     if len(sigma) < 3 or sigma[-1] <= 1e-12 * sigma[0]:
         return float("inf")
     c2 = sum(1.0 if float(q) <= 2 else float(H.shape[0]) for q, H in norms)
-    return float(np.sqrt(c2) / sigma[-1])
+    best = float(np.sqrt(c2) / sigma[-1])
+    gram = M @ M.T
+    own = np.zeros_like(gram, dtype=bool)
+    k = 0
+    for _, H in norms:  # the blocks on the diagonal: each atom's rows with its own
+        own[k:k + len(H), k:k + len(H)] = True
+        k += len(H)
+    if np.all(np.abs(gram[~own]) <= 1e-12 * np.abs(gram).max()):
+        parts = [np.linalg.norm(np.linalg.pinv(H), 2)
+                 * (1.0 if float(q) <= 2 else len(H) ** (0.5 - 1.0 / float(q)))
+                 for q, H in norms]
+        best = min(best, float(np.sqrt(np.sum(np.square(parts)))))
+    return best
 
 
 def from_scenario(path: str) -> tuple[list[Region], Any]:
