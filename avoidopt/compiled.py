@@ -25,7 +25,7 @@ import numpy as np
 from avoidopt import ocp
 from avoidopt.extension import ModelWatch
 from avoidopt.nlp.cache import compile_cached, structure_key
-from avoidopt.nlp.codegen import attach_library
+from avoidopt.nlp.codegen import attach_library, building
 from avoidopt.nlp.compile import CompiledNLP
 from avoidopt.nlp.ipopt import IpoptResult, load_into_model
 from avoidopt.ocp.active import carried, corridor
@@ -272,7 +272,7 @@ class CompiledProblem(SlotPlacement):
         library = self._library
         end = time.monotonic() + timeout_s
         while (library is not None and not library.is_file()
-               and (library.parent / ".building").exists() and time.monotonic() < end):
+               and building(library.parent) and time.monotonic() < end):
             time.sleep(0.05)
         self._use_library()
 

@@ -225,6 +225,6 @@ def compile_cached(model: pyo.ConcreteModel, key: str,
     elif how == "auto" and nlp.backend != "c" and entry is not None:
         library = entry / LIBRARY
         if not codegen.attach_library(nlp, library) and (
-                codegen.start_build(nlp, entry) or (entry / ".building").exists()):
+                codegen.start_build(nlp, entry) or codegen.building(entry)):
             return nlp, library  # being built, here or by another process
     return nlp, None

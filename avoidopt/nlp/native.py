@@ -90,7 +90,7 @@ def _build_glue() -> ctypes.CDLL | None:
             folder.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryDirectory(dir=folder) as tmp:
                 out = Path(tmp) / "native.so"
-                if not _build.compile_library(cc, SOURCE, out):
+                if _build.compile_library(cc, SOURCE, out) is not None:
                     return None
                 os.replace(out, target)  # whole or not at all
         except OSError:
