@@ -13,9 +13,9 @@ compiled before each solve (:mod:`avoidopt.extension`), or once for a block of s
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import hashlib
-import pickle
 import time
 from collections.abc import Iterator
 from dataclasses import replace
@@ -246,9 +246,16 @@ class CompiledProblem(SlotPlacement):
     @property
     def scene_key(self) -> str:
         """A fingerprint of every PV of the scene, names and numbers, as edited from Python."""
-        if self._scene_key is None:
-            self._scene_key = hashlib.sha1(pickle.dumps(self.scene.pvs, protocol=4)
-                                           ).hexdigest()[:12]
+        if self._scene_key is None:  # the fields alone: not the caches a PV fills in use
+            h = hashlib.sha1()
+            for pv in self.scene.pvs:
+                h.update(repr((pv.name, pv.kind, pv.radius_m, pv.top_above_center_m)).encode())
+                for part in (pv.center, pv.velocity, *(
+                        np.asarray(getattr(a, f.name), float) for a in pv.atoms
+                        for f in dataclasses.fields(a))):
+                    h.update(np.ascontiguousarray(part, float).tobytes())
+                h.update(repr([type(a).__name__ for a in pv.atoms]).encode())
+            self._scene_key = h.hexdigest()[:12]
         return self._scene_key
 
     def _set_condition(self) -> None:
