@@ -308,7 +308,9 @@ class CompiledProblem(SlotPlacement):
         again: a solve given no state starts from it (from the scenario's until then).
         No rebuild, unless the new position brings a left-out PV within reach.
         """
-        self._move_to(x0, u0, t0_s)
+        sx, su, st = self.standing  # what is not given stays as it stands
+        self._move_to(sx if x0 is None else x0, su if u0 is None else u0,
+                      st if t0_s is None else t0_s)
         self.standing = (self.x0, self.u0, self.t0_s)
 
     def _move_to(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
@@ -369,6 +371,18 @@ class CompiledProblem(SlotPlacement):
         """
         if pv.name not in {p.name for p in self.scene.pvs}:
             raise KeyError(f"no PV named {pv.name!r} in the scene")
+        saved = (self.scene, self._moving, dict(self.edited), dict(self._types))
+        try:
+            self._set_pv(pv)
+        except BaseException:  # refused (a rebuild of an extended model): nothing changed
+            self.scene, self._moving, self.edited, self._types = saved
+            self._scene_key = self._culled_at = None
+            raise
+        if self._soft is not None:
+            self._soft.set_pv(pv)
+
+    def _set_pv(self, pv: CanonicalPV) -> None:
+        """:meth:`set_pv` in this problem (not its twin)."""
         self.scene = replace(self.scene, pvs=tuple(pv if p.name == pv.name else p
                                                    for p in self.scene.pvs))
         self._moving = any(p.is_moving for p in self.scene.pvs)
@@ -390,20 +404,22 @@ class CompiledProblem(SlotPlacement):
             except ValueError:  # another zero pattern: another structure
                 self._build(pvs, f"PV {pv.name!r} changing shape")
         self._move_to()  # bounds, culling and reference with the new scene
-        if self._soft is not None:
-            self._soft.set_pv(pv)
 
     def move_pv(self, name: str, center_m: np.ndarray | None = None,
                 velocity_mps: np.ndarray | None = None) -> None:
-        """Move a PV: its centre (m) where it is now (at ``t0_s``) and its velocity (m/s)."""
+        """Move a PV: its centre (m) where it is now and its velocity (m/s).
+
+        Now is the standing state's time (:meth:`set_state`), not a one-off solve's.
+        """
         by_name = {p.name: p for p in self.scene.pvs}
         if name not in by_name:
             raise KeyError(f"no PV named {name!r} in the scene")
         pv = by_name[name]
         v = pv.velocity if velocity_mps is None else np.asarray(velocity_mps, float)
-        now = pv.center + self.t0_s * pv.velocity if center_m is None else np.asarray(
+        t_now = float(self.standing[2])
+        now = pv.center + t_now * pv.velocity if center_m is None else np.asarray(
             center_m, float)
-        self.set_pv(replace(pv, center=now - self.t0_s * v, velocity=v))
+        self.set_pv(replace(pv, center=now - t_now * v, velocity=v))
 
     def sync(self) -> None:
         """Compile the user's changes to ``model`` since the last solve, if any.

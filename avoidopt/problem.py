@@ -156,7 +156,9 @@ class AvoidanceProblem(CompiledProblem):
 
     @property
     def soft_twin(self) -> AvoidanceProblem:
-        """The soft problem of the same scene (built on first use, with the PVs set since)."""
+        """The soft problem of this scene: built on first use and whenever its PVs are not."""
+        if self._soft is not None and self._soft.scene_key != self.scene_key:
+            self._soft = None  # not of this scene (edited apart): built again, never used
         if self._soft is None:
             twin = AvoidanceProblem(self.scenario, soft=True)
             for pv in self.edited.values():  # set or moved from Python before the twin
@@ -181,8 +183,6 @@ class AvoidanceProblem(CompiledProblem):
     def _solve_soft(self, options: dict[str, Any] | None, why: str, inside: tuple[str, ...],
                     hard: Solution | None = None) -> Solution:
         twin = self.soft_twin
-        if twin.scene_key != self.scene_key:  # an answer about other PVs is no answer
-            raise RuntimeError("the soft problem's PVs are not the scene's")
         twin.set_state(self.x0, self.u0, self.t0_s)
         return solve_soft(twin, options, why, inside, hard)
 
@@ -259,7 +259,7 @@ class AvoidanceProblem(CompiledProblem):
         are alike, this model first holds this scene's PVs of those names as there did
         (each process's active set has its own history).
         """
-        self.set_state(x0, u0, t0_s)
+        self._move_to(x0, u0, t0_s)  # this answer's state; the standing one stays
         if key != self.solve_key and held is not None and self._follow(tuple(held)):
             self._culled_at = None  # the next set_state culls afresh
         if key != self.solve_key or len(res.x) != self.nlp.n or self.watch.extensions:

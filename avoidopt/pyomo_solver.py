@@ -278,6 +278,18 @@ def _refuse_nonfinite(nlp: Any) -> None:
         more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
         raise ValueError(f"{bad[0][0]} is {bad[0][1]}{more}: mutable parameters and fixed "
                          "variables must be finite numbers")
+    import numpy as np
+
+    # the bounds as evaluated (a constant NaN, sqrt(-1), 1/1e-320): NaN is no bound to
+    # Ipopt, and a lower bound of +inf (an upper of -inf) one no point meets
+    lbg, ubg = nlp.constraint_bounds(np.asarray(values, float))
+    lbx, ubx = nlp.variable_bounds()
+    for items, lo, up in ((nlp.constraints, lbg, ubg), (nlp.variables, lbx, ubx)):
+        wrong = np.isnan(lo) | np.isnan(up) | (lo == np.inf) | (up == -np.inf)
+        if wrong.any():
+            k = int(np.flatnonzero(wrong)[0])
+            raise ValueError(f"{items[k].name} has bounds [{lo[k]}, {up[k]}]: a bound must "
+                             "be a number (NaN bounds nothing), not +inf below or -inf above")
 
 
 def _is_kernel(model: Any) -> bool:

@@ -124,3 +124,53 @@ def test_a_solve_given_no_state_starts_from_the_scenarios_not_the_last_solves():
     assert np.allclose(problem.solve().x[0], sol.x[5], atol=1e-9)
     assert np.allclose(problem.solve(x0=sol.x[6]).x[0], sol.x[6], atol=1e-9)
     assert np.allclose(problem.solve().x[0], sol.x[5], atol=1e-9)
+
+
+def test_the_standing_state_is_set_only_by_set_state():
+    """An attack on the fix above: an adopted answer (a race's) and a partial set_state
+    after a one-off solve made the one-off state the standing one."""
+    problem = avoidopt.compile("hemisphere")
+    xb = problem.scene.x0.copy()
+    xb[1] -= 30.0
+    one_off = problem.solve(x0=xb)
+    assert problem.adopt(one_off.ipopt, one_off.init, problem.solve_key, xb, problem.u0,
+                         0.0) is not None
+    assert np.allclose(problem.solve().x[0], problem.scene.x0, atol=1e-9)
+    problem.solve(x0=xb)
+    problem.set_state(t0_s=0.5)  # the time only: the state is the standing one
+    sol = problem.solve()
+    assert np.allclose(sol.x[0], problem.scene.x0, atol=1e-9) and sol.t0_s == 0.5
+
+
+def test_a_refused_set_pv_changes_nothing():
+    """A shape change needs a rebuild, which a model the user extended refuses: the scene,
+    its fingerprint and the record keep the PV as it was (before, the scene held the new
+    PV and the model the old one, and the next plan flew through the new one, certified)."""
+    import pyomo.environ as pyo
+
+    from avoidopt.errors import ModelChangedError
+    from avoidopt.shapes import Box
+
+    problem = avoidopt.compile("hemisphere")
+    problem.model.end_alt = pyo.Constraint(expr=problem.model.x[50, "zc"] >= 100)
+    first = problem.solve()
+    key, dome = problem.scene_key, problem.scene.pvs[0]
+    box = Box(first.x[25, :3], np.array([80.0, 80.0, 80.0])).canonical("dome")
+    with pytest.raises(ModelChangedError):
+        problem.set_pv(box)
+    assert problem.scene.pvs[0] is dome and problem.scene_key == key and not problem.edited
+    rec = build_record(problem.solve())
+    assert rec["prohibited_volumes"][0]["kind"] == "hemisphere"
+
+
+def test_an_episode_record_lists_the_pvs_it_was_flown_against(tmp_path):
+    from avoidopt.records.episode import build_episode_record
+
+    path = tmp_path / "short.yaml"
+    path.write_text((__import__("tests.conftest", fromlist=["ROOT"]).ROOT / "scenarios"
+                     / "hemisphere.yaml").read_text() + "simulation:\n  duration_s: 4.0\n")
+    problem = avoidopt.compile(path)
+    episode = avoidopt.simulate(problem)
+    problem.move_pv("dome", center_m=[9000.0, 9000.0, 0.0])  # after the episode
+    rec = build_episode_record(episode)
+    assert rec["prohibited_volumes"][0]["center"] == [1500.0, 150.0, 0.0]

@@ -401,3 +401,26 @@ def test_a_non_finite_parameter_is_an_error_not_a_dropped_constraint(bad):
     fresh = m.clone()  # and a first solve
     with pytest.raises(ValueError, match="must be finite numbers"):
         pyo.SolverFactory("avoidopt").solve(fresh)
+
+
+@pytest.mark.parametrize("how", ["constant nan", "immutable nan", "sqrt of -1", "1/tiny",
+                                 "2 * 1e308"])
+def test_a_bound_that_evaluates_to_nan_or_the_wrong_infinity_is_an_error(how):
+    """Found by an attack on the fix above: not only a mutable parameter can make a bound
+    NaN (dropped) or +inf below (no point meets it); each was reported optimal."""
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(initialize=5.0)
+    m.o = pyo.Objective(expr=m.x**2)
+    nan = float("nan")
+    if how == "constant nan":
+        m.c = pyo.Constraint(expr=m.x >= nan)
+    elif how == "immutable nan":
+        m.p = pyo.Param(initialize=nan)
+        m.c = pyo.Constraint(expr=m.x >= m.p)
+    else:
+        value = {"sqrt of -1": -1.0, "1/tiny": 1e-320, "2 * 1e308": 1e308}[how]
+        m.p = pyo.Param(initialize=value, mutable=True)
+        bound = {"sqrt of -1": pyo.sqrt(m.p), "1/tiny": 1.0 / m.p, "2 * 1e308": 2.0 * m.p}[how]
+        m.c = pyo.Constraint(expr=m.x >= bound)
+    with pytest.raises(ValueError, match=r"c has bounds .*: a bound must be a number"):
+        pyo.SolverFactory("avoidopt").solve(m)

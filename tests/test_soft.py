@@ -109,3 +109,15 @@ def test_a_soft_twin_built_after_an_edit_from_python_holds_the_edited_pv():
     clear = float(ball.distance_lower_bound_m(sol.x[:, :3]).min())
     assert not (sol.status == "optimal" and sol.safety.safe) or clear >= 23.0
     assert certify(record)["passed"] == (sol.status == "optimal" and sol.safety.safe)
+
+
+def test_a_soft_twin_edited_apart_is_never_the_one_that_answers():
+    """An attack: the twin edited on its own (``problem.soft_twin.move_pv``). The least-
+    penetration solve answered with the twin's far dome; now the twin is built again
+    from the scene whenever its PVs are not the scene's."""
+    problem = avoidopt.compile("hemisphere")
+    problem.soft_twin.move_pv("dome", center_m=[9000.0, 9000.0, 0.0])
+    assert problem.soft_twin.scene_key == problem.scene_key
+    sol = problem.solve_least_penetration(problem.x0, problem.u0, 0.0, "zero")
+    listed = next(pv for pv in build_record(sol)["prohibited_volumes"] if pv["name"] == "dome")
+    assert listed["center"] == [1500.0, 150.0, 0.0]

@@ -83,6 +83,14 @@ class Episode:
     clearance: dict[str, Any] | None = None
     """The flown path's clearance (m) from every PV, on its chords
     (:func:`flown_clearance`)."""
+    pvs: tuple = ()
+    """Every PV of the scene the episode was flown against (an edit from Python after it
+    is not this episode's scene); empty: the problem's."""
+
+    @property
+    def scene_pvs(self) -> tuple:
+        """The PVs the episode was flown against."""
+        return self.pvs or self.problem.scene.pvs
 
     @property
     def trigger_time_s(self) -> float | None:

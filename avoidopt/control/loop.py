@@ -172,7 +172,7 @@ class Simulator(CycleSolver):
                        self.triggers, self.plans, time.perf_counter() - wall,
                        self.second_guess, self.second_guess_why,
                        flown_clearance(self.clearance, self.flight.flown,
-                                       self.data.margin_m))
+                                       self.data.margin_m), self.problem.scene.pvs)
 
     def _drain_helper(self) -> None:
         """Let a helper stopped last cycle finish.

@@ -19,7 +19,7 @@ def flown_gauges(episode: Episode) -> dict[str, dict[str, float]]:
     t = np.asarray(episode.flown.t)
     p = np.array(episode.flown.x)[:, :3]
     out = {}
-    for pv in episode.problem.scene.pvs:
+    for pv in episode.scene_pvs:
         g = pv.gauge(p, t)
         k = int(np.argmin(g))
         out[pv.name] = {"min_gauge": float(g[k]), "t_s": float(t[k])}
@@ -126,7 +126,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "plans": [{"t0_s": pl.start_s, "status": pl.sol.status,
                    "nodes": {s: pl.nodes[:, n].tolist() for n, s in enumerate(STATE_NAMES)}}
                   for pl in episode.plans],
-        "prohibited_volumes": [pv.to_record() for pv in problem.scene.pvs],
+        "prohibited_volumes": [pv.to_record() for pv in episode.scene_pvs],
         "wall_s": episode.wall_s,
         "versions": package_versions(),
     }
