@@ -20,11 +20,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from avoidopt.campaign.folder import (
+    RunStoppedError,
+    done_parts,
+    missing_note,
+    owned,
+    read_meta,
+    set_aside,
+    write_failed,
+)
 from avoidopt.campaign.spec import Campaign, Case, changes_for
 from avoidopt.campaign.summary import tails
 from avoidopt.campaign.workers import parquet_cell, run_dask, run_pool
 from avoidopt.errors import AvoidoptError, CampaignError, Problem, ScenarioError
-from avoidopt.records.io import write_json, write_parquet
+from avoidopt.records.io import writable_folder, write_json, write_parquet
 
 _BASES: dict[str, Any] = {}
 _PROBLEMS: dict[str, Any] = {}
@@ -237,17 +246,24 @@ def _gather(outdir: Path) -> list[dict[str, Any]]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    parts = sorted((outdir / "parts").glob("*.parquet"))
-    if not parts:
+    tables = []
+    for p in sorted((outdir / "parts").glob("*.parquet")):
+        try:
+            tables.append(pq.read_table(p))
+        except (OSError, pa.ArrowException) as exc:  # whole at its ends, not inside
+            set_aside(p, f"{type(exc).__name__}: {str(exc).splitlines()[0]}"[:200])
+    if not tables:
         return []
-    tables = [pq.read_table(p) for p in parts]
     try:
         table = pa.concat_tables(tables, promote_options="permissive")
     except (pa.ArrowTypeError, pa.ArrowInvalid):  # e.g. a grid of [1e-6, -5]: text and int
         table = pa.concat_tables(_as_text_where_types_differ(tables),
                                  promote_options="permissive")
     table = table.sort_by("case")
-    write_parquet(outdir / "results.parquet", table.to_pydict())
+    try:
+        write_parquet(outdir / "results.parquet", table.to_pydict())
+    except OSError as exc:
+        raise write_failed(outdir / "results.parquet", exc) from None
     return table.to_pylist()
 
 
@@ -276,8 +292,14 @@ def crowded_helpers(campaign: Campaign, base: Base, cases: list[Case], workers: 
 
 def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
                  scheduler: str | None = None, limit: int | None = None,
-                 progress: Callable[[dict[str, Any]], None] | None = None) -> Summary:
+                 progress: Callable[[dict[str, Any]], None] | None = None,
+                 option: str = "outdir") -> Summary:
     """Run the cases of ``campaign`` not yet in ``outdir``.
+
+    The run owns the folder while it runs (:func:`avoidopt.campaign.folder.owned`): a
+    second run into it is refused. A write that fails (a full disk) or a lost Dask
+    scheduler stops the run at once; the rows written before are kept and the error says
+    which cases have none.
 
     Args:
         campaign: The loaded campaign.
@@ -287,14 +309,39 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
             address of a running Dask scheduler.
         limit: Run at most this many new cases (the rest waits for the next run).
         progress: Called with each finished row.
+        option: How errors about ``outdir`` name it (the command line's ``-o``).
+
+    Raises:
+        InputError: A folder that cannot be written, is owned by a live run, or holds
+            another campaign or a damaged ``campaign.json``.
+        CampaignError: The run stopped (the first cases all failed alike, a write failed,
+            the scheduler was lost or never answered).
     """
     outdir = Path(outdir)
-    meta = outdir / "campaign.json"
     # a bad base scenario stops here, before anything is written or any task runs
     base = Base.load(campaign.base_path)
+    writable_folder(outdir, option)
+    with owned(outdir, campaign.label):
+        todo, skipped = _prepare(campaign, base, outdir, limit)
+        t = time.perf_counter()
+        try:
+            used, ran_on = _run(campaign, base, outdir, todo, workers, scheduler, progress)
+            wall = time.perf_counter() - t
+            rows = _gather(outdir)
+        except RunStoppedError as exc:
+            raise RunStoppedError(f"{exc}; {missing_note(outdir, campaign.cases)}") from None
+    # the workers that ran cases, not those the scheduler had at submission (some die)
+    return Summary(len(campaign.cases), skipped, len(todo), wall, rows,
+                   outdir / "results.parquet", len(ran_on) or used)
+
+
+def _prepare(campaign: Campaign, base: Base, outdir: Path,
+             limit: int | None) -> tuple[list[Case], int]:
+    """Check and record the folder's campaign; the cases to run and the number skipped."""
+    meta = outdir / "campaign.json"
     base_hash = base.hash
-    if meta.exists():
-        old = json.loads(meta.read_text(encoding="utf-8"))
+    old = read_meta(meta)
+    if old is not None:
         if old.get("hash") != campaign.hash:
             raise ScenarioError([Problem(str(outdir), "", f"holds campaign {old.get('name')!r} "
                                          f"({old.get('hash')}), not this one "
@@ -305,21 +352,28 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
                                          f"has changed since this folder's rows were run "
                                          f"(its hash {was}, now {base_hash}): its rows and "
                                          "new ones would mix; use another folder")])
-    write_json(meta, {"name": campaign.label, "hash": campaign.hash, "base_hash": base_hash,
-                      "source": str(campaign.source), "base": campaign.base_path,
-                      "cases": len(campaign.cases), "spec": campaign.spec.model_dump(mode="json")})
-    parts = outdir / "parts"
-    parts.mkdir(parents=True, exist_ok=True)
-    done = {p.stem for p in parts.glob("*.parquet")}
+    try:
+        write_json(meta, {"name": campaign.label, "hash": campaign.hash,
+                          "base_hash": base_hash, "source": str(campaign.source),
+                          "base": campaign.base_path, "cases": len(campaign.cases),
+                          "spec": campaign.spec.model_dump(mode="json")})
+        (outdir / "parts").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise write_failed(meta, exc) from None
+    done = done_parts(outdir / "parts")
     todo = [c for c in campaign.cases if c.key not in done]
     skipped = len(campaign.cases) - len(todo)
-    if limit is not None:
-        todo = todo[:limit]
-    t = time.perf_counter()
+    return (todo if limit is None else todo[:limit]), skipped
 
+
+def _run(campaign: Campaign, base: Base, outdir: Path, todo: list[Case], workers: int,
+         scheduler: str | None, progress: Callable[[dict[str, Any]], None] | None,
+         ) -> tuple[int, set[str]]:
+    """Run ``todo``, writing each row as it comes; the workers had and those that ran."""
+    parts = outdir / "parts"
     args = [(c.params, c.index, c.key, campaign.spec.mode) for c in todo]
     if scheduler is None and (crowded := crowded_helpers(campaign, base, todo, workers)):
-        warnings.warn(crowded, stacklevel=2)
+        warnings.warn(crowded, stacklevel=3)
     streak = FailFast(parts, min(FAIL_FAST, len(args)))
 
     ran_on: set[str] = set()
@@ -328,7 +382,11 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
         """Write a finished row; raise :class:`CampaignError` if the run must stop."""
         if (who := row.pop(WORKER_KEY, None)) is not None:
             ran_on.add(who)
-        write_parquet(parts / f"{row['key']}.parquet", {k: [v] for k, v in row.items()})
+        path = parts / f"{row['key']}.parquet"
+        try:
+            write_parquet(path, {k: [v] for k, v in row.items()})
+        except OSError as exc:  # a full disk: stop now, not after solving every case
+            raise write_failed(path, exc) from None
         if progress is not None:
             progress(row)
         streak.check(row)
@@ -342,11 +400,7 @@ def run_campaign(campaign: Campaign, outdir: str | Path, workers: int = 1,
     else:
         used = workers
         run_pool(base, args, workers, finish, run_case)
-    wall = time.perf_counter() - t
-    rows = _gather(outdir)
-    # the workers that ran cases, not those the scheduler had at submission (some die)
-    return Summary(len(campaign.cases), skipped, len(todo), wall, rows,
-                   outdir / "results.parquet", len(ran_on) or used)
+    return used, ran_on
 
 
 FAIL_FAST = 3

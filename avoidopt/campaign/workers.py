@@ -5,12 +5,14 @@ A dying worker costs one ``crashed`` row, never the run.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from typing import Any
 
+from avoidopt.campaign.folder import RunStoppedError
 from avoidopt.errors import CampaignError
 
 
@@ -84,12 +86,27 @@ def run_pool(base: Any, args: list[tuple], workers: int,
                         continue  # run again below
                     done.add(futures[fut][2])
                     finish(row)
-            except CampaignError:
-                for f in futures:
-                    f.cancel()
+            except BaseException:  # a failed write, a fail-fast streak, Ctrl-C: stop now
+                _stop(pool, futures)
                 raise
             queue = [a for a in queue if a[2] not in done]
             isolate = bool(queue)
+
+
+def _stop(pool: ProcessPoolExecutor, futures: Any) -> None:
+    """End a pool now: its queued cases cancelled, the cases running killed with their workers.
+
+    Leaving the pool's block would otherwise wait for every case already handed to it: a
+    full disk went on solving the whole queue (27 s) before the error was shown.
+    """
+    for f in futures:
+        f.cancel()
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, AttributeError):
+            proc.kill()
+    # the pool sees its workers gone at once; waiting for it to wind down releases its
+    # queues' semaphores (a process ending without that has them reported leaked)
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def run_dask(base: Any, args: list[tuple], workers: int, scheduler: str,
@@ -107,7 +124,8 @@ def run_dask(base: Any, args: list[tuple], workers: int, scheduler: str,
     """
     from dask.distributed import Client, LocalCluster
     from dask.distributed import as_completed as dask_completed
-    from distributed.client import FutureCancelledError
+    from distributed.client import ClosedClientError, FutureCancelledError
+    from distributed.comm import CommClosedError
     from distributed.scheduler import KilledWorker
 
     cluster = None
@@ -155,7 +173,10 @@ def run_dask(base: Any, args: list[tuple], workers: int, scheduler: str,
                 except KilledWorker:  # the scheduler's own verdict, after its retries
                     row = crashed_row(a[0], a[1], a[2], "its Dask workers died running it "
                                       "until the scheduler gave up on it (KilledWorker)")
-                except FutureCancelledError:
+                except FutureCancelledError as exc:
+                    if lost_scheduler(client, exc):
+                        raise RunStoppedError(f"lost the Dask scheduler {scheduler} (its "
+                                              "connection closed)") from None
                     # lost with a worker that died: run it again, so only a case that keeps
                     # killing workers becomes a row
                     tries[a[2]] = tries.get(a[2], 0) + 1
@@ -170,13 +191,51 @@ def run_dask(base: Any, args: list[tuple], workers: int, scheduler: str,
                                       f"worker {tries[a[2]]} times (FutureCancelledError)")
                 finish(row)
         except CampaignError:
-            client.cancel(futures)
+            if client.status == "running":
+                client.cancel(futures)
             raise
         return count
+    except (ClosedClientError, CommClosedError) as exc:  # gone while asked or submitted to
+        raise RunStoppedError(f"lost the Dask scheduler {scheduler} "
+                              f"({type(exc).__name__})") from None
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _close(client, cluster)
+
+
+def lost_scheduler(client: Any, exc: BaseException) -> bool:
+    """Whether a cancelled Dask future says the client lost its scheduler.
+
+    On a closed connection the client cancels every future at once (reason
+    ``scheduler-connection-lost``) and tries to reconnect for its timeout; tasks submitted
+    again meanwhile were never answered (a run waited until killed).
+    """
+    return (getattr(exc, "reason", None) == "scheduler-connection-lost"
+            or client.status not in ("running", "newly-created"))
+
+
+def _close(client: Any, cluster: Any) -> None:
+    """Close the client (bounded: it may be reconnecting to a dead scheduler) and cluster.
+
+    A client stopped while it reconnects logs the cancelled attempt's traceback (the
+    run's one-line error says what happened): its loggers are quiet meanwhile.
+    """
+    import logging
+
+    quiet = client.status not in ("running", "newly-created")
+    loggers = [logging.getLogger(n) for n in ("distributed.client", "distributed.utils")]
+    levels = [lg.level for lg in loggers]
+    if quiet:
+        for lg in loggers:
+            lg.setLevel(logging.CRITICAL)
+    try:
+        client.close(timeout=CLOSE_WAIT_S)
+    except Exception:  # noqa: BLE001 - a client that cannot close cleanly is left behind
+        pass
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
+    if cluster is not None:
+        cluster.close()
 
 
 def _hold(value: Any) -> Any:
@@ -188,3 +247,5 @@ DASK_LOST_RETRIES = 3
 """Times a Dask task lost with a dying worker is submitted again before it is a row."""
 WORKER_WAIT_S = 60.0
 """How long a run waits for a scheduler to answer and for its first worker."""
+CLOSE_WAIT_S = 10.0
+"""How long a run waits for its Dask client to close (after a lost scheduler: ~2 s)."""

@@ -79,7 +79,8 @@ def batch(
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
                       TimeRemainingColumn(), console=err, transient=True,
-                      disable=as_json) as bar:
+                      # off a terminal the bar shows nothing but leaves an empty line
+                      disable=as_json or not err.is_terminal) as bar:
             task = bar.add_task(campaign.label, total=None, rate="")
             start = time.perf_counter()
             count = [0]
@@ -91,7 +92,8 @@ def batch(
 
             todo = len(campaign.cases)
             bar.update(task, total=min(todo, limit) if limit else todo)
-            summary = run_campaign(campaign, folder, workers, scheduler, limit, tick)
+            summary = run_campaign(campaign, folder, workers, scheduler, limit, tick,
+                                   option="-o")
         statuses: dict[str, int] = {}
         for r in summary.rows:
             statuses[r["status"]] = statuses.get(r["status"], 0) + 1
