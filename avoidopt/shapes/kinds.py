@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -131,6 +132,33 @@ MIN_INRADIUS_M = 1e-3
 """Smallest radius (m) of a ball inside a polytope given by vertices: thinner is an error."""
 
 
+HULL_RTOL = 1e-9
+"""A footprint corner Qhull leaves off the 2-D hull but within this share of the
+footprint's extent (plus the coordinates' own rounding) of its boundary is on it:
+collinear to rounding (a T-junction of a rotated footprint's split sits 1e-13 m inside
+its piece's edge), covered by the edge through its neighbours. Deeper in, it is a dent."""
+
+
+def _refuse_inner(V: np.ndarray, hull: Any) -> None:
+    """Raise when a corner of ``V`` (n x 2, m) lies inside its Qhull ``hull`` beyond rounding.
+
+    Qhull drops a corner on an edge, or one ``1e-13`` m inside it; its depth is its
+    distance to the nearest edge line (``hull.equations``: unit outward normals).
+    """
+    if len(hull.vertices) == len(V):  # every vertex on the hull (the common case)
+        return
+    off = np.setdiff1d(np.arange(len(V)), hull.vertices)
+    eq = hull.equations
+    depth = -(V[off] @ eq[:, :-1].T + eq[:, -1]).max(axis=1)
+    tol = (HULL_RTOL * float(np.ptp(V, axis=0).max())
+           + 16.0 * np.finfo(float).eps * float(np.abs(V).max()))
+    inner = off[depth > tol]
+    if inner.size:
+        worst = float(depth.max())
+        raise ShapeError(f"vertex set is not convex: vertices {inner.tolist()} lie inside "
+                         f"the hull (up to {worst:.3g} m deep)")
+
+
 @dataclass(frozen=True)
 class Polytope:
     """Convex polytope ``A p <= b`` (m) with an interior centre; build with the constructors."""
@@ -223,7 +251,9 @@ class Polytope:
         Built in the plane: the footprint's edges are the side faces, the base and roof the
         other two. Its centre is the vertices' mean (as :meth:`from_vertices` takes it); the
         sliver test reads the depth of that centre (a lower bound of the inradius) and solves
-        the Chebyshev program only when the bound is short.
+        the Chebyshev program only when the bound is short. A corner on an edge to within
+        :data:`HULL_RTOL` (collinear, as a rotated footprint's T-junction is) is covered
+        by that edge; one deeper inside makes the footprint non-convex, an error.
         """
         from scipy.spatial import ConvexHull, QhullError
 
@@ -237,9 +267,7 @@ class Polytope:
             hull = ConvexHull(F)
         except QhullError as exc:
             raise ShapeError("footprint is degenerate (collinear): no 2-D hull") from exc
-        inner = sorted(set(range(len(F))) - set(hull.vertices.tolist()))
-        if inner:
-            raise ShapeError(f"vertex set is not convex: vertices {inner} lie inside the hull")
+        _refuse_inner(F, hull)
         side = hull.equations  # unit outward normals n with n.p + e <= 0 inside
         # merge edges that are one line to rounding (Qhull keeps a vertex 1e-11 m off a
         # straight edge), as from_vertices merges its duplicate facet planes

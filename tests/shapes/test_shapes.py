@@ -192,3 +192,126 @@ def test_thin_prism_is_refused_and_a_collinear_footprint_too():
     # a long thin (1 m x 400 m) but honest footprint is kept: its centre is 0.5 m deep
     long = np.array([[0.0, 0.0], [400.0, 0.0], [400.0, 1.0], [0.0, 1.0]])
     assert Polytope.extruded(long, 0.0, 30.0).radius_m > 200.0
+
+
+def test_a_corner_on_an_edge_to_rounding_is_kept_and_one_inside_refused():
+    # Qhull drops a corner on an edge (exactly, or 1e-13 m inside it after a rotation):
+    # collinear, not a dent; the prism is the square's. A corner 0.1 mm in is a dent.
+    a = 0.3
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    square = np.array([[0.0, 0.0], [40.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]])
+    inward = R @ np.array([0.0, 1.0])
+    plain = Polytope.extruded(square[[0, 2, 3, 4]], 0.0, 30.0)
+    for F in (square, 1e5 + square @ R.T, 1e5 + square @ R.T + np.outer([0, 1, 0, 0, 0],
+                                                                       1e-13 * inward)):
+        prism = Polytope.extruded(F, 0.0, 30.0)
+        assert len(prism.A) == 6  # four sides, roof and base
+        if F is square:
+            assert np.allclose(prism.A, plain.A) and np.allclose(prism.b, plain.b)
+    dent = 1e5 + square @ R.T + np.outer([0, 1, 0, 0, 0], 1e-4 * inward)
+    with pytest.raises(ShapeError, match=r"not convex: vertices \[1\] lie inside"):
+        Polytope.extruded(dent, 0.0, 30.0)
+
+
+def _outline(kind: str, t: float, s: float) -> list[tuple[float, float]]:
+    """A unit-square building outline (counter-clockwise): arms ``t`` and bars ``s`` thick."""
+    lo, hi = 0.5 - s / 2.0, 0.5 + s / 2.0
+    xl, xr = 0.5 - t / 2.0, 0.5 + t / 2.0
+    return {
+        "H": [(0, 0), (t, 0), (t, lo), (1 - t, lo), (1 - t, 0), (1, 0), (1, 1), (1 - t, 1),
+              (1 - t, hi), (t, hi), (t, 1), (0, 1)],
+        "T": [(xl, 0), (xr, 0), (xr, 1 - s), (1, 1 - s), (1, 1), (0, 1), (0, 1 - s),
+              (xl, 1 - s)],
+        "E": [(0, 0), (1, 0), (1, s / 2), (t, s / 2), (t, lo), (1, lo), (1, hi), (t, hi),
+              (t, 1 - s / 2), (1, 1 - s / 2), (1, 1), (0, 1)],
+        "+": [(xl, 0), (xr, 0), (xr, lo), (1, lo), (1, hi), (xr, hi), (xr, 1), (xl, 1),
+              (xl, hi), (0, hi), (0, lo), (xl, lo)],
+        "L": [(0, 0), (1, 0), (1, s), (t, s), (t, 1), (0, 1)],
+        "U": [(0, 0), (1, 0), (1, 1), (1 - t, 1), (1 - t, s), (t, s), (t, 1), (0, 1)],
+    }[kind]
+
+
+@st.composite
+def buildings(draw):
+    """An H, T, E, +, L or U footprint at any angle, 1 m to 500 m, up to 1e5 m out.
+
+    Some edges carry extra corners along them (as OSM ways often do): after the rotation
+    those are collinear only to rounding, as the T-junctions of the split are.
+    """
+    kind = draw(st.sampled_from("HTE+LU"))
+    t, s = draw(st.floats(0.1, 0.4)), draw(st.floats(0.1, 0.3))
+    size = draw(st.floats(1.0, 500.0))
+    aspect = draw(st.floats(0.4, 2.5))
+    a = draw(st.floats(0.0, 2 * np.pi))
+    offset = np.array(draw(st.tuples(st.floats(-1e5, 1e5), st.floats(-1e5, 1e5))))
+    uv = np.array(_outline(kind, t, s), float)
+    ring = []
+    for k, p in enumerate(uv):
+        ring.append(p)
+        q = uv[(k + 1) % len(uv)]
+        if draw(st.booleans()):  # a corner part-way along the edge
+            ring.append(p + draw(st.floats(0.1, 0.9)) * (q - p))
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    xy = offset + (np.array(ring) * [size, size * aspect]) @ R.T
+    if np.all(np.abs(xy) <= [180.0, 90.0]):  # a small one there reads as degrees: moved
+        xy = xy + [1e3, 0.0]
+    return kind, xy
+
+
+def _prism_outline(pv):
+    """The footprint (shapely polygon) of a loaded prism, from its halfspace rows."""
+    from scipy.spatial import ConvexHull, HalfspaceIntersection
+    from shapely.geometry import Polygon
+
+    (atom,) = pv.atoms
+    side = atom.H[np.abs(atom.H[:, 2]) == 0.0, :2]  # H (p - c) <= 1 on the side faces
+    d = HalfspaceIntersection(np.column_stack([side, -np.ones(len(side))]),
+                              np.zeros(2)).intersections
+    return Polygon(pv.center[:2] + d[ConvexHull(d).vertices])
+
+
+@given(buildings())
+def test_rotated_nonconvex_footprints_load_as_prisms_that_tile_them(building):
+    # A T-junction of the convex split (or a corner along an edge) of a rotated footprint
+    # lies on its piece's edge only to rounding: shapely's hull keeps it, Qhull's drops
+    # it 1e-13 m inside; the prism must be built, not refused, and cover its piece
+    import json
+    import tempfile
+    from pathlib import Path
+
+    import shapely
+    from shapely.geometry import Polygon
+
+    from avoidopt.scenario import load_scenario
+    from avoidopt.scenario.footprints import convex_pieces
+
+    kind, xy = building
+    ring = [list(map(float, p)) for p in xy] + [list(map(float, xy[0]))]
+    feat = {"type": "Feature", "properties": {"name": "B", "height": 30},
+            "geometry": {"type": "Polygon", "coordinates": [ring]}}
+    scene = (Path(__file__).resolve().parents[2] / "scenarios" / "hemisphere.yaml").read_text()
+    with tempfile.TemporaryDirectory() as tmp:
+        Path(tmp, "b.geojson").write_text(json.dumps({"type": "FeatureCollection",
+                                                      "features": [feat]}))
+        Path(tmp, "s.yaml").write_text(scene + "footprints:\n  - {file: b.geojson, "
+                                       "coordinates: local}\n")
+        sc = load_scenario(Path(tmp, "s.yaml"))  # refused before: "vertex set is not convex"
+    prisms = [pv for pv in sc.pvs if pv.name == "B" or pv.name.startswith("B/")]
+    pieces = convex_pieces(Polygon(ring))  # as the loader splits it
+    assert len(prisms) == len(pieces) and all(pv.kind == "prism" for pv in prisms)
+    # shapely's overlays in a frame at the first corner on a grid of 1e-12 of the size:
+    # GEOS's floating overlay of two outlines equal to rounding can lose one (area 0)
+    o, grid = xy[0], 1e-12 * float(np.ptp(xy, axis=0).max())
+
+    def local(geom):
+        return shapely.transform(geom, lambda c: c - o)
+
+    poly = local(Polygon(ring))
+    outlines = [local(_prism_outline(pv)) for pv in prisms]
+    for piece, outline in zip(map(local, pieces), outlines, strict=True):
+        # the prism covers its piece: no shrinking beyond rounding
+        assert shapely.difference(piece, outline, grid_size=grid).area <= 1e-9 * piece.area
+    union = shapely.union_all(outlines, grid_size=grid)
+    assert shapely.symmetric_difference(union, poly, grid_size=grid).area < 1e-9 * poly.area
+    # and they do not overlap
+    assert abs(sum(x.area for x in outlines) - poly.area) < 1e-9 * poly.area
