@@ -43,6 +43,21 @@ def _terminate(signum: int, _frame: Any) -> None:
     os._exit(code)
 
 
+def install_signals() -> None:
+    """SIGTERM and Ctrl-C end the process, even from inside Ipopt.
+
+    :func:`_terminate`, and the system's default while Ipopt runs (a main thread spinning
+    inside C never runs a Python handler).
+    """
+    import signal
+
+    from avoidopt.nlp.limits import end_on_signals
+
+    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _terminate)
+    end_on_signals()
+
+
 def _one_line(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> str:
     return f"warning: {message}\n"
 
@@ -56,12 +71,10 @@ def main() -> None:
     """
     import logging
     import os
-    import signal
     import warnings
 
     warnings.formatwarning = _one_line  # a warning is one line on the command line
-    signal.signal(signal.SIGTERM, _terminate)
-    signal.signal(signal.SIGINT, _terminate)
+    install_signals()
     try:
         app()
     except SystemExit as exc:

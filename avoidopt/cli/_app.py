@@ -86,6 +86,9 @@ def run(debug: bool, body: Callable[[], int], as_json: bool = False) -> None:
         if debug:
             traceback.print_exc()
         raise typer.Exit(EXIT_INPUT) from None
+    except MemoryError as exc:  # the limit checked before Ipopt, or Python's own
+        err.print(f"out of memory: {str(exc) or 'an allocation failed'}", markup=False)
+        raise typer.Exit(EXIT_INTERNAL) from None
     except KeyboardInterrupt:
         err.print("interrupted", markup=False)
         raise typer.Exit(130) from None

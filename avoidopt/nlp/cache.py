@@ -190,6 +190,26 @@ def structure_key(structure: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
+def _usable(folder: Path | None, key: str) -> Path | None:
+    """``folder``, or None (with a warning) when its entries cannot even be looked at.
+
+    A cache problem costs speed, not correctness: a name too long for the file system,
+    a path through a file, no permission to look.
+    """
+    if folder is None:
+        return None
+    try:
+        os.stat(folder / key / "meta.json")
+    except (FileNotFoundError, NotADirectoryError):
+        pass  # a miss, or a folder still to be made
+    except OSError as exc:
+        warnings.warn(f"NLP cache: {folder} cannot be used ({exc.strerror}); compiling "
+                      "without it (set AVOIDOPT_CACHE_DIR to a usable folder, or off)",
+                      stacklevel=3)
+        return None
+    return folder
+
+
 def compile_cached(model: pyo.ConcreteModel, key: str,
                    codegen_setting: bool | str | None = None) -> tuple[CompiledNLP, Path | None]:
     """Load the compiled NLP from the on-disk cache, or compile and store it.
@@ -202,7 +222,7 @@ def compile_cached(model: pyo.ConcreteModel, key: str,
         The NLP, and the library being built in the background (None if none is).
     """
     how = codegen.mode(codegen_setting)
-    folder = default_cache_dir()
+    folder = _usable(default_cache_dir(), key)
     nlp = None
     if folder is not None:
         nlp = load(model, key, folder, lazy=how != "off")

@@ -13,6 +13,7 @@ from avoidopt.errors import InputError, Problem
 from avoidopt.nlp import native
 from avoidopt.nlp.compile import CompiledNLP
 from avoidopt.nlp.library import load_cyipopt, set_option
+from avoidopt.nlp.limits import check_memory, ipopt_running
 from avoidopt.nlp.status import ERROR, Termination, from_ipopt
 
 cyipopt = load_cyipopt()  # bound to the Ipopt build $AVOIDOPT_IPOPT chooses
@@ -229,6 +230,7 @@ def solve_nlp(
     warm = {k: np.asarray(v, dtype=float) for k, v in
             (("mult_g", mult_g), ("mult_x_L", mult_x_L), ("mult_x_U", mult_x_U))
             if v is not None}
+    check_memory(len(nlp.jac_rows) + len(nlp.hess_rows))
     if native.requested(frontend) == "c" and not native.unavailable(nlp):
         return _solve_native(nlp, p, np.asarray(x0, dtype=float), bounds, merged, scaling,
                              warm, option_source, stop)
@@ -250,8 +252,9 @@ def solve_nlp(
     t = time.perf_counter()
     try:
         names = {"mult_g": "lagrange", "mult_x_L": "zl", "mult_x_U": "zu"}
-        x, info = problem.solve(np.asarray(x0, dtype=float),
-                                **{names[k]: v for k, v in warm.items()})
+        with ipopt_running():
+            x, info = problem.solve(np.asarray(x0, dtype=float),
+                                    **{names[k]: v for k, v in warm.items()})
     except Exception as exc:  # an exception inside a callback or cyipopt itself
         elapsed = time.perf_counter() - t
         return IpoptResult(ERROR, -101, f"{type(exc).__name__}: {exc}", cb.iterations, np.nan,
@@ -317,7 +320,8 @@ def _solve_native(nlp: CompiledNLP, p: np.ndarray, x0: np.ndarray,
     a millisecond), which the cyipopt path's leaves out: the comparison leans against it.
     """
     t = time.perf_counter()
-    ans = native.solve(nlp, p, x0, bounds, options, scaling, warm, stop)
+    with ipopt_running():
+        ans = native.solve(nlp, p, x0, bounds, options, scaling, warm, stop)
     elapsed = time.perf_counter() - t
     if ans.rejected:
         raise InputError([Problem(option_source, f"solver.ipopt.{name}",

@@ -178,3 +178,17 @@ def test_a_truncated_library_is_never_loaded(cache_dir, monkeypatch):
     again = avoidopt.compile("hemisphere")
     assert again.nlp.backend != "c" and not lib.exists()
     assert again.solve().status == "optimal"
+
+
+def test_a_cache_folder_that_cannot_be_used_costs_speed_not_the_solve(tmp_path, monkeypatch):
+    """A 300-character folder name: 'internal error: OSError: [Errno 36]', exit 3, before."""
+    import warnings
+
+    import avoidopt
+
+    monkeypatch.setenv("AVOIDOPT_CACHE_DIR", str(tmp_path / ("c" * 300)))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sol = avoidopt.compile("hemisphere").solve()
+    assert sol.status == "optimal"
+    assert any("cannot be used (File name too long)" in str(w.message) for w in caught)
