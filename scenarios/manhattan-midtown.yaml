@@ -1,6 +1,6 @@
 # A real dense district with towers: 1,492 OpenStreetMap footprints of east Midtown
 # Manhattan (Kips Bay / Murray Hill) with the city's own height tags (1,227 outlines with
-# `height`, 202 tower parts; roofs to 174 m), 5,113 convex prisms after the split
+# `height`, 202 tower parts; roofs to 174 m), 5,114 convex prisms after the split
 # (manhattan-midtown.README.md: source, licence and attribution).
 # A B767 level at 100 m, wings level, heading east at American Copper West (165 m), with a
 # 130 m ceiling: the way out is around the towers, not over them.

@@ -1,4 +1,11 @@
-"""Footprint coordinates: longitude/latitude onto the tangent plane, and checks at the boundary.
+"""Footprint coordinates: longitude/latitude (or any CRS) onto the local plane, and checks.
+
+The local plane of a ``lonlat`` or ``crs`` import is the azimuthal equidistant projection
+at its ``origin_lonlat`` on WGS84 (pyproj's ``aeqd``): every point keeps its geodesic
+distance and bearing from the origin, so a building 30 km out is where it stands (a flat
+tangent plane, meridian and prime-vertical radii at the origin, put it d^2 tan(lat0) / (2 R)
+off: 100 m at 30 km from a London origin). A ``crs`` file goes straight from its CRS to
+that plane in one pyproj transformer (made once per CRS and origin).
 
 Each check refuses with a :class:`CoordinateError` whose remedy is shared by every feature
 of an import made the same mistake, so that the loader reports them in one line.
@@ -6,28 +13,32 @@ of an import made the same mistake, so that the loader reports them in one line.
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
 
 from avoidopt.scenario.fields import MAX_LENGTH_M
 from avoidopt.scenario.volumes import FootprintImport
 
-WGS84_A_M = 6378137.0
-"""WGS84 semi-major axis (m)."""
-WGS84_E2 = 6.69437999014e-3
-"""WGS84 first eccentricity squared."""
 MIN_FOOTPRINT_AREA_M2 = 1e-4
 """Smallest footprint (m^2, all its polygons together) taken for a building: 1 cm by 1 cm.
 No building is smaller; a footprint in degrees read as metres is (a building 1 km wide
 spans 0.01 deg: 1e-4 "m^2"), and one in projected metres read as ``crs`` degrees too."""
+DEGREES_AS_METRES_MAX_AREA_M2 = 1.0
+"""A ``local`` import is refused as degrees declared metres when every coordinate of it lies
+within [-180, 180] x [-90, 90] and its largest footprint (all its polygons together) is
+under this (m^2): a site 0.02 deg wide read as metres is a 2 cm building, no real import is
+only buildings under a square metre near its origin."""
 MAX_FROM_ORIGIN_M = 100e3
-"""Farthest a ``lonlat`` or ``crs`` footprint may lie from ``origin_lonlat`` (m). The tangent
-plane is a flat-earth map: it departs from a true azimuthal projection by about
-d^2 tan(lat) / (2 R), 11 m at 10 km from a London origin, a kilometre at 100 km, beyond any
+"""Farthest a ``lonlat`` or ``crs`` footprint may lie from ``origin_lonlat`` (m), beyond any
 scene an avoidance horizon spans (a B767 flies 4 km in 30 s). Farther: a wrong origin
 (longitude and latitude swapped, another city's)."""
 PROJECTED_METRES = ("these look like projected metres, not degrees: use `coordinates: crs` "
                     "with the file's EPSG code (e.g. crs: EPSG:3857)")
 """Remedy for ``lonlat`` values no longitude/latitude can be."""
+DEGREES = "these look like degrees, not metres: use `coordinates: lonlat` with an `origin_lonlat`"
+"""Remedy for ``local`` values that are longitude/latitude."""
 
 
 class CoordinateError(ValueError):
@@ -42,25 +53,44 @@ class CoordinateError(ValueError):
         self.remedy = remedy
 
 
-def lonlat_to_local(lonlat: np.ndarray, origin_lonlat: np.ndarray) -> np.ndarray:
-    """Longitude/latitude (deg, n x 2) to east/north metres on the tangent plane at the origin.
+@functools.lru_cache(maxsize=16)
+def _to_plane(source: str, lon0: float, lat0: float) -> Any:
+    """The pyproj transformer from ``source`` (x, y order) to the aeqd plane at the origin.
 
-    The longitude difference is wrapped into [-180, 180) deg: a footprint at -179.995 deg
-    seen from an origin at 179.99 deg lies 0.015 deg east, not 359.985 deg west.
+    Raises:
+        CoordinateError: For a CRS pyproj does not know.
     """
-    lon0, lat0 = np.radians(origin_lonlat)
-    s = np.sin(lat0)
-    w = np.sqrt(1.0 - WGS84_E2 * s * s)
-    n_radius = WGS84_A_M / w  # prime vertical
-    m_radius = WGS84_A_M * (1.0 - WGS84_E2) / w**3  # meridian
-    d = np.radians(np.asarray(lonlat, float)) - [lon0, lat0]
-    # wrapped only where it must be: elsewhere bit for bit as ever (a footprint's split into
-    # convex pieces hangs on its near-collinear corners to the last bit)
-    dlon = d[:, 0]
-    if len(dlon) and (dlon.min() < -np.pi or dlon.max() >= np.pi):
-        out = (dlon < -np.pi) | (dlon >= np.pi)
-        dlon = np.where(out, np.mod(dlon + np.pi, 2.0 * np.pi) - np.pi, dlon)
-    return np.column_stack([n_radius * np.cos(lat0) * dlon, m_radius * d[:, 1]])
+    from pyproj import CRS, Transformer
+    from pyproj.exceptions import CRSError, ProjError
+
+    plane = CRS.from_proj4(f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} +datum=WGS84 "
+                           "+units=m +no_defs")
+    try:
+        return Transformer.from_crs(source, plane, always_xy=True)
+    except (ProjError, CRSError) as exc:
+        raise CoordinateError(f"crs {source!r} is unknown to pyproj ({exc})",
+                              "give an EPSG code (EPSG:32632) or a PROJ string") from None
+
+
+def to_local(xy: np.ndarray, source: str, origin_lonlat: Any) -> np.ndarray:
+    """Positions (n x 2) in CRS ``source`` to east/north metres on the aeqd plane at the origin.
+
+    ``source`` is ``EPSG:4326`` for longitude/latitude (deg, longitude first). Longitudes
+    are taken modulo 360: a footprint at -179.995 deg seen from an origin at 179.99 deg lies
+    0.015 deg (1.67 km) east, and 0-360 data lands where -180-180 data does.
+
+    Raises:
+        CoordinateError: For a CRS pyproj does not know.
+    """
+    lon0, lat0 = (float(v) for v in origin_lonlat)
+    xy = np.asarray(xy, float)
+    x, y = _to_plane(str(source), lon0, lat0).transform(xy[:, 0], xy[:, 1])
+    return np.column_stack([x, y])
+
+
+def lonlat_to_local(lonlat: np.ndarray, origin_lonlat: np.ndarray) -> np.ndarray:
+    """Longitude/latitude (deg, n x 2) to east/north metres: :func:`to_local` from WGS84."""
+    return to_local(lonlat, "EPSG:4326", origin_lonlat)
 
 
 def check_lonlat(lonlat: np.ndarray) -> None:
@@ -113,12 +143,28 @@ def check_local(xy: np.ndarray, area_m2: float, spec: FootprintImport) -> None:
     if area_m2 < MIN_FOOTPRINT_AREA_M2:
         looks_lonlat = bool(np.all(np.abs(xy[:, 0]) <= 180) and np.all(np.abs(xy[:, 1]) <= 90))
         if spec.coordinates == "local" and looks_lonlat:
-            remedy = ("these look like degrees, not metres: use `coordinates: lonlat` with "
-                      "an `origin_lonlat`")
-        elif spec.coordinates == "crs":
+            raise CoordinateError(f"a footprint of {area_m2:.3g} m^2, below "
+                                  f"{MIN_FOOTPRINT_AREA_M2:g} m^2", DEGREES)
+        if spec.coordinates == "crs":
             remedy = (f"no building is that small; if the file is in degrees, not {spec.crs}, "
                       "use `coordinates: lonlat`")
         else:
             remedy = "no building is that small"
         raise CoordinateError(f"a footprint of {area_m2:.3g} m^2",
                               f"below {MIN_FOOTPRINT_AREA_M2:g} m^2: {remedy}")
+
+
+def check_local_import(lo: np.ndarray, hi: np.ndarray, largest_m2: float) -> None:
+    """Refuse a ``local`` import that is degrees: see :data:`DEGREES_AS_METRES_MAX_AREA_M2`.
+
+    ``lo``, ``hi``: the least and greatest x, y of all its footprints; ``largest_m2``: the
+    area of its largest footprint.
+
+    Raises:
+        CoordinateError: Naming the remedy.
+    """
+    if (largest_m2 < DEGREES_AS_METRES_MAX_AREA_M2 and lo[0] >= -180.0 and hi[0] <= 180.0
+            and lo[1] >= -90.0 and hi[1] <= 90.0):
+        raise CoordinateError(
+            f"every corner within [-180, 180] x [-90, 90] and every footprint under "
+            f"{DEGREES_AS_METRES_MAX_AREA_M2:g} m^2 (the largest {largest_m2:.3g} m^2)", DEGREES)

@@ -1,15 +1,14 @@
 """Building footprints from GeoJSON, as OpenStreetMap gives them: one prism per convex piece.
 
-* **Coordinates**: local metres; WGS84 longitude/latitude projected onto the tangent plane
-  at a stated origin (east, north; the ellipsoid's meridian and prime-vertical radii at the
-  origin, the longitude difference wrapped across the antimeridian; 0.1 m from a true
-  azimuthal projection 1 km out, 1 m 3 km out, at London's 51.5 deg of latitude);
-  or any CRS pyproj knows, taken to WGS84 first. Checked at the boundary
-  (:mod:`~avoidopt.scenario.coordinates`): projected metres declared as degrees,
+* **Coordinates**: local metres; WGS84 longitude/latitude, or any CRS pyproj knows,
+  projected by pyproj onto the azimuthal equidistant plane at a stated origin (east, north;
+  distances and bearings from the origin exact, the antimeridian crossed). Checked at the
+  boundary (:mod:`~avoidopt.scenario.coordinates`): projected metres declared as degrees,
   degrees declared as metres, buildings far from the origin or beyond
   :data:`~avoidopt.scenario.fields.MAX_LENGTH_M` are refused, one line per import.
 * **Shape**: a footprint is a shapely polygon, inner rings (courtyards) honoured. An
-  invalid one (self-intersecting) is repaired with ``make_valid`` or refused; one of zero
+  invalid one (self-intersecting) is repaired with ``make_valid`` (a MultiPolygon part by
+  part, then joined: :func:`_repaired`) or refused; one of zero
   area is refused. A non-convex or holed footprint is split into convex pieces that
   cover it exactly (:func:`convex_pieces`), or replaced by its convex hull, or refused.
 * **Heights** as OSM tags them: ``height`` is the roof above ground, ``min_height`` the
@@ -22,7 +21,6 @@
 
 from __future__ import annotations
 
-import functools
 import json
 import re
 from dataclasses import dataclass
@@ -35,8 +33,10 @@ from avoidopt.errors import Problem, ShapeError
 from avoidopt.scenario.coordinates import (
     CoordinateError,
     check_local,
+    check_local_import,
     check_lonlat,
     lonlat_to_local,
+    to_local,
 )
 from avoidopt.scenario.volumes import FootprintImport
 from avoidopt.shapes import CanonicalPV, Polytope
@@ -189,33 +189,31 @@ def _geometry(geometry: Any, spec: FootprintImport) -> Any:
         raise ValueError("coordinates must be finite")
     if spec.coordinates == "lonlat":
         check_lonlat(xy)
-    if spec.coordinates == "crs":
-        to_wgs84 = _to_wgs84(str(spec.crs))
-        geom = shapely.transform(geom, lambda c: np.column_stack(to_wgs84.transform(
-            c[:, 0], c[:, 1])))
-        if not np.all(np.isfinite(shapely.get_coordinates(geom))):
-            raise ValueError(f"coordinates outside {spec.crs}'s area cannot be taken to WGS84")
-    if spec.coordinates in ("lonlat", "crs"):
-        origin = np.asarray(spec.origin_lonlat, float)
+        origin = spec.origin_lonlat
         geom = shapely.transform(geom, lambda c: lonlat_to_local(c, origin))
+    elif spec.coordinates == "crs":
+        crs, origin = str(spec.crs), spec.origin_lonlat
+        geom = shapely.transform(geom, lambda c: to_local(c, crs, origin))
+        if not np.all(np.isfinite(shapely.get_coordinates(geom))):
+            raise ValueError(f"coordinates outside {spec.crs}'s area cannot be projected")
     return geom
 
 
-@functools.lru_cache(maxsize=8)
-def _to_wgs84(crs: str) -> Any:
-    """The transformer from ``crs`` to WGS84 longitude/latitude (pyproj; made once per CRS).
+def _repaired(geom: Any) -> Any:
+    """An invalid (Multi)Polygon made valid: ``make_valid`` of each polygon, then joined.
 
-    Raises:
-        CoordinateError: For a CRS pyproj does not know.
+    A self-crossing ring becomes its lobes. The parts of a MultiPolygon are repaired one by
+    one and joined: ``make_valid`` of the whole reads where two parts overlap as a hole
+    (two overlapping 10 m squares, 5 m apart each way, lose their 25 m^2 overlap), and
+    the overlap of two parts of a building is building.
     """
-    from pyproj import Transformer
-    from pyproj.exceptions import ProjError
+    import shapely
 
-    try:
-        return Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
-    except ProjError as exc:
-        raise CoordinateError(f"crs {crs!r} is unknown to pyproj ({exc})",
-                              "give an EPSG code (EPSG:32632) or a PROJ string") from None
+    if geom.geom_type != "MultiPolygon":
+        return shapely.make_valid(geom)
+    parts = [shapely.make_valid(p) for p in geom.geoms]
+    return shapely.union_all([q for g in parts for q in shapely.get_parts(g)
+                              if q.geom_type in ("Polygon", "MultiPolygon")])
 
 
 def _polygons(geom: Any, spec: FootprintImport, warn: list[str]) -> list[Any]:
@@ -226,7 +224,7 @@ def _polygons(geom: Any, spec: FootprintImport, warn: list[str]) -> list[Any]:
         why = shapely.is_valid_reason(geom)
         if spec.invalid == "error":
             raise ValueError(f"footprint is invalid ({why})")
-        geom = shapely.make_valid(geom)
+        geom = _repaired(geom)
         warn.append(f"invalid footprint ({why}) repaired")
     parts = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type in ("Polygon",
                                                                           "MultiPolygon")]
@@ -294,8 +292,12 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
     out: list[Building] = []
     problems: list[Problem] = []
     repaired: list[Problem] = []
+    if not features:  # a warning, not silence: an export that came out empty
+        repaired.append(Problem(file, f"{where}.file", f"{path.name} has no features: "
+                                "no buildings imported from it"))
     hulls: list[str] = []
     misplaced: dict[str, tuple[str, list[int]]] = {}  # remedy -> (first message, features)
+    extent: list[tuple[np.ndarray, np.ndarray, float]] = []  # (lo, hi, area) of each read
     for i, feat in enumerate(features):
         at = f"{where}: {path.name} feature {i}"
         feat = feat if isinstance(feat, dict) else {}
@@ -306,7 +308,9 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
             base, roof = heights_m(props, spec)
             geom = _geometry(feat.get("geometry"), spec)
             polys = _polygons(geom, spec, warn)
-            check_local(shapely.get_coordinates(geom), sum(p.area for p in polys), spec)
+            corners, area = shapely.get_coordinates(geom), sum(p.area for p in polys)
+            check_local(corners, area, spec)
+            extent.append((corners.min(axis=0), corners.max(axis=0), area))
             pieces = []
             for poly in polys:
                 if _is_convex(poly):
@@ -331,10 +335,17 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
         taken.add(name)
         out.append(b)
         repaired.extend(Problem(file, at, f"{name!r}: {w}") for w in warn)
+    if spec.coordinates == "local" and out:
+        try:
+            check_local_import(np.min([e[0] for e in extent], axis=0),
+                               np.max([e[1] for e in extent], axis=0), max(e[2] for e in extent))
+        except CoordinateError as exc:
+            misplaced.setdefault(exc.remedy, (str(exc), []))[1].extend(b.feature for b in out)
+            out, repaired, hulls = [], [], []
     for msg, idx in misplaced.values():  # one line for an import's every feature
         plural = "s" if len(idx) > 1 else ""
         problems.append(Problem(file, f"{where}: {path.name} feature{plural} "
-                                f"{_list([str(k) for k in idx])}", msg))
+                                f"{_list([str(k) for k in sorted(idx)])}", msg))
     if hulls:  # one line for them all
         plural = "s" if len(hulls) > 1 else ""
         repaired.append(Problem(file, f"{where}: {path.name}", f"{len(hulls)} non-convex "
@@ -403,8 +414,8 @@ def footprint_prisms(spec: FootprintImport, base_dir: Path | None, taken: set[st
     """The prisms of a (valid) footprint import, as plain numbers.
 
     Each is ``(name, footprint_xy_m, base_z_m, height_m, feature)``: a convex piece's
-    corners (n x 2, m, local tangent-plane coordinates), its base and its height above the
-    base, and the index of the feature it is a piece of.
+    corners (n x 2, m, local coordinates: a projected import's aeqd plane), its base and
+    its height above the base, and the index of the feature it is a piece of.
     ``taken`` holds the names already used (the scenario's PVs and earlier imports, as the
     loader carries them) and is extended with the new ones: the names are the loader's.
     """

@@ -231,9 +231,10 @@ class FootprintImport(Frozen):
     id_property: str | None = "osm_id"
     """Feature property holding the feature's id (OSM's ``osm_id``; ``@id`` is tried too)."""
     coordinates: Literal["local", "lonlat", "crs"] = "local"
-    """``local``: x, y in metres; ``lonlat``: WGS84 degrees, projected onto the tangent
-    plane at ``origin_lonlat`` (x east, y north); ``crs``: in the coordinate reference
-    system ``crs`` (pyproj), taken to WGS84 and onto the same tangent plane."""
+    """``local``: x, y in metres; ``lonlat``: WGS84 degrees, projected with the azimuthal
+    equidistant projection at ``origin_lonlat`` (pyproj; x east, y north, distances from
+    the origin true); ``crs``: in the coordinate reference system ``crs``, taken by pyproj
+    to the same projection."""
     crs: str | None = None
     """The coordinates' CRS for ``coordinates: crs`` (``EPSG:32632``, a PROJ string)."""
     origin_lonlat: Vec2 | None = None
@@ -259,7 +260,7 @@ class FootprintImport(Frozen):
             raise ValueError(f"latitude {lat:g} is beyond +-90 deg: origin_lonlat is "
                              "[longitude, latitude]")
         if abs(lat) == 90.0:
-            raise ValueError("a pole has no east: a tangent plane there maps no footprint; "
+            raise ValueError("a pole has no east: a projection there has no x axis; "
                              "put origin_lonlat off it, near the buildings")
         if not -180.0 <= lon <= 180.0:
             raise ValueError(f"longitude {lon:g} is beyond +-180 deg: write it within "

@@ -36,11 +36,15 @@ class Placed:
         imp: Index of the import in the scenario's ``footprints``.
         feature: Index of the feature in its FeatureCollection.
         footprint_xy: The prism's corners (n x 2, m, local coordinates).
+        base_m: Its base above ground (m).
+        top_m: Its roof above ground (m).
     """
 
     imp: int
     feature: int
     footprint_xy: np.ndarray
+    base_m: float = float("nan")
+    top_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -400,7 +404,7 @@ def regions_of(sc: Any) -> list[Region]:
     base = Path(sc.source).parent
     for k, imp in enumerate(sc.footprints):
         for name, xy, z0, h, feature in footprint_prisms(imp, base, taken):
-            regions.append(prism(name, xy, z0, h, placed=Placed(k, feature, xy)))
+            regions.append(prism(name, xy, z0, h, placed=Placed(k, feature, xy, z0, z0 + h)))
     seen: set[str] = set()
     for r in regions:
         if r.name in seen:

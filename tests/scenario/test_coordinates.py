@@ -1,8 +1,9 @@
 """Footprint coordinates checked at the boundary, and placement checked by the verifier.
 
-An attacker's footprints: across the antimeridian, EPSG:3857 metres declared as degrees,
-an origin at latitude 95, a tower 1e9 m out, degrees declared as metres; and a loader whose
-projection is doctored, which the certificate must catch by its own reading of the file.
+An attacker's footprints: across the antimeridian, 30 km out, EPSG:3857 metres declared as
+degrees, an origin at latitude 95, a tower 1e9 m out, degrees declared as metres (a 2 cm
+building, or a whole site 0.02 deg wide); and a loader whose projection is doctored, which
+the certificate must catch by its own reading of the file.
 """
 
 from __future__ import annotations
@@ -72,6 +73,26 @@ def test_a_tower_across_the_antimeridian_is_where_it_stands(tmp_path):
     assert np.linalg.norm(load_scenario(same).pvs[0].center[:2] - expected) < 1.0
 
 
+@pytest.mark.parametrize("origin", [(-0.1278, 51.5074), (9.289, 4.149), (-73.975, 40.743),
+                                    (18.95, 69.65), (151.2, -33.9)])
+@pytest.mark.parametrize("crs", [None, "EPSG:3857", "EPSG:27700"])
+def test_a_tower_30_km_out_is_where_it_stands(tmp_path, origin, crs):
+    """pyproj's aeqd, not a tangent plane (100 m off 30 km from a London origin)."""
+    lon0, lat0 = origin
+    east, north = 30000.0 * np.cos(0.6), 30000.0 * np.sin(0.6)
+    to_file = Transformer.from_crs(f"+proj=aeqd +lat_0={lat0} +lon_0={lon0} +datum=WGS84 "
+                                   "+units=m", crs or "EPSG:4326", always_xy=True)
+    ring = np.column_stack(to_file.transform(*np.array(_square(east, north, 20.0)[
+        "geometry"]["coordinates"][0]).T))
+    feat = _square(0.0, 0.0, 1.0, name="tower")
+    feat["geometry"]["coordinates"] = [ring.tolist()]
+    imp = {"coordinates": "crs", "crs": crs} if crs else {"coordinates": "lonlat"}
+    pv = load_scenario(_scenario(tmp_path, [feat], origin_lonlat=list(origin), **imp)).pvs[0]
+    assert np.linalg.norm(pv.center[:2] - [east, north]) < 0.01
+    assert pv.contains(np.array([east + 19.99, north - 19.99, 40.0]))
+    assert not pv.contains(np.array([east + 20.01, north, 40.0]))
+
+
 def test_web_mercator_metres_declared_lonlat_are_refused(tmp_path):
     feats = [_square(-14000.0 + 100 * k, 6710000.0, 20.0) for k in range(30)]
     msgs = _refused(_scenario(tmp_path, feats, coordinates="lonlat",
@@ -128,6 +149,26 @@ def test_degrees_declared_local_are_refused(tmp_path):
     msgs = _refused(_scenario(tmp_path, [_square(-0.1278, 51.5074, 0.0002)]))
     assert "footprints[0]" in msgs[0] and "look like degrees" in msgs[0]
     assert "coordinates: lonlat" in msgs[0] and "origin_lonlat" in msgs[0]
+
+
+def test_degrees_of_a_large_site_declared_local_are_refused(tmp_path):
+    # a depot 0.02 deg wide (1.4 x 2.2 km) read as metres: a 2 cm building, 0.0004 m^2
+    ring = [[-0.13, 51.5], [-0.11, 51.5], [-0.11, 51.52], [-0.13, 51.52], [-0.13, 51.5]]
+    depot = {"type": "Feature", "properties": {"name": "depot", "height": 40},
+             "geometry": {"type": "Polygon", "coordinates": [ring]}}
+    msgs = _refused(_scenario(tmp_path, [depot, _square(-0.12, 51.51, 0.001)]))
+    assert len(msgs) == 1 and "features 0, 1" in msgs[0] and "look like degrees" in msgs[0]
+    msgs = _refused(_scenario(tmp_path, [depot]))
+    assert "feature 0: every corner within [-180, 180] x [-90, 90]" in msgs[0]
+    assert "every footprint under 1 m^2 (the largest 0.0004 m^2)" in msgs[0]
+
+
+def test_small_buildings_in_real_local_metres_load(tmp_path):
+    # a 0.6 m^2 kiosk near the origin loads beside a real building; alone, only far out
+    kiosk = _square(3.0, 2.0, 0.4, name="kiosk")
+    assert len(load_scenario(_scenario(tmp_path, [kiosk, _square(40.0, 0.0, 10.0)])).pvs) == 2
+    assert len(load_scenario(_scenario(tmp_path, [_square(300.0, 2.0, 0.4)])).pvs) == 1
+    assert "look like degrees" in _refused(_scenario(tmp_path, [kiosk]))[0]
 
 
 def _shifted(monkeypatch, east_m: float) -> None:

@@ -11,13 +11,14 @@ from avoidopt.scenario.footprints import lonlat_to_local
 from tests.conftest import ROOT
 
 
-def test_tangent_plane_projection():
-    # 0.001 deg at 51.5 deg north: about 69.4 m east and 111.2 m north
+def test_azimuthal_projection():
+    # 0.001 deg at 51.5 deg north: about 69.4 m east and 111.2 m north; a point due east
+    # on the parallel is a little north of the tangent plane's east (0.47 mm here)
     xy = lonlat_to_local(np.array([[0.001, 51.5], [0.0, 51.501]]), np.array([0.0, 51.5]))
     sphere = 6371008.8 * np.radians(0.001)
     assert xy[0, 0] == pytest.approx(sphere * np.cos(np.radians(51.5)), rel=5e-3)
     assert xy[1, 1] == pytest.approx(sphere, rel=5e-3)
-    assert abs(xy[0, 1]) < 1e-9 and abs(xy[1, 0]) < 1e-9
+    assert 0 < xy[0, 1] < 1e-3 and abs(xy[1, 0]) < 1e-9
 
 
 def test_city_block_imports_every_building():
@@ -247,3 +248,17 @@ def test_the_real_buea_campus_imports_whole():
             _pieces_cover(sc, shapely.make_valid(geom), name)
             split += 1
     assert split >= 100
+
+
+def test_an_empty_feature_collection_is_a_warning_naming_its_file(tmp_path):
+    """Before: exit 0, no warning, 0 PVs (issue 48)."""
+    from typer.testing import CliRunner
+
+    from avoidopt.cli import app
+
+    (tmp_path / "none.geojson").write_text('{"type": "FeatureCollection", "features": []}')
+    (tmp_path / "s.yaml").write_text("initial_state: {zc_m: 150, V_mps: 130}\n"
+                                     "footprints:\n  - {file: none.geojson}\n")
+    res = CliRunner().invoke(app, ["validate", str(tmp_path / "s.yaml")])
+    assert res.exit_code == 0
+    assert "none.geojson has no features: no buildings imported from it" in res.output
