@@ -271,8 +271,10 @@ class Polytope:
         side = hull.equations  # unit outward normals n with n.p + e <= 0 inside
         # merge edges that are one line to rounding (Qhull keeps a vertex 1e-11 m off a
         # straight edge), as from_vertices merges its duplicate facet planes
-        _, first = np.unique(np.round(side, 9), axis=0, return_index=True)
-        side = side[np.sort(first)]
+        seen: set[tuple[float, ...]] = set()
+        first = [k for k, row in enumerate(map(tuple, np.round(side, 9).tolist()))
+                 if not (row in seen or seen.add(row))]  # a handful of rows: no np.unique
+        side = side[first]
         A = np.zeros((len(side) + 2, 3))
         A[:-2, :2] = side[:, :2]
         A[-2, 2], A[-1, 2] = 1.0, -1.0

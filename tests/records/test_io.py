@@ -57,7 +57,10 @@ def test_sigterm_mid_run_leaves_the_old_record_and_no_temporary_file(tmp_path):
     time.sleep(6.0)  # compiled and inside the loop by now
     proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    # between solves the handler exits 128 + 15; inside Ipopt the signal's default action
+    # ends the process (nlp/limits.py: C code may never return to a handler), which a
+    # shell reports as the same 143
+    assert proc.returncode in (128 + signal.SIGTERM, -signal.SIGTERM), stderr
     assert "Traceback" not in stderr
     assert json.loads((out / "episode.json").read_text()) == {"old": True}
     assert [p.name for p in out.iterdir()] == ["episode.json"]
