@@ -25,7 +25,8 @@ TRAP = yaml.safe_load((ROOT / "scenarios" / "four-cylinders-trap.yaml").read_tex
 def _trap(tmp_path):
     """The trap with the active set in force from one PV on: slots, and free ones."""
     path = tmp_path / "trap.yaml"
-    path.write_text(yaml.safe_dump({**TRAP, "culling": {"active_above": 1, "corridor_m": 0}}))
+    path.write_text(yaml.safe_dump({**TRAP, "culling": {"active_above": 1, "corridor_m": 0},
+                                    "horizon": {"N": 10, "tf_s": 20.0}}))  # short: fast
     return path
 
 
