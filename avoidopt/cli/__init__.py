@@ -51,7 +51,7 @@ def install_signals() -> None:
     """
     import signal
 
-    from avoidopt.nlp.limits import end_on_signals
+    from avoidopt.limits import end_on_signals
 
     signal.signal(signal.SIGTERM, _terminate)
     signal.signal(signal.SIGINT, _terminate)
@@ -75,6 +75,13 @@ def main() -> None:
 
     warnings.formatwarning = _one_line  # a warning is one line on the command line
     install_signals()
+    from avoidopt.limits import MemoryLimitError, check_start
+
+    try:
+        check_start()
+    except MemoryLimitError as exc:  # before OpenBLAS fails to start its threads
+        err.print(f"out of memory: {exc}", markup=False)
+        os._exit(3)
     try:
         app()
     except SystemExit as exc:

@@ -10,10 +10,10 @@ import numpy as np
 import pyomo.environ as pyo
 
 from avoidopt.errors import InputError, Problem
+from avoidopt.limits import check_memory, ipopt_running
 from avoidopt.nlp import native
 from avoidopt.nlp.compile import CompiledNLP
 from avoidopt.nlp.library import load_cyipopt, set_option
-from avoidopt.nlp.limits import check_memory, ipopt_running
 from avoidopt.nlp.status import ERROR, Termination, from_ipopt
 
 cyipopt = load_cyipopt()  # bound to the Ipopt build $AVOIDOPT_IPOPT chooses

@@ -58,7 +58,7 @@ def test_sigterm_mid_run_leaves_the_old_record_and_no_temporary_file(tmp_path):
     proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
     # between solves the handler exits 128 + 15; inside Ipopt the signal's default action
-    # ends the process (nlp/limits.py: C code may never return to a handler), which a
+    # ends the process (avoidopt/limits.py: C code may never return to a handler), which a
     # shell reports as the same 143
     assert proc.returncode in (128 + signal.SIGTERM, -signal.SIGTERM), stderr
     assert "Traceback" not in stderr

@@ -26,6 +26,24 @@ BYTES_PER_NONZERO = 512
 may take (its fill-in, generously)."""
 
 
+START_BYTES = 768 << 20
+"""Address space (bytes) the numerical libraries reserve as they load (OpenBLAS starts its
+threads then: at ``ulimit -v 700000`` it fails and raises SIGINT on itself)."""
+
+
+def check_start() -> None:
+    """Refuse to start under an address-space limit the numerical libraries cannot load in.
+
+    Raises:
+        MemoryLimitError: With the limit and :data:`START_BYTES`, in MiB.
+    """
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft != resource.RLIM_INFINITY and soft < START_BYTES:
+        raise MemoryLimitError(
+            f"the memory limit (ulimit -v) of {soft >> 20} MiB is below the {START_BYTES >> 20}"
+            " MiB avoidopt's numerical libraries reserve as they load: raise the limit")
+
+
 class MemoryLimitError(MemoryError):
     """The process's memory limit leaves Ipopt too little to start."""
 

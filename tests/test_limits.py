@@ -10,8 +10,8 @@ import sys
 
 from typer.testing import CliRunner
 
+from avoidopt import limits
 from avoidopt.cli import app
-from avoidopt.nlp import limits
 
 
 def test_a_memory_limit_too_low_for_ipopt_is_one_line_naming_memory(monkeypatch, tmp_path):
@@ -38,7 +38,7 @@ def test_sigterm_ends_the_process_while_ipopt_runs_whatever_the_handler():
     C (where no Python handler runs) still ends. Outside, the CLI's own handler is back."""
     code = ("import os, signal, sys, time\n"
             "from avoidopt.cli import install_signals, _terminate\n"
-            "from avoidopt.nlp.limits import ipopt_running\n"
+            "from avoidopt.limits import ipopt_running\n"
             "install_signals()\n"
             "with ipopt_running():\n"
             "    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL\n"
@@ -50,8 +50,23 @@ def test_sigterm_ends_the_process_while_ipopt_runs_whatever_the_handler():
     assert proc.wait(timeout=10) == -signal.SIGTERM  # ended by the signal itself
     after = subprocess.run([sys.executable, "-c",
                             "import signal\nfrom avoidopt.cli import install_signals, "
-                            "_terminate\nfrom avoidopt.nlp.limits import ipopt_running\n"
+                            "_terminate\nfrom avoidopt.limits import ipopt_running\n"
                             "install_signals()\nwith ipopt_running():\n    pass\n"
                             "assert signal.getsignal(signal.SIGTERM) is _terminate\n"],
                            capture_output=True, text=True, timeout=60)
     assert after.returncode == 0, after.stderr
+
+
+def test_a_limit_too_low_to_load_is_one_line_before_anything_loads(tmp_path):
+    """``ulimit -v 700000``: OpenBLAS could not start its threads as scipy loaded and raised
+    SIGINT on itself ('interrupted', exit 130)."""
+    code = ("import resource\n"
+            "resource.setrlimit(resource.RLIMIT_AS, (600 << 20, resource.RLIM_INFINITY))\n"
+            "import sys\nsys.argv = ['avoidopt', 'validate', 'hemisphere']\n"
+            "from avoidopt.cli import main\nmain()\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 3, res.stderr
+    assert res.stderr.strip().splitlines() == [
+        "out of memory: the memory limit (ulimit -v) of 600 MiB is below the 768 MiB "
+        "avoidopt's numerical libraries reserve as they load: raise the limit"]
