@@ -222,3 +222,13 @@ def test_a_doctored_placement_fails_the_episode_check(city_block, monkeypatch):
     doctored = check_episode(rec, scenario=city_block)
     assert honest["passed"] and not doctored["placement"]["passed"]
     assert not doctored["passed"] and "tower-a" in doctored["placement"]["misplaced"]
+
+
+def test_a_utm_easting_pyproj_cannot_take_to_wgs84_is_one_line(tmp_path, recwarn):
+    """Issue 48: a UTM easting of 5e7 m (pyproj gives inf) was 'footprint has zero area'
+    plus shapely's RuntimeWarning on the terminal."""
+    path = _scenario(tmp_path, [_square(5e7, 5e6, 15.0)], coordinates="crs",
+                     crs="EPSG:32632", origin_lonlat=[9.0, 45.0])
+    msgs = _refused(path)
+    assert len(msgs) == 1 and "cannot be projected" in msgs[0] and "feature 0" in msgs[0]
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
