@@ -77,3 +77,16 @@ def solved():
         return cache[name]
 
     return get
+
+
+def footprint_scenario(tmp_path: Path, features: list[dict], **imp) -> str:
+    """A scenario of one footprint import (``imp``: its settings) of ``features``, in
+    ``tmp_path`` (``b.geojson`` and ``s.yaml``); its path."""
+    import json
+
+    (tmp_path / "b.geojson").write_text(json.dumps({"type": "FeatureCollection",
+                                                    "features": features}))
+    (tmp_path / "s.yaml").write_text(json.dumps({
+        "initial_state": {"zc_m": 150, "V_mps": 130},
+        "footprints": [{"file": "b.geojson", **imp}]}))
+    return str(tmp_path / "s.yaml")

@@ -21,7 +21,7 @@ from avoidopt.cli import app
 from avoidopt.errors import ScenarioError
 from avoidopt.scenario import load_scenario
 from avoidopt.verify import certify, check_episode
-from tests.conftest import ROOT
+from tests.conftest import ROOT, footprint_scenario
 
 
 def _square(cx: float, cy: float, half: float, **props) -> dict:
@@ -31,13 +31,7 @@ def _square(cx: float, cy: float, half: float, **props) -> dict:
             "geometry": {"type": "Polygon", "coordinates": [ring]}}
 
 
-def _scenario(tmp_path, features, **imp) -> str:
-    (tmp_path / "b.geojson").write_text(json.dumps({"type": "FeatureCollection",
-                                                    "features": features}))
-    (tmp_path / "s.yaml").write_text(json.dumps({
-        "initial_state": {"zc_m": 150, "V_mps": 130},
-        "footprints": [{"file": "b.geojson", **imp}]}))
-    return str(tmp_path / "s.yaml")
+_scenario = footprint_scenario  # one footprint import in tmp_path
 
 
 def _refused(path: str) -> list[str]:

@@ -8,8 +8,6 @@ must fail each, and pass the honest loader on the shipped scenarios.
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import shapely
@@ -21,7 +19,7 @@ from avoidopt.scenario.coordinates import to_local
 from avoidopt.verify import check_episode
 from avoidopt.verify.placement import _projection, check_placement, metres, tolerance_m
 from avoidopt.verify.regions import regions_of
-from tests.conftest import ROOT
+from tests.conftest import ROOT, footprint_scenario
 
 LONDON = (-0.1278, 51.5074)
 
@@ -36,13 +34,7 @@ def _feature(geometry: dict, **props) -> dict:
             "geometry": geometry}
 
 
-def _scenario(tmp_path, features: list[dict], **imp) -> str:
-    (tmp_path / "b.geojson").write_text(json.dumps({"type": "FeatureCollection",
-                                                    "features": features}))
-    (tmp_path / "s.yaml").write_text(json.dumps({
-        "initial_state": {"zc_m": 150, "V_mps": 130},
-        "footprints": [{"file": "b.geojson", **imp}]}))
-    return str(tmp_path / "s.yaml")
+_scenario = footprint_scenario  # one footprint import in tmp_path
 
 
 def _placement(path: str) -> dict:
