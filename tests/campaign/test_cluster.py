@@ -11,8 +11,6 @@ import json
 import os
 import shutil
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -22,9 +20,8 @@ import yaml
 from avoidopt._resources import data_dir
 from avoidopt.campaign import Base, load_campaign, run_campaign, run_case
 from avoidopt.errors import CampaignError
+from tests.campaign.cluster import BIN, start_cluster
 from tests.conftest import ROOT
-
-BIN = Path(sys.executable).parent
 
 
 def _city_block(folder: Path) -> Path:
@@ -65,34 +62,14 @@ def test_first_cases_failing_alike_stop_the_run(tmp_path):
     assert not list((tmp_path / "out" / "parts").glob("*.parquet"))  # a rerun redoes them
 
 
-def _start(cmd: list[str], cwd: Path, log: Path) -> subprocess.Popen:
-    cwd.mkdir(parents=True, exist_ok=True)
-    env = {**os.environ, "AVOIDOPT_CODEGEN": "off"}
-    return subprocess.Popen(cmd, cwd=cwd, env=env, stdout=log.open("w"),
-                            stderr=subprocess.STDOUT)
-
-
 def test_campaign_on_a_scheduler_and_workers_started_elsewhere(tmp_path):
     client_dir = tmp_path / "client"
     _city_block(client_dir / "scene")
     campaign = _campaign(client_dir, {"initial_state.chi_deg": [-2.0, 0.0, 2.0, 4.0]})
-    address_file = tmp_path / "scheduler.json"
-    procs = [_start([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
-                     "--no-dashboard", "--scheduler-file", str(address_file)],
-                    tmp_path / "scheduler", tmp_path / "scheduler.log")]
+    procs: list[subprocess.Popen] = []
     try:
-        for _ in range(600):
-            if address_file.exists() and address_file.stat().st_size:
-                break
-            time.sleep(0.1)
-        address = json.loads(address_file.read_text())["address"]
-        procs.append(_start([str(BIN / "dask"), "worker", address, "--nworkers", "2",
-                             "--nthreads", "1", "--no-dashboard"],
-                            tmp_path / "workers", tmp_path / "workers.log"))
-        for _ in range(600):  # both workers up before the run, so that it sees them
-            if (tmp_path / "workers.log").read_text().count("Registered to") >= 2:
-                break
-            time.sleep(0.1)
+        address = start_cluster(tmp_path, 2, {**os.environ, "AVOIDOPT_CODEGEN": "off"}, procs,
+                                poll_s=0.1)
         res = subprocess.run([str(BIN / "avoidopt"), "batch", str(campaign.relative_to(
             client_dir)), "--scheduler", address, "-o", "out", "--json"], cwd=client_dir,
             capture_output=True, text=True, timeout=600,

@@ -21,11 +21,12 @@ from typer.testing import CliRunner
 import avoidopt.campaign.run as run_module
 from avoidopt.campaign import load_campaign, run_campaign
 from avoidopt.cli import app
+from tests.campaign.cluster import BIN, start_cluster
 from tests.campaign.stand_in import timed_case
 from tests.conftest import ROOT
 
 runner = CliRunner()
-BIN = Path(sys.executable).parent
+
 HEMISPHERE = str(ROOT / "scenarios" / "hemisphere.yaml")
 LOCK = ".campaign.lock"
 
@@ -221,36 +222,16 @@ def test_an_output_that_is_a_file_or_read_only_is_one_line_naming_o(tmp_path, mo
 
 # -- 6. the Dask scheduler lost ----------------------------------------------------------
 
-def _start(cmd: list[str], cwd: Path, log: Path, env: dict) -> subprocess.Popen:
-    cwd.mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen(cmd, cwd=cwd, env=env, stdout=log.open("w"),
-                            stderr=subprocess.STDOUT)
-
-
 def test_a_lost_dask_scheduler_ends_the_run_at_once_with_one_line(tmp_path):
     """The scheduler SIGKILLed after 3 rows: 60 s, then 'internal error:
     ClosedClientError', exit 3; or waiting until killed. Cases of 1 s stand in (the
     worker imports them from tests/)."""
     env = {**os.environ, "AVOIDOPT_CODEGEN": "off", "PYTHONPATH": str(ROOT),
            "AVOIDOPT_TEST_CASE_S": "1.0"}
-    address_file = tmp_path / "scheduler.json"
-    procs = [_start([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
-                     "--no-dashboard", "--scheduler-file", str(address_file)],
-                    tmp_path / "scheduler", tmp_path / "scheduler.log", env)]
+    procs: list[subprocess.Popen] = []
     batch = None
     try:
-        for _ in range(600):
-            if address_file.exists() and address_file.stat().st_size:
-                break
-            time.sleep(0.05)
-        address = json.loads(address_file.read_text())["address"]
-        procs.append(_start([str(BIN / "dask"), "worker", address, "--nworkers", "1",
-                             "--nthreads", "1", "--no-dashboard"],
-                            tmp_path / "workers", tmp_path / "workers.log", env))
-        for _ in range(600):
-            if "Registered to" in (tmp_path / "workers.log").read_text():
-                break
-            time.sleep(0.05)
+        address = start_cluster(tmp_path, 1, env, procs)
         path = _campaign(tmp_path, chi=(-2.0, -1.0, 1.0, 2.0, 3.0), count=2)  # 10 cases
         out = tmp_path / "out"
         code = ("import sys; import avoidopt.campaign.run as r; "
