@@ -24,7 +24,7 @@ from avoidopt.compiled import CompiledProblem
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
 from avoidopt.guess import Escape, FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
-from avoidopt.nlp import IpoptResult, solve_nlp
+from avoidopt.nlp import IpoptResult, Termination, solve_nlp
 from avoidopt.ocp import readout
 from avoidopt.ocp.culling import near_misses
 from avoidopt.ocp.initial import apply_separating_duals, turn_trajectory
@@ -195,7 +195,9 @@ class AvoidanceProblem(CompiledProblem):
     def _solve_hard(self, init: Any, options: dict[str, Any] | None) -> Solution:
         """Solve this problem, re-adding culled PVs that the plan comes near.
 
-        Near: a node, a chord or the terminal ray within the clearance of the PV.
+        Near: a node, a chord or the terminal ray within the clearance of the PV. A solve
+        that reaches its time limit ends the rounds: another round would have no time
+        left, its point is never flown, and a PV added for it would only grow the model.
         """
         guess = as_guess(self.scenario.init if init is None else init, self.scenario.source)
         opts = self._options(options)
@@ -217,17 +219,16 @@ class AvoidanceProblem(CompiledProblem):
             if warm is not None and applied:
                 warm = without_slots(self.nlp, warm, {pv.name for pv in
                                                       self._moved_slots(guess.solution)})
-            if warm is None:
-                res = solve_nlp(self.nlp, options=opts, option_source=self.scenario.source,
-                                frontend=self.frontend, stop=self.stop)
-            else:  # primal-dual warm start from a solution of the same compiled NLP
-                mult_g, zl, zu = warm
-                res = solve_nlp(self.nlp, options={**warm_options, **opts},
-                                mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
-                                option_source=self.scenario.source,
-                                frontend=self.frontend, stop=self.stop)
+            # with ``warm``: a primal-dual start from a solution of the same compiled NLP
+            mult_g, zl, zu = warm or (None, None, None)
+            res = solve_nlp(self.nlp, options=opts if warm is None else {**warm_options, **opts},
+                            mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
+                            option_source=self.scenario.source, frontend=self.frontend,
+                            stop=self.stop)
             self._load(res)
             sol = self._solution(res, label)
+            if sol.termination == Termination.TIME_LIMIT:  # the time is gone: no round
+                break
             if not (self._reach_held(sol.x) and self._park_held(sol.x, sol.t_s)):
                 continue  # built again with every row, or parked again: solve again
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,

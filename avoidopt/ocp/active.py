@@ -5,10 +5,11 @@ passes near a handful, and each PV in the model costs polar coordinates at every
 chord. With more than ``culling.active_above`` PVs in reach, the model holds the PVs
 within ``culling.corridor_m`` plus the clearance of the reference (the pilot's input
 held) or of the last plan (the *corridor*), and those already in it. The others are left
-out as culled PVs are, and on the same terms: after every solve the plan's nodes, chords
-and terminal ray are checked against each of them (:func:`~avoidopt.ocp.culling.near_misses`,
-a lower bound on the distance, so nothing near is missed), and those it comes within the
-clearance of join the model for another round, until the plan comes near none.
+out as culled PVs are, and on the same terms: after every solve that does not reach its
+time limit, its nodes, chords and terminal ray are checked against each of them
+(:func:`~avoidopt.ocp.culling.near_misses`, a lower bound on the distance, so nothing near
+is missed), and those it comes within the clearance of join the model for another round,
+until the plan comes near none.
 """
 
 from __future__ import annotations

@@ -62,3 +62,25 @@ def test_a_pv_the_plan_comes_near_joins_the_model_in_a_round():
     cert = certify(build_record(sol))
     assert cert["passed"]
     assert cert["clearance"]["pvs"]["balloon"]["min_m"] >= sol.tightening.margin_m
+
+
+def test_a_solve_that_reaches_its_time_limit_adds_no_pv():
+    """Its point is never flown and another round would have no time: no round (issue 45).
+
+    Started on the hemisphere's plan, which passes 15 m under the balloon, and stopped
+    by the time limit: before, the balloon joined and the solve ran again, as long again.
+    """
+    from avoidopt.guess import FromRecord
+
+    first = avoidopt.compile("hemisphere").solve()
+    k = int(np.argmax(first.x[:, 2]))
+    top = first.x[k, :3] + np.array([0.0, 0.0, 45.0])
+    ball = {"name": "balloon", "kind": "ball", "center_m": top.tolist(), "radius_m": 30.0}
+    problem = avoidopt.compile(_scene([ball], culling={"active_above": 0}))
+    start = FromRecord(first.x, first.u, first.u_f)
+    sol = problem.solve(init=start, options={"max_wall_time": 1e-3})
+    assert sol.termination == "time_limit" and sol.iterations <= 2
+    assert sol.culling.rounds == () and problem.model_pv_names == {"dome"}
+    # without the limit, the same start brings the balloon in, in a round
+    sol = problem.solve(init=start)
+    assert sol.status == "optimal" and sol.culling.added == ("balloon",)
