@@ -41,11 +41,14 @@ DEFAULT_OPTIONS: dict[str, str | int | float] = {
     # iterative refinement only when the residual asks for it (Ipopt still refines above
     # residual_ratio_max): same iterations, fewer MUMPS back-solves
     "min_refinement_steps": 0,
-    # MUMPS's approximate minimum degree ordering with quasi-dense rows (QAMD) instead of
-    # its automatic choice: with airspeed in hm/s in the cost, 5 fewer iterations on
-    # hemisphere-cylinder (22 against 27), the same on the other shipped scenarios and
-    # on 30 trap episodes
-    "mumps_pivot_order": 6,
+    # MUMPS's approximate minimum degree ordering (AMD). QAMD (6) was chosen on
+    # 2026-12-16 for 5 fewer iterations on hemisphere-cylinder; today every ordering gives
+    # the shipped scenarios the same iterations and objectives, and on the district's
+    # 8,883-variable model QAMD's iterations cost 78 ms against AMD's 48 (METIS 48;
+    # urban 14.5 / 14.0, city-block 16.8 / 11.0; median of 3 runs of 40 iterations,
+    # 2026-12-24). The 200 trap first solves of 2026-12-17: 68.2 s QAMD, 65.7 s AMD,
+    # the same 162 converged
+    "mumps_pivot_order": 0,
     # the adaptive barrier's floor at 1e-9 instead of Ipopt's 1e-11 (still 90x below the
     # 1e-6 / 11 our tolerance needs): a barrier near 1e-10 leaves the KKT matrix so
     # ill-conditioned that MUMPS delays pivots and each factorisation costs more.
