@@ -363,8 +363,9 @@ class CompiledProblem(SlotPlacement):
         """Replace the scene's PV of the same name (``pv`` as at scene time 0).
 
         The model, the culling, the soft twin and the records follow: the next solve and
-        its verdict are against the new PV. A new shape whose polar map has a nonzero
-        where the model has none rebuilds the model.
+        its verdict are against the new PV. A new shape of another structure
+        (:func:`~avoidopt.ocp.data.pv_structure`: its atoms' norms, a p-norm's order among
+        them, and rows, or its polar map's zeros) rebuilds the model.
 
         Raises:
             KeyError: For a name the scene does not have.
@@ -393,15 +394,18 @@ class CompiledProblem(SlotPlacement):
         if pv.name in self.model_pv_names:
             placed = pv.at(self.t0_s)
             pvs = tuple(placed if p.name == pv.name else p for p in self.data.pvs)
+            # its structure (everything a row bakes in: atoms' norms and rows, the polar
+            # map's zeros) against the model's: the slot's type, or the PV it was built for
+            built = (self.slots.types[self.slots.held.index(pv.name)] if self.slots is not None
+                     else slot_type(next(p for p in self.data.pvs if p.name == pv.name)))
             try:
-                if self.slots is not None and (slot_type(placed) != self.slots.types[
-                        self.slots.held.index(pv.name)]):
-                    raise ValueError("another slot type")
+                if slot_type(placed) != built:
+                    raise ValueError("another structure")
                 self._write_pv(placed)
                 self.data = replace(self.data, pvs=pvs)
                 if self.slots is not None:
                     self._slot_pvs = self.slots.model_pvs(pvs)
-            except ValueError:  # another zero pattern: another structure
+            except ValueError:  # another structure
                 self._build(pvs, f"PV {pv.name!r} changing shape")
         self._move_to()  # bounds, culling and reference with the new scene
 

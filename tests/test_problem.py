@@ -174,3 +174,30 @@ def test_an_episode_record_lists_the_pvs_it_was_flown_against(tmp_path):
     problem.move_pv("dome", center_m=[9000.0, 9000.0, 0.0])  # after the episode
     rec = build_episode_record(episode)
     assert rec["prohibited_volumes"][0]["center"] == [1500.0, 150.0, 0.0]
+
+
+def test_set_pv_with_another_norm_order_solves_the_new_ball(tmp_path):
+    """Issue 50: a p = 3 ball replaced by a p = 4 ball kept the old dual exponent (1.5) in
+    its rows, with no rebuild: the model solved another PV than the scene and the record
+    held. Every number a row bakes in is the PV's structure (``pv_structure``)."""
+    from avoidopt.shapes import NormBall
+    from tests.conftest import ROOT
+
+    text = (ROOT / "scenarios" / "hemisphere.yaml").read_text()
+    ball = ("  - name: dome\n    kind: ball\n    center_m: [1500.0, 150.0, 0.0]\n"
+            "    radius_m: 250.0\n    p: {p}\n")
+    start = text.index("  - name: dome")
+    scenes = {}
+    for p in (3, 4):
+        scenes[p] = tmp_path / f"p{p}.yaml"
+        scenes[p].write_text(text[:start] + ball.format(p=p))
+    problem = avoidopt.compile(scenes[3])
+    three = problem.solve()
+    four = NormBall(np.array([1500.0, 150.0, 0.0]), np.full(3, 250.0), 4.0).canonical("dome")
+    problem.set_pv(four)
+    edited = problem.solve()
+    fresh = avoidopt.compile(scenes[4]).solve()
+    assert three.status == edited.status == fresh.status == "optimal"
+    assert abs(three.objective - fresh.objective) > 1e-3 * abs(fresh.objective)
+    assert edited.iterations == fresh.iterations
+    assert abs(edited.objective - fresh.objective) <= 1e-9 * abs(fresh.objective)
