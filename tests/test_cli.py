@@ -102,7 +102,18 @@ def test_every_other_shipped_scenario_certifies(name, tmp_path):
     assert res.exit_code == 0, res.output
     rec = json.loads((tmp_path / "result.json").read_text())
     assert rec["certificate"]["passed"] and rec["certificate"]["between_nodes"]["passed"]
-    _assert_verify_passes(tmp_path / "result.json")
+    if "pv_summary" not in rec:
+        _assert_verify_passes(tmp_path / "result.json")
+        return
+    # a dense scene's record sums up the PVs far from the plan: alone it fails on that
+    # only; with its scenario, which checks every PV, it passes
+    res = runner.invoke(app, ["verify", str(tmp_path / "result.json"), "--json"])
+    cert = json.loads(res.stdout)["certificate"]
+    assert res.exit_code == 1 and [k for k, v in cert.items() if isinstance(v, dict)
+                                   and v.get("passed") is False] == ["summary"]
+    res = runner.invoke(app, ["verify", str(tmp_path / "result.json"), "--json", "--scenario",
+                              str(ROOT / "scenarios" / f"{name}.yaml")])
+    assert res.exit_code == 0, res.output
 
 
 def test_not_optimal_exits_1_and_records(tmp_path):

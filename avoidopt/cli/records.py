@@ -8,7 +8,6 @@ from typing import Annotated
 
 import typer
 
-from avoidopt import render
 from avoidopt.cli._app import (
     EXIT_NOT_OPTIMAL,
     EXIT_OK,
@@ -21,6 +20,7 @@ from avoidopt.cli._app import (
 )
 from avoidopt.errors import InputError
 from avoidopt.errors import Problem as InputProblem
+from avoidopt.render_verify import verify_table
 
 
 @app.command()
@@ -51,7 +51,7 @@ def verify(
             print(json.dumps({"file": label, "passed": cert["passed"], "certificate": cert},
                              indent=1))
         else:
-            out.print(render.verify_table(label, cert, episode))
+            out.print(verify_table(label, cert, episode))
         return EXIT_OK if cert["passed"] else EXIT_NOT_OPTIMAL
 
     run(debug, body, as_json)

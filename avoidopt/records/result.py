@@ -12,7 +12,9 @@ import numpy as np
 
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.nlp.library import build as ipopt_build
+from avoidopt.ocp.culling import near_misses
 from avoidopt.records.io import atomic_write_files, json_bytes, parquet_bytes
+from avoidopt.records.summary import FULL_PVS, NEAR_M, summarise
 from avoidopt.solution import Solution, denoise
 
 SCHEMA_VERSION = 1
@@ -136,7 +138,16 @@ def build_record(sol: Solution,
         from avoidopt.verify import certify as certifier
     record["certificate"] = certifier(record)
     record["safety"]["clearance_achieved_m"] = record["certificate"]["clearance"]["achieved_m"]
+    if len(record["prohibited_volumes"]) > FULL_PVS:  # certified on every PV: summarised now
+        summarise(record, _near_the_plan(sol))
     return record
+
+
+def _near_the_plan(sol: Solution) -> set[str]:
+    """Names of the PVs in the model and of those the plan comes near (:mod:`.summary`)."""
+    dropped = sol.culling.dropped if sol.culling is not None else ()
+    return {pv.name for pv in sol.context.pvs} | set(near_misses(
+        dropped, sol.x, sol.t_s, sol.tightening.clearance_m + NEAR_M))
 
 
 def write_result(record: dict[str, Any], outdir: Path) -> dict[str, Path]:

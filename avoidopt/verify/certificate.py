@@ -18,7 +18,10 @@ What is checked (every part is in ``passed``):
 * ``scenario`` (with a scenario): every PV of the scenario is in the record, the record's
   initial state and horizon are the scenario's, and every imported building is where the
   raw footprint file puts it by the verifier's own projection (``placement``,
-  :mod:`~avoidopt.verify.placement`).
+  :mod:`~avoidopt.verify.placement`); of a dense scene's record, the PVs it does not list
+  are exactly those it summarises (``pv_summary``: count, names' SHA-256);
+* ``summary`` (without a scenario, a record that summarises PVs): fails, those PVs cannot
+  be checked from the record.
 
 The equations of motion, the gauges and the PV sets are the verifier's own
 (:mod:`~avoidopt.verify.eom`, :mod:`~avoidopt.verify.gauge`, :mod:`~avoidopt.verify.regions`).
@@ -26,6 +29,7 @@ The equations of motion, the gauges and the PV sets are the verifier's own
 
 from __future__ import annotations
 
+import hashlib
 from collections import Counter
 from typing import Any
 
@@ -254,9 +258,18 @@ def _record_checks(record: dict[str, Any]) -> dict[str, Any]:
             "passed": not dup and not ragged and u_f_ok}
 
 
+def _summarised(record: dict[str, Any], unlisted: list[str]) -> bool:
+    """Whether ``unlisted`` are exactly the PVs the record summarises (count, names' SHA-256)."""
+    summary, digest = record.get("pv_summary") or {}, hashlib.sha256("\n".join(sorted(
+        unlisted)).encode()).hexdigest()
+    return summary.get("count") == len(unlisted) and summary.get("names_sha256") == digest
+
+
 def _scenario_checks(record: dict[str, Any], sc: Any, regions: list[rg.Region]) -> dict:
     names = {pv["name"] for pv in record["prohibited_volumes"]}
     missing = [r.name for r in regions if r.name not in names]
+    summarised = len(missing) if "pv_summary" in record and _summarised(record, missing) else 0
+    missing = missing if not summarised else []  # a dense scene's record: the others summarised
     x0 = sc.initial_state.as_array()
     x_rec = np.array([record["trajectory"][k][0] for k in ("xc", "yc", "zc", "gamma", "chi",
                                                          "V")])
@@ -273,6 +286,7 @@ def _scenario_checks(record: dict[str, Any], sc: Any, regions: list[rg.Region]) 
                   and bool(np.all(np.abs(t - dt * np.arange(len(t))) <= 1e-9 * dt)))
     placed = check_placement(sc, regions)
     return {"file": sc.source, "pvs": len(regions), "missing_from_record": missing,
+            "summarised": summarised,
             "initial_state_matches": x0_ok, "horizon_matches": bool(horizon_ok),
             "placement": placed,
             "passed": not missing and x0_ok and bool(horizon_ok) and placed["passed"]}
@@ -303,6 +317,10 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         # a clearance asked for is part of the claim: missing or negative, nothing is shown
         cert["margin"] = {"margin_m": safety.get("margin_m"), "passed": asked is not None}
         margin = 0.0 if asked is None else asked
+        if "pv_summary" in record:  # PVs the record does not hold cannot be checked from it
+            cert["summary"] = {"pvs": (record["pv_summary"] or {}).get("count"), "passed": False,
+                               "reason": "the record summarises PVs it does not hold: verify "
+                               "it with --scenario, which checks every PV of the scene"}
     cert["record"] = _record_checks(record)
     flown = fly(record, aircraft)
     cert["clearance"] = clearance(regions, record, flown, margin)
@@ -325,14 +343,8 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         cert["limits"] = {"passed": False, "reason": "the record has no limits"}
     parts = [cert.get("passed", True), cert["clearance"]["passed"], cert["steady"]["passed"],
              cert["defect"]["passed"], cert["record"]["passed"]]
-    if "margin" in cert:
-        parts.append(cert["margin"]["passed"])
-    if "between_nodes" in cert:
-        parts.append(cert["between_nodes"]["passed"])
-    if "limits" in cert:
-        parts.append(cert["limits"]["passed"])
-    if "scenario" in cert:
-        parts.append(cert["scenario"]["passed"])
+    parts += [cert[k]["passed"] for k in ("margin", "between_nodes", "limits", "scenario",
+                                          "summary") if k in cert]
     cert["passed"] = bool(all(parts))
     return cert
 

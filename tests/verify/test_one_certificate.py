@@ -54,7 +54,13 @@ def _same(a: dict, b: dict) -> None:
     """Two certificates' clearances agree: verdicts, PVs, and every distance both measured."""
     ca, cb = a["clearance"], b["clearance"]
     assert a["passed"] == b["passed"] and ca["passed"] == cb["passed"]
-    assert set(ca["pvs"]) == set(cb["pvs"])
+    summed = (a.get("summarised") or {}).get("clearance")
+    if summed:  # a dense scene's record lists the PVs near the plan, ``b`` every PV
+        others = [v["min_m"] for n, v in cb["pvs"].items() if n not in ca["pvs"]]
+        assert set(ca["pvs"]) < set(cb["pvs"]) and len(others) == summed["count"]
+        assert min(others) == pytest.approx(summed["min_m"], abs=1e-3)
+    else:
+        assert set(ca["pvs"]) == set(cb["pvs"])
     both = [n for n in ca["pvs"] if ca["pvs"][n]["exact"] and cb["pvs"][n]["exact"]]
     for n in both:
         assert ca["pvs"][n]["min_m"] == pytest.approx(cb["pvs"][n]["min_m"], abs=1e-3), n
