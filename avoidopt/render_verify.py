@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from rich.markup import escape
 from rich.table import Table
 
 from avoidopt.render import PV_ROWS
@@ -103,7 +104,8 @@ def verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
         t.add_column(c)
 
     def row(check: str, figure: str, passed: bool) -> None:
-        t.add_row(check, figure, "pass" if passed else "FAIL")
+        # names come from the record: printed as they are, never read as Rich markup
+        t.add_row(escape(check), escape(figure), "pass" if passed else "FAIL")
 
     if episode:
         if cert.get("duplicate_pv_names"):

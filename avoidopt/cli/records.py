@@ -43,7 +43,7 @@ def verify(
         try:
             cert = (check_episode(record, scenario=scenario) if episode
                     else certify(record, scenario=scenario))
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except (AttributeError, KeyError, TypeError, ValueError, IndexError) as exc:
             raise InputError([InputProblem(label, "", f"not a complete "
                                            f"{'episode' if episode else 'result'} record "
                                            f"({type(exc).__name__}: {exc})")]) from None

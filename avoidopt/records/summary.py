@@ -6,7 +6,7 @@ certificate). Above :data:`FULL_PVS` PVs in the scene, a record keeps in full th
 the model and those the plan's nodes, chords or terminal ray come within the clearance
 plus :data:`NEAR_M` of (:func:`~avoidopt.ocp.culling.near_misses`, a lower bound on the
 distance: none nearer is left out). Of the others it keeps a summary (``pv_summary``):
-their count, the SHA-256 of their sorted names, their least node gauge and the least
+their count, the SHA-256 of their sorted names (a JSON list), their least node gauge and the least
 distance the certificate found to any of them (``closest_m``).
 Every per-PV table of the certificate (computed before, on every PV) keeps the listed PVs;
 ``certificate.summarised`` sums up the others, table by table (count, least value,
@@ -15,12 +15,14 @@ whether all passed).
 The record alone no longer holds every PV, so ``avoidopt verify`` of it alone does not
 pass: it says so and asks for the scenario. ``verify --scenario`` rebuilds every PV from
 the scenario file, checks each against the plan, and checks that the names it does not
-find listed are exactly the summarised ones (count and hash).
+find listed are exactly the summarised ones (count and hash), and that the summary's
+claims hold by its own distances (:mod:`avoidopt.verify.summary`).
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 from collections.abc import Iterable
 from typing import Any
 
@@ -31,8 +33,8 @@ NEAR_M = 100.0
 
 
 def names_sha256(names: Iterable[str]) -> str:
-    """SHA-256 (hex) of the sorted names, one per line (UTF-8)."""
-    return hashlib.sha256("\n".join(sorted(names)).encode()).hexdigest()
+    """SHA-256 (hex) of the sorted names as a JSON list (UTF-8): unambiguous for any name."""
+    return hashlib.sha256(json.dumps(sorted(names), ensure_ascii=False).encode()).hexdigest()
 
 
 def _split(table: dict[str, Any], keep: set[str], value: str

@@ -29,13 +29,13 @@ The equations of motion, the gauges and the PV sets are the verifier's own
 
 from __future__ import annotations
 
-import hashlib
 from collections import Counter
 from typing import Any
 
 import numpy as np
 
 from avoidopt.verify import regions as rg
+from avoidopt.verify import summary
 from avoidopt.verify.clearance import chord_distances, ray_distance
 from avoidopt.verify.continuous import Flown, aircraft_of, between_nodes, fly
 from avoidopt.verify.distance import distances
@@ -49,6 +49,7 @@ from avoidopt.verify.flown_limits import (
 from avoidopt.verify.gauge import GAUGE_TOL, pv_gauge, ray_min_gauge
 from avoidopt.verify.limits import check_limits
 from avoidopt.verify.placement import check_placement
+from avoidopt.verify.summary import summarises
 
 CLEARANCE_TOL_M = 0.01
 """Allowed shortfall (m) of a clearance: the optimiser's constraint tolerance in metres
@@ -258,18 +259,11 @@ def _record_checks(record: dict[str, Any]) -> dict[str, Any]:
             "passed": not dup and not ragged and u_f_ok}
 
 
-def _summarised(record: dict[str, Any], unlisted: list[str]) -> bool:
-    """Whether ``unlisted`` are exactly the PVs the record summarises (count, names' SHA-256)."""
-    summary, digest = record.get("pv_summary") or {}, hashlib.sha256("\n".join(sorted(
-        unlisted)).encode()).hexdigest()
-    return summary.get("count") == len(unlisted) and summary.get("names_sha256") == digest
-
-
 def _scenario_checks(record: dict[str, Any], sc: Any, regions: list[rg.Region]) -> dict:
     names = {pv["name"] for pv in record["prohibited_volumes"]}
     missing = [r.name for r in regions if r.name not in names]
-    summarised = len(missing) if "pv_summary" in record and _summarised(record, missing) else 0
-    missing = missing if not summarised else []  # a dense scene's record: the others summarised
+    # a dense scene's record: the PVs it leaves out are the summary part's to judge
+    summarised, missing = (len(missing), []) if summarises(record) else (0, missing)
     x0 = sc.initial_state.as_array()
     x_rec = np.array([record["trajectory"][k][0] for k in ("xc", "yc", "zc", "gamma", "chi",
                                                          "V")])
@@ -317,13 +311,16 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         # a clearance asked for is part of the claim: missing or negative, nothing is shown
         cert["margin"] = {"margin_m": safety.get("margin_m"), "passed": asked is not None}
         margin = 0.0 if asked is None else asked
-        if "pv_summary" in record:  # PVs the record does not hold cannot be checked from it
-            cert["summary"] = {"pvs": (record["pv_summary"] or {}).get("count"), "passed": False,
-                               "reason": "the record summarises PVs it does not hold: verify "
-                               "it with --scenario, which checks every PV of the scene"}
+        if summarises(record):  # PVs the record does not hold cannot be checked from it
+            cert["summary"] = summary.alone(record)
     cert["record"] = _record_checks(record)
     flown = fly(record, aircraft)
     cert["clearance"] = clearance(regions, record, flown, margin)
+    if scenario is not None and summarises(record):
+        listed = {pv["name"] for pv in record["prohibited_volumes"]}
+        cert["summary"] = summary.against_scenario(
+            record, [r.name for r in regions if r.name not in listed],
+            {n: v["min_m"] for n, v in cert["clearance"]["pvs"].items()}, margin)
     cert["steady"] = steady(record, aircraft)
     bound = safety.get("defect_m")
     worst = float(flown.defect_m.max(initial=0.0))
@@ -474,6 +471,9 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
     if sc is not None:
         parts += [out["start"]["passed"], not out["missing_from_record"],
                   out["placement"]["passed"]]
+    if summarises(record):  # an episode's record is never summarised: one that says so fails
+        out["summary"] = {**summary.alone(record), "reason": "an episode record lists every PV"}
+        parts.append(False)
     out["passed"] = bool(all(parts))
     return out
 

@@ -77,15 +77,55 @@ def test_alone_it_does_not_pass_with_its_scenario_it_does(dense, tmp_path):
 def test_doctored_summaries_fail(dense, tmp_path):
     path, _, rec = dense
     scenario = ("--scenario", str(path))
-    # a listed PV dropped from the record: a name neither listed nor summarised
+    summary = rec["pv_summary"]
+    # a listed PV dropped from the record: the unlisted names are no longer the summary's
     dropped = {**rec, "prohibited_volumes": rec["prohibited_volumes"][1:]}
-    code, cert = _verify(dropped, tmp_path, *scenario)
-    assert code == 1 and cert["scenario"]["missing_from_record"]
     # the count or the names' hash changed
-    for key, value in (("count", rec["pv_summary"]["count"] + 1), ("names_sha256", "0" * 64)):
-        doctored = {**rec, "pv_summary": {**rec["pv_summary"], key: value}}
-        code, cert = _verify(doctored, tmp_path, *scenario)
-        assert code == 1 and not cert["scenario"]["passed"]
+    doctored = [dropped] + [{**rec, "pv_summary": {**summary, key: value}} for key, value in (
+        ("count", summary["count"] + 1), ("count", str(summary["count"])),
+        ("names_sha256", "0" * 64))]
+    for bad in doctored:
+        code, cert = _verify(bad, tmp_path, *scenario)
+        assert code == 1 and not cert["summary"]["passed"] and not cert["summary"]["names_match"]
+    # not a summary at all: a failed check, not a crash, alone and with the scenario
+    for value in ([1], "x", 5, True, None, {}):
+        for args in ((), scenario):
+            code, cert = _verify({**rec, "pv_summary": value}, tmp_path, *args)
+            assert code == 1 and not cert["passed"], (value, args)
+
+
+def test_a_summary_whose_claims_are_false_fails(dense, tmp_path):
+    """Found by review: listing nothing and summarising every PV, the dome 25 m from the
+    plan among them, with the right names' hash and closest_m = 1e9, passed."""
+    from avoidopt.records.summary import names_sha256
+
+    path, _, rec = dense
+    names = [pv["name"] for pv in yaml.safe_load(path.read_text())["prohibited_volumes"]]
+    every = {**rec, "prohibited_volumes": [], "pv_summary": {
+        **rec["pv_summary"], "count": len(names), "names_sha256": names_sha256(names),
+        "closest_m": 1e9}}
+    code, cert = _verify(every, tmp_path, "--scenario", str(path))
+    assert code == 1 and cert["summary"]["names_match"]
+    assert "dome" in cert["summary"]["nearer_than_claimed"]
+    assert "closest_m" in cert["summary"]["reason"]
+
+
+def test_a_summary_deleted_from_the_record_still_fails_alone(dense, tmp_path):
+    """The certificate's and the culling's traces of it remain (found by review)."""
+    _, _, rec = dense
+    code, cert = _verify({k: v for k, v in rec.items() if k != "pv_summary"}, tmp_path)
+    assert code == 1 and not cert["summary"]["passed"]
+
+
+def test_the_table_prints_names_as_they_are(dense, tmp_path):
+    """A name that is Rich markup ("[/]") was an internal error, exit 3 (found by review)."""
+    _, _, rec = dense
+    pvs = [{**rec["prohibited_volumes"][0], "name": "[/]"}, *rec["prohibited_volumes"][1:]]
+    f = tmp_path / "markup.json"
+    f.write_text(json.dumps({**rec, "prohibited_volumes": pvs,
+                             "pv_summary": {**rec["pv_summary"], "count": "[/]"}}))
+    res = CliRunner().invoke(app, ["verify", str(f)])
+    assert res.exit_code == 1 and "[/]" in res.output and "internal error" not in res.output
 
 
 def test_a_plan_moved_into_a_summarised_building_fails(dense, tmp_path):

@@ -122,6 +122,15 @@ def test_a_namesake_pv_fails_an_episode(episode):
                                                                  ["name"]]
 
 
+def test_an_episode_that_says_it_summarises_pvs_fails(episode):
+    """Episodes list every PV: one with a summary and a PV left out passed alone (review)."""
+    bad = copy.deepcopy(episode)
+    bad["prohibited_volumes"] = bad["prohibited_volumes"][1:]
+    bad["pv_summary"] = {"count": 1, "names_sha256": "", "near_m": 100.0}
+    for cert in (check_episode(bad), check_episode(bad, scenario=TRAP)):
+        assert not cert["passed"] and not cert["summary"]["passed"]
+
+
 def test_the_honest_episode_keeps_its_limits(episode):
     """Inputs within their bounds, changes within their rates, above the ground."""
     cert = check_episode(episode)
