@@ -32,12 +32,16 @@ PAD_M = 1.0
 TIER_NODES = 5
 """A slot's first row is a multiple of this (:mod:`avoidopt.ocp.slots`)."""
 
-LOOKAHEAD_NODES = 0
+LOOKAHEAD_NODES = 10
 """A slot laid out for a PV starts this many nodes before the PV's own first row (then
 tiered), so that the PV keeps it while the aircraft closes in by that many nodes (its
 first row comes at most one node earlier per node flown). Measured on the
-manhattan-midtown low pass (2026-12-24): 0 gave 18 of 25 late cycles (p95 8.6 s), 10 gave
-25 of 25 (p95 11.6 s: fewer rebuilds, larger models); single solve 16.2 s against 18.2 s."""
+manhattan-midtown low pass, cold NLP cache, 2026-12-24 (late evening, after the AMD
+ordering and no rounds after a time limit): 0 gave 5 rebuilds in the episode, cycle p95
+3.16 s, max 3.40 s; 10 gave 1 rebuild, p95 1.24 s, max 2.94 s (every cycle late both
+ways: no solve converged in its 1.2 s). Single solve 22.5 s, 174 iterations, 17,654
+variables (0) against 17.8 s, 120 iterations, 22,554 variables (10). The morning's
+measurement, before those two changes, had favoured 0 (18 against 25 late cycles)."""
 
 
 def first_rows(pvs: tuple[CanonicalPV, ...], p0: np.ndarray, speed_max_mps: float,

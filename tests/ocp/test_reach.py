@@ -1,6 +1,7 @@
 """Rows only where they can bind: a PV's rows start at the first node that can come near it."""
 
 import numpy as np
+import pytest
 
 from avoidopt.ocp.culling import REACH_FACTOR
 from avoidopt.ocp.reach import LOOKAHEAD_NODES, PAD_M, TIER_NODES, first_rows, reach_holds, tier
@@ -96,7 +97,15 @@ def test_closing_in_moves_a_pv_to_earlier_rows_and_every_plan_is_certified():
         assert certify(build_record(sol))["passed"]
 
 
-def test_a_shift_survives_the_rebuild_of_a_pv_closing_in():
+@pytest.fixture
+def no_lookahead(monkeypatch):
+    """Slots start at their PV's own first row: a PV closing in rebuilds at once."""
+    import avoidopt.ocp.slots
+
+    monkeypatch.setattr(avoidopt.ocp.slots, "LOOKAHEAD_NODES", 0)
+
+
+def test_a_shift_survives_the_rebuild_of_a_pv_closing_in(no_lookahead):
     """A tower closing in past its slot's first row rebuilds the model; the plan in hand,
     shifted, still starts the next solve (by variable name), not the reference."""
     from avoidopt.guess import Shift
@@ -111,7 +120,7 @@ def test_a_shift_survives_the_rebuild_of_a_pv_closing_in():
     assert certify(build_record(shifted))["passed"]
 
 
-def test_a_model_the_user_extended_never_solves_with_rows_a_pv_closing_in_needs():
+def test_a_model_the_user_extended_never_solves_with_rows_a_pv_closing_in_needs(no_lookahead):
     """Found by a review: a rebuild the user's extension refuses must not leave the rows
     out for good. A plan beyond the reach raises, and so does a solve from closer in (its
     tower needs rows the model lacks); neither is an unsafe plan called optimal."""
