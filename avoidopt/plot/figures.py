@@ -313,8 +313,13 @@ def _clearance_title(record: dict[str, Any]) -> str:
     cl = (record.get("certificate") or {}).get("clearance") or {}
     if "achieved_m" not in cl:
         return ""
+    summary = record.get("pv_summary")
+    drawn = (f"\nPVs drawn: the {len(record['prohibited_volumes'])} nearest the plan; "
+             f"{summary.get('count')} more, each at least "
+             f"{summary.get('closest_m', float('nan')):.0f} m from it, not drawn"
+             if isinstance(summary, dict) else "")
     return (f"; clearance {cl['achieved_m']:.1f} m (asked {cl['margin_m']:.1f} m), "
-            f"certificate {'passed' if record['certificate']['passed'] else 'FAILED'}")
+            f"certificate {'passed' if record['certificate']['passed'] else 'FAILED'}" + drawn)
 
 
 def _bounds(ax, t: np.ndarray, lim: dict[str, Any] | None, values: np.ndarray, n: int,

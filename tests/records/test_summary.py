@@ -143,3 +143,13 @@ def test_a_plan_moved_into_a_summarised_building_fails(dense, tmp_path):
     code, cert = _verify(doctored, tmp_path, "--scenario", str(path))
     assert code == 1 and not cert["clearance"]["pvs"][far["name"]]["passed"]
     assert np.isfinite(cert["clearance"]["pvs"][far["name"]]["min_m"])
+
+
+def test_the_figure_says_which_pvs_it_leaves_out(dense):
+    from avoidopt.plot import plot_record
+
+    _, _, rec = dense
+    fig = plot_record(rec)
+    title = fig._suptitle.get_text()
+    assert f"{rec['pv_summary']['count']} more" in title and "not drawn" in title
+    assert f"the {len(rec['prohibited_volumes'])} nearest" in title
