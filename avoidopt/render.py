@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 
@@ -158,7 +159,7 @@ def solve_table(record: dict[str, Any], paths: dict[str, Path],
     for pv in shown:
         deep = pv["penetration_m_lower_bound"]
         c = cl["pvs"][pv["name"]]
-        t.add_row(f"{pv['name']}" + ("" if pv.get("in_model", True) else " (culled)"),
+        t.add_row(escape(pv["name"]) + ("" if pv.get("in_model", True) else " (culled)"),
                   f"min gauge {pv['min_gauge']:.4f}, clearance "
                   f"{'' if c['exact'] else '>= '}{c['min_m']:.1f} m ({c['where']})" +
                   (f" (inside by at least {deep:.1f} m)" if deep > 0 else ""))
@@ -178,9 +179,9 @@ def solve_table(record: dict[str, Any], paths: dict[str, Path],
     if worst is not None:
         name, w = worst
         t.add_row("between nodes" + ("" if bn["enforced"] else " (not enforced)"),
-                  f"min gauge {w['min_gauge']:.4f} ({name}, t = {w['t_s']:.2f} s)"
+                  f"min gauge {w['min_gauge']:.4f} ({escape(name)}, t = {w['t_s']:.2f} s)"
                   + ("" if bn["passed"] else " - ENTERS"))
-    t.add_row("result", str(paths["result"]))
+    t.add_row("result", escape(str(paths["result"])))
     return t
 
 
@@ -371,25 +372,27 @@ def episode_table(record: dict[str, Any], path: Path) -> Table:
         engaged = "; ".join(f"{e['escape']} at {e['t_s']:.1f} s ({e['why']})"
                             for e in bs["engagements"]) or "never engaged"
         replaced = bs.get("replaced_by_nlp") or []
-        t.add_row("backstop", cost + engaged + (
-            f"; an NLP plan took over at {replaced[0]:.1f} s" if replaced else ""))
+        t.add_row("backstop", escape(cost + engaged + (
+            f"; an NLP plan took over at {replaced[0]:.1f} s" if replaced else "")))
     cl = record.get("clearance")
     if cl is None:  # a record from before the verdict in metres
         for name, g in record["min_gauge_per_pv"].items():
-            t.add_row(f"flown min gauge {name}", f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
+            t.add_row(f"flown min gauge {escape(name)}",
+                      f"{g['min_gauge']:.4f} at {g['t_s']:.1f} s")
         t.add_row("flown path", "outside every PV" if record["safe"] else "ENTERS A PV")
     else:
         for row in cl["closest"]:
-            t.add_row(f"flown clearance {row['pv']}",
+            t.add_row(f"flown clearance {escape(str(row['pv']))}",
                       f"{row['min_m']:.1f} m at {row['t_s']:.1f} s"
                       + ("" if row["exact"] else " (lower bound)"))
         o = cl["others"]
         if o["count"]:
             t.add_row(f"flown clearance, {o['count']} other PV(s)",
                       f">= {o['min_m']:.1f} m")
-        t.add_row("flown path", (f"safe: {cl['min_m']:.1f} m from {cl['pv']}, "
+        pv = escape(str(cl["pv"]))  # names are printed as they are, never read as markup
+        t.add_row("flown path", (f"safe: {cl['min_m']:.1f} m from {pv}, "
                                  f"{cl['margin_m']:.1f} m asked" if cl["safe"] else
-                                 f"NOT SAFE: {cl['min_m']:.1f} m from {cl['pv']} at "
+                                 f"NOT SAFE: {cl['min_m']:.1f} m from {pv} at "
                                  f"{cl['t_s']:.1f} s, {cl['margin_m']:.1f} m asked"))
-    t.add_row("episode", str(path))
+    t.add_row("episode", escape(str(path)))
     return t

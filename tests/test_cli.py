@@ -261,3 +261,13 @@ def test_the_solve_table_names_the_aircraft_and_fits_100_columns(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "Boeing 767-300" in res.stdout and "wall time, whole command" in res.stdout
     assert max(len(line) for line in res.stdout.splitlines()) <= 100
+
+
+def test_a_pv_named_like_rich_markup_is_printed_as_it_is(tmp_path):
+    """A PV named "[/]" ended the solve's table in a markup error, exit 3 (found by review)."""
+    text = (ROOT / "scenarios" / "hemisphere.yaml").read_text()
+    path = tmp_path / "markup.yaml"
+    path.write_text(text.replace("name: dome", 'name: "[/]"'))
+    res = runner.invoke(app, ["solve", str(path), "-o", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    assert "[/]" in res.output
