@@ -18,10 +18,10 @@ What is checked (every part is in ``passed``):
 * ``scenario`` (with a scenario): every PV of the scenario is in the record, the record's
   initial state and horizon are the scenario's, and every imported building is where the
   raw footprint file puts it by the verifier's own projection (``placement``,
-  :mod:`~avoidopt.verify.placement`); of a dense scene's record, the PVs it does not list
-  are exactly those it summarises (``pv_summary``: count, names' SHA-256);
-* ``summary`` (without a scenario, a record that summarises PVs): fails, those PVs cannot
-  be checked from the record.
+  :mod:`~avoidopt.verify.placement`);
+* ``summary`` (a dense scene's record, which sums up the PVs far from its plan): alone, it
+  fails; with a scenario, the PVs the record does not list must be exactly the summarised
+  ones and as far as it claims (:mod:`~avoidopt.verify.summary`).
 
 The equations of motion, the gauges and the PV sets are the verifier's own
 (:mod:`~avoidopt.verify.eom`, :mod:`~avoidopt.verify.gauge`, :mod:`~avoidopt.verify.regions`).
