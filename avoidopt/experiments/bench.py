@@ -24,7 +24,7 @@ import numpy as np
 import yaml
 
 from avoidopt._resources import builtin_scenario
-from avoidopt.experiments.dense import dense_report
+from avoidopt.experiments.dense import dense_report, district_report
 from avoidopt.nlp import DEFAULT_OPTIONS, codegen, native
 from avoidopt.nlp.cache import default_cache_dir
 from avoidopt.nlp.codegen import LIBRARY
@@ -306,7 +306,9 @@ def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
     * total PVs 10, 1,000, 10,000: the dome plus a city grid beyond reach, against the dome
       alone;
     * dense: cities of 10 to 10,000 buildings about the track, all in reach, and the Buea
-      campus (:mod:`avoidopt.experiments.dense`; the C library where it is built).
+      campus (:mod:`avoidopt.experiments.dense`; the C library where it is built);
+    * district: each real district shipped (``manhattan-midtown``), its first solve,
+      re-solve and certificate, and its episode's late cycles and cycle wall times.
     """
     base = _hemisphere_base()
     dome = base["prohibited_volumes"]
@@ -324,4 +326,5 @@ def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
         out["total"].append(_timed_case({**base, "prohibited_volumes": dome + far},
                                         f"total-{total}", repeat))
     out["dense"] = dense_report(repeat)
+    out["district"] = district_report(repeat)
     return out

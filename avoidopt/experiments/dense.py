@@ -27,6 +27,8 @@ SIZES = (10, 100, 1000, 10000)
 """Buildings in each city."""
 SPACING_M = 130.0
 """Distance between neighbouring buildings (m): the density, the same for every size."""
+DISTRICTS = ("manhattan-midtown",)
+"""Shipped scenarios of real districts, for the ``district`` table (:func:`district_report`)."""
 
 
 def _city(n: int) -> dict[str, Any]:
@@ -51,11 +53,12 @@ def case(label: str, repeat: int) -> dict[str, Any]:
     from avoidopt.problem import AvoidanceProblem
     from avoidopt.records import build_record
     from avoidopt.scenario import load_scenario, scenario_with, validate_scenario
-    from avoidopt.verify import certify
 
     t = time.perf_counter()
     if label.startswith("city-"):
         scenario = validate_scenario(_city(int(label.split("-")[1])), f"<{label}>")
+    elif label in DISTRICTS:
+        scenario = load_scenario(label)
     else:
         scenario = load_scenario("buea-campus")
         if label != "buea-campus":  # flown over at 60 m, no altitude floor
@@ -67,7 +70,9 @@ def case(label: str, repeat: int) -> dict[str, Any]:
     sol = problem.solve()
     first_s = time.perf_counter() - t
     t = time.perf_counter()
-    cert = certify(build_record(sol))
+    # the record's own certificate, on every PV (a dense record, summarised after, would
+    # not pass on its own: :mod:`avoidopt.records.summary`)
+    cert = build_record(sol)["certificate"]
     cert_s = time.perf_counter() - t
     walls = []
     for _ in range(repeat):
@@ -93,6 +98,41 @@ def dense_report(repeat: int = 3) -> list[dict[str, Any]]:
     for label in labels:
         with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
             rows.append(pool.submit(case, label, repeat).result())
+    return rows
+
+
+def scenario_episode(name: str) -> dict[str, Any]:
+    """A shipped scenario's episode with its own settings: late cycles and cycle wall times."""
+    from avoidopt.control import simulate
+    from avoidopt.problem import AvoidanceProblem
+    from avoidopt.scenario import load_scenario
+
+    t = time.perf_counter()
+    ep = simulate(AvoidanceProblem(load_scenario(name)))
+    wall = [c.wall_s for c in ep.cycles]
+    return {"episode_cycles": len(ep.cycles), "episode_late": sum(c.late for c in ep.cycles),
+            "cycle_s_p50": float(np.percentile(wall, 50)),
+            "cycle_s_p95": float(np.percentile(wall, 95)), "cycle_s_max": max(wall),
+            "episode_s": time.perf_counter() - t,
+            "episode_min_m": ep.clearance.get("min_m") if isinstance(ep.clearance, dict)
+            else None}
+
+
+def district_report(repeat: int = 3) -> list[dict[str, Any]]:
+    """The district table (issue 45): each real district's solve, re-solve and episode.
+
+    The solve row as :func:`case` (a fresh process: load, first solve with its compiles,
+    certificate, ``repeat`` re-solves); the episode with the scenario's own simulation
+    settings in another fresh process.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    rows = []
+    for name in DISTRICTS:
+        with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
+            row = pool.submit(case, name, repeat).result()
+        with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
+            row.update(pool.submit(scenario_episode, name).result())
+        rows.append(row)
     return rows
 
 

@@ -3,10 +3,12 @@
 from avoidopt.experiments.dense import _city, case
 
 
-def test_a_city_of_a_hundred_in_reach_leaves_all_but_the_dome_out():
-    assert len(_city(100)["prohibited_volumes"]) == 101
-    row = case("city-100", 1)
-    assert row["in_reach"] == 101 and row["in_model"] == 1 and row["rounds"] == 0
+def test_a_city_in_reach_leaves_all_but_the_dome_out():
+    # a thousand: its record sums up the far PVs, and the row reads the record's own
+    # certificate, on every PV (verifying the summarised record alone would fail)
+    assert len(_city(1000)["prohibited_volumes"]) == 1001
+    row = case("city-1000", 1)
+    assert row["in_reach"] == 1001 and row["in_model"] == 1 and row["rounds"] == 0
     assert row["status"] == "optimal" and row["certified"]
 
 
