@@ -169,6 +169,11 @@ def solve_table(record: dict[str, Any], paths: dict[str, Path],
         t.add_row(f"{len(rest)} more PVs ({culled} culled)",
                   f"each at least {min(cl['pvs'][pv['name']]['min_m'] for pv in rest):.1f} m "
                   "clear (result.json lists them)")
+    summary = record.get("pv_summary")
+    if isinstance(summary, dict):  # a dense scene: the far PVs summed up (records.summary)
+        t.add_row(f"{summary.get('count')} more PVs, summarised",
+                  f"each at least {summary.get('closest_m', float('nan')):.1f} m clear "
+                  "(certified; verify with --scenario checks them again)")
     t.add_row("clearance asked / achieved (m)",
               f"{cl['margin_m']:.1f} / {cl['achieved_m']:.1f}"
               + ("" if cl["passed"] else " - TOO CLOSE"))
