@@ -271,3 +271,23 @@ def test_a_pv_named_like_rich_markup_is_printed_as_it_is(tmp_path):
     res = runner.invoke(app, ["solve", str(path), "-o", str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
     assert "[/]" in res.output
+
+
+def test_the_default_folder_of_another_scenario_file_is_not_replaced(tmp_path, monkeypatch):
+    """Issue 47, item 8: ``solve far.yaml`` (an edited copy keeping ``name: hemisphere``)
+    silently replaced ``results/hemisphere/``. Now it is refused unless ``--force``."""
+    monkeypatch.chdir(tmp_path)
+    far = tmp_path / "far.yaml"
+    far.write_text((ROOT / "scenarios" / "hemisphere.yaml").read_text()
+                   .replace("center_m: [1500.0, 150.0, 0.0]", "center_m: [1600.0, 150.0, 0.0]"))
+    assert runner.invoke(app, ["solve", "hemisphere"]).exit_code == 0
+    record = tmp_path / "results" / "hemisphere" / "result.json"
+    before = record.read_bytes()
+    res = runner.invoke(app, ["solve", str(far)])
+    assert res.exit_code == 2 and "--force" in res.output and "far.yaml" in res.output
+    assert len(res.output.strip().splitlines()) == 1 and record.read_bytes() == before
+    assert runner.invoke(app, ["solve", "hemisphere"]).exit_code == 0  # its own: replaced
+    res = runner.invoke(app, ["solve", str(far), "--force"])
+    assert res.exit_code == 0 and json.loads(record.read_text())["scenario"]["source"] == str(far)
+    res = runner.invoke(app, ["solve", str(far), "-o", str(tmp_path / "results" / "hemisphere")])
+    assert res.exit_code == 0  # a folder given with -o is the user's choice

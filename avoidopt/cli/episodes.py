@@ -133,6 +133,9 @@ def simulate(
     outdir: Annotated[Path | None, typer.Option("-o", "--outdir",
                                                 help="Folder for episode.json (default "
                                                      "results/<scenario>).")] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Replace the default folder's record even when it came from another "
+                        "scenario file.")] = False,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
@@ -148,9 +151,11 @@ def simulate(
                                            f"must be one of {', '.join(SIM_INITS)}, "
                                            f"got {init!r}")])
         sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
-        from avoidopt.records.io import writable_folder
+        from avoidopt.records.io import default_folder, writable_folder
 
-        folder = writable_folder(outdir or Path("results") / sc.label)  # before the episode
+        # before the episode; the default folder is not another scenario file's
+        folder = writable_folder(outdir or default_folder(sc.label, sc.source, "episode.json",
+                                                          force))
         import avoidopt
         from avoidopt.control import simulate as run_episode
         from avoidopt.records.episode import build_episode_record, write_episode

@@ -34,6 +34,9 @@ def solve(
     init: Annotated[str | None,
                     typer.Option(help="reference, separating, zero, turn:1, turn:-1, escape, or a "
                                       "result.json path.")] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Replace the default folder's record even when it came from another "
+                        "scenario file.")] = False,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
@@ -43,9 +46,11 @@ def solve(
         from avoidopt.scenario import load_scenario
 
         sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
-        from avoidopt.records.io import writable_folder
+        from avoidopt.records.io import default_folder, writable_folder
 
-        folder = writable_folder(outdir or Path("results") / sc.label)  # before the solve
+        # before the solve; the default folder is not another scenario file's
+        folder = writable_folder(outdir or default_folder(sc.label, sc.source, "result.json",
+                                                          force))
         from avoidopt.verify.service import claim
 
         with claim() as certifier:  # imports the verifier while this process solves

@@ -105,6 +105,38 @@ def writable_folder(folder: Path, option: str = "-o") -> Path:
     return folder
 
 
+def default_folder(label: str, source: str, record: str, force: bool = False) -> Path:
+    """``results/<label>``, the folder a command writes ``record`` into when given no ``-o``.
+
+    The label is the scenario's ``name:``, which an edited copy keeps: refused, unless
+    ``force``, when the folder already holds a ``record`` of another scenario file
+    (``source``), so that one scenario's results never silently replace another's.
+
+    Raises:
+        InputError: One line naming ``-o``: the folder and the file its record came from.
+    """
+    from avoidopt.errors import InputError, Problem
+
+    folder = Path("results") / label
+    try:
+        other = json.loads((folder / record).read_text())["scenario"]["source"]
+    except (OSError, ValueError, KeyError, TypeError):  # none there, or not one of ours
+        return folder
+    if not force and isinstance(other, str) and not _same_file(other, source):
+        raise InputError([Problem("<command line>", "-o", (
+            f"{folder} holds the {record} of {other}, not of {source}: give -o FOLDER, or "
+            "--force to replace it"))])
+    return folder
+
+
+def _same_file(a: str, b: str) -> bool:
+    """Whether two scenario sources name one file (or, not files, are the same string)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return a == b
+
+
 def json_bytes(obj: Any) -> bytes:
     """``obj`` as indented JSON (NaN and infinity become null)."""
     return (json.dumps(_finite(obj), indent=1) + "\n").encode()
