@@ -254,6 +254,25 @@ def test_a_closed_pipe_ends_quietly(tmp_path):
     assert "Traceback" not in res.stderr and "BrokenPipe" not in res.stderr
 
 
+@pytest.mark.parametrize("redirect, says", [(">&-", "standard output is closed"),
+                                             ("> /dev/full", "No space left on device")])
+def test_an_output_that_cannot_be_written_is_one_line_exit_2(redirect, says):
+    """Issue 47, item 9: a closed stdout was a traceback (exit 1), a full one exit 3."""
+    cmd = f"{sys.executable} -m avoidopt.cli validate hemisphere {redirect}"
+    res = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, cwd=ROOT,
+                         timeout=300)
+    assert res.returncode == 2 and says in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_plot_into_a_missing_folder_is_one_line_exit_2(tmp_path):
+    assert runner.invoke(app, ["solve", "hemisphere", "-o", str(tmp_path)]).exit_code == 0
+    res = runner.invoke(app, ["plot", str(tmp_path / "result.json"), "-o",
+                              str(tmp_path / "nosuch" / "x.png")])
+    assert res.exit_code == 2 and "no such folder" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
 def test_the_solve_table_names_the_aircraft_and_fits_100_columns(tmp_path):
     res = subprocess.run([sys.executable, "-m", "avoidopt.cli", "solve", "urban", "-o",
                           str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT,

@@ -14,7 +14,7 @@ from typing import Any
 
 # importing a command module registers its commands
 from avoidopt.cli import aircraft, episodes, experiments, records, scenario  # noqa: F401
-from avoidopt.cli._app import EXIT_PIPE, app, closed_pipe, err
+from avoidopt.cli._app import EXIT_INPUT, EXIT_PIPE, app, closed_pipe, err
 
 __all__ = ["app", "main"]
 
@@ -74,6 +74,12 @@ def main() -> None:
     import warnings
 
     warnings.formatwarning = _one_line  # a warning is one line on the command line
+    if sys.stderr is None:  # closed (2>&-): nowhere to say anything, but never a traceback
+        sys.stderr = open(os.devnull, "w")  # noqa: SIM115
+    if sys.stdout is None:  # closed (>&-): every command's answer goes there
+        err.print("error: standard output is closed: give the command somewhere to write "
+                  "(a file, a pipe, /dev/null)", markup=False, highlight=False)
+        os._exit(EXIT_INPUT)
     install_signals()
     from avoidopt.limits import MemoryLimitError, check_start
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import sys
 import time
@@ -49,6 +50,8 @@ ScenarioArg = Annotated[str, typer.Argument(help="Scenario YAML file or built-in
 
 EXIT_PIPE = 141
 """Exit code when stdout's reader went away (``| head``): 128 + SIGPIPE, as a shell's."""
+OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO})
+"""Errors writing output that are the machine's state, not a bug: one line, exit 2."""
 
 
 def closed_pipe() -> None:
@@ -95,16 +98,31 @@ def run(debug: bool, body: Callable[[], int], as_json: bool = False) -> None:
     except BrokenPipeError:  # `avoidopt ... | head`: the reader has what it wanted
         closed_pipe()
         raise typer.Exit(EXIT_PIPE) from None
-    except Exception as exc:  # a bug: say so briefly, trace under --debug
-        message = f"{type(exc).__name__}: {exc}"
-        err.print(f"internal error: {message} (rerun with --debug for a traceback)",
-                  markup=False, highlight=False)
-        if as_json:
-            _json_error([f"internal error: {message}"], EXIT_INTERNAL)
+    except OSError as exc:
+        if exc.errno not in OUTPUT_ERRNOS:
+            _internal(exc, debug, as_json)
+        # a full disk or device, a read-only one: where the output went, not a bug
+        where = exc.filename or "standard output"
+        err.print(f"error: cannot write {where}: {exc.strerror}", markup=False,
+                  highlight=False)
         if debug:
             traceback.print_exc()
-        raise typer.Exit(EXIT_INTERNAL) from None
+        raise typer.Exit(EXIT_INPUT) from None
+    except Exception as exc:  # a bug: say so briefly, trace under --debug
+        _internal(exc, debug, as_json)
     raise typer.Exit(code)
+
+
+def _internal(exc: BaseException, debug: bool, as_json: bool) -> None:
+    """A bug: said briefly (traced under ``--debug``); exit 3."""
+    message = f"{type(exc).__name__}: {exc}"
+    err.print(f"internal error: {message} (rerun with --debug for a traceback)",
+              markup=False, highlight=False)
+    if as_json:
+        _json_error([f"internal error: {message}"], EXIT_INTERNAL)
+    if debug:
+        traceback.print_exc()
+    raise typer.Exit(EXIT_INTERNAL) from None
 
 
 def warn(scenario: Any) -> None:

@@ -91,6 +91,9 @@ def plot(
         from avoidopt.plot import plot_record
 
         path = output or record_file.with_name("figure.png")
+        if not path.parent.is_dir():  # answered before the figure is drawn
+            raise InputError([InputProblem("<command line>", "-o", f"{path.parent}: no such "
+                                           "folder")])
         try:
             plot_record(record, path)
         except (KeyError, TypeError, ValueError, IndexError) as exc:
