@@ -157,13 +157,22 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
+COLUMN_UNITS = {"t": "s", "xc": "m", "yc": "m", "zc": "m", "gamma": "rad", "chi": "rad",
+                "V": "m/s", "alpha": "rad", "mu": "rad", "throttle": "fraction of T_max(z, V)",
+                "tracking_error_m": "m"}
+"""The unit of each column a record's tables may hold (a field's ``unit`` in Parquet)."""
+
+
 def parquet_bytes(columns: dict[str, list[Any]]) -> bytes:
-    """A columnar table as Parquet bytes."""
+    """A columnar table as Parquet bytes; a known column's field says its unit (``unit``)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.Table.from_arrays([_arrow_column(v) for v in columns.values()],
-                                 names=list(columns))
+    arrays = [_arrow_column(v) for v in columns.values()]
+    fields = [pa.field(name, a.type, metadata={"unit": COLUMN_UNITS[name]}
+                       if name in COLUMN_UNITS else None)
+              for name, a in zip(columns, arrays, strict=True)]
+    table = pa.Table.from_arrays(arrays, schema=pa.schema(fields))
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     return sink.getvalue().to_pybytes()

@@ -137,6 +137,26 @@ def test_parquet_round_trip_keeps_values_and_types(tmp_path):
         assert back.column(name).to_pylist() == cols[name]
 
 
+def test_a_trajectory_table_says_each_columns_unit(tmp_path):
+    """Issue 47, item 7 (in part): the Parquet file carried no units."""
+    import pyarrow.parquet as pq
+
+    import avoidopt
+    from avoidopt.records import build_record, write_result
+    from avoidopt.records.tables import load_trajectory
+
+    rec = build_record(avoidopt.compile("hemisphere").solve())
+    write_result(rec, tmp_path)
+    schema = pq.read_schema(tmp_path / "trajectory.parquet")
+    units = {f.name: f.metadata[b"unit"].decode() for f in schema}
+    assert units == {"t": "s", "xc": "m", "yc": "m", "zc": "m", "gamma": "rad", "chi": "rad",
+                     "V": "m/s", "alpha": "rad", "mu": "rad",
+                     "throttle": "fraction of T_max(z, V)"}
+    assert rec["units"]["throttle"] == units["throttle"]  # as the record says
+    frame = load_trajectory(tmp_path)
+    assert frame["zc"].tolist() == rec["trajectory"]["zc"]
+
+
 def test_a_float_table_is_written_without_loading_pandas(tmp_path):
     """A fresh ``solve`` writes its trajectory without paying pandas' import."""
     import subprocess
