@@ -6,8 +6,8 @@ certificate). Above :data:`FULL_PVS` PVs in the scene, a record keeps in full th
 the model and those the plan's nodes, chords or terminal ray come within the clearance
 plus :data:`NEAR_M` of (:func:`~avoidopt.ocp.culling.near_misses`, a lower bound on the
 distance: none nearer is left out). Of the others it keeps a summary (``pv_summary``):
-their count, the SHA-256 of their sorted names (a JSON list), their least node gauge and the least
-distance the certificate found to any of them (``closest_m``).
+their count, the SHA-256 of their sorted names (a JSON list), their least node gauge and
+the least distance the certificate found to any of them (``closest_m``).
 Every per-PV table of the certificate (computed before, on every PV) keeps the listed PVs;
 ``certificate.summarised`` sums up the others, table by table (count, least value,
 whether all passed).
@@ -43,7 +43,8 @@ def _split(table: dict[str, Any], keep: set[str], value: str
 
     ``value``: the entries' number whose least the sum keeps (``min_m``, ``min_gauge``).
     """
-    listed = {k: v for k, v in table.items() if k.split(" #")[0] in keep}
+    # a namesake's result is kept as "name #2" (a name may hold " #" itself)
+    listed = {k: v for k, v in table.items() if k in keep or k.rsplit(" #", 1)[0] in keep}
     rest = [v for k, v in table.items() if k not in listed]
     if not rest:
         return listed, None

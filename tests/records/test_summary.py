@@ -153,3 +153,19 @@ def test_the_figure_says_which_pvs_it_leaves_out(dense):
     title = fig._suptitle.get_text()
     assert f"{rec['pv_summary']['count']} more" in title and "not drawn" in title
     assert f"the {len(rec['prohibited_volumes'])} nearest" in title
+
+
+def test_a_listed_name_holding_a_hash_keeps_its_certificate_entry():
+    """OSM names hold " #" ("Tower #3"): its entry was summed up as another's namesake."""
+    from avoidopt.records.summary import summarise
+
+    pv = {"min_gauge": 2.0}
+    record = {"prohibited_volumes": [{**pv, "name": "Tower #3"}, {**pv, "name": "far"}],
+              "certificate": {"clearance": {"pvs": {
+                  "Tower #3": {"min_m": 30.0, "passed": True},
+                  "Tower #3 #2": {"min_m": 31.0, "passed": True},
+                  "far": {"min_m": 900.0, "passed": True}}}}}
+    summarise(record, {"Tower #3"})
+    assert set(record["certificate"]["clearance"]["pvs"]) == {"Tower #3", "Tower #3 #2"}
+    assert record["certificate"]["summarised"]["clearance"]["count"] == 1
+    assert record["pv_summary"]["closest_m"] == 900.0
