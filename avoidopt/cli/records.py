@@ -71,6 +71,9 @@ def plot(
     """Draw the paper-style figure of a record, or an encounter campaign's figure."""
 
     def body() -> int:
+        if output is not None and not output.parent.is_dir():  # before anything is drawn
+            raise InputError([InputProblem("<command line>", "-o", f"{output.parent}: no such "
+                                           "folder")])
         if record_file.suffix == ".parquet":
             if not record_file.is_file():  # answered before matplotlib loads
                 raise InputError([InputProblem(str(record_file), "", "cannot read: no such "
@@ -91,9 +94,6 @@ def plot(
         from avoidopt.plot import plot_record
 
         path = output or record_file.with_name("figure.png")
-        if not path.parent.is_dir():  # answered before the figure is drawn
-            raise InputError([InputProblem("<command line>", "-o", f"{path.parent}: no such "
-                                           "folder")])
         try:
             plot_record(record, path)
         except (KeyError, TypeError, ValueError, IndexError) as exc:
