@@ -93,12 +93,14 @@ def case(label: str, repeat: int) -> dict[str, Any]:
 def dense_report(repeat: int = 3) -> list[dict[str, Any]]:
     """The dense table: one fresh process per row (first solve with its compile)."""
     labels = [f"city-{n}" for n in SIZES] + ["buea-campus", "buea-60m-no-floor"]
-    rows = []
+    return [_fresh(case, label, repeat) for label in labels]
+
+
+def _fresh(fn: Any, *args: Any) -> Any:
+    """``fn(*args)`` in a fresh process (its imports, compiles and peak memory its own)."""
     ctx = multiprocessing.get_context("spawn")
-    for label in labels:
-        with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
-            rows.append(pool.submit(case, label, repeat).result())
-    return rows
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
+        return pool.submit(fn, *args).result()
 
 
 def scenario_episode(name: str) -> dict[str, Any]:
@@ -125,15 +127,8 @@ def district_report(repeat: int = 3) -> list[dict[str, Any]]:
     certificate, ``repeat`` re-solves); the episode with the scenario's own simulation
     settings in another fresh process.
     """
-    ctx = multiprocessing.get_context("spawn")
-    rows = []
-    for name in DISTRICTS:
-        with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
-            row = pool.submit(case, name, repeat).result()
-        with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
-            row.update(pool.submit(scenario_episode, name).result())
-        rows.append(row)
-    return rows
+    return [{**_fresh(case, name, repeat), **_fresh(scenario_episode, name)}
+            for name in DISTRICTS]
 
 
 def city_episode(n: int, z_m: float, duration_s: float, deadline: str = "wall"
