@@ -33,6 +33,7 @@ import yaml
 from pydantic import Field, ValidationError, field_validator
 
 from avoidopt.errors import Problem, ScenarioError
+from avoidopt.scenario.edit import with_changes
 from avoidopt.scenario.fields import Frozen
 from avoidopt.scenario.loader import StrictLoader, check_size, format_path
 
@@ -159,19 +160,8 @@ def expand(spec: CampaignSpec) -> tuple[Case, ...]:
 
 
 def changes_for(params: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
-    """The scenario dict with each dotted field replaced (a copy)."""
-    out = json.loads(json.dumps(base))
-    for path, value in params.items():
-        node: Any = out
-        parts = path.split(".")
-        for p in parts[:-1]:
-            node = node[int(p)] if isinstance(node, list) else node.setdefault(p, {})
-        last = parts[-1]
-        if isinstance(node, list):
-            node[int(last)] = value
-        else:
-            node[last] = value
-    return out
+    """The scenario dict with each dotted field replaced (a copy; :func:`with_changes`)."""
+    return with_changes(base, params)
 
 
 def load_campaign(path: str | Path) -> Campaign:

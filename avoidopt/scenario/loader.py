@@ -20,6 +20,7 @@ from pydantic import ValidationError
 from avoidopt._resources import builtin_scenario, data_dir
 from avoidopt.aircraft.data import AircraftData, load_aircraft
 from avoidopt.errors import AircraftError, Problem, ScenarioError, ShapeError
+from avoidopt.scenario.edit import with_changes
 from avoidopt.scenario.footprints import geojson_path, import_footprints
 from avoidopt.scenario.schema import Scenario
 from avoidopt.scenario.simulation import PilotSpec
@@ -230,18 +231,19 @@ def parse_scenario(text: str, file: str = "<input>", base_dir: Path | None = Non
     return validate_scenario(data, file, base_dir, default_name, _Lines(text))
 
 
-def _merge(base: Any, changes: Any) -> Any:
-    if isinstance(base, dict) and isinstance(changes, dict):
-        return {**base, **{k: _merge(base.get(k), v) for k, v in changes.items()}}
-    return changes
-
-
 def scenario_with(scenario: Scenario, changes: dict[str, Any]) -> Scenario:
-    """A validated copy of ``scenario`` with nested ``changes`` merged in.
+    """A validated copy of ``scenario`` with ``changes`` applied (:mod:`avoidopt.scenario.edit`).
 
-    Example: ``scenario_with(sc, {"horizon": {"integrator": "rk4"}})``.
+    Nested changes are merged, dotted ones replace one field; a list element is named by
+    index or by name, as campaigns name them. Examples:
+    ``scenario_with(sc, {"horizon": {"integrator": "rk4"}})``,
+    ``scenario_with(sc, {"prohibited_volumes.dome.radius_m": 300.0})``.
+
+    Raises:
+        ScenarioError: A path that names nothing, or a result that does not validate.
     """
-    data = _merge(scenario.model_dump(mode="json", exclude_none=True), changes)
+    data = with_changes(scenario.model_dump(mode="json", exclude_none=True), changes,
+                        scenario.source)
     base = Path(scenario.source).parent if scenario.source != "<input>" else None
     return validate_scenario(data, scenario.source, base, scenario.label)
 

@@ -1,0 +1,48 @@
+"""One spelling of an edit, in Python and in campaigns: nested, dotted, by index or by name."""
+
+import pytest
+
+from avoidopt.campaign.spec import changes_for
+from avoidopt.errors import ScenarioError
+from avoidopt.scenario import load_scenario, scenario_with
+
+
+def test_dotted_paths_by_index_and_by_name():
+    sc = load_scenario("hemisphere")
+    by_index = scenario_with(sc, {"prohibited_volumes.0.radius_m": 300.0})
+    by_name = scenario_with(sc, {"prohibited_volumes.dome.radius_m": 300.0})
+    assert by_index.prohibited_volumes[0].radius_m == by_name.prohibited_volumes[0].radius_m
+    assert by_name.prohibited_volumes[0].radius_m == 300.0
+    assert by_name.pvs[0].radius_m == pytest.approx(300.0)  # lowered again, not only the spec
+    assert sc.prohibited_volumes[0].radius_m == 250.0  # the original is untouched
+
+
+def test_nested_and_dotted_changes_mix():
+    sc = scenario_with(load_scenario("hemisphere"),
+                       {"horizon": {"N": 40}, "horizon.tf_s": 16.0,
+                        "initial_state.V_mps": 120.0})
+    assert (sc.horizon.N, sc.horizon.tf_s, sc.initial_state.V_mps) == (40, 16.0, 120.0)
+    assert sc.horizon.integrator == "rk2"  # a nested change merges
+
+
+@pytest.mark.parametrize(("change", "where", "why"), [
+    ({"prohibited_volumes.tower.radius_m": 1.0}, "prohibited_volumes.tower",
+     "no element named 'tower'"),
+    ({"prohibited_volumes.2.radius_m": 1.0}, "prohibited_volumes.2", "the list has 1"),
+    ({"horizon.N.x": 1}, "horizon.N", "not a mapping or list"),
+    ({"prohibited_volumes.dome.radius": 1.0}, "prohibited_volumes", "radius"),
+])
+def test_a_path_that_names_nothing_is_an_input_error(change, where, why):
+    with pytest.raises(ScenarioError) as err:
+        scenario_with(load_scenario("hemisphere"), change)
+    text = str(err.value)
+    assert "hemisphere.yaml" in text and where in text and why in text
+
+
+def test_campaigns_name_elements_the_same_way():
+    base = load_scenario("four-cylinders-trap").model_dump(mode="json", exclude_none=True)
+    data = changes_for({"prohibited_volumes.beyond.radius_m": 111.0,
+                        "prohibited_volumes.0.radius_m": 99.0}, base)
+    radii = {pv["name"]: pv["radius_m"] for pv in data["prohibited_volumes"]}
+    assert radii["beyond"] == 111.0 and radii["ahead"] == 99.0
+    assert base["prohibited_volumes"][3]["radius_m"] == 250.0  # a copy
