@@ -151,8 +151,12 @@ def _near_the_plan(sol: Solution) -> set[str]:
 
 
 def write_result(record: dict[str, Any], outdir: Path) -> dict[str, Path]:
-    """Write ``result.json`` and ``trajectory.parquet`` into ``outdir`` (atomically)."""
+    """Write ``result.json`` and ``trajectory.parquet`` into ``outdir`` (made if missing).
+
+    Both files are written atomically, as one (:func:`atomic_write_files`).
+    """
     outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
     paths = {"result": outdir / "result.json", "trajectory": outdir / "trajectory.parquet"}
     atomic_write_files([(paths["trajectory"], parquet_bytes(record["trajectory"])),
                         (paths["result"], json_bytes(record))])

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 
@@ -14,16 +15,40 @@ def _folder_file(path: str | Path, name: str) -> Path:
     return p / name if p.is_dir() else p
 
 
-def load_trajectory(path: str | Path) -> pd.DataFrame:
-    """The trajectory of a solve, one row per node (SI units, rad).
+_UNIT_SUFFIX = {"s": "s", "m": "m", "m/s": "mps", "rad": "rad"}
+"""A column's name suffix by its unit (the unit-free throttle has none)."""
+
+
+def load_trajectory(path: str | Path, angles: str = "rad") -> pd.DataFrame:
+    """The trajectory of a solve, one row per node: the columns of ``Solution.to_dataframe``.
+
+    ``t_s``, ``xc_m``, ``yc_m``, ``zc_m``, ``gamma_rad``, ``chi_rad``, ``V_mps``,
+    ``alpha_rad``, ``mu_rad``, ``throttle`` (angles in ``_deg`` with ``angles="deg"``):
+    each name from the file's column and the unit its Parquet field states.
 
     Args:
         path: ``trajectory.parquet``, its ``result.json``, or the folder holding them.
+        angles: ``rad`` or ``deg``.
     """
+    import pyarrow.parquet as pq
+
+    if angles not in ("rad", "deg"):
+        raise ValueError(f"angles must be 'rad' or 'deg', got {angles!r}")
     p = _folder_file(path, "trajectory.parquet")
     if p.suffix == ".json":
         p = p.with_name("trajectory.parquet")
-    return pd.read_parquet(p)
+    table = pq.read_table(p)
+    frame = table.to_pandas()
+    names = {}
+    for f in table.schema:
+        unit = (f.metadata or {}).get(b"unit", b"").decode()
+        suffix = _UNIT_SUFFIX.get(unit)
+        if unit == "rad" and angles == "deg":
+            frame[f.name] = np.degrees(frame[f.name])
+            suffix = "deg"
+        if suffix and not f.name.endswith(f"_{suffix}"):
+            names[f.name] = f"{f.name}_{suffix}"
+    return frame.rename(columns=names)
 
 
 def load_flown(path: str | Path) -> pd.DataFrame:

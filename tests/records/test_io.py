@@ -154,7 +154,24 @@ def test_a_trajectory_table_says_each_columns_unit(tmp_path):
                      "throttle": "fraction of T_max(z, V)"}
     assert rec["units"]["throttle"] == units["throttle"]  # as the record says
     frame = load_trajectory(tmp_path)
-    assert frame["zc"].tolist() == rec["trajectory"]["zc"]
+    assert frame["zc_m"].tolist() == rec["trajectory"]["zc"]
+
+
+def test_a_trajectory_reads_back_as_the_solution_gave_it(tmp_path):
+    """Issue 47, item 7: ``to_dataframe`` and ``load_trajectory`` spoke two namings."""
+    import pandas as pd
+
+    import avoidopt
+    from avoidopt.records import build_record, write_result
+    from avoidopt.records.tables import load_trajectory
+
+    sol = avoidopt.compile("hemisphere").solve()
+    write_result(build_record(sol), tmp_path)
+    for angles in ("rad", "deg"):
+        pd.testing.assert_frame_equal(load_trajectory(tmp_path, angles),
+                                      sol.to_dataframe(angles), check_exact=False,
+                                      rtol=1e-12)
+    assert "gamma_deg" in load_trajectory(tmp_path / "result.json", "deg")
 
 
 def test_a_float_table_is_written_without_loading_pandas(tmp_path):
