@@ -238,6 +238,10 @@ def test_the_first_minute_edges(tmp_path):
     assert res.exit_code == 2 and "built-in: buea-campus, city-block" in res.output
     res = runner.invoke(app, ["verify", str(ROOT / "scenarios" / "hemisphere.yaml")])
     assert res.exit_code == 2 and "a scenario, not a record" in res.output
+    assert "--scenario beside a record" in res.output  # verify has the option
+    res = runner.invoke(app, ["plot", str(ROOT / "scenarios" / "hemisphere.yaml")])
+    assert res.exit_code == 2 and "(avoidopt solve " in res.output
+    assert "--scenario" not in res.output  # plot has none (it suggested one)
     res = runner.invoke(app, ["validate", "nosuch", "--json"])
     assert res.exit_code == 2
     body = json.loads(res.stdout[res.stdout.index("{"):])
@@ -310,3 +314,24 @@ def test_the_default_folder_of_another_scenario_file_is_not_replaced(tmp_path, m
     assert res.exit_code == 0 and json.loads(record.read_text())["scenario"]["source"] == str(far)
     res = runner.invoke(app, ["solve", str(far), "-o", str(tmp_path / "results" / "hemisphere")])
     assert res.exit_code == 0  # a folder given with -o is the user's choice
+
+
+def test_a_misspelt_init_lists_the_guesses(tmp_path):
+    res = runner.invoke(app, ["solve", "hemisphere", "--init", "turn:2", "-o", str(tmp_path)])
+    assert res.exit_code == 2
+    assert res.output.strip() == ("error: <command line>: --init: unknown guess 'turn:2': "
+                                  "one of reference, separating, zero, turn:1, turn:-1, "
+                                  "escape, or the path of a result.json")
+
+
+def test_plotting_a_solve_campaign_says_what_plot_draws(tmp_path):
+    """It complained about a ``--by simulation.init`` never passed (issue 47, item 10)."""
+    camp = tmp_path / "c.yaml"
+    camp.write_text(f"base: {ROOT / 'scenarios' / 'hemisphere.yaml'}\n"
+                    "grid:\n  initial_state.V_mps: [130.0]\n")
+    res = runner.invoke(app, ["batch", str(camp), "-o", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["plot", str(tmp_path / "out" / "results.parquet"), "-o",
+                              str(tmp_path / "c.png")])
+    assert res.exit_code == 2 and "mode: solve campaign" in res.output, res.output
+    assert "--by" not in res.output and len(res.output.strip().splitlines()) == 1

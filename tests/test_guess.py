@@ -16,6 +16,9 @@ def test_names_map_to_types():
         Turn(2)
     with pytest.raises(ScenarioError, match="cannot read result"):
         as_guess("no-such-file.json")
+    # a misspelt name lists the names (it said "no such file 'turn:2'")
+    with pytest.raises(ScenarioError, match=r"unknown guess 'turn:2': one of reference, "):
+        as_guess("turn:2")
 
 
 def test_every_guess_type_solves_and_labels_itself():

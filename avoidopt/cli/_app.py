@@ -131,12 +131,17 @@ def warn(scenario: Any) -> None:
         err.print(f"warning: {w}", markup=False, highlight=False)
 
 
-def read_record(path: Path) -> dict[str, Any]:
-    """A JSON record, or an input error naming the file (and saying so of a scenario)."""
+def read_record(path: Path, scenario_option: bool = False) -> dict[str, Any]:
+    """A JSON record, or an input error naming the file (and saying so of a scenario).
+
+    ``scenario_option``: the command also takes a scenario with ``--scenario`` (verify).
+    """
     if path.suffix.lower() in (".yaml", ".yml"):
         raise InputError([InputProblem(str(path), "", "a scenario, not a record: solve it "
-                                       "(avoidopt solve) and give its result.json, or give "
-                                       "it with --scenario beside a record")])
+                                       f"(avoidopt solve {path}) and give the result.json "
+                                       "it writes" + (", or give the scenario with "
+                                                      "--scenario beside a record"
+                                                      if scenario_option else ""))])
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:

@@ -36,7 +36,7 @@ def verify(
 
     def body() -> int:
         label = str(record_file)
-        record = read_record(record_file)  # read before the verifier (cvxpy) loads
+        record = read_record(record_file, scenario_option=True)  # before cvxpy loads
         from avoidopt.verify import certify, check_episode
 
         episode = record.get("kind") == "episode"

@@ -23,6 +23,8 @@ from avoidopt.cli._app import (
     run,
     warn,
 )
+from avoidopt.errors import InputError
+from avoidopt.errors import Problem as InputProblem
 
 
 @app.command()
@@ -46,7 +48,13 @@ def solve(
         from avoidopt.scenario import load_scenario
 
         sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
+        from avoidopt.records.guess import NAMED, looks_like_path
         from avoidopt.records.io import default_folder, writable_folder
+
+        if init is not None and init not in NAMED and not looks_like_path(init):
+            raise InputError([InputProblem("<command line>", "--init", f"unknown guess "
+                                           f"{init!r}: one of {', '.join(NAMED)}, or the "
+                                           "path of a result.json")])
 
         # before the solve; the default folder is not another scenario file's
         folder = writable_folder(outdir or default_folder(sc.label, sc.source, "result.json",
@@ -56,11 +64,11 @@ def solve(
         with claim() as certifier:  # imports the verifier while this process solves
             import avoidopt
             from avoidopt.records import build_record, write_result
-            from avoidopt.records.guess import NAMED
 
             problem = avoidopt.compile(sc)
             warn(problem.scenario)
-            start = init if init is None or init in NAMED else str(Path(init).resolve())
+            start = (str(Path(init).resolve()) if init is not None and looks_like_path(init)
+                     else init)  # a name, or a misspelt one answered by as_guess
             sol = problem.solve(init=start)
             record = build_record(sol, certifier)
         if certifier.note and debug:

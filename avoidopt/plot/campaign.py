@@ -89,16 +89,23 @@ def plot_campaign(results: str | Path, output: str | Path, field: str = "simulat
     import pyarrow.parquet as pq
 
     table = pq.read_table(results)
+    meta = Path(results).with_name("campaign.json")  # the campaign's name, not the folder's
+    try:
+        spec = json.loads(meta.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        spec = {}
+    if "safe" not in table.column_names:  # before --by: its default is an episodes' field
+        mode = (spec.get("spec") or {}).get("mode", "solve") if isinstance(spec, dict) else "?"
+        raise ValueError(f"{results}: the results of a mode: {mode} campaign; plot draws "
+                         "episode campaigns (mode: simulate); avoidopt batch ... --summary "
+                         "gives the others' answer")
     grid = sorted(c.removeprefix("param:") for c in table.column_names if c.startswith("param:"))
     if f"param:{field}" not in table.column_names:
         raise ValueError(f"--by {field}: not a field of this campaign's grid (it has "
                          f"{', '.join(grid) or 'none'})")
     rows = table.to_pylist()
-    meta = Path(results).with_name("campaign.json")  # the campaign's name, not the folder's
-    try:
-        title = str(json.loads(meta.read_text(encoding="utf-8"))["name"])
-    except (OSError, ValueError, KeyError, TypeError):
-        title = Path(results).parent.name
+    title = str(spec.get("name") or Path(results).parent.name) if isinstance(spec, dict) \
+        else Path(results).parent.name
     fig = campaign_figure(rows, field, deadline_s, title=title)
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)

@@ -54,6 +54,11 @@ def read_guess(record: dict[str, Any] | str | Path, label: str | None = None) ->
     return FromRecord(x, u, u_f, label)
 
 
+def looks_like_path(init: str) -> bool:
+    """Whether ``init`` reads as a record's path (a misspelt guess name does not)."""
+    return "/" in init or init.endswith(".json") or Path(init).exists()
+
+
 def as_guess(init: Any, source: str | Path | None = None) -> Guess:
     """The guess ``init`` names.
 
@@ -72,4 +77,8 @@ def as_guess(init: Any, source: str | Path | None = None) -> Guess:
     path = Path(init)
     if not path.is_absolute() and source is not None and Path(source).is_file():
         path = Path(source).parent / path
+    if isinstance(init, str) and not path.exists() and not looks_like_path(init):
+        raise ScenarioError([Problem(str(source or "<input>"), "init", f"unknown guess "
+                                     f"{init!r}: one of {', '.join(NAMED)}, or the path of a "
+                                     "result.json")])
     return read_guess(path)
