@@ -170,6 +170,10 @@ def _vertices(piece: Any) -> np.ndarray:
     return ring[:-1]
 
 
+SKIPPABLE = ("Point", "MultiPoint", "LineString", "MultiLineString", "GeometryCollection")
+"""Geometry types a footprint import may ``skip``."""
+
+
 def _geometry(geometry: Any, spec: FootprintImport) -> Any:
     """The feature's footprint as a shapely (Multi)Polygon in local metres."""
     import shapely
@@ -298,9 +302,19 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
     hulls: list[str] = []
     misplaced: dict[str, tuple[str, list[int]]] = {}  # remedy -> (first message, features)
     extent: list[tuple[np.ndarray, np.ndarray, float]] = []  # (lo, hi, area) of each read
+    skipped: dict[str, int] = {}
     for i, feat in enumerate(features):
         at = f"{where}: {path.name} feature {i}"
         feat = feat if isinstance(feat, dict) else {}
+        kind = (feat.get("geometry") or {}).get("type") \
+            if isinstance(feat.get("geometry"), dict) else None
+        if kind in spec.skip:
+            skipped[kind] = skipped.get(kind, 0) + 1
+            continue
+        if kind in SKIPPABLE:  # no building at all: said before any missing height
+            problems.append(Problem(file, at, f"geometry type {kind!r} is not a Polygon or "
+                                    f"MultiPolygon (skip: [{kind}] leaves such features out)"))
+            continue
         props = feat.get("properties") or {}
         props = props if isinstance(props, dict) else {}
         warn: list[str] = []
@@ -335,6 +349,10 @@ def buildings(spec: FootprintImport, where: str, file: str, base_dir: Path | Non
         taken.add(name)
         out.append(b)
         repaired.extend(Problem(file, at, f"{name!r}: {w}") for w in warn)
+    if skipped:
+        repaired.append(Problem(file, f"{where}.skip", f"skipped {sum(skipped.values())} "
+                                "features of " + path.name + ": " + ", ".join(
+                                    f"{n} {k}" for k, n in sorted(skipped.items()))))
     if spec.coordinates == "local" and out:
         try:
             check_local_import(np.min([e[0] for e in extent], axis=0),

@@ -262,3 +262,21 @@ def test_an_empty_feature_collection_is_a_warning_naming_its_file(tmp_path):
     res = CliRunner().invoke(app, ["validate", str(tmp_path / "s.yaml")])
     assert res.exit_code == 0
     assert "none.geojson has no features: no buildings imported from it" in res.output
+
+
+def test_points_and_lines_of_an_overpass_export_can_be_skipped(tmp_path):
+    """An overpass-turbo export holds entrances and shops as Points: 47 errors (issue 47, 13)."""
+    shop = {"type": "Feature", "properties": {"shop": "bakery"},
+            "geometry": {"type": "Point", "coordinates": [10.0, 10.0]}}
+    fence = {"type": "Feature", "properties": {"barrier": "fence"},
+             "geometry": {"type": "LineString", "coordinates": [[0, 0], [60, 0]]}}
+    features = [_square("a", 80.0), shop, shop, fence]
+    with pytest.raises(ScenarioError) as exc:  # not asked: each one an error, with the remedy
+        load_scenario(_write(tmp_path, features))
+    msgs = [str(p) for p in exc.value.problems]
+    assert len(msgs) == 3 and "skip: [Point] leaves such features out" in msgs[0]
+    sc = load_scenario(_write(tmp_path, features, skip=["Point", "LineString"]))
+    assert [pv.name for pv in sc.pvs] == ["a"]
+    (warning,) = [str(w) for w in sc.warnings]
+    assert "footprints[0].skip" in warning
+    assert "skipped 3 features of b.geojson: 1 LineString, 2 Point" in warning
