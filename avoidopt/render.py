@@ -75,6 +75,17 @@ def print_table(console: Console, table: Table, wide: bool) -> None:
         console.print(table)
 
 
+def initial_input(u0: dict[str, Any]) -> str:
+    """``validate``'s line on u(t0): each input, the trimmed ones said so."""
+    def part(key: str, text: str) -> str:
+        return text + (" (trimmed)" if key in u0["trimmed"] else "")
+
+    return ("u(t0): " + ", ".join([part("alpha_deg", f"alpha {u0['alpha_deg']:.2f} deg"),
+                                   f"mu {u0['mu_deg']:g} deg",
+                                   part("throttle", f"throttle {u0['throttle']:.3f}")])
+            + (": trimmed for gamma_dot = V_dot = 0 at x(t0)" if u0["trimmed"] else ""))
+
+
 # ---- solve ----
 
 def solve_summary(record: dict[str, Any], paths: dict[str, Path],

@@ -129,6 +129,7 @@ def test_not_optimal_exits_1_and_records(tmp_path):
 def test_validate_and_show():
     res = runner.invoke(app, ["validate", "urban"])
     assert res.exit_code == 0 and "office-tower (box)" in res.stdout
+    assert "(trimmed)" in res.stdout  # the README promises the trimmed input is reported
     res = runner.invoke(app, ["show", "hemisphere", "--json"])
     assert res.exit_code == 0
     rows = {r["component"]: r["size"] for r in json.loads(res.stdout)["components"]}
@@ -335,3 +336,28 @@ def test_plotting_a_solve_campaign_says_what_plot_draws(tmp_path):
                               str(tmp_path / "c.png")])
     assert res.exit_code == 2 and "mode: solve campaign" in res.output, res.output
     assert "--by" not in res.output and len(res.output.strip().splitlines()) == 1
+
+
+def test_validate_reports_the_trimmed_input_and_it_holds_the_flight(tmp_path):
+    """Issue 47, item 15: the README says omitted inputs are trimmed; validate said nothing."""
+    import numpy as np
+
+    from avoidopt.aircraft.simulate import fly
+    from avoidopt.scenario import load_scenario
+
+    res = runner.invoke(app, ["validate", "hemisphere", "--json"])
+    u0 = json.loads(res.stdout)["initial_input"]
+    assert res.exit_code == 0 and u0["trimmed"] == ["alpha_deg", "throttle"]
+    sc = load_scenario("hemisphere")
+    s = sc.initial_state
+    x0 = np.array([s.xc_m, s.yc_m, s.zc_m, np.radians(s.gamma_deg), np.radians(s.chi_deg),
+                   s.V_mps])
+    u = np.array([np.radians(u0["alpha_deg"]), np.radians(u0["mu_deg"]), u0["throttle"]])
+    x5 = fly(sc.aircraft_data, x0, u, 5.0)[1][-1]  # the trim holds: a steady turn
+    assert abs(x5[3] - x0[3]) < 1e-4 and abs(x5[5] - x0[5]) < 1e-3
+    given = tmp_path / "given.yaml"
+    given.write_text((ROOT / "scenarios" / "hemisphere.yaml").read_text()
+                     .replace("mu_deg: 10.0", "mu_deg: 10.0\n  alpha_deg: 4.0"))
+    res = runner.invoke(app, ["validate", str(given), "--json"])
+    u1 = json.loads(res.stdout)["initial_input"]
+    assert u1["trimmed"] == ["throttle"] and u1["alpha_deg"] == 4.0

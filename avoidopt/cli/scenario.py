@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 
 from avoidopt import render
@@ -99,8 +100,13 @@ def validate(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = Fals
         from avoidopt.ocp import resolve
 
         data = resolve(sc)
+        given = sc.initial_input
+        trimmed = [k for k in ("alpha_deg", "throttle") if getattr(given, k) is None]
+        u0 = {"alpha_deg": float(np.degrees(data.u0[0])), "mu_deg": float(np.degrees(data.u0[1])),
+              "throttle": float(data.u0[2]), "trimmed": trimmed}
         info = {"scenario": sc.label, "file": sc.source, "aircraft": data.aircraft.id,
                 "N": data.N, "tf_s": data.N * data.dt_s, "integrator": data.integrator,
+                "initial_input": u0,
                 "prohibited_volumes": [{"name": pv.name, "kind": pv.kind} for pv in sc.pvs]}
         if as_json:
             print(json.dumps(info, indent=1))
@@ -108,6 +114,7 @@ def validate(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = Fals
             out.print(f"ok: {sc.source}: aircraft {data.aircraft.id}, N={data.N}, "
                       f"tf={data.N * data.dt_s:g} s, {data.integrator}; PVs: "
                       f"{render.pv_list(sc.pvs)}", markup=False, highlight=False)
+            out.print(render.initial_input(u0), markup=False, highlight=False)
         return EXIT_OK
 
     run(debug, body, as_json)
