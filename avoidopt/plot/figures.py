@@ -15,6 +15,15 @@ from typing import Any
 import numpy as np
 
 from avoidopt.plot.surfaces import polytope_faces, prism_outline, pv_surface
+from avoidopt.plot.views import (
+    along,
+    closest_times,
+    dense_points,
+    dense_times,
+    draw_views,
+    label_exaggeration,
+    mark_closest,
+)
 
 RAY_SECONDS = 15.0
 """Length of the drawn terminal ray, in seconds of flight."""
@@ -145,9 +154,11 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.nda
         reach = r if np.isfinite(r) else 2 * (hi - lo)  # an unbounded one: the old margin
         if column is not None:  # an infinite cylinder: its x-y extent, any altitude
             reach = np.where(np.isfinite(column), column, reach)
-        if np.any(c + reach < lo) or np.any(c - reach > hi):
-            continue  # outside the view
         moving = bool(np.any(v)) and t_end_s is not None
+        seen = [c + t_s * v] + ([c + (t_closest or {})[pv["name"]] * v]
+                                if moving and pv["name"] in (t_closest or {}) else [])
+        if all(np.any(p + reach < lo) or np.any(p - reach > hi) for p in seen):
+            continue  # outside the view, now and when closest
         outline = prism_outline(pv, t_s)
         faces = None if outline is not None else polytope_faces(pv, t_s)
         if outline is not None:  # a building: its footprint extruded, as it is
@@ -248,67 +259,6 @@ def _ray(x_N: np.ndarray, lo: np.ndarray | None = None,
     return np.vstack([x_N[:3], x_N[:3] + s * v])
 
 
-def _along(p: np.ndarray) -> np.ndarray:
-    """Horizontal distance flown (m) at each point of a path."""
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
-
-
-def _views(plan, profile, pvs: list[dict[str, Any]], radii: dict[str, float],
-           lo: np.ndarray, hi: np.ndarray, track: np.ndarray | None = None) -> None:
-    """The plan view's PVs and the profile's sections of them.
-
-    A prism's footprint, any other PV's shadow; under ``track`` (points (n, 3), m), the
-    vertical extent of each PV it passes over.
-    """
-    for pv in pvs:
-        outline = prism_outline(pv)
-        if outline is not None:
-            xy = np.vstack([outline[0], outline[0][:1]])
-            plan.fill(xy[:, 0], xy[:, 1], color="tab:red", alpha=0.25, lw=0.5,
-                      edgecolor="darkred")
-            continue
-        X, Y, Z = pv_surface(pv, lo, hi)
-        plan.fill(*_hull_2d(np.column_stack([X.ravel(), Y.ravel()])).T, color="tab:red",
-                  alpha=0.2, lw=0.5, edgecolor="darkred")
-    plan.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal",
-             xlabel="$x_c$ (m)", ylabel="$y_c$ (m)", title="plan view")
-    if track is not None:  # the PVs' sections under the track, at its points
-        from avoidopt.verify.gauge import pv_gauge
-
-        u = _along(track)
-        z = np.linspace(lo[2], hi[2], 120)
-        for pv in pvs:
-            c, r = np.asarray(pv["center"], float), radii[pv["name"]]
-            gap = np.linalg.norm(track[:, :2] - c[:2], axis=1)
-            if np.isfinite(r) and gap.min() > r:
-                continue  # the track passes clear of it, seen from above
-            pts = np.concatenate([np.repeat(track[:, None, :2], len(z), axis=1),
-                                  np.broadcast_to(z[None, :, None], (len(track), len(z), 1))],
-                                 axis=2)
-            inside = (pv_gauge(pv, pts.reshape(-1, 3)) < 1.0).reshape(len(track), len(z))
-            if inside.any():
-                zlo = np.where(inside.any(axis=1), z[np.argmax(inside, axis=1)], np.nan)
-                zhi = np.where(inside.any(axis=1),
-                               z[len(z) - 1 - np.argmax(inside[:, ::-1], axis=1)], np.nan)
-                profile.fill_between(u, zlo, zhi, color="tab:red", alpha=0.25, lw=0)
-    profile.set(xlabel="distance flown (m)", ylabel="altitude (m)",
-                title="vertical profile")
-
-
-def _dense(p: np.ndarray, per_segment: int = 6) -> np.ndarray:
-    """Points along a path's chords, ``per_segment`` to each."""
-    s = np.linspace(0.0, 1.0, per_segment, endpoint=False)
-    pts = (p[:-1, None] + s[None, :, None] * np.diff(p, axis=0)[:, None]).reshape(-1, 3)
-    return np.vstack([pts, p[-1:]])
-
-
-def _hull_2d(points: np.ndarray) -> np.ndarray:
-    from scipy.spatial import ConvexHull
-
-    hull = ConvexHull(points)
-    return points[np.r_[hull.vertices, hull.vertices[:1]]]
-
-
 def _clearance_title(record: dict[str, Any]) -> str:
     cl = (record.get("certificate") or {}).get("clearance") or {}
     if "achieved_m" not in cl:
@@ -322,9 +272,27 @@ def _clearance_title(record: dict[str, Any]) -> str:
             f"certificate {'passed' if record['certificate']['passed'] else 'FAILED'}" + drawn)
 
 
+def _closest_pv(record: dict[str, Any]) -> tuple[float, str] | None:
+    """When (s) the plan comes closest to the PV that limits its clearance, and a label."""
+    import re
+
+    pvs = ((record.get("certificate") or {}).get("clearance") or {}).get("pvs") or {}
+    if not pvs:
+        return None
+    name, c = min(pvs.items(), key=lambda kv: kv[1].get("min_m", np.inf))
+    at = re.search(r"t = ([-0-9.e]+) s", str(c.get("where", "")))
+    if at is None or not np.isfinite(c.get("min_m", np.nan)):
+        return None
+    return float(at.group(1)), f"closest {c['min_m']:.1f} m ({name})"
+
+
 def _bounds(ax, t: np.ndarray, lim: dict[str, Any] | None, values: np.ndarray, n: int,
             scale: float, kind: str) -> None:
-    """Dotted bounds of component ``n``; an altitude ceiling far above the data is left out."""
+    """Dotted bounds of component ``n``; an altitude ceiling far above the data is left out.
+
+    Drawn as steps, not ramps: a state's bound holds at its node (the step is centred on
+    it: the terminal bound over the last half interval), an input's over its interval.
+    """
     if lim is None:
         return
     lo = np.array([np.nan if r[n] is None else r[n] for r in lim[f"{kind}_lb"]], float)
@@ -334,7 +302,8 @@ def _bounds(ax, t: np.ndarray, lim: dict[str, Any] | None, values: np.ndarray, n
         shown = b[:m][np.isfinite(b[:m])]
         far = kind == "x" and n == 2 and shown.size and shown.min() > 3 * float(np.max(values))
         if shown.size and not far:
-            ax.plot(t[:m], scale * b[:m], color="grey", ls=":", lw=1)
+            ax.step(t[:m], scale * b[:m], where="mid" if kind == "x" else "post",
+                    color="grey", ls=":", lw=1)
 
 
 def plot_result(record: dict[str, Any], path: str | Path | None = None):
@@ -351,23 +320,22 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     # view tall), so the PVs the ray passes near are in it too
     first = _ray(x[-1])
     length = float(np.linalg.norm(first[1] - first[0]))
-    ahead = first[0] + (first[1] - first[0]) * min(1.0, 0.25 * _along(x)[-1] / max(length, 1e-9))
+    ahead = first[0] + (first[1] - first[0]) * min(1.0, 0.25 * along(x)[-1] / max(length, 1e-9))
     ahead[2] = x[-1, 2]
     lo, hi = _box(np.vstack([x[:, :3], xr[:, :3], ahead]), pvs, radii)
     ray = _ray(x[-1], lo, hi)
-    closest = {pv["name"]: float(t[pv["min_gauge_node"]]) for pv in pvs
-               if "min_gauge_node" in pv}
+    closest = closest_times(pvs, dense_points(x[:, :3]), dense_times(t))  # as the plan view
     _draw_pvs(ax3, pvs, radii, lo, hi, 0.0, float(t[-1]), closest)
     ax3.plot(*xr[:, :3].T, color="0.55", lw=1.5, label="reference (input held)")
     ax3.plot(*x[:, :3].T, color="tab:blue", lw=2, marker=".", ms=3, label="avoidance plan")
     ax3.plot(*ray.T, color="tab:blue", ls="--", lw=1.2, label="terminal ray")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
-    _views(plan, profile, pvs, radii, lo, hi, _dense(x[:, :3]))
+    draw_views(plan, profile, pvs, radii, lo, hi, dense_points(x[:, :3]), dense_times(t))
     for view, a, b in ((plan, 0, 1), (profile, None, 2)):
         for pts, style in ((xr, dict(color="0.55", lw=1.5)), (x, dict(color="tab:blue", lw=2)),
                            (ray, dict(color="tab:blue", ls="--", lw=1.2))):
-            u = _along(pts) + (_along(x)[-1] if pts is ray else 0.0) if a is None else pts[:, a]
+            u = along(pts) + (along(x)[-1] if pts is ray else 0.0) if a is None else pts[:, a]
             view.plot(u, pts[:, b], **style)
     lim = record.get("limits")
     for ax, (key, label, scale) in zip(panels[:6], _STATE_PANELS, strict=True):
@@ -381,6 +349,10 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
         _label(ax, label, key)
         ax.set_xlabel("t (s)")
     panels[0].legend(fontsize=7)
+    near = _closest_pv(record)
+    if near is not None:
+        mark_closest(plan, profile, x[:, :3], t, *near)
+    label_exaggeration(fig, plan, profile)
     fig.suptitle(f"{record['scenario']['name']}: {record['status']}, {record['iterations']} "
                  f"iterations, {record['timings']['solve_s']:.3f} s"
                  + _clearance_title(record))
@@ -423,7 +395,8 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     radii = _radii(pvs)
     lo, hi = _box(np.vstack([x[:, :3], *plans]) if plans else x[:, :3], pvs, radii)
     trig = record.get("trigger_time_s")
-    _draw_pvs(ax3, pvs, radii, lo, hi, trig or 0.0)
+    _draw_pvs(ax3, pvs, radii, lo, hi, trig or 0.0, float(t[-1]),
+              closest_times(pvs, x[:, :3], t))
     for n, p in enumerate(plans):
         ax3.plot(*p.T, color="tab:orange", lw=1, ls="--", label="plans" if n == 0 else None)
     pilot = np.where(override, np.nan, 1.0)[:, None] * x[:, :3]
@@ -435,9 +408,9 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
         ax3.scatter(*x[k, :3], color="k", s=30, label=f"trigger {trig:.1f} s")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
-    _views(plan, profile, pvs, radii, lo, hi, x[:, :3])
+    draw_views(plan, profile, pvs, radii, lo, hi, x[:, :3], t)
     _by_mode(plan, x[:, 0], x[:, 1], override)
-    _by_mode(profile, _along(x), x[:, 2], override)
+    _by_mode(profile, along(x), x[:, 2], override)
     for p in plans:
         plan.plot(p[:, 0], p[:, 1], color="tab:orange", lw=1, ls="--")
     nominal = record.get("bounds")  # the scenario's bounds, the same at every sample
@@ -457,6 +430,10 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     panels[0].legend(fontsize=7)
     mg = record.get("min_gauge") or {}
     cl = record.get("clearance")
+    if cl and cl.get("t_s") is not None:
+        mark_closest(plan, profile, x[:, :3], t, float(cl["t_s"]),
+                     f"closest {cl['min_m']:.1f} m ({cl['pv']})")
+    label_exaggeration(fig, plan, profile)
     closest = (f"closest {cl['min_m']:.1f} m ({cl['pv'] or '-'}; {cl['margin_m']:.1f} m "
                f"asked)" if cl else f"smallest flown gauge "
                f"{mg.get('min_gauge', float('nan')):.4f} ({mg.get('pv', '-')})")

@@ -43,7 +43,16 @@ def test_the_3d_view_is_to_scale_and_fitted_to_the_flight(solved):
     top = float(sol.x[:, 2].max())
     assert ax3.get_zlim()[0] == 0.0 and top < ax3.get_zlim()[1] < 1.5 * top
     assert ax3.get_xlim()[0] <= 1250.0 and ax3.get_xlim()[1] >= 1750.0  # the dome's extent
-    assert plan.get_aspect() == 1.0 and plan.get_title() == "plan view"
+    assert plan.get_title() == "plan view"
+    for view in (plan, profile):  # each view says its stretch, and it is that stretch
+        fig.draw_without_rendering()
+        box = view.get_window_extent()
+        stretch = ((np.diff(view.get_xlim())[0] / box.width)
+                   / (np.diff(view.get_ylim())[0] / box.height))
+        label = view.get_ylabel()
+        assert ("scale x" in label) == (stretch > 1.5), (label, stretch)
+        if stretch > 1.5:
+            assert abs(float(label.rsplit("x", 1)[1]) - stretch) <= 0.5 + 0.05 * stretch
     assert profile.collections  # the dome's section under the track
     assert "gamma" in fig.axes[6].get_ylabel() and "$" in fig.axes[6].get_ylabel()
     assert "clearance 25.1 m (asked 23.8 m)" in fig._suptitle.get_text()
@@ -116,3 +125,26 @@ def test_interactive_view(solved):
     names = [tr.name for tr in fig.data]
     assert names == ["dome", "reference", "avoidance", "terminal ray"]
     assert fig.layout.scene.aspectmode == "data"
+
+
+def test_a_moving_pv_is_drawn_when_it_comes_closest(solved):
+    """Issue 47, items 1-2: the intruder was drawn where it is at t = 0, and the path seemed
+    to fly through it in a safe plan; the views' stretch was unstated; bounds ramped."""
+    from avoidopt.plot import plot_result
+
+    _, sol, rec = solved("intruder")
+    fig = plot_result(rec)
+    ax3, plan, profile = fig.axes[0], fig.axes[1], fig.axes[2]
+    where = rec["certificate"]["clearance"]["pvs"]["intruder"]["where"]
+    t_c = float(where.split("t = ")[1].split(" s")[0])
+    labels = [t.get_text() for t in plan.texts]
+    (at,) = [s for s in labels if s.startswith("intruder at ")]
+    assert abs(float(at.split()[2]) - t_c) <= 0.5  # drawn when closest, the time said
+    assert any(s.startswith("closest 25.") and "(intruder)" in s for s in labels)
+    assert any(s == at for s in (t.get_text() for t in ax3.texts))  # the 3-D view agrees
+    assert "vertical scale x" in profile.get_ylabel()
+    assert "lateral scale x" in plan.get_ylabel()
+    gamma = fig.axes[6]  # the flight-path angle panel: its terminal bound is a step
+    (upper,) = [ln for ln in gamma.lines if ln.get_linestyle() == ":" and
+                np.nanmax(ln.get_ydata()) > 19.0]
+    assert upper.get_drawstyle().startswith("steps")
