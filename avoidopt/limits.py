@@ -15,7 +15,7 @@ import re
 import resource
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 IPOPT_HEADROOM_BYTES = 96 << 20
@@ -86,6 +86,30 @@ def end_on_signals() -> None:
     """Have SIGTERM and Ctrl-C end the process at once while Ipopt runs (the CLI's ask)."""
     global _END_ON_SIGNALS
     _END_ON_SIGNALS = True
+
+
+_SIGNAL_HOOKS: list[Callable[[], None]] = []
+
+
+@contextlib.contextmanager
+def before_signal_exit(hook: Callable[[], None]) -> Iterator[None]:
+    """While in the block, ``hook()`` runs when SIGTERM or Ctrl-C ends the process.
+
+    The command line's handler ends the process with ``os._exit`` (no finalizers run): a
+    pool of workers registers here what must not be left behind.
+    """
+    _SIGNAL_HOOKS.append(hook)
+    try:
+        yield
+    finally:
+        _SIGNAL_HOOKS.remove(hook)
+
+
+def run_signal_hooks() -> None:
+    """Run the :func:`before_signal_exit` hooks (each one's failure ignored: the exit goes on)."""
+    for hook in list(_SIGNAL_HOOKS):
+        with contextlib.suppress(Exception):
+            hook()
 
 
 @contextlib.contextmanager

@@ -14,6 +14,7 @@ from typing import Any
 
 from avoidopt.campaign.folder import RunStoppedError
 from avoidopt.errors import CampaignError
+from avoidopt.limits import before_signal_exit
 
 
 def parquet_cell(value: Any) -> Any:
@@ -64,7 +65,8 @@ def run_pool(base: Any, args: list[tuple], workers: int,
     isolate = False
     while queue:
         with ProcessPoolExecutor(1 if isolate else workers, mp_context=get_context("spawn"),
-                                 initializer=_die_with_parent) as pool:
+                                 initializer=_die_with_parent) as pool, \
+                before_signal_exit(lambda pool=pool: _release(pool)):
             if isolate:
                 a = queue.pop(0)
                 try:
@@ -91,6 +93,21 @@ def run_pool(base: Any, args: list[tuple], workers: int,
                 raise
             queue = [a for a in queue if a[2] not in done]
             isolate = bool(queue)
+
+
+def _release(pool: ProcessPoolExecutor) -> None:
+    """At a signal's exit: the pool's workers killed, its queues' semaphores released.
+
+    The process ends with ``os._exit``, past the finalizers that unlink the semaphores of
+    the pool's queues; the resource tracker then reported them leaked ("There appear to be
+    5 leaked semaphore objects") after every Ctrl-C.
+    """
+    import multiprocessing.util
+
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, AttributeError):
+            proc.kill()
+    multiprocessing.util._run_finalizers(0)  # the semaphores' (priority 0), not the joins
 
 
 def _stop(pool: ProcessPoolExecutor, futures: Any) -> None:

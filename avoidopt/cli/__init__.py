@@ -33,10 +33,12 @@ def _terminate(signum: int, _frame: Any) -> None:
     """
     import os
 
+    from avoidopt.limits import run_signal_hooks
     from avoidopt.records import io
 
     code = 128 + signum
     err.print("interrupted" if signum == 2 else "terminated", markup=False)
+    run_signal_hooks()  # a campaign's workers killed, their queues released
     if io.writing():
         io.defer_exit(code)
         return

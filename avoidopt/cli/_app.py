@@ -94,6 +94,8 @@ def run(debug: bool, body: Callable[[], int], as_json: bool = False) -> None:
         raise typer.Exit(EXIT_INTERNAL) from None
     except KeyboardInterrupt:
         err.print("interrupted", markup=False)
+        if debug:
+            traceback.print_exc()
         raise typer.Exit(130) from None
     except BrokenPipeError:  # `avoidopt ... | head`: the reader has what it wanted
         closed_pipe()

@@ -263,3 +263,30 @@ def test_a_lost_dask_scheduler_ends_the_run_at_once_with_one_line(tmp_path):
         for p in ([batch] if batch is not None else []) + procs:
             p.kill()
             p.wait(timeout=20)
+
+
+def test_ctrl_c_on_batch_leaves_no_leaked_semaphores(tmp_path):
+    """Issue 47, item 12: Ctrl-C (SIGINT to the whole foreground group, workers too) ended
+    with the resource tracker's "5 leaked semaphore objects" warning."""
+    path = _campaign(tmp_path, count=10)  # 20 real solves on 2 workers: busy for seconds
+    out = tmp_path / "out"
+    run = subprocess.Popen([str(BIN / "avoidopt"), "batch", str(path), "-o", str(out),
+                            "--workers", "2"], env={**os.environ, "AVOIDOPT_CODEGEN": "off"},
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                           start_new_session=True)
+    try:
+        for _ in range(1200):  # until the pool is running: its first row is written
+            if (out / "parts").is_dir() and any((out / "parts").iterdir()) \
+                    or run.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert run.poll() is None, "the campaign ended before the test could interrupt it"
+        os.killpg(run.pid, signal.SIGINT)  # as a terminal's Ctrl-C does
+        _, stderr = run.communicate(timeout=60)  # until every process holding stderr is gone
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    assert run.returncode == 130, stderr
+    assert "leaked" not in stderr and "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[0] == "interrupted"
