@@ -62,17 +62,50 @@ def reproduce_table(what: str, rows: list[dict[str, Any]]) -> Table:
     return rows_table(REPRODUCE_TITLES[what], shown)
 
 
-def print_wide(console: Console, table: Table) -> None:
-    """Print a table wide enough not to wrap when piped."""
-    Console(width=None if console.is_terminal else 220).print(table)
+WIDTH = 100
+"""Columns a table fits in unless ``--wide`` (a terminal narrower than that: its width)."""
 
 
-def print_table(console: Console, table: Table, wide: bool) -> None:
-    """Print a ``--wide`` table as :func:`print_wide` does, a compact one as it comes."""
+def fit(table: Table, width: int = WIDTH) -> Table:
+    """``table`` with its rightmost columns left out until it fits ``width`` characters.
+
+    Fits: every cell renders with no word cut (long text still wraps at spaces). A caption
+    says how many columns were left out and where they are (``--wide``, ``--json``):
+    columns are not squeezed into ellipses (``cas...``, ``hemisph...``).
+    """
+    def least(t: Table) -> int:  # the narrowest it renders without cutting a word
+        return Console(width=10_000).measure(t).minimum
+
+    dropped = 0
+    while len(table.columns) > 2 and least(table) > width:  # a key and its value stay
+        table.columns.pop()
+        dropped += 1
+    if dropped:
+        more = f"{dropped} more column{'s' if dropped > 1 else ''}: --wide or --json"
+        table.caption = f"{table.caption}; {more}" if table.caption else more
+    return table
+
+
+def show(console: Console, table: Table, wide: bool = False) -> None:
+    """Print a table: within :data:`WIDTH` columns, or whole with ``wide``.
+
+    Off a terminal (a pipe, a file) the table has no box, only a rule under its header,
+    and the width is not the 80 columns rich assumes there.
+    """
+    for col in table.columns:  # a long path folds onto the next line, never "..."
+        col.overflow = "fold"
+    if not console.is_terminal:
+        from rich import box
+
+        table.box = box.SIMPLE_HEAD
     if wide:
-        print_wide(console, table)
-    else:
-        console.print(table)
+        Console(width=None if console.is_terminal else 10_000, file=console.file).print(table)
+        return
+    width = min(WIDTH, console.width) if console.is_terminal else WIDTH
+    (console if console.is_terminal else Console(width=width, file=console.file)).print(
+        fit(table, width))
+
+
 
 
 def initial_input(u0: dict[str, Any]) -> str:

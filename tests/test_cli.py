@@ -330,8 +330,10 @@ def test_plotting_a_solve_campaign_says_what_plot_draws(tmp_path):
     camp = tmp_path / "c.yaml"
     camp.write_text(f"base: {ROOT / 'scenarios' / 'hemisphere.yaml'}\n"
                     "grid:\n  initial_state.V_mps: [130.0]\n")
-    res = runner.invoke(app, ["batch", str(camp), "-o", str(tmp_path / "out")])
+    res = runner.invoke(app, ["batch", str(camp), "-o", str(tmp_path / "out"), "--summary"])
     assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()  # a pipe: 100 columns, no box, nothing cut (item 11)
+    assert max(map(len, lines)) <= 100 and "…" not in res.output and "│" not in res.output
     res = runner.invoke(app, ["plot", str(tmp_path / "out" / "results.parquet"), "-o",
                               str(tmp_path / "c.png")])
     assert res.exit_code == 2 and "mode: solve campaign" in res.output, res.output
@@ -361,3 +363,24 @@ def test_validate_reports_the_trimmed_input_and_it_holds_the_flight(tmp_path):
     res = runner.invoke(app, ["validate", str(given), "--json"])
     u1 = json.loads(res.stdout)["initial_input"]
     assert u1["trimmed"] == ["throttle"] and u1["alpha_deg"] == 4.0
+
+
+def test_a_wide_table_keeps_whole_columns_and_says_what_it_left_out():
+    """Issue 47, item 11: piped tables were cut at 80 columns ("cas...", "hemisph...")."""
+    import io
+
+    from rich.console import Console
+
+    from avoidopt import render
+
+    rows = [{f"column_{i}": 123456.789 * i for i in range(20)}]
+    buf = io.StringIO()
+    render.show(Console(file=buf), render.rows_table("t", rows))
+    text = buf.getvalue()
+    assert max(map(len, text.splitlines())) <= render.WIDTH and "…" not in text
+    shown = [f"column_{i}" for i in range(20) if f"column_{i} " in text]
+    assert shown == [f"column_{i}" for i in range(len(shown))] and 2 <= len(shown) < 20
+    assert f"{20 - len(shown)} more columns: --wide or --json" in text
+    buf = io.StringIO()
+    render.show(Console(file=buf), render.rows_table("t", rows), wide=True)
+    assert "column_19" in buf.getvalue()

@@ -109,12 +109,12 @@ def batch(
         if as_json:
             print(json.dumps(info, indent=1))
         else:
-            out.print(render.batch_table(info))
+            render.show(out, render.batch_table(info))
             if groups:
                 table = render.campaign_summary_table(
                     f"{campaign.label}: per grid point (95 % Wilson intervals; s)", groups,
                     wide)
-                render.print_table(out, table, wide)
+                render.show(out, table, wide)
         return EXIT_OK
 
     run(debug, body, as_json)
@@ -175,7 +175,7 @@ def simulate(
         if as_json:
             print(json.dumps(render.episode_summary(record, path), indent=1))
         else:
-            out.print(render.episode_table(record, path))
+            render.show(out, render.episode_table(record, path))
         return EXIT_OK if record["safe"] else EXIT_NOT_OPTIMAL
 
     run(debug, body, as_json)

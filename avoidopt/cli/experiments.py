@@ -20,12 +20,12 @@ from avoidopt.errors import InputError
 from avoidopt.errors import Problem as InputProblem
 
 
-def _rows_out(key: str, rows: list[dict], as_json: bool, title: str) -> int:
-    """Print a report's rows as JSON (under ``key``) or as one wide table."""
+def _rows_out(key: str, rows: list[dict], as_json: bool, title: str, wide: bool) -> int:
+    """Print a report's rows as JSON (under ``key``) or as one table (whole with ``wide``)."""
     if as_json:
         print(json.dumps({key: rows}, indent=1))
     else:
-        render.print_wide(out, render.rows_table(title, rows))
+        render.show(out, render.rows_table(title, rows), wide)
     return EXIT_OK
 
 
@@ -74,21 +74,21 @@ def bench(
 
             return _rows_out("pyomo", pyomo_report(repeat=repeat), as_json,
                              f"SolverFactory('avoidopt'): compile, solve, re-solve (median of "
-                             f"{repeat}; baseline: Pyomo's NL writer)")
+                             f"{repeat}; baseline: Pyomo's NL writer)", wide)
         if backstop:
             from avoidopt.experiments.backstop_bench import backstop_report
 
             return _rows_out("backstop", backstop_report(repeat), as_json,
                              f"backstop: wall time per cycle, the library from two states "
-                             f"({repeat} passes along the reference)")
+                             f"({repeat} passes along the reference)", wide)
         if scaling:
             tables = scaling_report(repeat)
             if as_json:
                 print(json.dumps(tables, indent=1))
                 return EXIT_OK
             for name, rows in tables.items():
-                render.print_wide(out, render.rows_table(f"scaling: {name} (median of {repeat})",
-                                                         rows))
+                render.show(out, render.rows_table(f"scaling: {name} (median of {repeat})",
+                                                   rows), wide)
             return EXIT_OK
         if not scenarios:
             raise InputError([InputProblem("<command line>", "SCENARIOS",
@@ -99,7 +99,7 @@ def bench(
         if as_json:
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK
-        render.print_table(out, render.bench_table(rows, repeat, baseline, wide), wide)
+        render.show(out, render.bench_table(rows, repeat, baseline, wide), wide)
         return EXIT_OK
 
     run(debug, body, as_json)
@@ -130,7 +130,7 @@ def reproduce(
         if as_json:
             print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
             return EXIT_OK
-        out.print(render.reproduce_table(what, rows))
+        render.show(out, render.reproduce_table(what, rows))
         return EXIT_OK
 
     run(debug, body, as_json)

@@ -80,7 +80,7 @@ def solve(
         if as_json:
             print(json.dumps(render.solve_summary(record, paths, wall), indent=1))
         else:
-            out.print(render.solve_table(record, paths, wall))
+            render.show(out, render.solve_table(record, paths, wall))
         # an optimal status is not a safe plan: exit 0 needs the certificate as well
         safe = record["status"] == "optimal" and record["certificate"]["passed"]
         return EXIT_OK if safe else EXIT_NOT_OPTIMAL
@@ -141,7 +141,7 @@ def show(scenario: ScenarioArg, as_json: AsJson = False, debug: Debug = False) -
         if as_json:
             print(json.dumps({"scenario": sc.label, "components": rows}, indent=1))
         else:
-            out.print(render.model_table(sc.label, rows))
+            render.show(out, render.model_table(sc.label, rows))
         return EXIT_OK
 
     run(debug, body, as_json)
