@@ -27,41 +27,6 @@ def rows_table(title: str, rows: list[dict[str, Any]], cols: list[str] | None = 
     return t
 
 
-_SHORT_SOLVE = {"reference": "ref"}
-
-
-def reproduce_table(what: str, rows: list[dict[str, Any]]) -> Table:
-    """``avoidopt reproduce``'s table, under 100 columns.
-
-    Each solve's status and iterations share a cell (``optimal 13``); the guesses' labels
-    are left to ``--json``.
-    """
-    shown = []
-    for r in rows:
-        row: dict[str, Any] = {}
-        for k, v in r.items():
-            if k.endswith("_status"):
-                p = k.removesuffix("_status")
-                row[_SHORT_SOLVE.get(p, p)] = f"{v} {r.get(p + '_iterations', '')}".strip()
-            elif k == "x_m":  # the time says where; --json has it
-                continue
-            elif k.endswith("_m") and isinstance(v, float):
-                row[{"clearance_m": "clear_m"}.get(k, k)] = f"{v:.0f}"
-            elif k == "t0_s":
-                row[k] = f"{v:.1f}"
-            elif k.removesuffix("_s") in _SHORT_SOLVE:
-                row[_SHORT_SOLVE[k.removesuffix("_s")] + "_s"] = v
-            elif k.endswith("_init") or (k.endswith("_iterations")
-                                         and k.removesuffix("_iterations") + "_status" in r):
-                continue
-            else:
-                row[{"paper_iterations_est": "paper_it", "starting_point": "start",
-                     "initialisation": "init", "iterations": "it", "clearance_m": "clear_m",
-                     "nearest_pv": "nearest", "paper_solve_s": "paper_s"}.get(k, k)] = v
-        shown.append(row)
-    return rows_table(REPRODUCE_TITLES[what], shown)
-
-
 WIDTH = 100
 """Columns a table fits in unless ``--wide`` (a terminal narrower than that: its width)."""
 
@@ -249,58 +214,6 @@ def model_table(label: str, rows: list[dict[str, Any]]) -> Table:
     return t
 
 
-# ---- bench ----
-
-_BENCH_SHORT = {"variables": "n", "constraints": "m", "iterations": "it",
-                "vm_solve_s": "vm_s", "solve_s": "solve_s", "ipopt_share": "in_ipopt",
-                "linsolve_share": "linsolve", "evaluation_share": "evals",
-                "node_only_solve_s": "nodes_s", "node_only_iterations": "nodes_it",
-                "baseline_solve_s": "nlpsol_s", "baseline_iterations": "nlpsol_it",
-                "ratio_to_baseline": "ratio", "handwritten_solve_s": "casadi_s",
-                "handwritten_iterations": "casadi_it", "ratio_to_handwritten": "ratio_hw",
-                "node_only_ratio_to_handwritten": "nodes_ratio_hw",
-                "c_frontend_solve_s": "c_front_s", "c_frontend_ratio": "c/cyipopt",
-                "c_frontend_ratio_to_baseline": "c_ratio",
-                "c_frontend_ratio_to_handwritten": "c_ratio_hw",
-                "node_only_c_frontend_ratio_to_handwritten": "nodes_c_ratio_hw"}
-"""Shorter headings than the JSON keys, so the table fits a terminal."""
-
-
-BENCH_COMPACT = ("scenario", "ipopt", "iterations", "backend", "solve_s",
-                 "baseline_solve_s", "ratio_to_baseline", "ratio_to_handwritten")
-"""The columns ``avoidopt bench`` prints by default (``--wide``: every one); < 100 wide."""
-
-
-def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool,
-                wide: bool = False) -> Table:
-    """The table ``avoidopt bench`` prints: :data:`BENCH_COMPACT`, or every column."""
-    if not wide:
-        cols = [c for c in BENCH_COMPACT if any(c in r for r in rows)
-                and (baseline or "baseline" not in c and "handwritten" not in c)]
-        shown = [{_BENCH_SHORT.get(c, c): r.get(c) for c in cols} for r in rows]
-        return rows_table(f"avoidopt bench (median of {repeat} solves, s; --wide for more)",
-                          shown, [_BENCH_SHORT.get(c, c) for c in cols], digits=4)
-    cols = ["scenario", "ipopt", "variables", "constraints", "iterations", "compile_s",
-            "vm_solve_s", "codegen_s", "backend", "solve_s", "range_s", "linsolve_share",
-            "evaluation_share", "node_only_solve_s", "node_only_iterations"]
-    c_front = any("c_frontend_solve_s" in r for r in rows)
-    if c_front:
-        cols += ["c_frontend_solve_s", "c_frontend_ratio"]
-    if baseline:
-        cols += ["baseline_solve_s", "baseline_iterations", "ratio_to_baseline"]
-        cols += ["c_frontend_ratio_to_baseline"] if c_front else []
-        if any("handwritten_solve_s" in r for r in rows):
-            cols += ["handwritten_solve_s", "handwritten_iterations", "ratio_to_handwritten",
-                     "node_only_ratio_to_handwritten"]
-            cols += ["c_frontend_ratio_to_handwritten",
-                     "node_only_c_frontend_ratio_to_handwritten"] if c_front else []
-    shown = [{**{_BENCH_SHORT.get(c, c): None for c in cols},
-              **{_BENCH_SHORT.get(k, k): v for k, v in r.items()},
-              "range_s": f"{r['solve_min_s']:.4f}-{r['solve_max_s']:.4f}"} for r in rows]
-    return rows_table(f"avoidopt bench (median of {repeat}; *_s in s, shares of a solve)",
-                      shown, [_BENCH_SHORT.get(c, c) for c in cols], digits=4)
-
-
 # ---- batch ----
 
 _SUMMARY_SHORT = {"safe_rate": "safe_share", "triggered": "trig",
@@ -309,12 +222,18 @@ _SUMMARY_SHORT = {"safe_rate": "safe_share", "triggered": "trig",
                   "solve_s_p95": "solve_p95", "solve_s_max": "solve_max",
                   "cycle_s_p50": "cycle_p50", "cycle_s_p95": "cycle_p95",
                   "cycle_s_max": "cycle_max", "iterations_max": "it_max",
-                  "min_clearance_m": "clear_m", "certified_ci95": "cert_ci95"}
+                  "min_clearance_m": "clear_m", "certified_ci95": "cert_ci95",
+                  "traps_shift_only": "shift_only", "traps_shift_only_ci95": "shift_ci95",
+                  "traps_reference_only": "ref_only", "traps_reference_only_ci95": "ref_ci95",
+                  "states_all": "st_all", "states_none": "st_none",
+                  "states_none_with_plan": "st_none_plan", "states_shift_only": "st_shift",
+                  "states_reference_only": "st_ref"}
 """Shorter headings than the summary's keys (times in s), so the table fits a terminal."""
 
 
 SUMMARY_WIDE_ONLY = frozenset({"safe_rate", "deadline_misses_starved", "deadline_miss_rate",
-                               "solve_s_p50", "solve_s_max", "cycle_s_p50", "iterations_max"})
+                               "solve_s_p50", "solve_s_max", "cycle_s_p50", "iterations_max",
+                               "traps", "states_shift_only", "states_reference_only"})
 """Summary columns ``avoidopt batch --summary`` leaves to ``--wide`` (and ``--json``)."""
 
 
@@ -334,16 +253,6 @@ def campaign_summary_table(title: str, groups: list[dict[str, Any]],
                       [short[k] for k in keys])
 
 
-# ---- reproduce ----
-
-REPRODUCE_TITLES = {
-    "table1": "Table 1, hemisphere 1.2 s on: paper C++ on a 2.4 GHz iMac, its iterations "
-              "estimated",
-    "fig12": "Fig. 12, four-cylinder trap: paper's reference fails (500 it), the shift "
-             "chain solves",
-}
-
-
 # ---- batch ----
 
 def batch_table(info: dict[str, Any]) -> Table:
@@ -352,7 +261,8 @@ def batch_table(info: dict[str, Any]) -> Table:
     t.add_row("cases", f"{info['cases']} ({info['skipped']} already done, "
                        f"{info['ran']} run now)")
     t.add_row("statuses", ", ".join(f"{k} {v}" for k, v in sorted(info["statuses"].items())))
-    t.add_row("certificate passed", f"{info['certificate_passed']} of {info['rows']}")
+    if info["certificate_passed"] is not None:
+        t.add_row("certificate passed", f"{info['certificate_passed']} of {info['rows']}")
     t.add_row("throughput", f"{info['cases_per_s']:.2f} cases/s with {info['workers']} "
                             f"worker(s)" + (f" on {info['scheduler']}" if info["scheduler"]
                                             else ""))

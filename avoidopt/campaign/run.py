@@ -158,8 +158,13 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
                 _BASES[base] = Base.load(base)
             base = _BASES[base]
         sc = validate_scenario(changes_for(params, base.data), base.source, None, base.label)
-        if mode == "simulate":
-            row.update(episode_row(sc, episodes_at_once))
+        if mode in ("simulate", "approach"):
+            if mode == "simulate":
+                row.update(episode_row(sc, episodes_at_once))
+            else:
+                from avoidopt.experiments.fig12 import approach_row
+
+                row.update(approach_row(sc))
             row["wall_s"] = time.perf_counter() - t
             return row
         # a problem object re-solves from a new initial state and input through parameters;

@@ -90,8 +90,10 @@ class CampaignSpec(Frozen):
     """Field -> values; every combination is a case."""
     samples: Samples = Field(default_factory=Samples)
     """Random draws per grid point."""
-    mode: Literal["solve", "simulate"] = "solve"
-    """``solve``: one solve per case; ``simulate``: one closed-loop episode per case."""
+    mode: Literal["solve", "simulate", "approach"] = "solve"
+    """``solve``: one solve per case; ``simulate``: one closed-loop episode per case;
+    ``approach``: the paper's Fig. 12 comparison along the case's approach
+    (:func:`avoidopt.experiments.fig12.approach_row`)."""
 
     @field_validator("grid")
     @classmethod

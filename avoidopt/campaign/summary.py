@@ -38,7 +38,8 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
     triggered ones, deadline misses (all, those with the processor for less than half
     their wall time, and per cycle), p50, p95 and max over all cycles of the
     cycles' solve wall times (``solve_s``) and of the same with the probe (``cycle_s``),
-    the largest iteration count and the smallest clearance. For single solves: cases,
+    the largest iteration count and the smallest clearance. For approaches (``mode:
+    approach``): see :func:`_approach`. For single solves: cases,
     certificate passes with their interval, and solve-time p95 and max.
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
@@ -68,6 +69,8 @@ def summarise(rows: list[dict[str, Any]], grid: list[str]) -> list[dict[str, Any
                        min_clearance_m=min((r["min_clearance_m"] for r in rs
                                             if r.get("min_clearance_m") is not None),
                                            default=None))
+        elif "shift_only" in rs[0]:
+            row.update(cases=n, **_approach(rs))
         else:
             passed = sum(bool(r.get("certificate_passed")) for r in rs)
             lo, hi = wilson(passed, n)
@@ -90,3 +93,22 @@ def cycle_walls(row: dict[str, Any], key: str = "cycle_wall_s") -> list[float]:
 def _pooled(rows: list[dict[str, Any]], key: str, q: float) -> float | None:
     values = [r[key] for r in rows if r.get(key) is not None]
     return float(np.percentile(values, q)) if values else None
+
+
+def _approach(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Fig. 12 approaches: traps where shift solves a state reference fails, and the reverse.
+
+    Each with its 95 % Wilson interval over traps (the states of one trap are not
+    independent draws), and the states pooled: compared, every guess solved, shift only,
+    reference only, none, and none while a witness found a plan.
+    """
+    ok = [r for r in rows if r.get("states") is not None]
+    n = len(ok)
+    out: dict[str, Any] = {"traps": n}
+    for kind in ("shift_only", "reference_only"):
+        k = sum(int(r[kind]) > 0 for r in ok)
+        lo, hi = wilson(k, n)
+        out.update({f"traps_{kind}": k, f"traps_{kind}_ci95": f"{lo:.3f}-{hi:.3f}"})
+    for kind in ("states", "all", "shift_only", "reference_only", "none", "none_with_plan"):
+        out[f"states_{kind}" if kind != "states" else "states"] = sum(int(r[kind]) for r in ok)
+    return out

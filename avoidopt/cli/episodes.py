@@ -97,7 +97,8 @@ def batch(
         statuses: dict[str, int] = {}
         for r in summary.rows:
             statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-        passed = sum(1 for r in summary.rows if r.get("certificate_passed"))
+        passed = (None if campaign.spec.mode == "approach"  # comparisons, no plan certified
+                  else sum(1 for r in summary.rows if r.get("certificate_passed")))
         info = {"campaign": campaign.label, "cases": summary.total, "skipped": summary.skipped,
                 "ran": summary.ran, "rows": len(summary.rows), "statuses": statuses,
                 "certificate_passed": passed, "wall_s": summary.wall_s,

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from avoidopt import render
+from avoidopt import render, render_experiments
 from avoidopt.cli._app import (
     EXIT_OK,
     AsJson,
@@ -99,7 +100,7 @@ def bench(
         if as_json:
             print(json.dumps({"results": rows}, indent=1))
             return EXIT_OK
-        render.show(out, render.bench_table(rows, repeat, baseline, wide), wide)
+        render.show(out, render_experiments.bench_table(rows, repeat, baseline, wide), wide)
         return EXIT_OK
 
     run(debug, body, as_json)
@@ -107,31 +108,72 @@ def bench(
 
 @app.command()
 def reproduce(
-    what: Annotated[str, typer.Argument(help="table1 (warm starts, hemisphere) or fig12 "
-                                             "(the four-cylinder trap).")],
+    what: Annotated[str, typer.Argument(help="table1 (warm starts, hemisphere), fig12 (the "
+                                             "approach to a four-cylinder trap) or "
+                                             "fig12-map (the sweep of its settings).")],
     repeat: Annotated[int, typer.Option("--repeat", "-k", min=1,
                                         help="Solves per Table 1 row (median time).")] = 5,
-    cycle: Annotated[float, typer.Option(help="Fig. 12: spacing (s) of the approach "
-                                              "states.")] = 1.2,
-    until: Annotated[float, typer.Option(help="Fig. 12: last approach state (s).")] = 6.0,
+    scenario: Annotated[str, typer.Option(help="Fig. 12: the trap (a file or built-in "
+                                               "name).")] = "",
+    cycle: Annotated[float, typer.Option(min=0.1, help="Fig. 12: spacing (s) of the "
+                                                       "approach states.")] = 1.2,
+    until: Annotated[float, typer.Option(min=0.0, help="Fig. 12: last approach state "
+                                                       "(s).")] = 0.0,
+    plot: Annotated[str, typer.Option(help="Fig. 12: draw the paper's figure of the first "
+                                           "state where shift solved and reference did "
+                                           "not, to this file.")] = "",
+    paper: Annotated[bool, typer.Option("--paper", help="Fig. 12: the paper's PV "
+                                                        "constraint (a point mass, at the "
+                                                        "nodes only), not the "
+                                                        "scenario's.")] = False,
+    wide: Annotated[bool, typer.Option("--wide", help="Tables whole, past 100 "
+                                                      "columns.")] = False,
     as_json: AsJson = False,
     debug: Debug = False,
 ) -> None:
-    """Reproduce the paper's Table 1 or Fig. 12, our figures beside the paper's."""
+    """Reproduce the paper's Table 1 or Fig. 12, our figures beside the paper's.
+
+    fig12 flies the reference towards the trap and stops at the first state where the
+    shift chain solved and the reference did not (or two states after no guess solved).
+    """
 
     def body() -> int:
-        from avoidopt.experiments.reproduce import fig12, table1
+        from avoidopt.experiments import fig12
 
-        if what not in render.REPRODUCE_TITLES:
-            raise InputError([InputProblem("<command line>", "WHAT",
-                                           f"must be table1 or fig12, got {what!r}")])
-        rows = table1(repeat=repeat) if what == "table1" else fig12(cycle_s=cycle,
-                                                                    t_max_s=until)
-        if as_json:
-            print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
+        if what not in render_experiments.REPRODUCE_TITLES:
+            raise InputError([InputProblem("<command line>", "WHAT", "must be table1, fig12 "
+                                           f"or fig12-map, got {what!r}")])
+        if what == "table1":
+            from avoidopt.experiments.reproduce import table1
+
+            rows = table1(repeat=repeat)
+            if as_json:
+                print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
+            else:
+                render.show(out, render_experiments.reproduce_table(what, rows), wide)
             return EXIT_OK
-        render.show(out, render.reproduce_table(what, rows))
+        if plot and not Path(plot).parent.is_dir():  # before anything is solved
+            raise InputError([InputProblem("<command line>", "--plot", f"{Path(plot).parent}: "
+                                           "no such folder")])
+        if what == "fig12-map":
+            rows = fig12.trap_map(scenario or fig12.MAP_SCENARIO, cycle_s=cycle,
+                                  t_max_s=until or 6.0)
+            if as_json:
+                print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
+            else:
+                render.show(out, render_experiments.fig12_map_table(rows), wide)
+            return EXIT_OK
+        found = fig12.reproduce(scenario or fig12.FIG12_SCENARIO, cycle_s=cycle,
+                                t_max_s=until or 12.0, paper=paper)
+        report = found.to_json()
+        if plot and found.figure(plot) is not None:
+            report["finding"] += f" Figure: {plot}"
+        if as_json:
+            print(json.dumps({"reproduction": what, **report}, indent=1))
+            return EXIT_OK
+        render.show(out, render_experiments.fig12_table(report["title"], report["rows"]), wide)
+        render.show(out, render.rows_table("settings beside the paper's", report["settings"]))
+        out.print(report["finding"], markup=False, highlight=False)
         return EXIT_OK
 
     run(debug, body, as_json)
-

@@ -1,15 +1,13 @@
-"""Reproductions of the paper's warm-start results: Table 1 and Fig. 12 (Section IV.B).
+"""Reproduction of the paper's warm-start timings: Table 1 (Section IV.B).
 
-Each function returns rows (plain dicts) with our figures beside the paper's; the
-``avoidopt reproduce`` command prints them.
+:func:`table1` returns rows (plain dicts) with our figures beside the paper's; the
+``avoidopt reproduce`` command prints them. Fig. 12 is :mod:`avoidopt.experiments.fig12`.
 """
 
 from __future__ import annotations
 
 import statistics
 from typing import Any
-
-import numpy as np
 
 from avoidopt.aircraft.simulate import fly
 from avoidopt.guess import Shift
@@ -80,47 +78,4 @@ def table1(scenario: str = "hemisphere", elapsed_s: float = 1.2,
     rows.append({"initialisation": "(first solve, tol 1e-2)", "starting_point": "t = 0",
                  "status": loose.status, "iterations": loose_it, "solve_s": None,
                  "paper_solve_s": None, "paper_iterations_est": None})
-    return rows
-
-
-def _surface_distance_m(problem: AvoidanceProblem, p: np.ndarray) -> dict[str, float]:
-    """Lower bounds (m) on the distance from ``p`` to each PV of the scene."""
-    return {pv.name: float(pv.distance_lower_bound_m(p)) for pv in problem.scene.pvs}
-
-
-def fig12(scenario: str = "four-cylinders-trap", cycle_s: float = 1.2,
-          t_max_s: float = 6.0) -> list[dict[str, Any]]:
-    """The approach of Fig. 12, reference against shift initialisation.
-
-    At states along the reference every ``cycle_s`` up to ``t_max_s``: a solve from the
-    reference, one from zero, and a chain of shift-initialised solves, each shifted
-    from the previous feasible link of the chain.
-    """
-    problem = compile_problem(scenario)
-    ac, x0, u0 = problem.scene.aircraft, problem.scene.x0, problem.scene.u0
-    chain: Solution | None = None
-    rows = []
-    for k in range(int(round(t_max_s / cycle_s)) + 1):
-        t0 = k * cycle_s
-        x = fly(ac, x0, u0, t0)[1][-1]
-        ref = problem.solve(x0=x, u0=u0, init="reference", t0_s=t0, soft_fallback=False)
-        zero = problem.solve(x0=x, u0=u0, init="zero", t0_s=t0, soft_fallback=False)
-        if chain is None:
-            shift = ref
-        else:
-            shift = problem.solve(x0=x, u0=u0, init=Shift(chain, t0 - chain.t0_s), t0_s=t0,
-                                  soft_fallback=False)
-        if shift.is_feasible:
-            chain = shift
-        dist = _surface_distance_m(problem, x[:3])
-        nearest = min(dist, key=dist.get)
-        rows.append({
-            "t0_s": t0, "x_m": float(x[0]), "nearest_pv": nearest,
-            "clearance_m": dist[nearest],
-            "reference_status": ref.status, "reference_iterations": ref.iterations,
-            "reference_s": ref.timings["solve_s"],
-            "shift_status": shift.status, "shift_iterations": shift.iterations,
-            "shift_init": shift.init, "shift_s": shift.timings["solve_s"],
-            "zero_status": zero.status, "zero_iterations": zero.iterations,
-        })
     return rows

@@ -28,10 +28,10 @@ def test_fig12_chain_shifts_from_the_previous_link():
     assert res.exit_code == 0, res.output
     rows = json.loads(res.output)["rows"]
     assert [r["t0_s"] for r in rows] == [0.0, 1.2]
-    assert rows[1]["shift_init"] == "shift:3"
+    assert rows[0]["shift_from_s"] is None and rows[1]["shift_from_s"] == 0.0
     assert rows[1]["clearance_m"] < rows[0]["clearance_m"]
 
 
 def test_reproduce_rejects_an_unknown_target():
     res = runner.invoke(app, ["reproduce", "table2"])
-    assert res.exit_code == 2 and "table1 or fig12" in res.output
+    assert res.exit_code == 2 and "table1, fig12 or fig12-map" in res.output

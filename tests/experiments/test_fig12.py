@@ -1,0 +1,75 @@
+"""The paper's Fig. 12: the shift chain solves a state the reference does not, and the map."""
+
+import io
+import json
+
+from rich.console import Console
+from typer.testing import CliRunner
+
+from avoidopt import render, render_experiments
+from avoidopt.campaign.run import run_case
+from avoidopt.campaign.summary import summarise, wilson
+from avoidopt.cli import app
+from avoidopt.experiments.fig12 import PAPER_SETTINGS
+
+runner = CliRunner()
+
+
+def test_fig12_scenario_shows_the_papers_phenomenon(tmp_path):
+    fig = tmp_path / "fig12.png"
+    res = runner.invoke(app, ["reproduce", "fig12", "--json", "--plot", str(fig)])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    rows = out["rows"]
+    last = rows[-1]  # the run stops at the first state where only the shift chain solved
+    assert last["shift_solved"] and not last["reference_solved"] and not last["zero_solved"]
+    assert last["reference_status"] in ("infeasible", "iteration_limit")
+    assert last["shift_from_s"] == rows[-2]["t0_s"]  # the chain's previous link
+    assert all(r["reference_solved"] and r["shift_solved"] for r in rows[:-1])
+    assert "shift solves where reference fails at 1" in out["title"]
+    assert {s["setting"] for s in out["settings"]} == set(PAPER_SETTINGS)
+    assert fig.stat().st_size > 20_000
+
+
+def test_fig12_with_the_papers_constraint_is_not_converged_after_500_iterations():
+    res = runner.invoke(app, ["reproduce", "fig12", "--paper", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    last = out["rows"][-1]
+    assert (last["reference_status"], last["reference_iterations"]) == ("iteration_limit", 500)
+    assert last["shift_solved"] and out["shows_fig12"]
+    here = {s["setting"]: s["here"] for s in out["settings"]}
+    assert here["margin_m"] == 0.0 and here["between_nodes"] is False
+
+
+def test_fig12_map_marks_each_guess_per_setting():
+    res = runner.invoke(app, ["reproduce", "fig12-map", "--until", "1.2", "--json"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.output)["rows"]
+    settings = {(r["margin_m"], r["between_nodes"]) for r in rows}
+    assert len(settings) == 6 and {r["t0_s"] for r in rows} == {0.0, 1.2}
+    assert all(r["reference_solved"] for r in rows)  # the trap is open this early
+    buf = io.StringIO()
+    render.show(Console(file=buf), render_experiments.fig12_map_table(rows))
+    lines = buf.getvalue().splitlines()
+    assert sum(" rsz " in f"{line} " for line in lines) == 6  # one line per setting
+
+
+def test_fig12_plot_folder_checked_first(tmp_path):
+    res = runner.invoke(app, ["reproduce", "fig12", "--plot", str(tmp_path / "no" / "f.png")])
+    assert res.exit_code == 2 and "no such folder" in res.output
+
+
+def test_approach_campaign_row_and_summary():
+    # flying away from the trap: every state solves from the reference and the shift
+    row = run_case("four-cylinders-trap", {"initial_state.chi_deg": 180.0}, 0, "k",
+                   mode="approach")
+    assert row["status"] == "agree", row
+    assert row["states"] == 11 and row["shift_only"] == row["reference_only"] == 0
+    assert row["reference_fails_at_s"] is None and row["shift_fails_at_s"] is None
+    other = {**row, "case": 1, "shift_only": 1, "status": "shift_only"}
+    (s,) = summarise([row, other], [])
+    lo, hi = wilson(1, 2)
+    assert s["traps"] == 2 and s["traps_shift_only"] == 1
+    assert s["traps_shift_only_ci95"] == f"{lo:.3f}-{hi:.3f}"
+    assert s["traps_reference_only"] == 0 and s["states_shift_only"] == 1
