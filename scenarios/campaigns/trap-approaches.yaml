@@ -6,7 +6,7 @@
 # Wilson intervals over traps, for the paper's clearance (none: a point mass) and ours
 # (half the wing span, 23.8 m), on the same traps.
 #   avoidopt batch scenarios/campaigns/trap-approaches.yaml --workers 2 --summary
-# About 30 min on 2 cores (0.11 cases/s).
+# About 41 min on 2 cores (0.08 cases/s, 2026-12-25): docs/2026-12-25-fig12.md has the answer.
 name: trap-approaches
 base: ../four-cylinders-trap.yaml
 mode: approach
