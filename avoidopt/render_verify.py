@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -66,7 +67,10 @@ def _verify_result_rows(row, cert: dict[str, Any]) -> None:
              f"(asked {cl['margin_m']:.2f} m)", " m")
     st = cert["steady"]
     worst = max(abs(st["gamma_dot_rps"]), abs(st["chi_dot_rps"]), abs(st["V_dot_mps2"]))
-    row("steady terminal flight (Eq. 21)", f"|rates| {worst:.1e}", st["passed"])
+    ground = st.get("reaches_ground_s")
+    row("steady terminal flight (Eq. 21)", f"|rates| {worst:.1e}" + (
+        f"; descends at {-math.degrees(st['gamma_N_rad']):.2f} deg: reaches the ground "
+        f"{ground:.0f} s after the horizon" if ground is not None else ""), st["passed"])
     df = cert["defect"]
     row("integrator defect", f"{df['max_node_defect_m']:.4f} m (bound "
         f"{df['bound_m'] if df['bound_m'] is None else round(df['bound_m'], 4)} m)",

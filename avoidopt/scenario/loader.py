@@ -305,6 +305,12 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
     if problems:
         raise ScenarioError(problems)
     assert scenario is not None and aircraft is not None
+    if scenario.bounds.terminal_gamma_min_deg < 0.0:  # allowed, but not safe forever
+        keys = ("bounds", "terminal_gamma_min_deg")
+        warnings.append(Problem(file, format_path(keys), "below 0: a plan may end descending, "
+                                "and its terminal ray then reaches the ground; such a plan "
+                                "is safe over its horizon only, and its certificate fails",
+                                _line_for(lines, keys)))
     scenario._pvs = tuple(pvs)
     scenario._warnings = tuple(warnings)
     scenario._source = file

@@ -40,7 +40,6 @@ from avoidopt.verify.clearance import chord_distances, ray_distance
 from avoidopt.verify.continuous import Flown, aircraft_of, between_nodes, fly
 from avoidopt.verify.distance import distances
 from avoidopt.verify.envelope import scenario_limits
-from avoidopt.verify.eom import PointMass
 from avoidopt.verify.flown_limits import (
     check_flown_limits,
     record_limits,
@@ -50,12 +49,11 @@ from avoidopt.verify.gauge import GAUGE_TOL, pv_gauge, ray_min_gauge
 from avoidopt.verify.limits import check_limits
 from avoidopt.verify.placement import check_placement
 from avoidopt.verify.summary import summarises
+from avoidopt.verify.terminal import steady
 
 CLEARANCE_TOL_M = 0.01
 """Allowed shortfall (m) of a clearance: the optimiser's constraint tolerance in metres
 (1e-6 in gauge units over the gauge's Lipschitz constant) and the conic solver's accuracy."""
-STEADY_TOL = 1e-5
-"""Largest |gamma_dot| (rad/s), |chi_dot| (rad/s) and |V_dot| (m/s^2) of steady flight."""
 DEFECT_TOL_M = 1e-3
 """Allowed excess (m) of an interval's defect over the recorded bound."""
 EXACT_WITHIN_M = 20.0
@@ -215,17 +213,6 @@ def _key(out: dict[str, Any], name: str) -> str:
     while key in out:
         key, k = f"{name} #{k}", k + 1
     return key
-
-
-def steady(record: dict[str, Any], aircraft: dict[str, Any]) -> dict[str, Any]:
-    """Eq. (21): gamma_dot, chi_dot, V_dot at the terminal state under the terminal input."""
-    tr = record["trajectory"]
-    x_N = np.array([tr[k][-1] for k in ("xc", "yc", "zc", "gamma", "chi", "V")])
-    u_f = np.asarray(record["terminal_input"], float)
-    rates = PointMass(aircraft).rates(x_N, u_f)[3:]
-    return {"gamma_dot_rps": float(rates[0]), "chi_dot_rps": float(rates[1]),
-            "V_dot_mps2": float(rates[2]), "tolerance": STEADY_TOL,
-            "passed": bool(np.all(np.abs(rates) <= STEADY_TOL))}
 
 
 def duplicate_names(record: dict[str, Any]) -> list:

@@ -205,3 +205,28 @@ def test_a_failed_conic_ray_program_is_no_verdict_the_closed_form_runs(solved, m
         assert pvs[name]["ray_m"] <= conic[name]["ray_m"] + 1e-4  # a lower bound ...
         assert pvs[name]["ray_m"] == pytest.approx(conic[name]["ray_m"], abs=3e-3)  # ... tight
     assert cert["clearance"]["passed"] and cert["passed"]
+
+
+def test_a_terminal_ray_that_descends_reaches_the_ground_and_fails():
+    """A plan ending in a descent (terminal_gamma_min_deg < 0) was certified: its "safe
+    forever" ray met the ground 28 s after the horizon. The scenario is warned at load."""
+    import avoidopt
+    from avoidopt.records import build_record
+    from avoidopt.scenario import load_scenario, scenario_with
+    from avoidopt.verify import certify
+
+    sc = scenario_with(load_scenario("hemisphere"), {
+        "initial_state.gamma_deg": -3.0, "initial_state.zc_m": 300.0,
+        "initial_input.mu_deg": 0.0, "bounds.terminal_gamma_min_deg": -3.0,
+        "bounds.terminal_gamma_max_deg": 0.0,
+        "prohibited_volumes.dome.center_m": [1500.0, 3000.0, 0.0]})
+    assert any("terminal_gamma_min_deg: below 0" in str(w) for w in sc.warnings)
+    sol = avoidopt.compile(sc).solve()
+    assert sol.is_feasible and sol.x[-1, 3] < -0.01  # the model allows the descent
+    cert = certify(build_record(sol))
+    st = cert["steady"]
+    assert not st["passed"] and not cert["passed"]
+    x_N = sol.x[-1]
+    assert st["reaches_ground_s"] == pytest.approx(x_N[2] / (-x_N[5] * np.sin(x_N[3])))
+    level = certify(build_record(avoidopt.compile("hemisphere").solve()))["steady"]
+    assert level["passed"] and level["reaches_ground_s"] is None
