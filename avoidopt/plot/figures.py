@@ -146,6 +146,7 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.nda
               t_s: float = 0.0, t_end_s: float | None = None,
               t_closest: dict[str, float] | None = None) -> None:
     """PV surfaces at ``t_s``; a moving PV also at its closest approach, with its track."""
+    named: set[str] = set()
     for pv in pvs:
         c = np.asarray(pv["center"], float)
         v = np.asarray(pv.get("velocity", [0, 0, 0]), float)
@@ -170,8 +171,10 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.nda
             ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.12 if moving else 0.25,
                             linewidth=0, shade=True)
         at = np.clip(c + t_s * v, lo, hi)  # an infinite column's centre lies on the ground
-        if len(pvs) <= 30 and np.allclose(at[:2], (c + t_s * v)[:2]):  # a city's would hide it
-            ax.text(*at, pv["name"], fontsize=7, color="darkred")
+        label = building_name(pv["name"])  # one label a building, not one a split piece
+        if len(pvs) <= 30 and np.allclose(at[:2], (c + t_s * v)[:2]) and label not in named:
+            ax.text(*at, label, fontsize=7, color="darkred")  # a city's would hide it
+            named.add(label)
         if moving:
             track = c + np.outer(np.linspace(t_s, t_end_s, 20), v)
             ax.plot(*track.T, color="darkred", lw=1, ls=":")
@@ -181,6 +184,12 @@ def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.nda
                 ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.35, linewidth=0, shade=True)
                 ax.text(*(c + tc * v), f"{pv['name']} at {tc:.1f} s", fontsize=7,
                         color="darkred")
+
+
+def building_name(name: str) -> str:
+    """A PV's name without its split piece's suffix (``l-block/2`` is ``l-block``)."""
+    head, _, tail = name.rpartition("/")
+    return building_name(head) if head and tail.isdigit() else name
 
 
 def _draw_prism(ax, xy: np.ndarray, base: float, roof: float, alpha: float) -> None:

@@ -148,3 +148,16 @@ def test_a_moving_pv_is_drawn_when_it_comes_closest(solved):
     (upper,) = [ln for ln in gamma.lines if ln.get_linestyle() == ":" and
                 np.nanmax(ln.get_ydata()) > 19.0]
     assert upper.get_drawstyle().startswith("steps")
+
+
+def test_a_split_building_is_labelled_once(solved):
+    """Issue 47, item 3: "l-block/1" and "l-block/2" were two labels on one building."""
+    from avoidopt.plot import plot_result
+    from avoidopt.plot.figures import building_name
+
+    _, _, rec = solved("city-block")
+    labels = [t.get_text() for t in plot_result(rec).axes[0].texts]
+    pieces = [pv["name"] for pv in rec["prohibited_volumes"]]
+    assert any(n != building_name(n) for n in pieces)  # the scene has split buildings
+    assert len(labels) == len(set(labels)) and not any(building_name(s) != s for s in labels)
+    assert set(labels) == {building_name(n) for n in pieces}
