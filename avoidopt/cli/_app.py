@@ -155,3 +155,27 @@ def read_record(path: Path, scenario_option: bool = False) -> dict[str, Any]:
         raise InputError([InputProblem(str(path), "", "not a result or episode record")])
     return record
 
+
+@contextlib.contextmanager
+def progress(what: str, total: int | None, as_json: bool = False):
+    """A bar on stderr for long work (on a terminal, not with ``--json``): yields ``step(text)``.
+
+    Each call counts one piece of ``total`` done (None: a count with no end), ``text``
+    saying which; the bar shows the rate and, with a total, the time left.
+    """
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    with Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[last]}"), TimeElapsedColumn(),
+                  TimeRemainingColumn(), console=err, transient=True,
+                  disable=as_json or not err.is_terminal) as bar:
+        task = bar.add_task(what, total=total, last="")
+        yield lambda text="": bar.update(task, advance=1, last=text)
+

@@ -15,6 +15,7 @@ from avoidopt.cli._app import (
     Debug,
     app,
     out,
+    progress,
     run,
 )
 from avoidopt.errors import InputError
@@ -83,7 +84,8 @@ def bench(
                              f"backstop: wall time per cycle, the library from two states "
                              f"({repeat} passes along the reference)", wide)
         if scaling:
-            tables = scaling_report(repeat)
+            with progress("bench --scaling", None, as_json) as step:
+                tables = scaling_report(repeat, step)
             if as_json:
                 print(json.dumps(tables, indent=1))
                 return EXIT_OK
@@ -156,15 +158,19 @@ def reproduce(
             raise InputError([InputProblem("<command line>", "--plot", f"{Path(plot).parent}: "
                                            "no such folder")])
         if what == "fig12-map":
-            rows = fig12.trap_map(scenario or fig12.MAP_SCENARIO, cycle_s=cycle,
-                                  t_max_s=until or 6.0)
+            t_max = until or 6.0
+            with progress("fig12-map", fig12.map_states(cycle, t_max), as_json) as step:
+                rows = fig12.trap_map(scenario or fig12.MAP_SCENARIO, cycle_s=cycle,
+                                      t_max_s=t_max, progress=step)
             if as_json:
                 print(json.dumps({"reproduction": what, "rows": rows}, indent=1))
             else:
                 render.show(out, render_experiments.fig12_map_table(rows), wide)
             return EXIT_OK
-        found = fig12.reproduce(scenario or fig12.FIG12_SCENARIO, cycle_s=cycle,
-                                t_max_s=until or 12.0, paper=paper)
+        t_max = until or 12.0
+        with progress("fig12", int(round(t_max / cycle)) + 1, as_json) as step:
+            found = fig12.reproduce(scenario or fig12.FIG12_SCENARIO, cycle_s=cycle,
+                                    t_max_s=t_max, paper=paper, progress=step)
         report = found.to_json()
         if plot and found.figure(plot) is not None:
             report["finding"] += f" Figure: {plot}"

@@ -295,7 +295,8 @@ def _timed_case(data: dict[str, Any], label: str, repeat: int) -> dict[str, Any]
             "solve_s": statistics.median(times)}
 
 
-def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
+def scaling_report(repeat: int = 3, progress: Callable[[str], None] | None = None
+                   ) -> dict[str, list[dict[str, Any]]]:
     """The three scaling tables of issue 3, on generated variants of ``hemisphere``.
 
     Every case runs on CasADi's virtual machine (no C library), so rows compare.
@@ -313,18 +314,23 @@ def scaling_report(repeat: int = 3) -> dict[str, list[dict[str, Any]]]:
     base = _hemisphere_base()
     dome = base["prohibited_volumes"]
     out: dict[str, list[dict[str, Any]]] = {"reachable": [], "horizon": [], "total": []}
+    tick = progress or (lambda _text: None)  # each table's rows as they are done
+
+    def row(table: str, data: dict[str, Any], label: str) -> None:
+        out[table].append(_timed_case(data, label, repeat))
+        tick(label)
+
     for k in (1, 2, 5, 10, 20):
         extra = city_grid(k - 1, 1, spacing_m=150.0, origin_m=(300.0, -900.0), seed=k)
-        out["reachable"].append(_timed_case({**base, "prohibited_volumes": dome + extra},
-                                            f"reachable-{k}", repeat))
+        row("reachable", {**base, "prohibited_volumes": dome + extra}, f"reachable-{k}")
     for n in (25, 50, 100):
-        out["horizon"].append(_timed_case({**base, "horizon": {"N": n, "tf_s": 20.0}},
-                                          f"N-{n}", repeat))
-    out["total"].append(_timed_case(base, "dome-only", repeat))
+        row("horizon", {**base, "horizon": {"N": n, "tf_s": 20.0}}, f"N-{n}")
+    row("total", base, "dome-only")
     for total, (nx, ny) in ((10, (3, 3)), (1000, (37, 27)), (10000, (111, 90))):
         far = city_grid(nx, ny, spacing_m=200.0, origin_m=(-12000.0, 6000.0), seed=total)
-        out["total"].append(_timed_case({**base, "prohibited_volumes": dome + far},
-                                        f"total-{total}", repeat))
+        row("total", {**base, "prohibited_volumes": dome + far}, f"total-{total}")
     out["dense"] = dense_report(repeat)
+    tick("dense")
     out["district"] = district_report(repeat)
+    tick("district")
     return out

@@ -23,7 +23,7 @@ one row of a campaign (``mode: approach``).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,10 +73,12 @@ class State:
 
 
 def states(problem: AvoidanceProblem, cycle_s: float = 1.2, t_max_s: float = 6.0,
-           witnesses: bool = True, stop_when_closed: int = 0) -> Iterator[State]:
+           witnesses: bool = True, stop_when_closed: int = 0,
+           progress: Callable[[str], None] | None = None) -> Iterator[State]:
     """The states ``k * cycle_s`` (s) of the reference up to ``t_max_s``, each solved.
 
-    See :func:`approach` for the rows and the arguments.
+    See :func:`approach` for the rows and the arguments; ``progress(text)`` is called as
+    each state is done.
     """
     ac, x0, u0 = problem.scene.aircraft, problem.scene.x0, problem.scene.u0
     chain: Solution | None = None
@@ -104,6 +106,8 @@ def states(problem: AvoidanceProblem, cycle_s: float = 1.2, t_max_s: float = 6.0
         found = None if solved or not witnesses else _witness(problem, x, u0, t0)
         row["plan_exists"] = True if solved or found is not None else None
         row["witness"] = found.init if found is not None else None
+        if progress is not None:
+            progress(f"t0 = {t0:g} s")
         yield State(row, sols, link)
         closed = closed + 1 if row["plan_exists"] is None else 0
         if stop_when_closed and closed >= stop_when_closed:
@@ -127,14 +131,15 @@ def approach(problem: AvoidanceProblem, cycle_s: float = 1.2, t_max_s: float = 6
 
 
 def first_shift_only(problem: AvoidanceProblem, cycle_s: float = 1.2,
-                     t_max_s: float = 12.0) -> tuple[list[dict[str, Any]], State | None]:
+                     t_max_s: float = 12.0, progress: Callable[[str], None] | None = None
+                     ) -> tuple[list[dict[str, Any]], State | None]:
     """The approach's rows up to the first state where shift solved and reference did not.
 
     That state (the paper's Fig. 12) is returned with its solutions; None if there is
     none up to ``t_max_s`` (the rows then run to the end, or two states past closing).
     """
     rows = []
-    for st in states(problem, cycle_s, t_max_s, stop_when_closed=2):
+    for st in states(problem, cycle_s, t_max_s, stop_when_closed=2, progress=progress):
         rows.append(st.row)
         if st.row["shift_solved"] and not st.row["reference_solved"]:
             return rows, st
@@ -156,15 +161,27 @@ def setting(scenario: Scenario | str, margin_m: float | None = None,
 def trap_map(scenario: Scenario | str = "four-cylinders-trap",
              margins_m: tuple[float, ...] = (0.0, 12.0, 23.8),
              between_nodes: tuple[bool, ...] = (False, True), cycle_s: float = 1.2,
-             t_max_s: float = 6.0) -> list[dict[str, Any]]:
-    """:func:`approach` at every clearance (m) and chord setting: the sweep's map."""
+             t_max_s: float = 6.0,
+             progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """:func:`approach` at every clearance (m) and chord setting: the sweep's map.
+
+    ``progress(text)`` is called as each state of each setting is done.
+    """
     rows = []
     for chords in between_nodes:
         for m in margins_m:
             problem = AvoidanceProblem(setting(scenario, m, chords))
-            for r in approach(problem, cycle_s, t_max_s):
-                rows.append({"margin_m": m, "between_nodes": chords, **r})
+            tick = None if progress is None else (
+                lambda text, m=m, chords=chords: progress(
+                    f"{m:g} m, chords {'yes' if chords else 'no'}, {text}"))
+            for st in states(problem, cycle_s, t_max_s, progress=tick):
+                rows.append({"margin_m": m, "between_nodes": chords, **st.row})
     return rows
+
+
+def map_states(cycle_s: float, t_max_s: float, settings_count: int = 6) -> int:
+    """How many states :func:`trap_map` solves (for a progress bar)."""
+    return settings_count * (int(round(t_max_s / cycle_s)) + 1)
 
 
 def disagreements(rows: list[dict[str, Any]]) -> dict[str, int]:
@@ -291,7 +308,8 @@ class Fig12:
 
 
 def reproduce(sc: Scenario | str = FIG12_SCENARIO, cycle_s: float = 1.2,
-              t_max_s: float = 12.0, paper: bool = False) -> Fig12:
+              t_max_s: float = 12.0, paper: bool = False,
+              progress: Callable[[str], None] | None = None) -> Fig12:
     """Fly the approach of ``sc`` to its first state where only the shift chain solved.
 
     ``paper``: with the paper's PV constraint instead of the scenario's (a point mass, at
@@ -302,5 +320,5 @@ def reproduce(sc: Scenario | str = FIG12_SCENARIO, cycle_s: float = 1.2,
     sc = setting(sc, PAPER_SETTINGS["margin_m"], PAPER_SETTINGS["between_nodes"]) if paper \
         else setting(sc)
     problem = AvoidanceProblem(sc)
-    rows, st = first_shift_only(problem, cycle_s, t_max_s)
+    rows, st = first_shift_only(problem, cycle_s, t_max_s, progress)
     return Fig12(sc, rows, st, problem.scene, clearance_margin_m(sc))
