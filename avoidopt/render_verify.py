@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
@@ -68,9 +67,11 @@ def _verify_result_rows(row, cert: dict[str, Any]) -> None:
     st = cert["steady"]
     worst = max(abs(st["gamma_dot_rps"]), abs(st["chi_dot_rps"]), abs(st["V_dot_mps2"]))
     ground = st.get("reaches_ground_s")
-    row("steady terminal flight (Eq. 21)", f"|rates| {worst:.1e}" + (
-        f"; descends at {-math.degrees(st['gamma_N_rad']):.2f} deg: reaches the ground "
-        f"{ground:.0f} s after the horizon" if ground is not None else ""), st["passed"])
+    why = ("; not a flight state (V <= 0 or |gamma| >= 90 deg)" if st.get("flying") is False
+           else "; x_N below the ground" if st.get("above_ground") is False
+           else f"; sinks at {-st['climb_mps']:.2f} m/s: reaches the ground {ground:.0f} s "
+           "after the horizon" if ground is not None else "")
+    row("steady terminal flight (Eq. 21)", f"|rates| {worst:.1e}{why}", st["passed"])
     df = cert["defect"]
     row("integrator defect", f"{df['max_node_defect_m']:.4f} m (bound "
         f"{df['bound_m'] if df['bound_m'] is None else round(df['bound_m'], 4)} m)",

@@ -170,8 +170,9 @@ def _vertices(piece: Any) -> np.ndarray:
     return ring[:-1]
 
 
-SKIPPABLE = ("Point", "MultiPoint", "LineString", "MultiLineString", "GeometryCollection")
-"""Geometry types a footprint import may ``skip``."""
+SKIPPABLE = ("Point", "MultiPoint", "LineString", "MultiLineString")
+"""Geometry types a footprint import may ``skip``: they hold no area (a GeometryCollection
+may hold a building, and is never skipped)."""
 
 
 def _geometry(geometry: Any, spec: FootprintImport) -> Any:

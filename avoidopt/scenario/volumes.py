@@ -246,11 +246,12 @@ class FootprintImport(Frozen):
     invalid: Literal["repair", "error"] = "repair"
     """A self-intersecting footprint: repaired (shapely's ``make_valid``, with a warning)
     or an error. A footprint of zero area is always an error."""
-    skip: list[Literal["Point", "MultiPoint", "LineString", "MultiLineString",
-                       "GeometryCollection"]] = Field(default_factory=list)
+    skip: list[Literal["Point", "MultiPoint", "LineString", "MultiLineString"]] = Field(
+        default_factory=list)
     """Geometry types to leave out (an overpass-turbo export holds entrances and shops as
     ``Point``, fences as ``LineString``): skipped with one warning that counts them;
-    any other feature that is not a polygon is an error."""
+    any other feature that is not a polygon is an error (a ``GeometryCollection`` too:
+    it may hold a building)."""
 
     @field_validator("origin_lonlat")
     @classmethod

@@ -308,7 +308,8 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         cert["summary"] = summary.against_scenario(
             record, [r.name for r in regions if r.name not in listed],
             {n: v["min_m"] for n, v in cert["clearance"]["pvs"].items()}, margin)
-    cert["steady"] = steady(record, aircraft)
+    cert["steady"] = steady(record, aircraft, None if scenario is None
+                            else min(0.0, float(sc.bounds.z_min_m)))
     bound = safety.get("defect_m")
     worst = float(flown.defect_m.max(initial=0.0))
     cert["defect"] = {"max_node_defect_m": worst, "bound_m": bound,

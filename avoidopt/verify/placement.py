@@ -25,7 +25,8 @@ is then held to that feature:
   verifier's own parser (:func:`tagged_heights`), to :data:`HEIGHT_TOL_M`; a tag it cannot
   read fails the feature.
 
-Every feature must have prisms. The loader is used for file names only
+Every feature must have prisms, but a point or a line the import's ``skip`` names. The
+loader is used for file names only
 (:func:`~avoidopt.scenario.footprints.geojson_path`).
 """
 
@@ -309,6 +310,15 @@ def _height_faults(feature: Any, imp: Any, placed: list[Region]) -> dict[str, di
     return out
 
 
+def _skipped(feature: Any, imp: Any) -> bool:
+    """Whether the import's ``skip`` leaves this feature out: a point or line, never an area."""
+    geom = feature.get("geometry") if isinstance(feature, dict) else None
+    kind = geom.get("type") if isinstance(geom, dict) else None
+    return kind in (getattr(imp, "skip", None) or []) and kind in ("Point", "MultiPoint",
+                                                                   "LineString",
+                                                                   "MultiLineString")
+
+
 def _check_import(k: int, imp: Any, base_dir: Path, regions: list[Region]) -> dict[str, Any]:
     """The placement of one import's prisms (``regions``: those of import ``k``)."""
     by_feature: dict[int, list[Region]] = {}
@@ -342,10 +352,13 @@ def _check_import(k: int, imp: Any, base_dir: Path, regions: list[Region]) -> di
                 misplaced[r.name] = {"feature": f, "off_m": off, "tolerance_m": tol}
             if not gap <= COVER_RTOL * area:
                 uncovered[r.name] = {"feature": f, "uncovered_m2": gap, "area_m2": area}
-    unplaced = sorted(set(range(len(features))) - set(by_feature))
+    skipped = sorted(f for f in set(range(len(features))) - set(by_feature)
+                     if _skipped(features[f], imp))
+    unplaced = sorted(set(range(len(features))) - set(by_feature) - set(skipped))
     stray = sorted(f for f in by_feature if not 0 <= f < len(features))
     return {**out, "features": len(features), "worst_m": worst, "misplaced": misplaced,
             "uncovered": uncovered, "heights": heights, "unplaced_features": unplaced,
+            "skipped_features": skipped,
             "unreadable_features": unreadable + stray,
             "passed": not (misplaced or uncovered or heights or unplaced or unreadable
                            or stray)}

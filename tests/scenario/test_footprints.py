@@ -280,3 +280,15 @@ def test_points_and_lines_of_an_overpass_export_can_be_skipped(tmp_path):
     (warning,) = [str(w) for w in sc.warnings]
     assert "footprints[0].skip" in warning
     assert "skipped 3 features of b.geojson: 1 LineString, 2 Point" in warning
+
+
+def test_a_geometry_collection_is_never_skipped(tmp_path):
+    """It may hold a building: skipping it dropped a 200 m tower, counted as one collection."""
+    tower = {"type": "Feature", "properties": {"name": "t", "height": 200},
+             "geometry": {"type": "GeometryCollection", "geometries": [
+                 {"type": "Polygon", "coordinates": [[[0, 0], [50, 0], [50, 50], [0, 50],
+                                                      [0, 0]]]}]}}
+    with pytest.raises(ScenarioError, match="skip"):
+        load_scenario(_write(tmp_path, [tower], skip=["GeometryCollection"]))
+    with pytest.raises(ScenarioError, match="GeometryCollection"):
+        load_scenario(_write(tmp_path, [tower]))

@@ -228,5 +228,18 @@ def test_a_terminal_ray_that_descends_reaches_the_ground_and_fails():
     assert not st["passed"] and not cert["passed"]
     x_N = sol.x[-1]
     assert st["reaches_ground_s"] == pytest.approx(x_N[2] / (-x_N[5] * np.sin(x_N[3])))
-    level = certify(build_record(avoidopt.compile("hemisphere").solve()))["steady"]
+    level_record = build_record(avoidopt.compile("hemisphere").solve())
+    level = certify(level_record)["steady"]
     assert level["passed"] and level["reaches_ground_s"] is None
+    # doctored to hide it: every gamma 2 pi higher (sin and cos see no change), or flown
+    # backwards, or level but under the ground
+    rec = build_record(sol)
+    wrapped = copy.deepcopy(rec)
+    wrapped["trajectory"]["gamma"] = [g + 2 * np.pi for g in rec["trajectory"]["gamma"]]
+    backwards = copy.deepcopy(level_record)
+    backwards["trajectory"]["V"] = [-v for v in level_record["trajectory"]["V"]]
+    backwards["trajectory"]["gamma"] = [0.05] * len(level_record["trajectory"]["gamma"])
+    under = copy.deepcopy(level_record)
+    under["trajectory"]["zc"] = [z - 1000.0 for z in level_record["trajectory"]["zc"]]
+    for name, doctored in (("wrapped", wrapped), ("backwards", backwards), ("under", under)):
+        assert not certify(doctored)["steady"]["passed"], name

@@ -212,3 +212,18 @@ def test_the_shipped_footprints_pass(name):
     out = _placement(str(ROOT / "scenarios" / f"{name}.yaml"))
     imp = out["imports"][0]
     assert out["passed"] and imp["worst_m"] < 1e-6 and not imp["unplaced_features"]
+
+
+def test_the_features_an_import_skips_are_left_out_and_no_others(tmp_path):
+    """``skip: [Point]`` solved and certified, but ``verify --scenario`` failed every such
+    scene: the verifier's own reading wanted a building for the skipped shop."""
+    shop = _feature({"type": "Point", "coordinates": [0.0, 0.0]})
+    tower = _feature({"type": "Polygon", "coordinates": [_ring(800.0, 0.0, 40.0)]})
+    path = _scenario(tmp_path, [tower, shop], skip=["Point"])
+    out = _placement(path)
+    assert out["passed"], out
+    assert out["imports"][0]["skipped_features"] == [1]
+    assert out["imports"][0]["unplaced_features"] == []
+    # a loader that dropped the tower too is still caught: skip names points only
+    sc = load_scenario(path)
+    assert not check_placement(sc, [])["passed"]
