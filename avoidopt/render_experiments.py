@@ -119,7 +119,8 @@ def fig12_table(title: str, rows: list[dict[str, Any]]) -> Table:
     ``from`` is the chain link (t0, s) the shift started from; ``plan`` says whether any
     solve of the state, witnesses included, found a plan (``?``: none did).
     """
-    shown = [{"t0_s": f"{r['t0_s']:.1f}", "clear_m": f"{r['clearance_m']:.0f}",
+    shown = [{"t0_s": f"{r['t0_s']:.1f}", "clear_m": "-" if r["clearance_m"] is None
+              else f"{r['clearance_m']:.0f}",
               "reference": _solve_cell(r, "reference"), "shift": _solve_cell(r, "shift"),
               "from_s": "-" if r["shift_from_s"] is None else f"{r['shift_from_s']:.1f}",
               "zero": _solve_cell(r, "zero"),

@@ -157,7 +157,8 @@ def run_case(base: Base | str, params: dict[str, Any], index: int, key: str,
             if base not in _BASES:
                 _BASES[base] = Base.load(base)
             base = _BASES[base]
-        sc = validate_scenario(changes_for(params, base.data), base.source, None, base.label)
+        sc = validate_scenario(changes_for(params, base.data, base.source), base.source, None,
+                               base.label)
         if mode in ("simulate", "approach"):
             if mode == "simulate":
                 row.update(episode_row(sc, episodes_at_once))

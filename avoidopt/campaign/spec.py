@@ -37,7 +37,9 @@ from avoidopt.scenario.edit import with_changes
 from avoidopt.scenario.fields import Frozen
 from avoidopt.scenario.loader import StrictLoader, check_size, format_path
 
-FieldPath = Annotated[str, Field(pattern=r"^[A-Za-z_][\w]*(\.[\w]+)*$")]
+FieldPath = Annotated[str, Field(pattern=r"^[A-Za-z_][\w]*(\.[^.\s][^.]*)*$")]
+"""A dotted field: a key, then keys, indices or element names (``prohibited_volumes.
+radio-mast.radius_m``, ``prohibited_volumes.l-block/1.center_m``; a name may not hold a dot)."""
 
 
 class Uniform(Frozen):
@@ -161,9 +163,13 @@ def expand(spec: CampaignSpec) -> tuple[Case, ...]:
     return tuple(cases)
 
 
-def changes_for(params: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
-    """The scenario dict with each dotted field replaced (a copy; :func:`with_changes`)."""
-    return with_changes(base, params)
+def changes_for(params: dict[str, Any], base: dict[str, Any],
+                file: str = "<input>") -> dict[str, Any]:
+    """The scenario dict with each dotted field replaced (a copy; :func:`with_changes`).
+
+    ``file``: the base scenario's, named by a path that names nothing.
+    """
+    return with_changes(base, params, file)
 
 
 def load_campaign(path: str | Path) -> Campaign:

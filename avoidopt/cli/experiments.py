@@ -22,6 +22,20 @@ from avoidopt.errors import InputError
 from avoidopt.errors import Problem as InputProblem
 
 
+def _check_figure(path: Path) -> None:
+    """A figure's path: its folder exists and its suffix is a format matplotlib writes."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    if not path.parent.is_dir():
+        raise InputError([InputProblem("<command line>", "--plot", f"{path.parent}: no such "
+                                       "folder")])
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    if path.suffix.lstrip(".").lower() not in kinds:
+        raise InputError([InputProblem("<command line>", "--plot", f"{path.name}: give a "
+                                       f"file name ending in one of "
+                                       f"{', '.join('.' + k for k in sorted(kinds))}")])
+
+
 def _rows_out(key: str, rows: list[dict], as_json: bool, title: str, wide: bool) -> int:
     """Print a report's rows as JSON (under ``key``) or as one table (whole with ``wide``)."""
     if as_json:
@@ -119,8 +133,9 @@ def reproduce(
                                                "name).")] = "",
     cycle: Annotated[float, typer.Option(min=0.1, help="Fig. 12: spacing (s) of the "
                                                        "approach states.")] = 1.2,
-    until: Annotated[float, typer.Option(min=0.0, help="Fig. 12: last approach state "
-                                                       "(s).")] = 0.0,
+    until: Annotated[float | None, typer.Option(min=0.0, help="Fig. 12: last approach "
+                                                              "state (s); default 12 (6 for "
+                                                              "fig12-map).")] = None,
     plot: Annotated[str, typer.Option(help="Fig. 12: draw the paper's figure of the first "
                                            "state where shift solved and reference did "
                                            "not, to this file.")] = "",
@@ -154,11 +169,13 @@ def reproduce(
             else:
                 render.show(out, render_experiments.reproduce_table(what, rows), wide)
             return EXIT_OK
-        if plot and not Path(plot).parent.is_dir():  # before anything is solved
-            raise InputError([InputProblem("<command line>", "--plot", f"{Path(plot).parent}: "
-                                           "no such folder")])
+        if what == "fig12-map" and (plot or paper):  # the map sweeps the constraint
+            raise InputError([InputProblem("<command line>", "--plot" if plot else "--paper",
+                                           "is for fig12, not fig12-map")])
+        if plot:  # before anything is solved
+            _check_figure(Path(plot))
         if what == "fig12-map":
-            t_max = until or 6.0
+            t_max = 6.0 if until is None else until
             with progress("fig12-map", fig12.map_states(cycle, t_max), as_json) as step:
                 rows = fig12.trap_map(scenario or fig12.MAP_SCENARIO, cycle_s=cycle,
                                       t_max_s=t_max, progress=step)
@@ -167,8 +184,8 @@ def reproduce(
             else:
                 render.show(out, render_experiments.fig12_map_table(rows), wide)
             return EXIT_OK
-        t_max = until or 12.0
-        with progress("fig12", int(round(t_max / cycle)) + 1, as_json) as step:
+        t_max = 12.0 if until is None else until
+        with progress("fig12", fig12.state_count(cycle, t_max), as_json) as step:
             found = fig12.reproduce(scenario or fig12.FIG12_SCENARIO, cycle_s=cycle,
                                     t_max_s=t_max, paper=paper, progress=step)
         report = found.to_json()

@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from avoidopt import render
 from avoidopt.cli._app import (
     EXIT_NOT_OPTIMAL,
     EXIT_OK,
@@ -51,7 +52,7 @@ def verify(
             print(json.dumps({"file": label, "passed": cert["passed"], "certificate": cert},
                              indent=1))
         else:
-            out.print(verify_table(label, cert, episode))
+            render.show(out, verify_table(label, cert, episode))
         return EXIT_OK if cert["passed"] else EXIT_NOT_OPTIMAL
 
     run(debug, body, as_json)

@@ -83,7 +83,7 @@ def states(problem: AvoidanceProblem, cycle_s: float = 1.2, t_max_s: float = 6.0
     ac, x0, u0 = problem.scene.aircraft, problem.scene.x0, problem.scene.u0
     chain: Solution | None = None
     closed = 0
-    for k in range(int(round(t_max_s / cycle_s)) + 1):
+    for k in range(state_count(cycle_s, t_max_s)):
         t0 = round(k * cycle_s, 9)
         x = fly(ac, x0, u0, t0)[1][-1] if t0 > 0 else np.asarray(x0, float)
         sols = {"reference": _solve(problem, x, u0, t0, "reference"),
@@ -181,7 +181,12 @@ def trap_map(scenario: Scenario | str = "four-cylinders-trap",
 
 def map_states(cycle_s: float, t_max_s: float, settings_count: int = 6) -> int:
     """How many states :func:`trap_map` solves (for a progress bar)."""
-    return settings_count * (int(round(t_max_s / cycle_s)) + 1)
+    return settings_count * state_count(cycle_s, t_max_s)
+
+
+def state_count(cycle_s: float, t_max_s: float) -> int:
+    """How many states ``k * cycle_s`` (s) lie in [0, ``t_max_s``]."""
+    return int(np.floor(t_max_s / cycle_s + 1e-9)) + 1
 
 
 def disagreements(rows: list[dict[str, Any]]) -> dict[str, int]:

@@ -94,9 +94,10 @@ def plot_fig12(scene: Any, t0_s: float, solutions: dict[str, Any], link: Any,
     right.plot(ref.x_ref[:, 0], ref.x_ref[:, 1], "-", color="tab:red",
                label="the reference (the pilot's input held)")
     if link is not None:
+        dt = float(link.t_s[1] - link.t_s[0])  # a shift is by whole intervals
         right.plot(link.x[:, 0], link.x[:, 1], "-", color="tab:blue",
                    label=f"the chain's solution from t0 = {link.t0_s:.1f} s, shifted "
-                         f"{t0_s - link.t0_s:.1f} s")
+                         f"{round((t0_s - link.t0_s) / dt) * dt:.1f} s")
         right.plot(*link.x[0, :2], "o", color="tab:blue", ms=4)
     right.set_title("What each solve started from")
     for ax in axes:

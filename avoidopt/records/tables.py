@@ -24,7 +24,8 @@ def load_trajectory(path: str | Path, angles: str = "rad") -> pd.DataFrame:
 
     ``t_s``, ``xc_m``, ``yc_m``, ``zc_m``, ``gamma_rad``, ``chi_rad``, ``V_mps``,
     ``alpha_rad``, ``mu_rad``, ``throttle`` (angles in ``_deg`` with ``angles="deg"``):
-    each name from the file's column and the unit its Parquet field states.
+    each name from the file's column and the unit its Parquet field states (for a file
+    written before the fields stated units, the unit a record's column has).
 
     Args:
         path: ``trajectory.parquet``, its ``result.json``, or the folder holding them.
@@ -37,11 +38,14 @@ def load_trajectory(path: str | Path, angles: str = "rad") -> pd.DataFrame:
     p = _folder_file(path, "trajectory.parquet")
     if p.suffix == ".json":
         p = p.with_name("trajectory.parquet")
+    from avoidopt.records.io import COLUMN_UNITS
+
     table = pq.read_table(p)
     frame = table.to_pandas()
     names = {}
     for f in table.schema:
-        unit = (f.metadata or {}).get(b"unit", b"").decode()
+        # a file from before the fields said their units (2026-12-24): the record's units
+        unit = (f.metadata or {}).get(b"unit", b"").decode() or COLUMN_UNITS.get(f.name, "")
         suffix = _UNIT_SUFFIX.get(unit)
         if unit == "rad" and angles == "deg":
             frame[f.name] = np.degrees(frame[f.name])

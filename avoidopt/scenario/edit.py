@@ -9,6 +9,7 @@ footprint imports), by name: ``"prohibited_volumes.dome.radius_m"``.
 from __future__ import annotations
 
 import json
+import re
 from typing import Any
 
 from avoidopt.errors import Problem, ScenarioError
@@ -21,14 +22,21 @@ def _merge(base: Any, changes: Any) -> Any:
 
 
 def _element(node: list[Any], part: str, path: str, file: str) -> int:
-    """The index in ``node`` that ``part`` (an index or a name) of ``path`` stands for."""
-    if part.lstrip("-").isdigit():
+    """The index in ``node`` that ``part`` (an index or a name) of ``path`` stands for.
+
+    An element named like an index (a PV named ``"1"``) that is not that element makes
+    the path ambiguous: an error, not a silent choice.
+    """
+    named = [i for i, e in enumerate(node) if isinstance(e, dict) and e.get("name") == part]
+    if re.fullmatch(r"-?[0-9]+", part):
         k = int(part)
         if not -len(node) <= k < len(node):
             raise ScenarioError([Problem(file, path, f"no element {k}: the list has "
                                          f"{len(node)}")])
+        if named and named != [k % len(node)]:
+            raise ScenarioError([Problem(file, path, f"ambiguous: element {k}, or the "
+                                         f"element named {part!r}")])
         return k
-    named = [i for i, e in enumerate(node) if isinstance(e, dict) and e.get("name") == part]
     if len(named) != 1:
         why = "no element" if not named else f"{len(named)} elements"
         raise ScenarioError([Problem(file, path, f"{why} named {part!r}")])
@@ -66,7 +74,10 @@ def set_field(data: dict[str, Any], path: str, value: Any, file: str = "<input>"
 
 def with_changes(data: dict[str, Any], changes: dict[str, Any],
                  file: str = "<input>") -> dict[str, Any]:
-    """A copy of ``data`` with ``changes`` applied in order: nested ones merged, dotted ones set."""
+    """A copy of ``data`` with ``changes`` applied in order: nested ones merged, dotted ones set.
+
+    In order: a dotted change after a nested one to the same field wins, and the reverse.
+    """
     out = json.loads(json.dumps(data))
     for key, value in changes.items():
         if "." in key:

@@ -58,6 +58,20 @@ def test_fig12_map_marks_each_guess_per_setting():
 def test_fig12_plot_folder_checked_first(tmp_path):
     res = runner.invoke(app, ["reproduce", "fig12", "--plot", str(tmp_path / "no" / "f.png")])
     assert res.exit_code == 2 and "no such folder" in res.output
+    res = runner.invoke(app, ["reproduce", "fig12", "--plot", str(tmp_path / "f")])
+    assert res.exit_code == 2 and "give a file name ending in one of" in res.output
+    res = runner.invoke(app, ["reproduce", "fig12-map", "--paper"])
+    assert res.exit_code == 2 and "is for fig12, not fig12-map" in res.output
+
+
+def test_fig12_states_stop_at_until_and_a_scene_without_pvs_prints(tmp_path):
+    """--cycle 0.7 --until 1.2 solved 0, 0.7 and 1.4 s; a scene with no PV crashed the table."""
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("initial_state: {zc_m: 300, V_mps: 130}\n")
+    res = runner.invoke(app, ["reproduce", "fig12", "--scenario", str(empty), "--cycle", "0.7",
+                              "--until", "1.2"])
+    assert res.exit_code == 0, res.output
+    assert "0.7 " in res.output and "1.4 " not in res.output and "no state" in res.output
 
 
 def test_approach_campaign_row_and_summary():

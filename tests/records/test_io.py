@@ -172,6 +172,16 @@ def test_a_trajectory_reads_back_as_the_solution_gave_it(tmp_path):
                                       sol.to_dataframe(angles), check_exact=False,
                                       rtol=1e-12)
     assert "gamma_deg" in load_trajectory(tmp_path / "result.json", "deg")
+    # a file from before its fields stated units reads the same (it stayed in radians)
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    old = pq.read_table(tmp_path / "trajectory.parquet")
+    bare = pa.schema([pa.field(f.name, f.type) for f in old.schema])  # no metadata
+    pq.write_table(old.cast(bare), tmp_path / "trajectory.parquet")
+    assert all(f.metadata is None for f in pq.read_schema(tmp_path / "trajectory.parquet"))
+    pd.testing.assert_frame_equal(load_trajectory(tmp_path, "deg"), sol.to_dataframe("deg"),
+                                  check_exact=False, rtol=1e-12)
 
 
 def test_a_float_table_is_written_without_loading_pandas(tmp_path):

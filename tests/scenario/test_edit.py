@@ -46,3 +46,23 @@ def test_campaigns_name_elements_the_same_way():
     radii = {pv["name"]: pv["radius_m"] for pv in data["prohibited_volumes"]}
     assert radii["beyond"] == 111.0 and radii["ahead"] == 99.0
     assert base["prohibited_volumes"][3]["radius_m"] == 250.0  # a copy
+
+
+def test_a_name_that_reads_as_another_index_is_ambiguous_and_odd_digits_are_names():
+    sc = load_scenario("urban")
+    names = [pv.name for pv in sc.prohibited_volumes]
+    renamed = scenario_with(sc, {"prohibited_volumes.0.name": "1"})  # a PV named "1"
+    with pytest.raises(ScenarioError, match="ambiguous"):
+        scenario_with(renamed, {"prohibited_volumes.1.radius_m": 50.0})
+    with pytest.raises(ScenarioError, match="no element named '²'"):
+        scenario_with(sc, {"prohibited_volumes.².radius_m": 1.0})
+    # the campaigns' field paths take the names the shipped scenarios use
+    from avoidopt.campaign.spec import CampaignSpec
+
+    mast = next(n for n in names if "-" in n)
+    spec = CampaignSpec.model_validate({"base": "urban",
+                                        "grid": {f"prohibited_volumes.{mast}.radius_m": [9.0]}})
+    data = changes_for({f"prohibited_volumes.{mast}.radius_m": 9.0},
+                       sc.model_dump(mode="json", exclude_none=True))
+    assert list(spec.grid) == [f"prohibited_volumes.{mast}.radius_m"]
+    assert next(p for p in data["prohibited_volumes"] if p["name"] == mast)["radius_m"] == 9.0
