@@ -88,30 +88,6 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]], radii: dict[str, float]
     return lo, hi
 
 
-def _radius_m(pv: dict[str, Any]) -> float:
-    """Radius (m) of a ball about a recorded PV's centre holding it (inf: not known here).
-
-    A prism's or polytope's farthest corner; one atom ``||H d||_q <= 1`` of full rank:
-    ``||d||_2 <= ||H d||_2 / sigma_min(H) <= rows^max(0, 1/2 - 1/q) / sigma_min(H)``.
-    """
-    outline = prism_outline(pv)  # a building: its corners, without a hull
-    if outline is not None:
-        xy, base, roof = outline
-        c = np.asarray(pv["center"], float)
-        flat = float(np.max(np.linalg.norm(xy - c[:2], axis=1)))
-        return float(np.hypot(flat, max(roof - c[2], c[2] - base)))
-    faces = polytope_faces(pv)
-    if faces is not None:
-        return float(np.max(np.linalg.norm(faces[0] - np.asarray(pv["center"], float),
-                                           axis=-1)))
-    atoms = pv.get("atoms", [])
-    if len(atoms) == 1 and atoms[0].get("norm") != "halfspace":
-        H = np.asarray(atoms[0]["H"], float)
-        if H.shape[0] >= 3:
-            return _atom_radius(H, atoms[0]["norm"])
-    return float("inf")
-
-
 def _atom_radius(H: np.ndarray, norm: str) -> float:
     """Radius (m) of ``||H d||_q <= 1``: ``rows^max(0, 1/2 - 1/q) / sigma_min(H)``, or inf."""
     smallest = float(np.linalg.svd(H, compute_uv=False).min())
@@ -124,7 +100,7 @@ def _column_half_width(pv: dict[str, Any]) -> np.ndarray | None:
     """Half-widths (m) of an unbounded vertical column (an infinite cylinder) about its centre.
 
     One norm atom with no z in it, ``||H_xy d_xy||_q <= 1``: its x-y extent as in
-    :func:`_radius_m`, infinite upwards and downwards. None for any other unbounded PV.
+    :func:`_atom_radius`, infinite upwards and downwards. None for any other unbounded PV.
     """
     atoms = pv.get("atoms", [])
     if len(atoms) != 1 or atoms[0].get("norm") == "halfspace":
@@ -137,8 +113,12 @@ def _column_half_width(pv: dict[str, Any]) -> np.ndarray | None:
 
 
 def _radii(pvs: list[dict[str, Any]]) -> dict[str, float]:
-    """:func:`_radius_m` of every PV, once per figure."""
-    return {pv["name"]: _radius_m(pv) for pv in pvs}
+    """Each PV's bounding radius (m), as its record gives it (``radius_m``).
+
+    Inf for an unbounded PV, or in a record from before the radius was written.
+    """
+    return {pv["name"]: float("inf") if pv.get("radius_m") is None else float(pv["radius_m"])
+            for pv in pvs}
 
 
 def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.ndarray,

@@ -132,4 +132,6 @@ class CanonicalPV:
             "center": self.center.tolist(),
             "velocity": self.velocity.tolist(),
             "atoms": [a.to_record() for a in self.atoms],
+            # for figures (the view, what is near); the verifier bounds each PV its own way
+            "radius_m": float(self.radius_m) if np.isfinite(self.radius_m) else None,
         }

@@ -390,3 +390,21 @@ def test_a_terminal_ray_through_a_ball_16_km_ahead_fails(solved):
     # 1,600 km ahead: the ray is followed past any horizon
     bad["prohibited_volumes"][-1]["center"] = (pN + 1.6e6 * v).tolist()
     assert not certify(bad)["terminal_ray"]["far"]["passed"]
+
+
+def test_a_recorded_radius_is_for_figures_only(solved):
+    """Records carry each PV's bounding radius for the figures (issue 50, item 5); the
+    verifier bounds each PV from its atoms, so a doctored radius changes no verdict."""
+    problem, _, rec = solved("hemisphere")
+    dome = next(pv for pv in rec["prohibited_volumes"] if pv["name"] == "dome")
+    assert dome["radius_m"] == pytest.approx(problem.scene.pvs[0].radius_m)
+    bad = copy.deepcopy(rec)
+    k = 25
+    centre = next(pv for pv in bad["prohibited_volumes"] if pv["name"] == "dome")["center"]
+    for axis, value in zip(("xc", "yc", "zc"), np.asarray(centre) + [0, 0, 120.0],
+                           strict=True):
+        bad["trajectory"][axis][k] = float(value)  # a node inside the dome
+    for pv in bad["prohibited_volumes"]:
+        pv["radius_m"] = 1e-3  # "far from everything"
+    cert = certify(bad)
+    assert not cert["passed"] and cert["clearance"]["pvs"]["dome"]["min_m"] < 0
