@@ -21,6 +21,7 @@ from avoidopt.cli._app import (
     app,
     err,
     out,
+    progress,
     run,
     warn,
 )
@@ -58,15 +59,6 @@ def batch(
     """Run a campaign of cases; one Parquet row per case, resumable."""
 
     def body() -> int:
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
         from avoidopt.campaign import load_campaign, run_campaign
         from avoidopt.campaign.summary import summarise
 
@@ -76,22 +68,15 @@ def batch(
                 "scheduler address with a port (tcp://HOST:PORT, HOST:PORT)")])
         campaign = load_campaign(campaign_file)
         folder = outdir or Path("results") / campaign.label
-        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
-                      TimeRemainingColumn(), console=err, transient=True,
-                      # off a terminal the bar shows nothing but leaves an empty line
-                      disable=as_json or not err.is_terminal) as bar:
-            task = bar.add_task(campaign.label, total=None, rate="")
+        todo = len(campaign.cases)
+        with progress(campaign.label, min(todo, limit) if limit else todo, as_json) as step:
             start = time.perf_counter()
             count = [0]
 
             def tick(_row: dict[str, Any]) -> None:
                 count[0] += 1
-                rate = count[0] / max(time.perf_counter() - start, 1e-9)
-                bar.update(task, advance=1, rate=f"{rate:.2f} cases/s")
+                step(f"{count[0] / max(time.perf_counter() - start, 1e-9):.2f} cases/s")
 
-            todo = len(campaign.cases)
-            bar.update(task, total=min(todo, limit) if limit else todo)
             summary = run_campaign(campaign, folder, workers, scheduler, limit, tick,
                                    option="-o")
         statuses: dict[str, int] = {}
