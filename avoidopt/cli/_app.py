@@ -179,3 +179,20 @@ def progress(what: str, total: int | None, as_json: bool = False):
         task = bar.add_task(what, total=total, last="")
         yield lambda text="": bar.update(task, advance=1, last=text)
 
+
+def check_figure_path(path: Path, option: str) -> None:
+    """Check a figure's path before anything is drawn (an input error naming ``option``).
+
+    Its folder must exist, and its suffix must be a format matplotlib writes.
+    """
+    if not path.parent.is_dir():
+        raise InputError([InputProblem("<command line>", option, f"{path.parent}: no such "
+                                       "folder")])
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    if path.suffix.lstrip(".").lower() not in kinds:
+        raise InputError([InputProblem("<command line>", option, f"{path.name}: give a "
+                                       f"file name ending in one of "
+                                       f"{', '.join('.' + k for k in sorted(kinds))}")])
+

@@ -14,26 +14,13 @@ from avoidopt.cli._app import (
     AsJson,
     Debug,
     app,
+    check_figure_path,
     out,
     progress,
     run,
 )
 from avoidopt.errors import InputError
 from avoidopt.errors import Problem as InputProblem
-
-
-def _check_figure(path: Path) -> None:
-    """A figure's path: its folder exists and its suffix is a format matplotlib writes."""
-    from matplotlib.backend_bases import FigureCanvasBase
-
-    if not path.parent.is_dir():
-        raise InputError([InputProblem("<command line>", "--plot", f"{path.parent}: no such "
-                                       "folder")])
-    kinds = FigureCanvasBase.get_supported_filetypes()
-    if path.suffix.lstrip(".").lower() not in kinds:
-        raise InputError([InputProblem("<command line>", "--plot", f"{path.name}: give a "
-                                       f"file name ending in one of "
-                                       f"{', '.join('.' + k for k in sorted(kinds))}")])
 
 
 def _rows_out(key: str, rows: list[dict], as_json: bool, title: str, wide: bool) -> int:
@@ -173,7 +160,7 @@ def reproduce(
             raise InputError([InputProblem("<command line>", "--plot" if plot else "--paper",
                                            "is for fig12, not fig12-map")])
         if plot:  # before anything is solved
-            _check_figure(Path(plot))
+            check_figure_path(Path(plot), "--plot")
         if what == "fig12-map":
             t_max = 6.0 if until is None else until
             with progress("fig12-map", fig12.map_states(cycle, t_max), as_json) as step:

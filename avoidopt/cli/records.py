@@ -15,6 +15,7 @@ from avoidopt.cli._app import (
     AsJson,
     Debug,
     app,
+    check_figure_path,
     out,
     read_record,
     run,
@@ -72,9 +73,8 @@ def plot(
     """Draw the paper-style figure of a record, or an encounter campaign's figure."""
 
     def body() -> int:
-        if output is not None and not output.parent.is_dir():  # before anything is drawn
-            raise InputError([InputProblem("<command line>", "-o", f"{output.parent}: no such "
-                                           "folder")])
+        if output is not None:  # before anything is read or drawn
+            check_figure_path(output, "-o")
         if record_file.suffix == ".parquet":
             if not record_file.is_file():  # answered before matplotlib loads
                 raise InputError([InputProblem(str(record_file), "", "cannot read: no such "
