@@ -140,6 +140,24 @@ def _aircraft(record: dict[str, Any]) -> str:
         record["scenario"].get("aircraft"))
 
 
+_CERT_PARTS = {"clearance": "clearance", "steady": "steady terminal flight",
+               "defect": "dynamics", "limits": "limits", "between_nodes": "between nodes",
+               "record": "record", "margin": "margin", "summary": "summary",
+               "scenario": "scenario"}
+"""The certificate's parts as the solve table names them."""
+
+
+def certificate_line(cert: dict[str, Any]) -> str:
+    """``passed (...)``, or ``FAILED:`` and the parts that failed (the ray's descent said)."""
+    if cert["passed"]:
+        return "passed (clearance, steady flight, dynamics, limits)"
+    failed = [k for k, v in cert.items() if isinstance(v, dict) and v.get("passed") is False]
+    names = [_CERT_PARTS.get(k, k) for k in failed]
+    if (cert.get("steady") or {}).get("reaches_ground_s") is not None:
+        names[failed.index("steady")] += " (its ray reaches the ground)"
+    return "FAILED: " + (", ".join(names) or "see avoidopt verify")
+
+
 def solve_table(record: dict[str, Any], paths: dict[str, Path],
                 wall_s: float | None = None) -> Table:
     """The table ``avoidopt solve`` prints (``wall_s``: the command's wall time so far)."""
@@ -187,8 +205,7 @@ def solve_table(record: dict[str, Any], paths: dict[str, Path],
               f"{cl['margin_m']:.1f} / {cl['achieved_m']:.1f}"
               + ("" if cl["passed"] else " - TOO CLOSE"))
     bn = record["certificate"]["between_nodes"]
-    t.add_row("certificate", ("passed" if record["certificate"]["passed"] else "FAILED")
-              + " (clearance, steady flight, dynamics, limits)")
+    t.add_row("certificate", certificate_line(record["certificate"]))
     worst = min(bn["pvs"].items(), key=lambda kv: kv[1]["min_gauge"], default=None)
     if worst is not None:
         name, w = worst

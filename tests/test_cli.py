@@ -384,3 +384,18 @@ def test_a_wide_table_keeps_whole_columns_and_says_what_it_left_out():
     buf = io.StringIO()
     render.show(Console(file=buf), render.rows_table("t", rows), wide=True)
     assert "column_19" in buf.getvalue()
+
+
+def test_a_failed_certificate_names_what_failed(tmp_path):
+    """It printed "FAILED (clearance, steady flight, dynamics, limits)": the list of parts
+    checked, not the one that failed (a terminal ray that descends to the ground)."""
+    sc = tmp_path / "descend.yaml"
+    sc.write_text((ROOT / "scenarios" / "hemisphere.yaml").read_text().replace(
+        "mu_deg: 10.0", "mu_deg: 0.0") + "bounds: {terminal_gamma_min_deg: -3.0, "
+        "terminal_gamma_max_deg: 0.0}\n")
+    text = sc.read_text().replace("gamma_deg: 0.0", "gamma_deg: -3.0", 1)
+    sc.write_text(text.replace("zc_m: 150.0", "zc_m: 300.0", 1))
+    res = runner.invoke(app, ["solve", str(sc), "-o", str(tmp_path / "o")])
+    assert res.exit_code == 1, res.output
+    line = next(ln for ln in res.output.splitlines() if ln.strip().startswith("certificate"))
+    assert "FAILED: steady terminal flight (its ray reaches the ground)" in line, line
