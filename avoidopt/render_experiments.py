@@ -60,39 +60,15 @@ def bench_table(rows: list[dict[str, Any]], repeat: int, baseline: bool,
                       shown, [_BENCH_SHORT.get(c, c) for c in cols], digits=4)
 
 
-_SHORT_SOLVE = {"reference": "ref"}
+_TABLE1_SHORT = {"paper_iterations_est": "paper_it", "starting_point": "start",
+                 "initialisation": "init", "iterations": "it", "paper_solve_s": "paper_s"}
+"""Shorter headings for ``reproduce table1``'s columns."""
 
 
 def reproduce_table(what: str, rows: list[dict[str, Any]]) -> Table:
-    """``avoidopt reproduce``'s table, under 100 columns.
-
-    Each solve's status and iterations share a cell (``optimal 13``); the guesses' labels
-    are left to ``--json``.
-    """
-    shown = []
-    for r in rows:
-        row: dict[str, Any] = {}
-        for k, v in r.items():
-            if k.endswith("_status"):
-                p = k.removesuffix("_status")
-                row[_SHORT_SOLVE.get(p, p)] = f"{v} {r.get(p + '_iterations', '')}".strip()
-            elif k == "x_m":  # the time says where; --json has it
-                continue
-            elif k.endswith("_m") and isinstance(v, float):
-                row[{"clearance_m": "clear_m"}.get(k, k)] = f"{v:.0f}"
-            elif k == "t0_s":
-                row[k] = f"{v:.1f}"
-            elif k.removesuffix("_s") in _SHORT_SOLVE:
-                row[_SHORT_SOLVE[k.removesuffix("_s")] + "_s"] = v
-            elif k.endswith("_init") or (k.endswith("_iterations")
-                                         and k.removesuffix("_iterations") + "_status" in r):
-                continue
-            else:
-                row[{"paper_iterations_est": "paper_it", "starting_point": "start",
-                     "initialisation": "init", "iterations": "it", "clearance_m": "clear_m",
-                     "nearest_pv": "nearest", "paper_solve_s": "paper_s"}.get(k, k)] = v
-        shown.append(row)
-    return rows_table(REPRODUCE_TITLES[what], shown)
+    """``avoidopt reproduce table1``'s table, under 100 columns (Fig. 12 has its own)."""
+    return rows_table(REPRODUCE_TITLES[what],
+                      [{_TABLE1_SHORT.get(k, k): v for k, v in r.items()} for r in rows])
 
 
 # ---- reproduce ----
