@@ -158,9 +158,15 @@ def setting(scenario: Scenario | str, margin_m: float | None = None,
     return scenario_with(sc, {"safety": safety}) if safety else sc
 
 
+MAP_MARGINS_M = (0.0, 12.0, 23.8)
+"""The clearances (m) :func:`trap_map` sweeps: the paper's, half of ours, ours."""
+MAP_CHORDS = (False, True)
+"""The path between the nodes unchecked (the paper) and checked (avoidopt)."""
+
+
 def trap_map(scenario: Scenario | str = "four-cylinders-trap",
-             margins_m: tuple[float, ...] = (0.0, 12.0, 23.8),
-             between_nodes: tuple[bool, ...] = (False, True), cycle_s: float = 1.2,
+             margins_m: tuple[float, ...] = MAP_MARGINS_M,
+             between_nodes: tuple[bool, ...] = MAP_CHORDS, cycle_s: float = 1.2,
              t_max_s: float = 6.0,
              progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """:func:`approach` at every clearance (m) and chord setting: the sweep's map.
@@ -179,9 +185,9 @@ def trap_map(scenario: Scenario | str = "four-cylinders-trap",
     return rows
 
 
-def map_states(cycle_s: float, t_max_s: float, settings_count: int = 6) -> int:
+def map_states(cycle_s: float, t_max_s: float) -> int:
     """How many states :func:`trap_map` solves (for a progress bar)."""
-    return settings_count * state_count(cycle_s, t_max_s)
+    return len(MAP_MARGINS_M) * len(MAP_CHORDS) * state_count(cycle_s, t_max_s)
 
 
 def state_count(cycle_s: float, t_max_s: float) -> int:
