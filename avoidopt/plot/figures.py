@@ -320,7 +320,8 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     ax3.plot(*ray.T, color="tab:blue", ls="--", lw=1.2, label="terminal ray")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
-    draw_views(plan, profile, pvs, radii, lo, hi, dense_points(x[:, :3]), dense_times(t))
+    draw_views(plan, profile, pvs, radii, lo, hi, dense_points(x[:, :3]), dense_times(t),
+               closest)
     for view, a, b in ((plan, 0, 1), (profile, None, 2)):
         for pts, style in ((xr, dict(color="0.55", lw=1.5)), (x, dict(color="tab:blue", lw=2)),
                            (ray, dict(color="tab:blue", ls="--", lw=1.2))):
@@ -384,8 +385,8 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     radii = _radii(pvs)
     lo, hi = _box(np.vstack([x[:, :3], *plans]) if plans else x[:, :3], pvs, radii)
     trig = record.get("trigger_time_s")
-    _draw_pvs(ax3, pvs, radii, lo, hi, trig or 0.0, float(t[-1]),
-              closest_times(pvs, x[:, :3], t))
+    closest = closest_times(pvs, x[:, :3], t)
+    _draw_pvs(ax3, pvs, radii, lo, hi, trig or 0.0, float(t[-1]), closest)
     for n, p in enumerate(plans):
         ax3.plot(*p.T, color="tab:orange", lw=1, ls="--", label="plans" if n == 0 else None)
     pilot = np.where(override, np.nan, 1.0)[:, None] * x[:, :3]
@@ -397,7 +398,7 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
         ax3.scatter(*x[k, :3], color="k", s=30, label=f"trigger {trig:.1f} s")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
-    draw_views(plan, profile, pvs, radii, lo, hi, x[:, :3], t)
+    draw_views(plan, profile, pvs, radii, lo, hi, x[:, :3], t, closest)
     _by_mode(plan, x[:, 0], x[:, 1], override)
     _by_mode(profile, along(x), x[:, 2], override)
     for p in plans:

@@ -69,16 +69,20 @@ def _plan_pv(plan, pv: dict[str, Any], lo: np.ndarray, hi: np.ndarray, t_s: floa
 
 def draw_views(plan, profile, pvs: list[dict[str, Any]], radii: dict[str, float],
            lo: np.ndarray, hi: np.ndarray, track: np.ndarray | None = None,
-           track_t: np.ndarray | None = None) -> None:
+           track_t: np.ndarray | None = None,
+           closest: dict[str, float] | None = None) -> None:
     """The plan view's PVs and the profile's sections of them.
 
     A prism's footprint, any other PV's shadow; under ``track`` (points (n, 3), m), the
     vertical extent of each PV it passes over. With the track's times ``track_t`` (s), a
     moving PV is drawn where it is when it comes closest (labelled with that time), faintly
     where it is at the track's start and end, with its centre's path; the profile shows
-    its section under each track point at the time the aircraft is there.
+    its section under each track point at the time the aircraft is there. ``closest``:
+    :func:`closest_times` of the track, when the caller has them already.
     """
-    closest = {} if track is None or track_t is None else closest_times(pvs, track, track_t)
+    if closest is None:
+        closest = ({} if track is None or track_t is None
+                   else closest_times(pvs, track, track_t))
     for pv in pvs:
         name = pv["name"]
         if name not in closest:
