@@ -57,6 +57,12 @@ def _verify_result_rows(row, cert: dict[str, Any]) -> None:
     if "summary" in cert:
         row("PVs the record summarises", f"{cert['summary']['pvs']}: {cert['summary']['reason']}",
             cert["summary"]["passed"])
+    if "terrain" in cert:
+        tr = cert["terrain"]
+        beyond = (f"beyond it {tr['outside_m']:.0f} m" + (" (assumed: the raster's highest)"
+                                                          if tr["outside_assumed"] else ""))
+        row("terrain, from the raster", f"{tr['min_m']:.1f} m at {tr['where']} (asked "
+            f"{tr['clearance_m']:.1f}); {tr['cells']} cells, {beyond}", tr["passed"])
     for part in ("nodes", "terminal_ray"):
         _pv_rows(row, part.replace("_", " "), cert.get(part, {}), "min_gauge",
                  lambda v: f"min gauge {v['min_gauge']:.6f}")

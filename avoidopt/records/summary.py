@@ -6,7 +6,8 @@ certificate). Above :data:`FULL_PVS` PVs in the scene, a record keeps in full th
 the model and those the plan's nodes, chords or terminal ray come within the clearance
 plus :data:`NEAR_M` of (:func:`~avoidopt.ocp.culling.near_misses`, a lower bound on the
 distance: none nearer is left out). Of the others it keeps a summary (``pv_summary``):
-their count, the SHA-256 of their sorted names (a JSON list), their least node gauge and
+their count, the SHA-256 of their sorted names (a JSON list; terrain cells are only
+counted, in ``terrain_cells``), their least node gauge and
 the least distance the certificate found to any of them (``closest_m``).
 Every per-PV table of the certificate (computed before, on every PV) keeps the listed PVs;
 ``certificate.summarised`` sums up the others, table by table (count, least value,
@@ -29,6 +30,9 @@ from typing import Any
 FULL_PVS = 500
 """Scenes with at most this many PVs are recorded in full."""
 NEAR_M = 100.0
+TERRAIN_PREFIX = "terrain/"
+"""Names of terrain cells (:data:`avoidopt.scenario.terrain.PREFIX`): summarised by count
+only, since ``verify --scenario`` checks the ground from the raster itself."""
 """PVs within the clearance plus this (m) of the plan are listed in full."""
 
 
@@ -62,8 +66,12 @@ def summarise(record: dict[str, Any], keep: set[str]) -> dict[str, Any]:
     if not left:
         return record
     record["prohibited_volumes"] = [pv for pv in pvs if pv["name"] in keep]
+    # terrain cells are the terrain part's to judge (from the raster): counted apart
+    cells = [pv for pv in left if pv["name"].startswith(TERRAIN_PREFIX)]
+    named = [pv for pv in left if not pv["name"].startswith(TERRAIN_PREFIX)]
     record["pv_summary"] = {
-        "count": len(left), "names_sha256": names_sha256(pv["name"] for pv in left),
+        "count": len(named), "names_sha256": names_sha256(pv["name"] for pv in named),
+        "terrain_cells": len(cells),
         "near_m": NEAR_M,
         "min_gauge": min(float(pv["min_gauge"]) for pv in left),
         "why": (f"farther than the clearance plus {NEAR_M:g} m from the plan's nodes, chords "

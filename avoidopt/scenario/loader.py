@@ -24,6 +24,7 @@ from avoidopt.scenario.edit import with_changes
 from avoidopt.scenario.footprints import geojson_path, import_footprints
 from avoidopt.scenario.schema import Scenario
 from avoidopt.scenario.simulation import PilotSpec
+from avoidopt.scenario.terrain import import_terrain
 from avoidopt.scenario.volumes import PVSpec
 
 
@@ -300,6 +301,11 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
             imported |= {pv.name for pv in new}
             problems += bad
             warnings += warn
+        if scenario.terrain is not None and aircraft is not None:
+            new, bad = _terrain(scenario, aircraft, file, base_dir)
+            pvs += new
+            imported |= {pv.name for pv in new}
+            problems += bad
         problems += _clashes(pvs, file)
     problems += _target_problems(data, file, lines, imported)
     if problems:
@@ -317,6 +323,16 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
     scenario._aircraft = aircraft
     scenario._name = scenario.name or default_name or "scenario"
     return scenario
+
+
+def _terrain(scenario: Scenario, aircraft: AircraftData, file: str, base_dir: Path | None
+             ) -> tuple[list, list[Problem]]:
+    """The terrain's cells near the flight (:mod:`avoidopt.scenario.terrain`)."""
+    margin = scenario.safety.margin_m
+    clearance = 0.5 * aircraft.wing_span_m if margin is None else float(margin)
+    sim = scenario.simulation.duration_s if "simulation" in scenario.model_fields_set else 0.0
+    return import_terrain(scenario.terrain, file, base_dir, scenario.initial_state.as_array(),
+                          scenario.horizon.tf_s + sim, clearance, float(scenario.bounds.z_min_m))
 
 
 def _clashes(pvs: list, file: str) -> list[Problem]:

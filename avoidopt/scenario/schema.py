@@ -31,6 +31,7 @@ from avoidopt.scenario.sections import (
 from avoidopt.scenario.simulation import (
     Simulation,
 )
+from avoidopt.scenario.terrain import TerrainImport
 from avoidopt.scenario.volumes import (
     FootprintImport,
     PVSpec,
@@ -73,6 +74,8 @@ class Scenario(Frozen):
     """The prohibited volumes."""
     footprints: list[FootprintImport] = Field(default_factory=list)
     """PVs imported from building footprints (GeoJSON)."""
+    terrain: TerrainImport | None = None
+    """The ground from an elevation raster (:mod:`avoidopt.scenario.terrain`)."""
     simulation: Simulation = Field(default_factory=Simulation)
     """Receding-horizon episode settings (``avoidopt simulate``)."""
 

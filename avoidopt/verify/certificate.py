@@ -30,12 +30,13 @@ The equations of motion, the gauges and the PV sets are the verifier's own
 from __future__ import annotations
 
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from avoidopt.verify import regions as rg
-from avoidopt.verify import summary
+from avoidopt.verify import summary, terrain
 from avoidopt.verify.clearance import chord_distances, ray_distance
 from avoidopt.verify.continuous import Flown, aircraft_of, between_nodes, fly
 from avoidopt.verify.distance import distances
@@ -308,6 +309,9 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
         cert["summary"] = summary.against_scenario(
             record, [r.name for r in regions if r.name not in listed],
             {n: v["min_m"] for n, v in cert["clearance"]["pvs"].items()}, margin)
+    if scenario is not None and sc.terrain is not None:  # the raw raster, read by the verifier
+        cert["terrain"] = terrain.check_record(sc.terrain, Path(sc.source).parent, record,
+                                               flown.deviation_m, margin, CLEARANCE_TOL_M)
     cert["steady"] = steady(record, aircraft, None if scenario is None
                             else min(0.0, float(sc.bounds.z_min_m)))
     bound = safety.get("defect_m")
@@ -329,7 +333,7 @@ def certify(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str | None
     parts = [cert.get("passed", True), cert["clearance"]["passed"], cert["steady"]["passed"],
              cert["defect"]["passed"], cert["record"]["passed"]]
     parts += [cert[k]["passed"] for k in ("margin", "between_nodes", "limits", "scenario",
-                                          "summary") if k in cert]
+                                          "summary", "terrain") if k in cert]
     cert["passed"] = bool(all(parts))
     return cert
 

@@ -1,0 +1,132 @@
+"""The terrain part of the certificate: the raw raster, distances known in closed form."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from avoidopt.cli import app
+from avoidopt.scenario.terrain import TerrainImport
+from avoidopt.verify import terrain
+from avoidopt.verify.certificate import certify
+from tests.scenario.test_terrain import CELL_M, write_raster
+
+TOL_M = 0.01
+
+
+def _spec(path, **kw):
+    return TerrainImport(file=str(path), **kw)
+
+
+def _check(spec, p, margin=23.8, v=(130.0, 0.0, 0.0)):
+    p = np.asarray(p, float)
+    return terrain.check(spec, None, p, np.zeros(len(p) - 1), np.asarray(v, float), margin,
+                         TOL_M)
+
+
+def test_a_plane_is_its_height_below_and_beyond_it_the_outside_decides(tmp_path):
+    h = np.full((41, 41), 100.0)
+    h[0, 40] = 300.0  # one peak in the far corner, away from the path
+    spec = _spec(write_raster(tmp_path / "flat.tif", h))
+    p = [[-300.0, 0.0, 150.0], [-250.0, 0.0, 150.0], [-200.0, 0.0, 150.0]]
+    out = _check(spec, p)
+    assert out["path_m"] == pytest.approx(50.0)
+    # no outside given: beyond the edge the ground is taken at the raster's highest, 300 m,
+    # and the level ray at 150 m meets it
+    assert out["outside_assumed"] and out["ray_m"] == pytest.approx(-150.0)
+    assert not out["passed"]
+    out = _check(_spec(spec.file, outside={"height_m": 100.0}), p)
+    assert out["passed"] and out["min_m"] == pytest.approx(50.0)
+    climb = _check(spec, p, v=(120.0, 0.0, 20.0))  # climbs clear of every height
+    assert climb["ray_m"] > 23.8 and climb["passed"]
+
+
+def test_a_ramp_is_its_closed_form_distance(tmp_path):
+    x = -1000.0 + CELL_M * (np.arange(41) + 0.5)
+    spec = _spec(write_raster(tmp_path / "ramp.tif", np.tile(0.2 * x + 300.0, (41, 1))),
+                 clearance_m=200.0)  # every cell near the path gets its conic program
+    p = [[-300.0, 0.0, 300.0], [-250.0, 0.0, 300.0]]
+    out = _check(spec, p, margin=200.0, v=(0.0, 0.0, 130.0))
+    want = (300.0 - (0.2 * -250.0 + 300.0)) / np.sqrt(1.0 + 0.2**2)
+    assert out["programs"] > 0
+    assert out["path_m"] == pytest.approx(want, abs=1e-3)
+
+
+def test_a_single_peak_is_its_height_below(tmp_path):
+    h = np.zeros((41, 41))
+    h[20, 20] = 200.0
+    spec = _spec(write_raster(tmp_path / "peak.tif", h), clearance_m=100.0)
+    peak = np.array([-1000.0 + 20.5 * CELL_M, 1000.0 - 20.5 * CELL_M])
+    p = [[peak[0] - 40.0, peak[1], 260.0], [peak[0] + 40.0, peak[1], 260.0]]
+    out = _check(spec, p, margin=100.0, v=(0.0, 0.0, 130.0))
+    assert out["path_m"] == pytest.approx(60.0, abs=1e-3)
+    assert not out["passed"]  # 60 m, 100 asked
+
+
+def test_a_chord_10_m_under_a_ridge_between_nodes_above_it_fails(tmp_path):
+    h = np.zeros((41, 41))
+    h[:, 20] = 300.0  # a ridge one cell wide: a tent, 0 -> 300 -> 0 over 100 m
+    spec = _spec(write_raster(tmp_path / "ridge.tif", h), outside={"height_m": 0.0})
+    crest = -1000.0 + 20.5 * CELL_M
+    p = [[crest - 40.0, 0.0, 290.0], [crest + 40.0, 0.0, 290.0]]  # nodes 230 m above
+    assert 290.0 - 300.0 * (1.0 - 40.0 / CELL_M) > 200.0
+    out = _check(spec, p, v=(0.0, 0.0, 130.0))
+    assert not out["passed"]
+    assert out["path_m"] == pytest.approx(0.0, abs=1e-6)  # it meets the ground
+
+
+RIDGE_M = 250.0
+VALLEY_CELL_M = 90.0
+VALLEY = """
+name: valley
+description: Along a valley three cells wide between ridges 250 m high
+initial_state: {{xc_m: 0.0, yc_m: {y0}, zc_m: 100.0, gamma_deg: 0.0, chi_deg: 0.0, V_mps: 130.0}}
+bounds: {{z_min_m: 50.0, terminal_z_min_m: 50.0}}
+terrain:
+  file: valley.tif
+  reach_m: 3200.0
+  outside: {{height_m: 0.0}}
+"""
+
+
+@pytest.fixture(scope="module")
+def valley(tmp_path_factory):
+    """Rows 0-5 and 9-14 a ridge 250 m high, rows 6-8 the floor at 0: three cells of 90 m
+    (the aircraft flies at 100 m)."""
+    folder = tmp_path_factory.mktemp("valley")
+    h = np.full((15, 110), RIDGE_M)
+    h[6:9] = 0.0
+    write_raster(folder / "valley.tif", h, cell_m=VALLEY_CELL_M, west=-3500.0,
+                 north=7.5 * VALLEY_CELL_M)
+    y0 = 0.0  # over the middle row of the floor
+    (folder / "valley.yaml").write_text(VALLEY.format(y0=y0))
+    from typer.testing import CliRunner
+
+    res = CliRunner().invoke(app, ["solve", str(folder / "valley.yaml"), "-o",
+                                   str(folder / "out"), "--json"])
+    assert res.exit_code == 0, res.output
+    return folder, json.loads((folder / "out" / "result.json").read_text()), y0
+
+
+def test_a_valley_three_cells_wide_is_flown_through_not_over(valley):
+    folder, rec, y0 = valley
+    assert rec["status"] == "optimal"
+    tr = rec["trajectory"]
+    assert max(tr["zc"]) < RIDGE_M - 23.8  # below the ridges
+    assert max(abs(y - y0) for y in tr["yc"]) < VALLEY_CELL_M  # over the floor
+    cert = certify(rec, scenario=str(folder / "valley.yaml"))
+    assert cert["terrain"]["passed"] and cert["passed"], cert["terrain"]
+
+
+def test_a_doctored_record_through_the_ridge_is_rejected_with_the_scenario(valley):
+    """Two neighbouring nodes, each above the ground (the valley floor and the flat beyond
+    the ridge), whose chord goes through the ridge: the raster part fails."""
+    folder, rec, y0 = valley
+    bad = copy.deepcopy({k: v for k, v in rec.items() if k != "certificate"})
+    bad["trajectory"]["yc"][26] = y0 + 900.0  # beyond the north ridge, 100 m over flat 0
+    cert = certify(bad, scenario=str(folder / "valley.yaml"))
+    assert not cert["terrain"]["passed"] and not cert["passed"]
+    assert cert["terrain"]["path_m"] <= 0.0  # its chord meets the ridge
