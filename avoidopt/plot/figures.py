@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from avoidopt.plot.ground import draw_ground, grid_of, heights_under, is_terrain
 from avoidopt.plot.surfaces import polytope_faces, prism_outline, pv_surface
 from avoidopt.plot.views import (
     along,
@@ -253,10 +254,15 @@ def _clearance_title(record: dict[str, Any]) -> str:
     if "achieved_m" not in cl:
         return ""
     summary = record.get("pv_summary")
-    drawn = (f"\nPVs drawn: the {len(record['prohibited_volumes'])} nearest the plan; "
+    listed = [pv for pv in record["prohibited_volumes"] if not is_terrain(pv)]
+    cells = (len(record["prohibited_volumes"]) - len(listed)
+             + (summary.get("terrain_cells") or 0 if isinstance(summary, dict) else 0))
+    drawn = (f"\nPVs drawn: the {len(listed)} nearest the plan; "
              f"{summary.get('count')} more, each at least "
              f"{summary.get('closest_m', float('nan')):.0f} m from it, not drawn"
              if isinstance(summary, dict) else "")
+    if cells:
+        drawn += f"; terrain ({cells} cells) drawn from its raster"
     return (f"; clearance {cl['achieved_m']:.1f} m (asked {cl['margin_m']:.1f} m), "
             f"certificate {'passed' if record['certificate']['passed'] else 'FAILED'}" + drawn)
 
@@ -302,7 +308,8 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     x = np.column_stack([tr[k] for k in _STATE_INDEX])
     xr = np.column_stack([ref[k] for k in _STATE_INDEX])
     t = np.asarray(tr["t"], float)
-    pvs = record["prohibited_volumes"]
+    grid = grid_of(record)  # terrain: drawn from its raster, not as cells
+    pvs = [pv for pv in record["prohibited_volumes"] if grid is None or not is_terrain(pv)]
     radii = _radii(pvs)
     # the view holds the first stretch of the terminal ray seen from above (a quarter of
     # the flight's length, at the last node's altitude: a climbing ray does not make the
@@ -312,6 +319,8 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     ahead = first[0] + (first[1] - first[0]) * min(1.0, 0.25 * along(x)[-1] / max(length, 1e-9))
     ahead[2] = x[-1, 2]
     lo, hi = _box(np.vstack([x[:, :3], xr[:, :3], ahead]), pvs, radii)
+    if grid is not None:  # from just under the lowest ground in view
+        lo[2] = max(0.0, float(np.nanmin(heights_under(*grid, x[:, :2]))) - 100.0)
     ray = _ray(x[-1], lo, hi)
     closest = closest_times(pvs, dense_points(x[:, :3]), dense_times(t))  # as the plan view
     _draw_pvs(ax3, pvs, radii, lo, hi, 0.0, float(t[-1]), closest)
@@ -322,6 +331,10 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     ax3.legend(loc="upper left", fontsize=8)
     draw_views(plan, profile, pvs, radii, lo, hi, dense_points(x[:, :3]), dense_times(t),
                closest)
+    if grid is not None:
+        dense = dense_points(x[:, :3])
+        draw_ground(ax3, plan, profile, grid, lo, hi, dense, along(dense))
+        profile.set_ylim(lo[2], hi[2])
     for view, a, b in ((plan, 0, 1), (profile, None, 2)):
         for pts, style in ((xr, dict(color="0.55", lw=1.5)), (x, dict(color="tab:blue", lw=2)),
                            (ray, dict(color="tab:blue", ls="--", lw=1.2))):

@@ -17,6 +17,10 @@ cell's sides and top move out by the difference (the face-offset polytope holds 
 grown by a ball of that radius, so the distance asked holds; at a cell's edges it asks up
 to that difference more).
 
+Beyond the reach the terminal ray flies on: there the raster stands as tiles of
+:data:`TILE` x :data:`TILE` cells, each the hull of its centres and the same points below
+(:func:`hull_tile`), conservative by the tile's concavity.
+
 Only cells that can matter enter the scene: within ``reach_m`` of the initial position (in
 the plane) and with a corner higher than ``bounds.z_min_m`` less the clearance and 1 m (the
 nodes never fly lower). A reach beyond the raster is an input error unless ``outside``
@@ -44,7 +48,7 @@ from above can cross while it keeps the clearance from every cell."""
 PREFIX = "terrain/"
 """Name prefix of every terrain PV."""
 TILE = 16
-"""Cells a side of the coarse prisms that stand for the raster beyond the reach."""
+"""Cells a side of the coarse hulls that stand for the raster beyond the reach."""
 REACH_SPEED_FACTOR = 1.2
 """Default reach: this times the initial speed times the horizon and the episode's length."""
 
@@ -220,6 +224,21 @@ def _strips(grid: Grid, disc: tuple[float, float, float], height_m: float, base_
     return out
 
 
+def inner_box(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The largest east/north box (m) inside the raster's edge rows and columns of centres.
+
+    A projected raster's edges are not quite straight: the box of all its centres holds
+    corners no cell covers.
+    """
+    edges = [xy[:, 0], xy[:, -1], xy[0, :], xy[-1, :]]
+    lo, hi = np.full(2, -np.inf), np.full(2, np.inf)
+    for a, b in (edges[:2], edges[2:]):
+        k = int(np.argmax(np.abs(a.mean(axis=0) - b.mean(axis=0))))  # the axis they bound
+        low, high = (a, b) if a[:, k].mean() < b[:, k].mean() else (b, a)
+        lo[k], hi[k] = max(lo[k], low[:, k].max()), min(hi[k], high[:, k].min())
+    return lo, hi
+
+
 def terrain_pvs(spec: TerrainImport, grid: Grid, center_xy_m: np.ndarray, reach_m: float,
                 floor_m: float, grow_m: float, clearance_m: float) -> list[CanonicalPV]:
     """The cells within ``reach_m`` of ``center_xy_m`` that can come within the clearance.
@@ -243,7 +262,7 @@ def terrain_pvs(spec: TerrainImport, grid: Grid, center_xy_m: np.ndarray, reach_
         r, c = np.argwhere(missing)[0]
         raise TerrainError(f"no data at raster cell (row {r}, col {c}), within the reach of "
                            f"{reach_m:.0f} m; give a raster with data there")
-    box_lo, box_hi = xy.reshape(-1, 2).min(axis=0), xy.reshape(-1, 2).max(axis=0)
+    box_lo, box_hi = inner_box(xy)
     cx, cy = (float(v) for v in center_xy_m)
     beyond = (cx - reach_m < box_lo[0] or cx + reach_m > box_hi[0]
               or cy - reach_m < box_lo[1] or cy + reach_m > box_hi[1])
@@ -265,29 +284,50 @@ def terrain_pvs(spec: TerrainImport, grid: Grid, center_xy_m: np.ndarray, reach_
     return pvs
 
 
-def _tiles(xy: np.ndarray, h: np.ndarray, near: np.ndarray, band_m: float, floor_m: float,
-           grow_m: float) -> list[CanonicalPV]:
-    """Prisms of :data:`TILE` x :data:`TILE` cells up to their highest corner, beyond the reach.
+def hull_tile(xy_m: np.ndarray, h_m: np.ndarray, base_m: float, grow_m: float = 0.0
+              ) -> Polytope:
+    """The hull of a tile's centres (n x 2, heights n) and the same points at ``base_m``.
 
-    The terminal ray flies on past the reach: these hold the rest of the raster for it.
+    It holds the ground over the tile, conservative by the tile's concavity (a valley
+    inside the tile is filled to the hull over it). ``grow_m`` as :func:`cell`.
     """
     from scipy.spatial import ConvexHull
 
+    top = np.column_stack([xy_m, h_m])
+    pts = np.vstack([top, np.column_stack([xy_m, np.full(len(h_m), base_m)])])
+    hull = ConvexHull(pts)
+    eq = hull.equations  # unit outward normals n with n.p + e <= 0 inside
+    seen: set[tuple[float, ...]] = set()
+    first = [k for k, row in enumerate(map(tuple, np.round(eq, 9).tolist()))
+             if not (row in seen or seen.add(row))]  # Qhull's triangles of one face: one row
+    A, b = eq[first, :3], -eq[first, 3]
+    b = b + np.where(A[:, 2] > -1.0 + 1e-9, grow_m, 0.0)  # every face but the base moves out
+    corners = pts[hull.vertices]
+    center = corners.mean(axis=0)
+    radius = float(np.linalg.norm(corners - center, axis=1).max()) + grow_m * np.sqrt(3.0)
+    return Polytope(A, b, center, "polytope", radius, float(h_m.max()) + grow_m)
+
+
+def _tiles(xy: np.ndarray, h: np.ndarray, near: np.ndarray, band_m: float, floor_m: float,
+           grow_m: float) -> list[CanonicalPV]:
+    """Hulls of :data:`TILE` x :data:`TILE` cells (:func:`hull_tile`), beyond the reach.
+
+    The terminal ray flies on past the reach: these hold the rest of the raster for it.
+    """
     rows, cols = near.shape
     out = []
-    for r in range(0, rows, TILE):
-        for c in range(0, cols, TILE):
+    for r in range(0, rows - 1, TILE):
+        for c in range(0, cols - 1, TILE):
             if near[r:r + TILE, c:c + TILE].any():
                 continue  # its cells are in the scene
             block = np.s_[r:r + TILE + 1, c:c + TILE + 1]
             top = float(np.nanmax(h[block]))
             if not np.isfinite(top) or top + grow_m < floor_m:
                 continue
-            pts = xy[block].reshape(-1, 2)
-            ring = pts[ConvexHull(pts).vertices]
-            base = float(np.nanmin(h[block])) - band_m
-            prism = Polytope.extruded(ring, base, top + grow_m - base)
-            out.append(prism.canonical(f"{PREFIX}tile-{r}-{c}"))
+            heights = h[block].ravel()
+            tile = hull_tile(xy[block].reshape(-1, 2), heights,
+                             float(np.nanmin(heights)) - band_m, grow_m)
+            out.append(tile.canonical(f"{PREFIX}tile-{r}-{c}"))
     return out
 
 

@@ -9,7 +9,7 @@ from affine import Affine
 
 from avoidopt.errors import ScenarioError
 from avoidopt.scenario import load_scenario
-from avoidopt.scenario.terrain import cell, twist_m
+from avoidopt.scenario.terrain import cell, hull_tile, twist_m
 from avoidopt.shapes import support
 from tests.conftest import ROOT
 
@@ -124,3 +124,27 @@ def test_the_shipped_dem_reads_as_the_usgs_grid():
         assert z.shape == (344, 403) and (int(z.min()), int(z.max())) == (236, 1076)
         assert src.crs.to_epsg() == 4326
         assert src.transform.a == pytest.approx(3.0 / 3600.0)
+
+
+def test_a_tile_holds_every_bilinear_patch_under_it():
+    """A rough 5 x 5 tile: every point of its cells' bilinear patches, and the ground under
+    them down to the base, is inside the tile's hull; its highest point is the highest
+    centre."""
+    rng = np.random.default_rng(7)
+    n = 5
+    x, y = np.meshgrid(np.arange(n) * 75.0, np.arange(n) * 92.0)
+    h = 300.0 + 200.0 * rng.random((n, n))
+    tile = hull_tile(np.column_stack([x.ravel(), y.ravel()]), h.ravel(), base_m=100.0)
+    pv = tile.canonical("t")
+    H, c = pv.atoms[0].H, pv.center
+    s, t = np.meshgrid(np.linspace(0, 1, 7), np.linspace(0, 1, 7))
+    for r in range(n - 1):
+        for k in range(n - 1):
+            z = ((1 - s) * (1 - t) * h[r, k] + s * (1 - t) * h[r, k + 1]
+                 + s * t * h[r + 1, k + 1] + (1 - s) * t * h[r + 1, k])
+            pts = np.column_stack([(k + s.ravel()) * 75.0, (r + t.ravel()) * 92.0, z.ravel()])
+            for depth in (0.0, 150.0):
+                gauge = (H @ (pts - [0.0, 0.0, depth] - c).T).max(axis=0)
+                assert np.all(gauge <= 1.0 + 1e-9)
+    top = support(pv, np.array([0.0, 0.0, 1.0])) + c[2]
+    assert top == pytest.approx(h.max())
