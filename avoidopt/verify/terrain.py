@@ -7,14 +7,16 @@ raster, under ``outside.height_m`` when the scenario gives it, else under the ra
 highest height (an assumption the part states: ``outside_assumed``).
 
 For each piece checked (every chord between nodes, less the true path's deviation from
-it, and the terminal ray to where it clears every height it can meet), the distance to
-the ground over each quad of centres is bounded below in closed form:
+it, and the terminal ray over the raster's box to where it clears every height it can
+meet; a descending ray fails), the distance to the ground over each quad of centres is
+bounded below in closed form:
 ``max(d_xy, z_low - h_max)``, with ``d_xy`` the planar distance from the piece to the
 quad's circumscribed circle, ``z_low`` the piece's lowest point and ``h_max`` the quad's
 highest corner. Where that bound falls short of the clearance, the exact distance from the
 piece to the quad's hull (its four corners and the same corners far below; the hull holds
 the ground over the quad) is a cvxpy program. Both are lower bounds of the distance to
-the ground, so a pass is a proof.
+the ground, so a pass is a proof. The ground beyond the edge is bounded the same way:
+no nearer than the edge in the plane, nor than the outside height below the piece.
 """
 
 from __future__ import annotations
@@ -26,9 +28,6 @@ import numpy as np
 
 RAY_STEP_M = 50.0
 """Length (m) of the pieces the terminal ray is checked in."""
-RAY_MAX_M = 200e3
-"""Farthest (m) the terminal ray is followed when it never climbs clear (a level ray):
-beyond the raster the outside height decides it in one piece."""
 
 
 def _read(spec: Any, base_dir: Path | None) -> tuple[np.ndarray, np.ndarray]:
@@ -95,24 +94,52 @@ class _Exact:
         return float(self.prob.value) if self.prob.status == "optimal" else 0.0
 
 
+def _ray_span(at: np.ndarray, u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """How far along the unit direction ``u`` from ``at`` the ray leaves a box for good.
+
+    The box is ``lo``-``hi`` in x and y; 0 when the ray never meets it.
+    """
+    t_lo, t_hi = 0.0, np.inf
+    for k in range(2):
+        if abs(u[k]) < 1e-15:
+            if not lo[k] <= at[k] <= hi[k]:
+                return 0.0
+            continue
+        a, b = sorted(((lo[k] - at[k]) / u[k], (hi[k] - at[k]) / u[k]))
+        t_lo, t_hi = max(t_lo, a), min(t_hi, b)
+    return float(t_hi) if t_hi >= t_lo else 0.0
+
+
 def check(spec: Any, base_dir: Path | None, p: np.ndarray, deviation_m: np.ndarray,
           v_N: np.ndarray, margin_m: float, tol_m: float) -> dict[str, Any]:
     """The plan's nodes ``p`` (n, 3), chords and terminal ray ``v_N`` against the ground.
 
     ``deviation_m`` (n - 1,): the true path's largest distance from each chord.
     ``margin_m``: the terrain's clearance (the section's ``clearance_m``, else the plan's).
+    A distance within ``tol_m`` of 0 (touching or inside the ground) fails whatever the
+    margin.
     """
+    p, v_N = np.asarray(p, float), np.asarray(v_N, float)
+    deviation_m = np.asarray(deviation_m, float)
     xy, z = _read(spec, base_dir)
     if spec.clearance_m is not None:
         margin_m = max(margin_m, float(spec.clearance_m))
-    q = _quads(xy, z)
     # beyond the raster: the scenario's outside height, else the raster's highest (assumed)
     assumed = spec.outside is None
     outside = float(np.nanmax(z)) if assumed else float(spec.outside.height_m)
+    out = {"clearance_m": margin_m, "outside_m": outside, "outside_assumed": assumed,
+           "cells": int((z.shape[0] - 1) * (z.shape[1] - 1))}
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v_N))
+            and np.all(np.isfinite(deviation_m))):
+        return {**out, "min_m": -np.inf, "path_m": -np.inf, "ray_m": -np.inf,
+                "where": "the record's numbers", "programs": 0, "passed": False,
+                "reason": "a node, the terminal velocity or a deviation is not finite"}
+    q = _quads(xy, z)
     from shapely import LineString, Point, Polygon, prepared
 
     ring = np.vstack([xy[0, :], xy[1:, -1], xy[-1, -2::-1], xy[-2:0:-1, 0]])
-    over = prepared.prep(Polygon(ring))  # the ground the quads cover
+    cover = Polygon(ring)  # the ground the quads cover
+    over, edge = prepared.prep(cover), cover.exterior
     base = min(float(np.nanmin(z)), float(p[:, 2].min()), outside) - margin_m - 1000.0
     from scipy.spatial import cKDTree
 
@@ -121,50 +148,63 @@ def check(spec: Any, base_dir: Path | None, p: np.ndarray, deviation_m: np.ndarr
     exact = _Exact()
     programs = 0
 
-    def piece(a: np.ndarray, b: np.ndarray) -> float:
+    def piece(a: np.ndarray, b: np.ndarray, slack: float = 0.0) -> float:
+        """A lower bound of the piece's distance to the ground.
+
+        Exact where it is within the margin plus ``slack`` (the deviation the caller
+        takes off).
+        """
         nonlocal programs
-        d = np.inf
+        need = margin_m + slack
         half = 0.5 * float(np.linalg.norm(b[:2] - a[:2]))
+        line = LineString([a[:2], b[:2]]) if half > 0 else Point(a[:2])
+        low = min(a[2], b[2])
+        # the ground beyond the edge: no nearer than the edge in the plane, nor than its
+        # height below the piece
+        d = max(float(edge.distance(line)) if over.covers(line) else 0.0, low - outside)
         idx = np.asarray(tree.query_ball_point(0.5 * (a[:2] + b[:2]),
-                                               half + margin_m + reach + 1.0), int)
+                                               half + need + reach + 1.0), int)
         if idx.size:
-            dxy = np.maximum(0.0, _seg_point_2d(a[:2], b[:2], q["mid"][idx]) - q["circ"][idx])
-            bound = np.maximum(dxy, min(a[2], b[2]) - q["top"][idx])
             if np.isnan(q["top"][idx]).any():
-                return -np.inf  # no data under the path
-            for j in np.flatnonzero(bound < margin_m):  # short: the exact distance
+                return -np.inf  # no data near the path
+            dxy = np.maximum(0.0, _seg_point_2d(a[:2], b[:2], q["mid"][idx]) - q["circ"][idx])
+            bound = np.maximum(dxy, low - q["top"][idx])
+            for j in np.flatnonzero(bound < need):  # short: the exact distance
                 k = idx[j]
                 V = np.vstack([np.column_stack([q["xy"][k], q["z"][k]]),
                                np.column_stack([q["xy"][k], np.full(4, base)])])
                 programs += 1
                 bound[j] = max(float(bound[j]), exact(a, b, V))
-            d = float(bound.min())
-        if not over.covers(LineString([a[:2], b[:2]]) if half > 0 else Point(a[:2])):
-            d = min(d, min(a[2], b[2]) - outside)  # beyond the raster
+            d = min(d, float(bound.min()))
         return d
 
-    chords = np.array([piece(p[i], p[i + 1]) for i in range(len(p) - 1)])
+    chords = np.array([piece(p[i], p[i + 1], float(deviation_m[i]))
+                       for i in range(len(p) - 1)])
     path = chords - deviation_m
     ray = np.inf
     top = max(float(np.nanmax(z)), outside)
     speed = float(np.linalg.norm(v_N))
-    if speed > 0.0:
+    if speed > 0.0 and v_N[2] < 0.0:
+        ray = -np.inf  # a descending ray meets any ground, the outside's at the latest
+    elif speed > 0.0:
         u = v_N / speed
+        flat = xy.reshape(-1, 2)
+        span = _ray_span(p[-1], u, flat.min(axis=0) - margin_m, flat.max(axis=0) + margin_m)
         at, walked = p[-1].copy(), 0.0
-        while walked < RAY_MAX_M and at[2] < top + margin_m:
-            inside = bool(over.covers(Point(at[:2])))
-            step = RAY_STEP_M if inside else RAY_MAX_M - walked
+        while walked < span and at[2] < top + margin_m:  # over the raster, piece by piece
+            step = min(RAY_STEP_M, span - walked)
             nxt = at + step * u
-            ray = min(ray, piece(at, nxt) if inside else min(at[2], nxt[2]) - outside)
+            ray = min(ray, piece(at, nxt))
             at, walked = nxt, walked + step
+        if at[2] < outside + margin_m:  # past the raster for good: only the outside ground
+            ray = min(ray, at[2] - outside)
     k = int(np.argmin(path)) if len(path) else 0
     worst = min(float(path[k]) if len(path) else np.inf, ray)
-    return {"clearance_m": margin_m, "min_m": worst, "path_m": float(path.min(initial=np.inf)),
+    return {**out, "min_m": worst, "path_m": float(path.min(initial=np.inf)),
             "ray_m": float(ray),
             "where": "terminal ray" if ray < (path[k] if len(path) else np.inf) else
-            f"interval {k}", "outside_m": outside, "outside_assumed": assumed,
-            "programs": programs, "cells": int(len(q["mid"])),
-            "passed": bool(worst >= margin_m - tol_m)}
+            f"interval {k}", "programs": programs,
+            "passed": bool(worst >= margin_m - tol_m and worst > tol_m)}
 
 
 def check_record(spec: Any, base_dir: Path | None, record: dict[str, Any],

@@ -130,3 +130,71 @@ def test_a_doctored_record_through_the_ridge_is_rejected_with_the_scenario(valle
     cert = certify(bad, scenario=str(folder / "valley.yaml"))
     assert not cert["terrain"]["passed"] and not cert["passed"]
     assert cert["terrain"]["path_m"] <= 0.0  # its chord meets the ridge
+
+
+# found by a review that tried to make the part pass unsafe paths (2026-12-25)
+
+def test_a_descending_terminal_ray_fails_even_high_above_the_raster(tmp_path):
+    spec = _spec(write_raster(tmp_path / "flat.tif", np.zeros((41, 41))),
+                 outside={"height_m": 0.0})
+    p = [[-300.0, 0.0, 2000.0], [-250.0, 0.0, 2000.0]]
+    out = _check(spec, p, v=(128.0, 0.0, -22.6))  # -10 deg
+    assert out["ray_m"] == -np.inf and not out["passed"]
+
+
+def test_a_ray_from_beyond_the_edge_is_checked_over_the_raster_it_enters(tmp_path):
+    h = np.zeros((41, 41))
+    h[15:26, 15:26] = 1000.0  # a block in the middle
+    spec = _spec(write_raster(tmp_path / "block.tif", h), outside={"height_m": 0.0})
+    p = [[-1300.0, 0.0, 500.0], [-1200.0, 0.0, 500.0]]  # west of the raster, 500 m up
+    out = _check(spec, p)  # level, east, through the block
+    assert out["path_m"] == pytest.approx(500.0) and not out["passed"]
+    assert out["ray_m"] < 1e-6
+
+
+def test_a_path_near_the_edge_below_the_outside_ground_fails(tmp_path):
+    """1 m inside the raster's edge, 300 m below the outside ground beyond it."""
+    spec = _spec(write_raster(tmp_path / "low.tif", np.zeros((41, 41)), cell_m=10.0,
+                              west=-200.0, north=200.0), outside={"height_m": 400.0})
+    x = -200.0 + 40.5 * 10.0 - 1.0
+    out = _check(spec, [[x, -50.0, 100.0], [x, 50.0, 100.0]], v=(0.0, 0.0, 130.0))
+    assert out["path_m"] == pytest.approx(1.0) and not out["passed"]
+
+
+def test_a_level_ray_is_followed_across_a_raster_wider_than_200_km(tmp_path):
+    h = np.zeros((3, 1200))
+    h[:, 1143] = 1000.0  # a ridge 228.7 km east
+    spec = _spec(write_raster(tmp_path / "long.tif", h, cell_m=200.0, west=-100.0,
+                              north=300.0), outside={"height_m": 0.0})
+    p = [[0.0, 0.0, 500.0], [100.0, 0.0, 500.0]]
+    out = _check(spec, p)
+    assert out["ray_m"] < 1e-6 and not out["passed"]
+
+
+def test_cells_within_the_deviation_of_a_chord_are_searched(tmp_path):
+    """A 100 km spike whose quad's near corner lies 25.1 m off a 10 cm chord, diagonally:
+    the quad's centre is beyond the margin's search, not the margin plus the deviation's.
+    The ground is 26.8 m away; with a 30 m deviation the path may be inside it."""
+    h = np.zeros((41, 41))
+    h[20, 20] = 1e5
+    spec = _spec(write_raster(tmp_path / "spike.tif", h), outside={"height_m": 0.0})
+    corner = np.array([-1000.0 + 20.5 * CELL_M, 1000.0 - 20.5 * CELL_M]) - 50.0
+    end = corner - 25.1 / np.sqrt(2.0)
+    p = np.array([[end[0] - 0.1, end[1], 60.0], [end[0], end[1], 60.0]])
+    out = terrain.check(spec, None, p, np.array([30.0]), np.array([0.0, 0.0, 130.0]), 23.8,
+                        TOL_M)
+    assert out["path_m"] < 0.0 and not out["passed"]
+
+
+def test_touching_the_ground_fails_at_any_margin_and_nan_fails(tmp_path):
+    h = np.zeros((41, 41))
+    h[:, 20] = 300.0
+    spec = _spec(write_raster(tmp_path / "ridge0.tif", h), outside={"height_m": 0.0})
+    crest = -1000.0 + 20.5 * CELL_M
+    p = [[crest - 40.0, 0.0, 290.0], [crest + 40.0, 0.0, 290.0]]
+    for margin in (0.0, 0.005):
+        assert not _check(spec, p, margin=margin, v=(0.0, 0.0, 130.0))["passed"]
+    bad = _check(spec, [[0.0, 0.0, np.nan], [10.0, 0.0, 500.0]], v=(0.0, 0.0, 130.0))
+    assert not bad["passed"] and "not finite" in bad["reason"]
+    assert not _check(spec, [[0.0, 0.0, 500.0], [10.0, 0.0, 500.0]],
+                      v=(np.nan, 0.0, 1.0))["passed"]
