@@ -42,6 +42,17 @@ def _placement_row(row, placement: dict[str, Any] | None) -> None:
             placement["passed"])
 
 
+def _terrain_row(row, tr: dict[str, Any] | None) -> None:
+    """The raster part (:mod:`avoidopt.verify.terrain`), when the scenario has terrain."""
+    if tr is None:
+        return
+    beyond = (f"beyond it {tr['outside_m']:.0f} m" + (" (assumed: the raster's highest)"
+                                                      if tr["outside_assumed"] else ""))
+    row("terrain, from the raster", tr.get("reason") or f"{tr['min_m']:.1f} m at "
+        f"{tr['where']} (asked {tr['clearance_m']:.1f}); {tr['cells']} cells, {beyond}",
+        tr["passed"])
+
+
 def _verify_result_rows(row, cert: dict[str, Any]) -> None:
     sc = cert.get("scenario")
     if sc is not None:
@@ -57,12 +68,7 @@ def _verify_result_rows(row, cert: dict[str, Any]) -> None:
     if "summary" in cert:
         row("PVs the record summarises", f"{cert['summary']['pvs']}: {cert['summary']['reason']}",
             cert["summary"]["passed"])
-    if "terrain" in cert:
-        tr = cert["terrain"]
-        beyond = (f"beyond it {tr['outside_m']:.0f} m" + (" (assumed: the raster's highest)"
-                                                          if tr["outside_assumed"] else ""))
-        row("terrain, from the raster", f"{tr['min_m']:.1f} m at {tr['where']} (asked "
-            f"{tr['clearance_m']:.1f}); {tr['cells']} cells, {beyond}", tr["passed"])
+    _terrain_row(row, cert.get("terrain"))
     for part in ("nodes", "terminal_ray"):
         _pv_rows(row, part.replace("_", " "), cert.get(part, {}), "min_gauge",
                  lambda v: f"min gauge {v['min_gauge']:.6f}")
@@ -132,6 +138,7 @@ def verify_table(label: str, cert: dict[str, Any], episode: bool) -> Table:
             row("start as in the scenario", f"{cert['start']['max_difference']:.2e}",
                 cert["start"]["passed"])
         _placement_row(row, cert.get("placement"))
+        _terrain_row(row, cert.get("terrain"))
         cl = cert["clearance"]
         asked = "none given" if cl["margin_m"] is None else f"{cl['margin_m']:.2f} m"
         _pv_rows(row, "clearance", cl["pvs"], "min_m",

@@ -449,6 +449,10 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
     out["limits"] = check_flown_limits(record, lim, float(sim.get("cycle_s", 1.2) or 1.2),
                                        float(horizon.get("dt_s", 0.4) or 0.4))
     out["clearance"] = _episode_clearance(regions, p, t, flown, margin)
+    if sc is not None and sc.terrain is not None:  # the ground, from the raster
+        out["terrain"] = terrain.check(sc.terrain, Path(sc.source).parent, p,
+                                       flown.deviation_m + flown.defect_m, np.zeros(3),
+                                       margin or 0.0, CLEARANCE_TOL_M)
     if sc is not None:
         x0 = sc.initial_state.as_array()
         x_f = np.array([f[s][0] for s in ("xc", "yc", "zc", "gamma", "chi", "V")], float)
@@ -462,7 +466,7 @@ def check_episode(record: dict[str, Any], tol: float = GAUGE_TOL, scenario: str 
              out["dynamics"]["passed"], out["clearance"]["passed"], out["limits"]["passed"]]
     if sc is not None:
         parts += [out["start"]["passed"], not out["missing_from_record"],
-                  out["placement"]["passed"]]
+                  out["placement"]["passed"], out.get("terrain", {}).get("passed", True)]
     if summarises(record):  # an episode's record is never summarised: one that says so fails
         out["summary"] = {**summary.alone(record), "reason": "an episode record lists every PV"}
         parts.append(False)

@@ -198,3 +198,26 @@ def test_touching_the_ground_fails_at_any_margin_and_nan_fails(tmp_path):
     assert not bad["passed"] and "not finite" in bad["reason"]
     assert not _check(spec, [[0.0, 0.0, 500.0], [10.0, 0.0, 500.0]],
                       v=(np.nan, 0.0, 1.0))["passed"]
+
+
+def test_an_episode_is_checked_against_the_raster_with_its_scenario(valley):
+    """verify episode.json --scenario reads the raster too; a flown sample moved under the
+    ridge fails that part (the scenario's own regions hold no terrain)."""
+    from avoidopt.verify.certificate import check_episode
+
+    folder, _, y0 = valley
+    text = (folder / "valley.yaml").read_text().replace("name: valley", "name: valley-ep")
+    path = folder / "episode.yaml"
+    path.write_text(text + "simulation: {duration_s: 2.4, second_guess: none}\n")
+    from typer.testing import CliRunner
+
+    res = CliRunner().invoke(app, ["simulate", str(path), "-o", str(folder / "ep")])
+    assert res.exit_code == 0, res.output
+    rec = json.loads((folder / "ep" / "episode.json").read_text())
+    cert = check_episode(rec, scenario=str(path))
+    assert cert["terrain"]["passed"], cert["terrain"]
+    bad = copy.deepcopy(rec)
+    k = len(bad["flown"]["t"]) // 2
+    bad["flown"]["yc"][k] = y0 + 300.0  # under the north ridge (250 m), at 100 m
+    cert = check_episode(bad, scenario=str(path))
+    assert not cert["terrain"]["passed"] and not cert["passed"]
