@@ -322,17 +322,16 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     if grid is not None:  # from just under the lowest ground in view
         lo[2] = max(0.0, float(np.nanmin(heights_under(*grid, x[:, :2]))) - 100.0)
     ray = _ray(x[-1], lo, hi)
-    closest = closest_times(pvs, dense_points(x[:, :3]), dense_times(t))  # as the plan view
+    dense = dense_points(x[:, :3])
+    closest = closest_times(pvs, dense, dense_times(t))  # as the plan view
     _draw_pvs(ax3, pvs, radii, lo, hi, 0.0, float(t[-1]), closest)
     ax3.plot(*xr[:, :3].T, color="0.55", lw=1.5, label="reference (input held)")
     ax3.plot(*x[:, :3].T, color="tab:blue", lw=2, marker=".", ms=3, label="avoidance plan")
     ax3.plot(*ray.T, color="tab:blue", ls="--", lw=1.2, label="terminal ray")
     _set_box(ax3, lo, hi)
     ax3.legend(loc="upper left", fontsize=8)
-    draw_views(plan, profile, pvs, radii, lo, hi, dense_points(x[:, :3]), dense_times(t),
-               closest)
+    draw_views(plan, profile, pvs, radii, lo, hi, dense, dense_times(t), closest)
     if grid is not None:
-        dense = dense_points(x[:, :3])
         draw_ground(ax3, plan, profile, grid, lo, hi, dense, along(dense))
         profile.set_ylim(lo[2], hi[2])
     for view, a, b in ((plan, 0, 1), (profile, None, 2)):

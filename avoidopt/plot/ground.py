@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-PREFIX = "terrain/"
+from avoidopt.scenario.terrain import PREFIX
+
 GROUND = "#8c6d46"
 """Colour of the ground's section in the profile."""
 MOST = 60

@@ -27,12 +27,11 @@ import json
 from collections.abc import Iterable
 from typing import Any
 
+from avoidopt.scenario.terrain import PREFIX  # terrain cells: counted, the raster judges them
+
 FULL_PVS = 500
 """Scenes with at most this many PVs are recorded in full."""
 NEAR_M = 100.0
-TERRAIN_PREFIX = "terrain/"
-"""Names of terrain cells (:data:`avoidopt.scenario.terrain.PREFIX`): summarised by count
-only, since ``verify --scenario`` checks the ground from the raster itself."""
 """PVs within the clearance plus this (m) of the plan are listed in full."""
 
 
@@ -67,8 +66,8 @@ def summarise(record: dict[str, Any], keep: set[str]) -> dict[str, Any]:
         return record
     record["prohibited_volumes"] = [pv for pv in pvs if pv["name"] in keep]
     # terrain cells are the terrain part's to judge (from the raster): counted apart
-    cells = [pv for pv in left if pv["name"].startswith(TERRAIN_PREFIX)]
-    named = [pv for pv in left if not pv["name"].startswith(TERRAIN_PREFIX)]
+    cells = [pv for pv in left if pv["name"].startswith(PREFIX)]
+    named = [pv for pv in left if not pv["name"].startswith(PREFIX)]
     record["pv_summary"] = {
         "count": len(named), "names_sha256": names_sha256(pv["name"] for pv in named),
         "terrain_cells": len(cells),
