@@ -260,9 +260,10 @@ def _clearance_title(record: dict[str, Any]) -> str:
     drawn = (f"\nPVs drawn: the {len(listed)} nearest the plan; "
              f"{summary.get('count')} more, each at least "
              f"{summary.get('closest_m', float('nan')):.0f} m from it, not drawn"
-             if isinstance(summary, dict) else "")
+             if isinstance(summary, dict) and (listed or summary.get("count")) else "")
     if cells:
-        drawn += f"; terrain ({cells} cells) drawn from its raster"
+        ground = f"({cells} cells) drawn from its raster"
+        drawn = f"{drawn}; terrain {ground}" if drawn else f"\nTerrain {ground}"
     return (f"; clearance {cl['achieved_m']:.1f} m (asked {cl['margin_m']:.1f} m), "
             f"certificate {'passed' if record['certificate']['passed'] else 'FAILED'}" + drawn)
 
