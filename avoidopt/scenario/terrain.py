@@ -270,7 +270,7 @@ def terrain_pvs(spec: TerrainImport, grid: Grid, center_xy_m: np.ndarray, reach_
         raise TerrainError(f"the reach ({reach_m:.0f} m about the start) goes beyond the "
                            "raster's edge: give terrain.outside.height_m, or a larger raster")
     band = clearance_m + BAND_M
-    top = np.nanmax(corners, axis=-1)
+    top = corners.max(axis=-1)  # NaN only where not near: no data near is an error above
     keep = near & (top + clearance_m + 1.0 >= floor_m)
     pvs = []
     for r, c in np.argwhere(keep):
@@ -314,6 +314,8 @@ def _tiles(xy: np.ndarray, h: np.ndarray, near: np.ndarray, band_m: float, floor
 
     The terminal ray flies on past the reach: these hold the rest of the raster for it.
     """
+    from scipy.spatial import QhullError
+
     rows, cols = near.shape
     out = []
     for r in range(0, rows - 1, TILE):
@@ -321,12 +323,16 @@ def _tiles(xy: np.ndarray, h: np.ndarray, near: np.ndarray, band_m: float, floor
             if near[r:r + TILE, c:c + TILE].any():
                 continue  # its cells are in the scene
             block = np.s_[r:r + TILE + 1, c:c + TILE + 1]
-            top = float(np.nanmax(h[block]))
-            if not np.isfinite(top) or top + grow_m < floor_m:
-                continue
             heights = h[block].ravel()
-            tile = hull_tile(xy[block].reshape(-1, 2), heights,
-                             float(np.nanmin(heights)) - band_m, grow_m)
+            known = np.isfinite(heights)  # a no-data centre is left out of the hull: the
+            # certificate fails a path near it, and the rest of the tile still stands
+            if known.sum() < 3 or heights[known].max() + grow_m < floor_m:
+                continue
+            try:
+                tile = hull_tile(xy[block].reshape(-1, 2)[known], heights[known],
+                                 float(heights[known].min()) - band_m, grow_m)
+            except QhullError:  # the known centres on one line: no hull
+                continue
             out.append(tile.canonical(f"{PREFIX}tile-{r}-{c}"))
     return out
 

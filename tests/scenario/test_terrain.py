@@ -148,3 +148,18 @@ def test_a_tile_holds_every_bilinear_patch_under_it():
                 assert np.all(gauge <= 1.0 + 1e-9)
     top = support(pv, np.array([0.0, 0.0, 1.0])) + c[2]
     assert top == pytest.approx(h.max())
+
+
+def test_no_data_beyond_the_reach_leaves_it_out_of_the_tiles(tmp_path):
+    """A real DEM's no-data border, far from the start: the tiles there hull the centres
+    that have data (Qhull took the NaNs before, and the load crashed)."""
+    h = np.full((80, 80), 100.0)
+    h[:5, :] = -9999.0
+    write_raster(tmp_path / "edge.tif", h, west=-2000.0, north=2000.0, nodata=-9999.0)
+    sc = load_scenario_text(tmp_path, scenario_text("edge.tif", z=100.0))
+    tiles = [pv for pv in sc._pvs if "tile-0-" in pv.name]
+    assert tiles  # the northern tiles, from their rows with data
+    for pv in tiles:
+        assert np.all(np.isfinite(pv.atoms[0].H))
+        top = support(pv, np.array([0.0, 0.0, 1.0])) + pv.center[2]
+        assert top == pytest.approx(100.0)
