@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import HalfspaceIntersection
 
+from avoidopt.verify.parts import NormPart
 from avoidopt.verify.regions import Region
 
 FLAT = 1e-9
@@ -126,18 +127,15 @@ def classify(r: Region):
     """The closed form of a region (see the module) and its numbers, about ``r.ref``."""
     rows, offs = [], []
     norms = []
-    for kind, a, b in r.parts:
-        if kind == "half":
-            rows.append(np.asarray(a, float))
-            offs.append(np.asarray(b, float))
-        elif float(a) == np.inf:  # ||M d||_inf <= 1: rows +-M_i d <= 1
-            M = np.asarray(b, float)
-            n = np.linalg.norm(M, axis=1)
-            U = M / n[:, None]
-            rows.append(np.vstack([U, -U]))
-            offs.append(np.concatenate([1.0 / n, 1.0 / n]))
-        else:
-            norms.append((float(a), np.asarray(b, float)))
+    for part in r.parts:
+        flat_rows = part.halfspaces()  # a polytope block, or an inf-norm's +-M_i d <= 1
+        if flat_rows is not None:
+            rows.append(flat_rows[0])
+            offs.append(flat_rows[1])
+        elif isinstance(part, NormPart):
+            norms.append((part.q, part.M))
+        else:  # a part with no closed form here: its own excess bounds it
+            return "bound", None
     A = np.vstack(rows) if rows else np.zeros((0, 3))
     c = np.concatenate(offs) if offs else np.zeros(0)
     flat = np.abs(A[:, 2]) <= FLAT

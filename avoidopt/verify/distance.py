@@ -26,7 +26,7 @@ class _Program:
     problem: cp.Problem
     a: cp.Parameter
     e: cp.Parameter
-    mats: list[tuple[cp.Parameter, cp.Parameter | None]]
+    params: list[tuple]
     d: cp.Variable
     lam: cp.Variable
 
@@ -43,24 +43,14 @@ def _program(region: Region, n: int, half_line: bool) -> _Program:
     a = cp.Parameter((n, 3))
     e = cp.Parameter((n, 3))
     cons = [lam >= 0] + ([] if half_line else [lam <= 1])
-    mats: list[tuple[cp.Parameter, cp.Parameter | None]] = []
-    for kind, q, M in region.parts:
-        if kind == "norm":
-            P = cp.Parameter(M.shape)
-            mats.append((P, None))
-            hd = d @ P.T
-            if q in (1.0, 2.0, np.inf):
-                cons.append(cp.norm(hd, q, axis=1) <= 1)
-            else:
-                cons += [cp.pnorm(hd[i], float(q)) <= 1 for i in range(n)]
-        else:
-            A, b = q, M
-            P, B = cp.Parameter(A.shape), cp.Parameter((n, b.shape[0]))
-            mats.append((P, B))
-            cons.append(d @ P.T <= B)
+    params: list[tuple] = []
+    for part in region.parts:  # each part its own constraints and parameters
+        rows, held = part.conic(d, n)
+        cons += rows
+        params.append(held)
     point = a + cp.multiply(e, cp.reshape(lam, (n, 1), order="C") @ np.ones((1, 3)))
     prob = cp.Problem(cp.Minimize(cp.sum(cp.norm(d - point, 2, axis=1))), cons)
-    _PROGRAMS[key] = _Program(prob, a, e, mats, d, lam)
+    _PROGRAMS[key] = _Program(prob, a, e, params, d, lam)
     return _PROGRAMS[key]
 
 
@@ -137,12 +127,8 @@ def distances(region: Region, a: np.ndarray, e: np.ndarray, half_line: bool = Fa
     except (ZeroDivisionError, OverflowError, ValueError):  # see below
         return Distances(np.full(n, np.nan), np.zeros(n), False)
     prog.a.value, prog.e.value = a, e
-    for (P, B), (kind, q, M) in zip(prog.mats, region.parts, strict=True):
-        if kind == "norm":
-            P.value = M
-        else:
-            P.value = q
-            B.value = np.tile(M, (n, 1))
+    for held, part in zip(prog.params, region.parts, strict=True):
+        part.fill(held, n)
     try:
         prog.problem.solve(solver=cp.CLARABEL, **CLARABEL_OPTIONS)
         solved = prog.problem.status == cp.OPTIMAL

@@ -2,7 +2,8 @@
 
 A record stores each PV's canonical atoms (``{"norm": ..., "H": ...}`` about ``center``);
 the gauge of an offset ``d`` is the largest atom gauge, ``||H d||_q`` for a norm atom and
-``max(0, max_r (H d)_r)`` for a halfspace block. Certificates, the continuous check and the
+``max(0, max_r (H d)_r)`` for a halfspace block, each its part's
+(:mod:`avoidopt.verify.parts`). Certificates, the continuous check and the
 figures use it.
 """
 
@@ -12,31 +13,21 @@ from typing import Any
 
 import numpy as np
 
+from avoidopt.verify.parts import from_atom, norm_q
+
+__all__ = ["GAUGE_TOL", "atom_gauge", "norm_q", "pv_gauge", "ray_min_gauge"]
+
 GAUGE_TOL = 1e-6
 """Allowed shortfall of a gauge below 1 (Ipopt's constraint tolerance and bound relaxation)."""
 
 
-def norm_q(x: np.ndarray, q: float) -> np.ndarray:
-    """``||x||_q`` along the last axis, for any order ``q >= 1`` (inf included).
+def atom_gauge(atom: dict[str, Any], d: np.ndarray) -> np.ndarray:
+    """Gauge of offsets ``d`` (..., 3) for one record atom (its part's own gauge).
 
-    Scaled by the largest entry first: numpy's own sum of powers overflows to inf for a
-    large order (a p = 3000 ball's gauge 30 m outside it came out inf, with a warning).
+    Raises:
+        ValueError: An atom no part reads (:func:`~avoidopt.verify.parts.from_atom`).
     """
-    x = np.abs(np.asarray(x, float))
-    if q in (1.0, 2.0) or np.isinf(q):
-        return np.linalg.norm(x, ord=q, axis=-1)
-    top = x.max(axis=-1, keepdims=True)
-    scale = np.where(top > 0.0, top, 1.0)
-    return top[..., 0] * np.sum((x / scale) ** q, axis=-1) ** (1.0 / q)
-
-
-def atom_gauge(norm: str, H: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Gauge of offsets ``d`` (..., 3) for one atom given by its norm name and matrix."""
-    hd = d @ np.asarray(H, float).T
-    if norm == "halfspace":
-        return np.maximum(hd.max(axis=-1), 0.0)
-    order = np.inf if norm == "inf" else float(norm)
-    return norm_q(hd, order)
+    return from_atom(atom).gauge(d)
 
 
 def pv_gauge(pv: dict[str, Any], p: np.ndarray, t_s: np.ndarray | float = 0.0) -> np.ndarray:
@@ -45,7 +36,7 @@ def pv_gauge(pv: dict[str, Any], p: np.ndarray, t_s: np.ndarray | float = 0.0) -
     v = np.asarray(pv.get("velocity", [0.0, 0.0, 0.0]), float)
     t = np.asarray(t_s, float)[..., None]
     d = np.asarray(p, float) - (c + t * v)
-    return np.max([atom_gauge(a["norm"], np.asarray(a["H"]), d) for a in pv["atoms"]], axis=0)
+    return np.max([atom_gauge(a, d) for a in pv["atoms"]], axis=0)
 
 
 REFINE_ROUNDS = 7

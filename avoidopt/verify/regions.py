@@ -1,10 +1,9 @@
 """The verifier's own description of prohibited volumes, as convex sets.
 
-A :class:`Region` is a convex set given by a reference point and constraints on the offset
-``d = p - ref(t)`` from it (``ref(t) = ref + velocity (t - t_ref_s)`` for a moving PV):
-
-* ``("norm", q, M)``: ``||M d||_q <= 1``;
-* ``("half", A, b)``: ``A d <= b`` (rows of unit length).
+A :class:`Region` is a convex set given by a reference point and parts, conditions on the
+offset ``d = p - ref(t)`` from it (``ref(t) = ref + velocity (t - t_ref_s)`` for a moving
+PV), one class per kind in :mod:`avoidopt.verify.parts`: :class:`NormPart`
+``||M d||_q <= 1`` and :class:`HalfPart` ``A d <= b`` (rows of unit length).
 
 Regions are built either from a record's canonical atoms (:func:`from_record`) or, without
 trusting the record at all, from the scenario's own PV descriptions (:func:`from_scenario`):
@@ -21,11 +20,9 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import linprog
-from scipy.spatial import ConvexHull, HalfspaceIntersection
+from scipy.spatial import ConvexHull
 
-from avoidopt.verify.gauge import norm_q
-
-Part = tuple[str, float, np.ndarray] | tuple[str, np.ndarray, np.ndarray]
+from avoidopt.verify.parts import HalfPart, NormPart, Part, from_atom
 
 
 @dataclass(frozen=True)
@@ -54,7 +51,8 @@ class Region:
     Attributes:
         name: PV name.
         ref: Reference point (3,), m, where it is at time ``t_ref_s``.
-        parts: Constraints on the offset from the reference point (see the module).
+        parts: Conditions on the offset from the reference point
+            (:class:`~avoidopt.verify.parts.Part`).
         velocity: Velocity (3,), m/s.
         t_ref_s: Scene time (s) at which the reference point is at ``ref``.
         radius_m: Radius (m) of a ball about ``ref`` holding the set (inf if unbounded).
@@ -76,43 +74,29 @@ class Region:
         return np.asarray(p, float) - (self.ref + t * self.velocity)
 
     def signature(self) -> tuple:
-        """The structure of the constraints (kinds, orders, row counts)."""
-        return tuple((k, a if k == "norm" else None, (b if k == "norm" else a).shape[0])
-                     for k, a, b in self.parts)
+        """The structure of the constraints (each part's kind, order and row count)."""
+        return tuple(part.signature() for part in self.parts)
 
     def excess(self, d: np.ndarray) -> np.ndarray:
-        """Largest constraint excess over its Lipschitz constant, per offset (..., 3), m.
+        """Largest part excess (each a lower bound on the distance to its set), per offset, m.
 
         Positive: a lower bound on the distance to the set. Negative: the offset is inside
         and at least that far (m) from the boundary.
         """
         d = np.asarray(d, float)
-        out = []
-        for kind, a, b in self.parts:
-            if kind == "norm":
-                q, M = float(a), b
-                r = M.shape[0]
-                lip = np.linalg.norm(M, 2) * (r ** (1.0 / q - 0.5) if q < 2 else 1.0)
-                out.append((norm_q(d @ M.T, q) - 1.0) / lip)
-            else:
-                out.append((d @ a.T - b).max(axis=-1))
-        return np.max(out, axis=0)
+        return np.max([part.excess(d) for part in self.parts], axis=0)
 
     def segment_bound(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """A lower bound (m) on the distance from the region to each segment ``[a_k, b_k]``.
 
-        The region lies in every halfspace of its ``half`` parts (unit rows): a segment
-        both of whose ends are ``h`` or more beyond one of them is ``h`` or more away (an
-        affine function is least at an end). ``-inf`` for a region of norm parts only.
+        The region lies in each of its parts: the largest of their segment bounds
+        (:meth:`~avoidopt.verify.parts.Part.separation`). ``-inf`` where none gives one.
         """
         a = np.atleast_2d(np.asarray(a, float))
         b = np.atleast_2d(np.asarray(b, float))
         best = np.full(len(a), -np.inf)
-        for kind, A, c in self.parts:
-            if kind == "half":
-                n = np.linalg.norm(A, axis=1)  # unit already; not taken on trust
-                both = np.minimum(a @ A.T - c, b @ A.T - c) / n  # (n, rows)
-                best = np.maximum(best, both.max(axis=1))
+        for part in self.parts:
+            best = np.maximum(best, part.separation(a, b))
         return best
 
     def depth_bound(self, d: np.ndarray) -> np.ndarray:
@@ -120,60 +104,11 @@ class Region:
 
         At least the distance from each offset to the region's boundary. The complement
         of an intersection is the union of the parts' complements, so the depth is the
-        smallest part depth: a halfspace block's is its smallest row slack (unit rows); a
-        norm part's is at most the exit distance along any direction (the smallest of
-        :data:`DIRECTIONS` and the part's gradient). Outside points give 0 or less.
-        Concave on the region (each exit distance is).
+        smallest part depth (:meth:`~avoidopt.verify.parts.Part.depth`). Outside points
+        give 0 or less. Concave on the region (each part's depth is).
         """
         d = np.atleast_2d(np.asarray(d, float))
-        out = []
-        for kind, a, b in self.parts:
-            if kind == "half":
-                out.append((b - d @ a.T).min(axis=-1))
-                continue
-            q, M = float(a), b
-            inside = norm_q(d @ M.T, q) <= 1.0
-            best = np.zeros(len(d))
-            if inside.any():
-                di = d[inside]
-                grad = (di @ M.T) @ M  # the 2-norm's gradient direction (any q: a direction)
-                gn = np.linalg.norm(grad, axis=1, keepdims=True)
-                gdir = np.where(gn > 0, grad / np.where(gn > 0, gn, 1.0), DIRECTIONS[0])
-                exits = _norm_exit(q, M, di[:, None, :], DIRECTIONS[None, :, :])
-                own = _norm_exit(q, M, di, gdir)
-                best[inside] = np.minimum(exits.min(axis=1), own)
-            out.append(np.where(inside, best, -self.excess(d)))
-        return np.min(out, axis=0)
-
-
-_CUBE = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
-                  if (i, j, k) != (0, 0, 0)], float)
-DIRECTIONS = _CUBE / np.linalg.norm(_CUBE, axis=1)[:, None]
-"""26 unit directions (to a cube's faces, edges and corners) along which exits are found."""
-EXIT_MAX_M = 1e7
-"""An exit farther than this (m) along a direction (an unbounded region) gives no bound."""
-
-
-def _norm_exit(q: float, M: np.ndarray, d: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Distance (m) from inside offsets ``d`` along unit directions ``u`` to the boundary.
-
-    ``d`` and ``u`` are (..., 3) and broadcast together; the result has their shape
-    without the last axis. The part is ``||M d||_q <= 1``.
-    ``||M (d + t u)||_q`` is convex in t and below 1 at t = 0, so the exit is its one root
-    beyond 0 (bisection to 1e-9 of the bracket); inf where it lies beyond
-    :data:`EXIT_MAX_M`.
-    """
-    def g(t: np.ndarray) -> np.ndarray:
-        return norm_q((d + t[..., None] * u) @ M.T, q)
-
-    lo = np.zeros(np.broadcast_shapes(d.shape, u.shape)[:-1])
-    hi = np.full_like(lo, EXIT_MAX_M)
-    far = g(hi) <= 1.0
-    for _ in range(80):
-        mid = 0.5 * (lo + hi)
-        out = g(mid) > 1.0
-        hi, lo = np.where(out, mid, hi), np.where(out, lo, mid)
-    return np.where(far, np.inf, hi)
+        return np.min([part.depth(d) for part in self.parts], axis=0)
 
 
 def _unit_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -193,7 +128,7 @@ def _rotation(yaw_deg: float, pitch_deg: float, roll_deg: float) -> np.ndarray:
 def _polytope(A: np.ndarray, b: np.ndarray, ref: np.ndarray, name: str, **kw: Any) -> Region:
     """Region ``A p <= b`` (world) about an interior point ``ref``."""
     A, b = _unit_rows(np.asarray(A, float), np.asarray(b, float))
-    parts: tuple[Part, ...] = (("half", A, b - A @ ref),)
+    parts: tuple[Part, ...] = (HalfPart(A, b - A @ ref),)
     return Region(name, ref, parts, radius_m=_radius(parts), **kw)
 
 
@@ -216,8 +151,8 @@ def from_spec(spec: Any, name: str) -> Region:
     v = np.asarray(spec.velocity_mps, float)
     if kind == "hemisphere":
         c = np.asarray(spec.center_m, float)
-        return Region(name, c, (("norm", 2.0, np.eye(3) / spec.radius_m),
-                                ("half", np.array([[0.0, 0.0, -1.0]]), np.zeros(1))),
+        return Region(name, c, (NormPart(2.0, np.eye(3) / spec.radius_m),
+                                HalfPart(np.array([[0.0, 0.0, -1.0]]), np.zeros(1))),
                       velocity=v, radius_m=float(spec.radius_m))
     if kind in ("ball", "ellipsoid"):
         c = np.asarray(spec.center_m, float)
@@ -229,22 +164,22 @@ def from_spec(spec: Any, name: str) -> Region:
             q = np.inf if spec.p == "inf" else float(spec.p)
         R = _rotation(spec.yaw_deg, spec.pitch_deg, spec.roll_deg)
         bound = float(radii.max() if q <= 2 else np.linalg.norm(radii))
-        return Region(name, c, (("norm", q, np.diag(1.0 / radii) @ R.T),), velocity=v,
+        return Region(name, c, (NormPart(q, np.diag(1.0 / radii) @ R.T),), velocity=v,
                       radius_m=bound)
     if kind == "box":
         c = np.asarray(spec.center_m, float)
         half = np.asarray(spec.size_m, float) / 2.0
         R = _rotation(spec.yaw_deg, spec.pitch_deg, spec.roll_deg)
-        return Region(name, c, (("norm", np.inf, np.diag(1.0 / half) @ R.T),), velocity=v,
+        return Region(name, c, (NormPart(np.inf, np.diag(1.0 / half) @ R.T),), velocity=v,
                       radius_m=float(np.linalg.norm(half)))
     if kind == "cylinder":
         x, y = spec.center_xy_m
-        disc = ("norm", 2.0, np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) / spec.radius_m)
+        disc = NormPart(2.0, np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) / spec.radius_m)
         ref = np.array([x, y, spec.base_z_m], float)
         if spec.height_m is None:
             return Region(name, ref, (disc,), velocity=v)
         half_h = spec.height_m / 2.0  # about the mid-height point: -h/2 <= d_z <= h/2
-        slab = ("half", np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]), np.array([half_h, half_h]))
+        slab = HalfPart(np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]), np.array([half_h, half_h]))
         ref = ref + [0.0, 0.0, half_h]
         return Region(name, ref, (disc, slab), velocity=v,
                       radius_m=float(np.hypot(spec.radius_m, spec.height_m / 2.0)))
@@ -279,16 +214,12 @@ def prism(name: str, footprint_xy: np.ndarray, base_z_m: float, height_m: float,
 
 
 def from_record(pv: dict[str, Any], t0_s: float = 0.0) -> Region:
-    """A region from a record's PV entry (its canonical atoms about its centre at ``t0_s``)."""
-    parts: list[Part] = []
-    for atom in pv["atoms"]:
-        H = np.asarray(atom["H"], float)
-        if atom["norm"] == "halfspace":
-            n = np.linalg.norm(H, axis=1)
-            parts.append(("half", H / n[:, None], 1.0 / n))
-        else:
-            q = np.inf if atom["norm"] == "inf" else float(atom["norm"])
-            parts.append(("norm", q, H))
+    """A region from a record's PV entry (its canonical atoms about its centre at ``t0_s``).
+
+    Raises:
+        ValueError: An atom no part reads (:func:`~avoidopt.verify.parts.from_atom`).
+    """
+    parts = [from_atom(atom) for atom in pv["atoms"]]
     c = np.asarray(pv["center"], float)
     return Region(pv["name"], c, tuple(parts), np.asarray(pv.get("velocity", [0, 0, 0]), float),
                   t0_s, _radius(tuple(parts)))
@@ -302,41 +233,17 @@ cylinder's rim) stay bounds after rounding."""
 def _radius(parts: tuple[Part, ...]) -> float:
     """Radius (m) of a ball about the reference point holding the intersection (or inf).
 
-    Each part bounds it on its own: a polytope by its vertices, a full-rank norm atom by
-    :func:`_atom_radius`.
+    Each part bounds it on its own (:meth:`~avoidopt.verify.parts.Part.radius`: a
+    polytope by its vertices, a full-rank norm atom by its order), and norm parts
+    together by :func:`_stacked_radius`.
     """
     best = float("inf")
-    norms = [(a, b) for kind, a, b in parts if kind == "norm"]
+    norms = [(p.q, p.M) for p in parts if isinstance(p, NormPart)]
     if len(norms) > 1:  # rank-deficient atoms whose rows together have full rank
         best = _stacked_radius(norms)
-    for kind, a, b in parts:
-        if kind == "half":
-            try:
-                hs = HalfspaceIntersection(np.hstack([a, -b[:, None]]), np.zeros(3))
-            except Exception:  # noqa: BLE001 -- unbounded or degenerate: no bound from it
-                continue
-            if np.all(np.isfinite(hs.intersections)):
-                best = min(best, float(np.linalg.norm(hs.intersections, axis=1).max()))
-        elif b.shape == (3, 3) and abs(np.linalg.det(b)) > 1e-300:
-            best = min(best, _atom_radius(float(a), np.linalg.inv(b)))
+    for part in parts:
+        best = min(best, part.radius())
     return best * (1.0 + RADIUS_RTOL)  # rounding: an exact radius is held outside
-
-
-def _atom_radius(q: float, inverse: np.ndarray) -> float:
-    """Radius (m) of the set ``||M d||_q <= 1`` about 0, ``inverse`` = ``M^-1`` (3 x 3).
-
-    The largest ``|M^-1 s|`` over the unit q-ball: at its vertices for q = 1 (the columns)
-    and q = inf (the eight corners of the cube), ``||M^-1||_2`` for q = 2 (all exact, as a
-    box's or a ball's own radius); otherwise ``||M^-1||_2`` times the unit q-ball's largest
-    Euclidean norm (1 below 2, ``3^(1/2 - 1/q)`` above).
-    """
-    if q == 1.0:
-        return float(np.linalg.norm(inverse, axis=0).max())
-    if q == np.inf:
-        corners = np.array([(i, j, k) for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
-        return float(np.linalg.norm(corners @ inverse.T, axis=1).max())
-    size = 1.0 if q <= 2 else 3.0 ** (0.5 - 1.0 / q)
-    return float(np.linalg.norm(inverse, 2)) * size
 
 
 def _stacked_radius(norms: list[tuple[float, np.ndarray]]) -> float:

@@ -30,8 +30,7 @@ def _once(what: str, owner: object, build: Callable[[], Any]) -> Any:
 
 def inside(region: Region, d: cp.Variable) -> list:
     """cvxpy constraints: the offset ``d`` from the region's reference point is in it."""
-    return [cp.norm(b @ d, a) <= 1 if kind == "norm" else a @ d <= b
-            for kind, a, b in region.parts]
+    return [part.constraint(d) for part in region.parts]
 
 
 def direction(region: Region, p: np.ndarray) -> np.ndarray:
@@ -64,11 +63,15 @@ def _polar_coordinates(G: np.ndarray, blocks, n_t: int, cons: Callable) -> tuple
     w = cp.Variable(G.shape[1])
     t = cp.Variable(max(n_t, 1), nonneg=True)
     rows = [cp.sum(t) <= 1] + cons(w)
-    for b in blocks:
+    for b in blocks:  # as the block declares itself: lower bounds and its norm terms
         blk = w[b.start:b.start + b.size]
-        if b.nonneg:
-            rows.append(blk >= 0)
-        rows.append(cp.norm(blk, b.q) <= (t[b.atom] if n_t else 1.0))
+        lower = b.lower()
+        bounded = np.flatnonzero(np.isfinite(lower))
+        if bounded.size:
+            rows.append(blk[bounded] >= lower[bounded])
+        scale = sum(term.weight * cp.norm(blk if term.L is None else term.L @ blk, term.q)
+                    for term in b.terms())
+        rows.append(scale <= (t[b.atom] if n_t else 1.0))
     return w, t, rows
 
 

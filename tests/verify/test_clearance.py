@@ -5,6 +5,7 @@ import pytest
 
 from avoidopt.verify.clearance import Clearance, Segments
 from avoidopt.verify.distance import distances
+from avoidopt.verify.parts import HalfPart, NormPart
 from avoidopt.verify.regions import Region, from_scenario, prism
 from tests.conftest import ROOT
 
@@ -46,8 +47,8 @@ def test_closed_forms_are_the_conic_distance_and_never_above_it():
 
 def test_a_hemisphere_is_its_closed_form_at_chosen_points():
     """A 250 m dome on the ground: beside it, above it, under the ground, inside it."""
-    dome = Region("dome", np.zeros(3), (("norm", 2.0, np.eye(3) / 250.0),
-                                        ("half", np.array([[0.0, 0.0, -1.0]]), np.zeros(1))),
+    dome = Region("dome", np.zeros(3), (NormPart(2.0, np.eye(3) / 250.0),
+                                        HalfPart(np.array([[0.0, 0.0, -1.0]]), np.zeros(1))),
                   radius_m=250.0)
     C = Clearance([dome])
     assert C.kind[0] == "cap"
@@ -103,7 +104,7 @@ def test_the_ray_reaches_a_box_far_down_it_and_passes_one_beside_it():
 
 def test_a_moving_region_is_met_where_it_is_at_the_segment_time():
     """A ball flying at 100 m/s along x meets a point waiting at x = 1 km after 10 s."""
-    ball = Region("intruder", np.zeros(3), (("norm", 2.0, np.eye(3) / 50.0),),
+    ball = Region("intruder", np.zeros(3), (NormPart(2.0, np.eye(3) / 50.0),),
                   velocity=np.array([100.0, 0.0, 0.0]), radius_m=50.0)
     C = Clearance([ball])
     p = np.array([[1000.0, 0.0, 0.0], [1000.0, 0.0, 0.0]])

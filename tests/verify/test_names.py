@@ -161,11 +161,12 @@ def test_no_result_is_overwritten_when_regions_share_a_name(solved):
     """Regions given by hand with one name: both results kept, the near one fails."""
     from avoidopt.verify.certificate import clearance
     from avoidopt.verify.continuous import aircraft_of, fly
+    from avoidopt.verify.parts import NormPart
     from avoidopt.verify.regions import Region
 
     _, sol, rec = solved("hemisphere")
     p = np.asarray(sol.x[NODE, :3], float)
-    box = ("norm", np.inf, np.eye(3) / 30.0)
+    box = NormPart(np.inf, np.eye(3) / 30.0)
     near = Region("twin", p, (box,), radius_m=52.0)
     far = Region("twin", p + [FAR, FAR, 0.0], (box,), radius_m=52.0)
     out = clearance([near, far], rec, fly(rec, aircraft_of(rec)), 23.8)
