@@ -83,10 +83,11 @@ class PolarLayout:
         return [a for b in self.blocks if POLAR_ROWS[type(b)] is None for a in b.coords]
 
     def bounds(self, a: int) -> tuple[float | None, float | None]:
-        """Bounds of coordinate ``a``: >= 0 when nonnegative, [-1, 1] when boxed with t = 1."""
+        """Bounds of coordinate ``a``: its block's lower bound, [-1, 1] when boxed with t = 1."""
         b = self.block_of(a)
-        if b.nonneg:
-            return 0.0, None
+        lo = float(b.lower()[a - b.start])
+        if np.isfinite(lo):
+            return lo, None
         if POLAR_ROWS[type(b)] is None and self.single:
             return -1.0, 1.0
         return None, None

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avoidopt.shapes.atoms import PolarBlock
+from avoidopt.shapes.atoms import NormTerm, PolarBlock
 from avoidopt.shapes.canonical import CanonicalPV
 
 _BIG_M = 1e7  # box (m) that keeps the lifted support problems bounded
@@ -43,11 +43,11 @@ def support(pv: CanonicalPV, y: np.ndarray) -> float:
             # sup { y.d : gamma(H d) <= 1 } is the block's norm of the w with H^T w = y
             w = np.linalg.solve(H.T, y)
             block = atoms[0].polar_block(0, 0)
-            if not block.nonneg:
-                return block.scale(w)
-            if block.size == len(w):  # a halfspace block: bounded only for w >= 0
-                return block.scale(w) if np.all(w >= 0) else float("inf")
-            return block.scale(np.concatenate([np.maximum(w, 0), np.maximum(-w, 0)]))
+            G = block.columns(H)
+            if G.shape == (3, 3):  # y = G w has one solution: in the block or not
+                return block.scale(w) if np.all(w >= block.lower()) else float("inf")
+            if G.shape == (3, 6) and np.array_equal(G[:, 3:], -G[:, :3]):  # split w+, w-
+                return block.scale(np.concatenate([np.maximum(w, 0), np.maximum(-w, 0)]))
     if pv.is_polyhedral:
         parts = [a.polyhedron() for a in atoms]
         A = np.vstack([A for A, _ in parts])
@@ -73,9 +73,13 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
     """Maximise ``d^T y`` over ``y`` in the polar set (and ``v^T y >= 0`` when ``v`` is given).
 
     The polar set is parameterised by the atoms' polar blocks (ARCHITECTURE.md section 2),
-    ``y = G w`` with ``sum_k t_k <= 1`` and ``||w_k||_q <= t_k`` in each block's norm. When
-    every block's norm is polyhedral (q = 1 on nonnegative coordinates, or q = inf) this
-    is a linear program (solved exactly); otherwise SLSQP with exact constraint gradients.
+    ``y = G w`` with ``sum_k t_k <= 1``, each block's coordinates above its
+    :meth:`~avoidopt.shapes.atoms.PolarBlock.lower` and its scale (a sum of norm terms,
+    :meth:`~avoidopt.shapes.atoms.PolarBlock.terms`) at most ``t_k``. When every term is
+    polyhedral (q = 1 or inf) this is a linear program (solved exactly: a 1-norm term on
+    nonnegative coordinates is their sum, an inf-norm of the coordinates is a box, any
+    other term has its own bound variables); otherwise SLSQP with exact constraint
+    gradients.
 
     Args:
         pv: The canonical PV.
@@ -91,75 +95,43 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
 
     d = np.asarray(d, dtype=float).reshape(3)
     blocks, G = polar_blocks(pv)
-    K = len(blocks)
-    nw = G.shape[1]
-    n = nw + K
-    # linear inequalities A_ub z <= b_ub over z = (w, t)
-    total = np.zeros(n)
-    total[nw:] = 1.0
-    rows: list[np.ndarray] = [total]
-    rhs: list[float] = [1.0]
-    smooth: list[PolarBlock] = []
-    bounds = [(None, None)] * nw + [(0.0, 1.0)] * K
-    for b in blocks:
-        if b.nonneg:
-            for i in b.coords:
-                bounds[i] = (0.0, None)
-        if b.nonneg and b.q == 1.0:  # sum w <= t
-            row = np.zeros(n)
-            row[b.start:b.start + b.size] = 1.0
-            row[nw + b.atom] = -1.0
-            rows.append(row)
-            rhs.append(0.0)
-        elif np.isinf(b.q):  # -t <= w_a <= t
-            for i in b.coords:
-                for sign in (1.0, -1.0):
-                    row = np.zeros(n)
-                    row[i] = sign
-                    row[nw + b.atom] = -1.0
-                    rows.append(row)
-                    rhs.append(0.0)
-        else:
-            smooth.append(b)
-    A_ub = np.vstack(rows)
-    b_ub = np.array(rhs)
+    lp = _PolarLP(blocks, G.shape[1])
+    A_ub, b_ub, bounds, smooth = lp.rows()
+    n = lp.n
     if v is not None:
         v = np.asarray(v, dtype=float).reshape(3)
-        A_ub = np.vstack([A_ub, np.concatenate([-(G.T @ v), np.zeros(K)])])
+        A_ub = np.vstack([A_ub, np.concatenate([-(G.T @ v), np.zeros(n - lp.nw)])])
         b_ub = np.append(b_ub, 0.0)
-    c = np.concatenate([-(G.T @ d), np.zeros(K)])
+    c = np.concatenate([-(G.T @ d), np.zeros(n - lp.nw)])
     if not smooth:
         res = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
         if res.status != 0:
             raise RuntimeError(f"polar LP failed: {res.message}")
-        return float(-res.fun), G @ res.x[:nw]
+        return float(-res.fun), G @ res.x[:lp.nw]
+    nw, K = lp.nw, len(blocks)
 
-    def qnorm_con(z, b):
-        return z[nw + b.atom] - np.linalg.norm(z[b.start:b.start + b.size], ord=b.q)
+    def scale_con(z, b):
+        return z[nw + b.atom] - b.scale(z[b.start:b.start + b.size])
 
-    def qnorm_jac(z, b):
-        sl = slice(b.start, b.start + b.size)
-        w = z[sl]
-        nrm = np.linalg.norm(w, ord=b.q)
+    def scale_jac(z, b):
         jac = np.zeros(n)
-        if nrm > 0:
-            jac[sl] = -np.sign(w) * np.abs(w) ** (b.q - 1) / nrm ** (b.q - 1)
+        jac[b.start:b.start + b.size] = -b.scale_gradient(z[b.start:b.start + b.size])
         jac[nw + b.atom] = 1.0
         return jac
 
     cons = [{"type": "ineq", "fun": lambda z: b_ub - A_ub @ z, "jac": lambda z: -A_ub}]
-    cons += [{"type": "ineq", "fun": qnorm_con, "jac": qnorm_jac, "args": (b,)} for b in smooth]
+    cons += [{"type": "ineq", "fun": scale_con, "jac": scale_jac, "args": (b,)} for b in smooth]
     best_val, best_y = 0.0, np.zeros(3)  # y = 0 is always in the polar set
     rng = np.random.default_rng(0)
     for trial in range(3):
         z0 = np.zeros(n)
-        z0[nw:] = 0.5 / K
+        z0[nw:nw + K] = 0.5 / K
         if trial:
             z0[:nw] = rng.normal(scale=1e-3, size=nw)
             for b in blocks:
-                if b.nonneg:
-                    z0[b.start:b.start + b.size] = np.abs(z0[b.start:b.start + b.size])
-            z0[nw:] = rng.uniform(0.1, 0.9) / K
+                sl = slice(b.start, b.start + b.size)
+                z0[sl] = np.where(b.lower() >= 0, np.abs(z0[sl]), z0[sl])
+            z0[nw:nw + K] = rng.uniform(0.1, 0.9) / K
         res = minimize(lambda z: c @ z, z0, jac=lambda z: c, bounds=bounds, constraints=cons,
                        method="SLSQP", options={"ftol": 1e-12, "maxiter": 1000})
         y = G @ _repair(res.x[:nw], blocks)
@@ -170,19 +142,105 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
     return best_val, best_y
 
 
+class _PolarLP:
+    """The linear part of :func:`polar_max`: variables ``z = (w, t, s)``, rows and bounds.
+
+    ``s`` are the bound variables of polyhedral terms that need them (a 1-norm of free
+    coordinates or of a map, an inf-norm of a map, or any term beside others).
+    """
+
+    def __init__(self, blocks: list[PolarBlock], nw: int):
+        self.blocks, self.nw = blocks, nw
+        self.K = len(blocks)
+        self.aux = 0
+        self.plan: list[tuple[PolarBlock, list]] = []  # per block: (term, its s indices)
+        for b in blocks:
+            terms = []
+            for term in b.terms():
+                rows = b.size if term.L is None else term.L.shape[0]
+                need = not _bare(b, term) and term.q in (1.0, np.inf)
+                width = (rows if term.q == 1.0 else 1) if need else 0
+                terms.append((term, list(range(self.aux, self.aux + width))))
+                self.aux += width
+            self.plan.append((b, terms))
+        self.n = nw + self.K + self.aux
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray, list, list[PolarBlock]]:
+        """``A_ub z <= b_ub``, the variables' bounds, and the blocks left to SLSQP."""
+        n, nw, K = self.n, self.nw, self.K
+        total = np.zeros(n)
+        total[nw:nw + K] = 1.0
+        rows: list[np.ndarray] = [total]
+        rhs: list[float] = [1.0]
+        bounds = [(None, None)] * nw + [(0.0, 1.0)] * K + [(0.0, None)] * self.aux
+        smooth: list[PolarBlock] = []
+        for b, terms in self.plan:
+            for i, lo in zip(b.coords, b.lower(), strict=True):
+                if np.isfinite(lo):
+                    bounds[i] = (float(lo), None)
+            if any(term.q not in (1.0, np.inf) for term, _ in terms):
+                smooth.append(b)
+                continue
+            if len(terms) == 1 and not terms[0][1]:  # the bare forms, as before
+                term = terms[0][0]
+                if term.q == 1.0:  # weight sum w <= t
+                    row = np.zeros(n)
+                    row[b.start:b.start + b.size] = term.weight
+                    row[nw + b.atom] = -1.0
+                    rows.append(row)
+                    rhs.append(0.0)
+                else:  # -t <= w_a <= t
+                    for i in b.coords:
+                        for sign in (1.0, -1.0):
+                            row = np.zeros(n)
+                            row[i] = sign
+                            row[nw + b.atom] = -1.0
+                            rows.append(row)
+                            rhs.append(0.0)
+                continue
+            scale_row = np.zeros(n)  # sum of the terms' values <= t
+            scale_row[nw + b.atom] = -1.0
+            for term, idx in terms:
+                L = np.eye(b.size) if term.L is None else term.L
+                if not idx:  # a bare 1-norm term on nonnegative coordinates: its sum
+                    scale_row[b.start:b.start + b.size] += term.weight * L.sum(axis=0)
+                    continue
+                for r, Lr in enumerate(L):  # s >= +-(L w)_r
+                    s = nw + K + (idx[r] if term.q == 1.0 else idx[0])
+                    for sign in (1.0, -1.0):
+                        row = np.zeros(n)
+                        row[b.start:b.start + b.size] = sign * Lr
+                        row[s] = -1.0
+                        rows.append(row)
+                        rhs.append(0.0)
+                for s in idx:
+                    scale_row[nw + K + s] += term.weight
+            rows.append(scale_row)
+            rhs.append(0.0)
+        return np.vstack(rows), np.array(rhs), bounds, smooth
+
+
+def _bare(b: PolarBlock, term: NormTerm) -> bool:
+    """A 1-norm of nonnegative coordinates (their sum) or, alone, an inf-norm of them."""
+    if term.L is not None:
+        return False
+    if term.q == 1.0:
+        return bool(np.all(b.lower() >= 0))
+    return len(b.terms()) == 1 and term.weight == 1.0
+
+
 def _repair(w: np.ndarray, blocks: list[PolarBlock]) -> np.ndarray:
     """Project a nearly feasible polar point onto the polar set.
 
-    Each block's scale t_k is reset to the exact norm of its coordinates (clipping
-    nonnegative ones at zero), then all blocks shrink together until sum_k t_k <= 1. Every
-    condition but the total is homogeneous, so the result is feasible.
+    Each block's scale t_k is reset to the exact scale of its coordinates (clipping
+    them at their lower bounds), then all blocks shrink together until sum_k t_k <= 1.
+    Every condition but the total is homogeneous, so the result is feasible.
     """
     w = w.copy()
     t = np.zeros(len(blocks))
     for k, b in enumerate(blocks):
         blk = w[b.start:b.start + b.size]
-        if b.nonneg:
-            blk[:] = np.maximum(blk, 0.0)
+        blk[:] = np.maximum(blk, b.lower())
         t[k] = b.scale(blk)
     return w / max(1.0, t.sum())
 

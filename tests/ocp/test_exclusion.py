@@ -49,13 +49,12 @@ def case(request, tmp_path_factory):
 def _witness(G, blocks, n_t, y):
     """Polar coordinates (w, t) in the model's parameterisation with G w nearest ``y``."""
     w, t = nearest_polar(G, blocks, n_t, y)
-    for b in blocks:  # the solver's last digits: back onto the nonnegative coordinates
-        if b.nonneg:
-            w[b.start:b.start + b.size] = np.maximum(w[b.start:b.start + b.size], 0.0)
+    for b in blocks:  # the solver's last digits: back onto the coordinates' lower bounds
+        w[b.start:b.start + b.size] = np.maximum(w[b.start:b.start + b.size], b.lower())
     if not n_t:
         return w, np.zeros(0)
-    # each atom's scale: its block's norm; then the scales' total onto <= 1
-    t = np.array([np.linalg.norm(w[b.start:b.start + b.size], ord=b.q) for b in blocks])
+    # each atom's scale: its block's; then the scales' total onto <= 1
+    t = np.array([b.scale(w[b.start:b.start + b.size]) for b in blocks])
     total = max(1.0, float(t.sum()))
     return w / total, t / total
 

@@ -102,8 +102,8 @@ def test_sampled_polar_points_satisfy_lemma_2(case):
     for _ in range(25):
         w = rng.normal(size=G.shape[1])
         for b in blocks:
-            if b.nonneg:
-                w[b.start:b.start + b.size] = np.abs(w[b.start:b.start + b.size])
+            sl = slice(b.start, b.start + b.size)
+            w[sl] = np.where(b.lower() >= 0, np.abs(w[sl]), w[sl])
         t = rng.dirichlet(np.ones(n_t)) if n_t else np.zeros(0)
         lo, hi = 0.0, 1e3  # the largest scale of w the model's rows accept: the boundary
         for _ in range(60):

@@ -38,7 +38,7 @@ def test_atom_owns_its_gauge_lipschitz_and_polar_block(atom, block_type, gauge):
     # every polar point y = G w with scale(w) <= 1 satisfies y.d <= gauge(d) (Lemma 2)
     for _ in range(50):
         w = RNG.normal(size=block.size)
-        w = np.abs(w) if block.nonneg else w
+        w = np.where(block.lower() >= 0, np.abs(w), w)
         y = block.columns(atom.H) @ (w / block.scale(w))
         assert np.all(d @ y <= atom.gauge(d) + 1e-9)
     again = make_atom(atom.to_record()["norm"], atom.H)
@@ -70,4 +70,4 @@ def test_polar_point_attains_the_gauge(atom, block_type, gauge):
         w = atom.polar_point(d)
         y = block.columns(atom.H) @ w
         assert float(d @ y) == pytest.approx(float(atom.gauge(d)), rel=1e-9, abs=1e-12)
-        assert block.scale(w) <= 1.0 + 1e-12 and (not block.nonneg or np.all(w >= 0))
+        assert block.scale(w) <= 1.0 + 1e-12 and np.all(w >= block.lower())
