@@ -117,10 +117,11 @@ class OCPData:
 def pv_structure(pv: CanonicalPV) -> dict[str, Any]:
     """What of a PV shapes the NLP (plain JSON data).
 
-    Its atoms' norms and rows, where its polar map ``G`` is exactly zero, and whether it
-    keeps the gauge form (round).
+    Its atoms' structures (:attr:`~avoidopt.shapes.atoms.Atom.structure`: norms, rows and
+    the params their rows bake in), where its polar map ``G`` is exactly zero, and
+    whether it keeps the gauge form (round).
     """
-    return {"atoms": [[a.norm, a.rows] for a in pv.atoms],
+    return {"atoms": [a.structure for a in pv.atoms],
             "polar_zeros": _zeros(polar_blocks(pv)[1]), "round": pv.gauge_is_distance}
 
 

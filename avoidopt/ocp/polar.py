@@ -41,6 +41,39 @@ def _q_norm_row(w: Sequence[Any], t: Any, b: PolarBlock) -> Any:
     return sum(abs(x) ** b.q for x in w) <= t ** b.q
 
 
+ROW_ROUNDING = 1e-6
+"""``eps`` of a declared row's 2-norm terms: ``|(x, eps t)|`` in place of ``|x|``, smooth
+at ``x = 0``. It only shrinks the polar set: the row holds for ``(1 - eps W) y`` whenever
+``y`` is in it (``W`` the rounded terms' total weight); gauges short by at most that
+share, none long."""
+
+
+def _declared_row(w: Sequence[Any], t: Any, b: PolarBlock) -> Any:
+    """The row ``sum_i weight_i ||L_i w||_{q_i} <= t`` read from the block's declaration.
+
+    For a block with no row of its own in :data:`POLAR_ROWS`. Each term is written convex
+    and smooth: a 1-norm of a map with nonnegative entries on nonnegative coordinates is
+    its sum (linear); a 2-norm is ``|(x, eps t)|`` (:data:`ROW_ROUNDING`). A squared form
+    ``|x|^2 <= (t - rest)^2`` would be concave in the rest (Ipopt stalled on a capsule's).
+
+    Raises:
+        ValueError: A term these forms do not cover.
+    """
+    lower = b.lower()
+    total = 0.0
+    for term in b.terms():
+        L = np.eye(b.size) if term.L is None else np.asarray(term.L, float)
+        x = [sum(float(c) * w[a] for a, c in enumerate(row) if c != 0.0) for row in L]
+        if term.q == 1.0 and np.all(L >= 0.0) and np.all(lower[np.any(L != 0.0, axis=0)] >= 0.0):
+            total = total + term.weight * sum(x)
+        elif term.q == 2.0:
+            total = total + term.weight * pyo.sqrt(sum(v * v for v in x) + (ROW_ROUNDING * t) ** 2)
+        else:
+            raise ValueError(f"{type(b).__name__}: no smooth row for a {term.q:g}-norm term; "
+                             "give the block a row in avoidopt.ocp.polar.POLAR_ROWS")
+    return total <= t
+
+
 POLAR_ROWS: dict[type[PolarBlock], Callable[[Sequence[Any], Any, PolarBlock], Any] | None] = {
     TwoNormPolar: _two_norm_row,
     PNormPolar: _q_norm_row,
@@ -48,7 +81,14 @@ POLAR_ROWS: dict[type[PolarBlock], Callable[[Sequence[Any], Any, PolarBlock], An
     HalfspacePolar: _sum_row,
     OneNormPolar: None,  # no joint row: each coordinate is boxed, |w_a| <= t
 }
-"""Polar block type -> its row ``||w||_q <= t`` (None: a box, bounds or two rows per coordinate)."""
+"""Polar block type -> its row ``||w||_q <= t`` (None: a box, bounds or two rows per
+coordinate). A block type not listed gets the row its declaration gives
+(:func:`_declared_row`)."""
+
+
+def _row_of(b: PolarBlock) -> Callable[[Sequence[Any], Any, PolarBlock], Any] | None:
+    """The row builder of block ``b`` (None: boxed coordinates)."""
+    return POLAR_ROWS.get(type(b), _declared_row)
 
 
 @dataclass(frozen=True)
@@ -74,13 +114,13 @@ class PolarLayout:
 
     def row_blocks(self) -> list[PolarBlock]:
         """Blocks with a joint row."""
-        return [b for b in self.blocks if POLAR_ROWS[type(b)] is not None]
+        return [b for b in self.blocks if _row_of(b) is not None]
 
     def box_coords(self) -> list[int]:
         """Boxed coordinates that need rows ``-t <= w_a <= t`` (several atoms)."""
         if self.single:
             return []
-        return [a for b in self.blocks if POLAR_ROWS[type(b)] is None for a in b.coords]
+        return [a for b in self.blocks if _row_of(b) is None for a in b.coords]
 
     def bounds(self, a: int) -> tuple[float | None, float | None]:
         """Bounds of coordinate ``a``: its block's lower bound, [-1, 1] when boxed with t = 1."""
@@ -88,7 +128,7 @@ class PolarLayout:
         lo = float(b.lower()[a - b.start])
         if np.isfinite(lo):
             return lo, None
-        if POLAR_ROWS[type(b)] is None and self.single:
+        if _row_of(b) is None and self.single:
             return -1.0, 1.0
         return None, None
 
@@ -137,7 +177,7 @@ def add_polar_variables(m: pyo.ConcreteModel, lay: dict[str, PolarLayout]) -> No
 
 def _polar_row(lay: PolarLayout, k: int, w: Callable[[int], Any], t: Callable[[int], Any]):
     b = lay.blocks[k]
-    return POLAR_ROWS[type(b)]([w(a) for a in b.coords], 1.0 if lay.single else t(k), b)
+    return _row_of(b)([w(a) for a in b.coords], 1.0 if lay.single else t(k), b)
 
 
 def _rows(lay: dict[str, PolarLayout], js) -> tuple[list, list]:

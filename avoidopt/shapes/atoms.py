@@ -212,6 +212,10 @@ class HalfspacePolar(PolarBlock):
 
 # ---- atoms ----
 
+ATOM_TYPES: dict[str, type[Atom]] = {}
+"""Atom name in records -> its class (every subclass with a ``norm`` name adds itself)."""
+
+
 @dataclass(frozen=True)
 class Atom(ABC):
     """One atom ``gamma(d) <= 1`` of a canonical PV.
@@ -223,6 +227,12 @@ class Atom(ABC):
     H: np.ndarray
     norm: ClassVar[str] = ""
     """The atom's name in records and YAML: ``"1"``, ``"2"``, ``"inf"``, ``"halfspace"``."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        name = cls.__dict__.get("norm")
+        if isinstance(name, str) and name:  # a named atom: records rebuild it by its name
+            ATOM_TYPES.setdefault(name, cls)
 
     def __post_init__(self) -> None:
         H = np.asarray(self.H, dtype=float)
@@ -279,9 +289,28 @@ class Atom(ABC):
         ``d^T y = gauge(d)``.
         """
 
+    def params(self) -> dict[str, float]:
+        """The atom's numbers besides ``H`` (m or dimensionless, named with their unit)."""
+        return {}
+
+    @property
+    def structure(self) -> list:
+        """Everything a model's rows bake in: the name, the rows and the params (JSON data).
+
+        Two atoms of one structure differ only in numbers the model holds as parameters
+        (``H``); the structure keys of PVs, slots and compiled libraries are made of it.
+        """
+        out: list = [self.norm, self.rows]
+        if params := self.params():
+            out.append({k: float(v) for k, v in sorted(params.items())})
+        return out
+
     def to_record(self) -> dict[str, Any]:
-        """JSON form: ``{"norm": ..., "H": [[...], ...]}``."""
-        return {"norm": self.norm, "H": self.H.tolist()}
+        """JSON form: ``{"norm": ..., "H": [[...], ...]}``, and ``"params"`` when it has any."""
+        out: dict[str, Any] = {"norm": self.norm, "H": self.H.tolist()}
+        if params := self.params():
+            out["params"] = {k: float(v) for k, v in params.items()}
+        return out
 
     def _row_norms(self) -> np.ndarray:
         return np.linalg.norm(self.H, axis=1)
@@ -477,10 +506,15 @@ def norm_atom(p: float, H: np.ndarray) -> Atom:
     return PNormAtom(H, p)
 
 
-def make_atom(norm: str, H: np.ndarray) -> Atom:
-    """The atom a record or YAML names: ``"1"``, ``"2"``, ``"inf"``, ``"halfspace"`` or ``"p"``."""
-    if norm == "halfspace":
-        return HalfspaceAtom(H)
+def make_atom(norm: str, H: np.ndarray, params: dict[str, float] | None = None) -> Atom:
+    """The atom a record or YAML names, with its ``params`` (:meth:`Atom.params`).
+
+    ``"1"``, ``"2"``, ``"inf"``, ``"halfspace"``, a number ``p``, or any name in
+    :data:`ATOM_TYPES`.
+    """
+    cls = ATOM_TYPES.get(norm)
+    if cls is not None:
+        return cls(H, **(params or {}))
     try:
         p = np.inf if norm == "inf" else float(norm)
     except (TypeError, ValueError):

@@ -98,8 +98,8 @@ class Part(ABC):
         """Set the parameters of :meth:`conic` to this part's data."""
 
     @abstractmethod
-    def constraint(self, d: Any) -> Any:
-        """The cvxpy constraint that one offset ``d`` (a 3-vector expression) is in the set."""
+    def constraints(self, d: Any) -> list:
+        """The cvxpy constraints that one offset ``d`` (a 3-vector expression) is in the set."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,11 +198,11 @@ class NormPart(Part):
         """``P = M``."""
         params[0].value = self.M
 
-    def constraint(self, d: Any) -> Any:
+    def constraints(self, d: Any) -> list:
         """``||M d||_q <= 1``."""
         import cvxpy as cp
 
-        return cp.norm(self.M @ d, self.q) <= 1
+        return [cp.norm(self.M @ d, self.q) <= 1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -290,9 +290,9 @@ class HalfPart(Part):
         params[0].value = self.A
         params[1].value = np.tile(self.b, (n, 1))
 
-    def constraint(self, d: Any) -> Any:
+    def constraints(self, d: Any) -> list:
         """``A d <= b``."""
-        return self.A @ d <= self.b
+        return [self.A @ d <= self.b]
 
 
 _CUBE = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
@@ -339,6 +339,11 @@ ATOM_PARTS: dict[str, Callable[[str, np.ndarray, dict[str, Any]], Part]] = {
     "inf": _norm_part,
 }
 """A record atom's ``norm`` name -> the part it is (a number names a p-norm of that order)."""
+
+
+SPEC_PARTS: dict[str, Callable[[Any], tuple[np.ndarray, list[Part]]]] = {}
+"""A scenario PV kind -> its reference point and parts, read from the PV's own fields
+(the kinds :func:`~avoidopt.verify.regions.from_spec` does not spell out itself)."""
 
 
 def register_atom(name: str) -> Callable:

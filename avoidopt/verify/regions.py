@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
-from avoidopt.verify.parts import HalfPart, NormPart, Part, from_atom
+from avoidopt.verify.parts import SPEC_PARTS, HalfPart, NormPart, Part, from_atom
 
 
 @dataclass(frozen=True)
@@ -149,6 +149,9 @@ def from_spec(spec: Any, name: str) -> Region:
     """A region from one PV description of a scenario (a ``prohibited_volumes`` entry)."""
     kind = spec.kind
     v = np.asarray(spec.velocity_mps, float)
+    if kind in SPEC_PARTS:  # a kind whose parts read its fields themselves
+        ref, parts = SPEC_PARTS[kind](spec)
+        return Region(name, ref, tuple(parts), velocity=v, radius_m=_radius(tuple(parts)))
     if kind == "hemisphere":
         c = np.asarray(spec.center_m, float)
         return Region(name, c, (NormPart(2.0, np.eye(3) / spec.radius_m),

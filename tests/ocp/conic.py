@@ -30,7 +30,7 @@ def _once(what: str, owner: object, build: Callable[[], Any]) -> Any:
 
 def inside(region: Region, d: cp.Variable) -> list:
     """cvxpy constraints: the offset ``d`` from the region's reference point is in it."""
-    return [part.constraint(d) for part in region.parts]
+    return [c for part in region.parts for c in part.constraints(d)]
 
 
 def direction(region: Region, p: np.ndarray) -> np.ndarray:
