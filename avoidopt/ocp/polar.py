@@ -69,7 +69,7 @@ def _declared_row(w: Sequence[Any], t: Any, b: PolarBlock) -> Any:
         elif term.q == 2.0:
             total = total + term.weight * pyo.sqrt(sum(v * v for v in x) + (ROW_ROUNDING * t) ** 2)
         else:
-            raise ValueError(f"{type(b).__name__}: no smooth row for a {term.q:g}-norm term; "
+            raise ValueError(f"{type(b).__name__}: no smooth row for its {term.q:g}-norm term; "
                              "give the block a row in avoidopt.ocp.polar.POLAR_ROWS")
     return total <= t
 
