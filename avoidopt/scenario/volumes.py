@@ -1,4 +1,4 @@
-"""Prohibited volumes in a scenario: the nine kinds and the footprint import."""
+"""Prohibited volumes in a scenario: a spec per kind (their union PVSpec), footprint imports."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from avoidopt.scenario.fields import (
     Vec3,
 )
 from avoidopt.shapes import Box, Cylinder, NormBall, Polytope, rotation
+from avoidopt.shapes.capsule import Capsule
 
 
 class _PVBase(Frozen):
@@ -282,8 +283,29 @@ class FootprintImport(Frozen):
         return self
 
 
+class CapsuleSpec(_PVBase):
+    """Every point within ``radius_m`` of the segment from ``start_m`` to ``end_m``.
+
+    A pipe, a mast's guy wire, a corridor along a flight path.
+    """
+
+    kind: Literal["capsule"]
+    """Shape kind."""
+    start_m: Vec3
+    """One end of the axis (m)."""
+    end_m: Vec3
+    """The other end of the axis (m)."""
+    radius_m: Length
+    """Radius about the axis (m)."""
+
+    def shape(self) -> Capsule:
+        """The shape object."""
+        return Capsule(np.array(self.start_m), np.array(self.end_m), self.radius_m)
+
+
 PVSpec = Annotated[
-    HemisphereSpec | BallSpec | EllipsoidSpec | BoxSpec | PolytopeSpec | CylinderSpec | PrismSpec,
+    HemisphereSpec | BallSpec | EllipsoidSpec | BoxSpec | PolytopeSpec | CylinderSpec | PrismSpec
+    | CapsuleSpec,
     Field(discriminator="kind"),
 ]
 

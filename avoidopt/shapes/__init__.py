@@ -18,6 +18,7 @@ from avoidopt.shapes.atoms import (
     norm_atom,
 )
 from avoidopt.shapes.canonical import CanonicalPV
+from avoidopt.shapes.capsule import Capsule, CapsuleAtom, CapsulePolar
 from avoidopt.shapes.kinds import Box, Cylinder, NormBall, Polytope, rotation
 from avoidopt.shapes.polar import polar_blocks, polar_max, ray_min_gauge, support
 
@@ -25,6 +26,9 @@ __all__ = [
     "Atom",
     "Box",
     "CanonicalPV",
+    "Capsule",
+    "CapsuleAtom",
+    "CapsulePolar",
     "Cylinder",
     "HalfspaceAtom",
     "HalfspacePolar",

@@ -4,7 +4,8 @@ A region (:class:`~avoidopt.verify.regions.Region`) is the intersection of its p
 a convex condition on the offset ``d`` (m) from the region's reference point:
 
 * :class:`NormPart` ``||M d||_q <= 1`` (any order q >= 1, inf included);
-* :class:`HalfPart` ``A d <= b`` (rows of unit length, ``b >= 0``: the point is in the set).
+* :class:`HalfPart` ``A d <= b`` (rows of unit length, ``b >= 0``: the point is in the set);
+* :class:`CapsulePart` every offset within ``r`` of the segment ``[-a u, a u]``.
 
 Each part answers for itself what the certificate asks of a region: its gauge, a lower
 bound on the distance (:meth:`Part.excess`), an upper bound on the depth inside
@@ -295,6 +296,110 @@ class HalfPart(Part):
         return [self.A @ d <= self.b]
 
 
+@dataclass(frozen=True, eq=False)
+class CapsulePart(Part):
+    """Every offset within ``r`` of the axis segment from ``-a u`` to ``a u``.
+
+    Attributes:
+        u: Unit axis (3,).
+        a: Half-length (m).
+        r: Radius (m).
+    """
+
+    u: np.ndarray
+    a: float
+    r: float
+
+    def __post_init__(self) -> None:
+        u = np.asarray(self.u, float).reshape(3)
+        object.__setattr__(self, "u", u / np.linalg.norm(u))
+        object.__setattr__(self, "a", float(self.a))
+        object.__setattr__(self, "r", float(self.r))
+
+    def signature(self) -> tuple:
+        """``("capsule", None, 1)``."""
+        return ("capsule", None, 1)
+
+    def _axis_gap(self, d: np.ndarray, a: float | np.ndarray) -> np.ndarray:
+        """Distance (m) from offsets ``d`` (..., 3) to the axis segment of half-length ``a``."""
+        along = np.clip(d @ self.u, -a, a)
+        return np.linalg.norm(d - along[..., None] * self.u, axis=-1)
+
+    def gauge(self, d: np.ndarray) -> np.ndarray:
+        """The smallest ``lam`` with ``d`` within ``lam r`` of the axis scaled by ``lam``.
+
+        Found by bisection (the condition holds from the gauge on; at ``|d| / r`` always),
+        to 2^-64 of ``|d| / r``: not the optimiser's closed form.
+        """
+        d = np.asarray(d, float)
+        lo = np.zeros(d.shape[:-1])
+        hi = np.linalg.norm(d, axis=-1) / self.r
+        for _ in range(64):
+            mid = 0.5 * (lo + hi)
+            inside = self._axis_gap(d, mid * self.a) <= mid * self.r
+            hi, lo = np.where(inside, mid, hi), np.where(inside, lo, mid)
+        return hi
+
+    def excess(self, d: np.ndarray) -> np.ndarray:
+        """The exact signed distance: the gap to the axis less the radius."""
+        return self._axis_gap(np.asarray(d, float), self.a) - self.r
+
+    def depth(self, d: np.ndarray) -> np.ndarray:
+        """The exact depth, ``r`` less the gap to the axis."""
+        return self.r - self._axis_gap(np.atleast_2d(np.asarray(d, float)), self.a)
+
+    def separation(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The exact distance from each segment to the capsule (segment to axis, less r)."""
+        return _segment_gap(a, b, -self.a * self.u, self.a * self.u) - self.r
+
+    def radius(self) -> float:
+        """``a + r``."""
+        return self.a + self.r
+
+    def conic(self, d: Any, n: int) -> tuple[list, tuple]:
+        """``|d_i - s_i U| <= R``, ``|s_i| <= A`` (a point on the axis per row)."""
+        import cvxpy as cp
+
+        s = cp.Variable(n)
+        U, A, R = cp.Parameter(3), cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
+        on_axis = cp.reshape(s, (n, 1), order="C") @ cp.reshape(U, (1, 3), order="C")
+        return [cp.norm(d - on_axis, 2, axis=1) <= R, cp.abs(s) <= A], (U, A, R)
+
+    def fill(self, params: tuple, n: int) -> None:
+        """``U = u``, ``A = a``, ``R = r``."""
+        params[0].value, params[1].value, params[2].value = self.u, self.a, self.r
+
+    def constraints(self, d: Any) -> list:
+        """``|d - s u| <= r`` for some ``|s| <= a``."""
+        import cvxpy as cp
+
+        s = cp.Variable()
+        return [cp.norm(d - s * self.u) <= self.r, cp.abs(s) <= self.a]
+
+
+def _segment_gap(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
+                 ) -> np.ndarray:
+    """Distance (m) from each segment ``[p0_k, p1_k]`` (n, 3) to the segment ``[q0, q1]``.
+
+    The least ``|p0 + s e - (q0 + t f)|`` over ``s, t`` in [0, 1] (a convex quadratic on a
+    square): the unconstrained ``s`` clamped, ``t`` from it, and ``s`` again where ``t``
+    was clamped (exact for segments, parallel or not, points included).
+    """
+    p0, p1 = np.atleast_2d(np.asarray(p0, float)), np.atleast_2d(np.asarray(p1, float))
+    e, f, w = p1 - p0, np.asarray(q1, float) - q0, p0 - q0
+    ee, ef, ff = np.einsum("ij,ij->i", e, e), e @ f, float(f @ f)  # ff > 0: an axis
+    ew, fw = np.einsum("ij,ij->i", e, w), w @ f
+    det = ee * ff - ef * ef  # 0 for a point or a parallel segment: s = 0 to begin with
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(det > 1e-12 * ee * ff, np.clip((ef * fw - ew * ff) / det, 0.0, 1.0), 0.0)
+        t = (ef * s + fw) / ff
+        s = np.where(t < 0.0, np.where(ee > 0, np.clip(-ew / ee, 0.0, 1.0), 0.0), s)
+        s = np.where(t > 1.0, np.where(ee > 0, np.clip((ef - ew) / ee, 0.0, 1.0), 0.0), s)
+    t = np.clip(t, 0.0, 1.0)
+    gap = w + s[:, None] * e - t[:, None] * f
+    return np.linalg.norm(gap, axis=1)
+
+
 _CUBE = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
                   if (i, j, k) != (0, 0, 0)], float)
 DIRECTIONS = _CUBE / np.linalg.norm(_CUBE, axis=1)[:, None]
@@ -332,7 +437,21 @@ def _half_part(name: str, H: np.ndarray, params: dict[str, Any]) -> Part:
     return HalfPart(H / n[:, None], 1.0 / n, scaled=H)
 
 
+def _capsule_part(name: str, H: np.ndarray, params: dict[str, Any]) -> Part:
+    """A record's capsule: ``H`` rows the axis and two normals over the radius."""
+    n = np.linalg.norm(H, axis=1)
+    if H.shape != (3, 3) or not np.allclose(H @ H.T, n[0] ** 2 * np.eye(3), rtol=0.0,
+                                            atol=1e-9 * n[0] ** 2):
+        raise ValueError("a capsule atom's H must be 3 x 3 with orthogonal rows of one length")
+    k = float(params.get("proportion", np.nan))
+    if not (np.isfinite(k) and k >= 0.0):
+        raise ValueError(f"a capsule atom needs its proportion (>= 0), got {k!r}")
+    r = 1.0 / n[0]
+    return CapsulePart(H[0] * r, k * r, r)
+
+
 ATOM_PARTS: dict[str, Callable[[str, np.ndarray, dict[str, Any]], Part]] = {
+    "capsule": _capsule_part,
     "halfspace": _half_part,
     "1": _norm_part,
     "2": _norm_part,
@@ -341,7 +460,15 @@ ATOM_PARTS: dict[str, Callable[[str, np.ndarray, dict[str, Any]], Part]] = {
 """A record atom's ``norm`` name -> the part it is (a number names a p-norm of that order)."""
 
 
-SPEC_PARTS: dict[str, Callable[[Any], tuple[np.ndarray, list[Part]]]] = {}
+def _capsule_spec(spec: Any) -> tuple[np.ndarray, list[Part]]:
+    p0, p1 = np.asarray(spec.start_m, float), np.asarray(spec.end_m, float)
+    axis = p1 - p0
+    return (p0 + p1) / 2.0, [CapsulePart(axis, np.linalg.norm(axis) / 2.0, spec.radius_m)]
+
+
+SPEC_PARTS: dict[str, Callable[[Any], tuple[np.ndarray, list[Part]]]] = {
+    "capsule": _capsule_spec,
+}
 """A scenario PV kind -> its reference point and parts, read from the PV's own fields
 (the kinds :func:`~avoidopt.verify.regions.from_spec` does not spell out itself)."""
 

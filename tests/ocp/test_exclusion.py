@@ -38,6 +38,8 @@ KINDS = {
                                    "radius_m: 120, base_z_m: 300, height_m: 4}",
     "prism": "{name: s, kind: prism, footprint_xy_m: [[-100, -50], [120, -80], [121, -78], "
              "[-80, 60]], base_z_m: 250, height_m: 300}",
+    "capsule (a thin guy wire)": "{name: s, kind: capsule, start_m: [-300, 200, 500], "
+                                 "end_m: [300, -200, 250], radius_m: 3}",
 }
 
 

@@ -38,6 +38,8 @@ KINDS = {
                                              "radius_m: 120, base_z_m: 300, height_m: 200}",
     "prism (halfspace)": "{name: s, kind: prism, footprint_xy_m: [[-100, -50], [120, -80], "
                          "[90, 100], [-80, 60]], base_z_m: 250, height_m: 300}",
+    "capsule (split axis, weighted terms)": "{name: s, kind: capsule, start_m: [-150, 40, 250], "
+                                            "end_m: [120, -60, 480], radius_m: 70}",
 }
 
 
@@ -164,3 +166,22 @@ def test_separating_duals_are_polar_points_that_separate(case):
         assert float(y @ (mid - c)) == pytest.approx(SEPARATING_SCALE * float(pv.gauge(mid)),
                                                      rel=1e-9)
         assert support(region, y, c) <= SEPARATING_SCALE + 1e-6
+
+
+def test_a_declared_row_is_the_blocks_scale_shrunk_by_at_most_its_rounding():
+    """A block with no row of its own gets one from its declaration (the capsule's)."""
+    from avoidopt.ocp.polar import POLAR_ROWS, ROW_ROUNDING, _declared_row
+    from avoidopt.shapes import CapsulePolar, OneNormPolar
+
+    assert CapsulePolar not in POLAR_ROWS
+    block = CapsulePolar(0, 0, 4, 3.5)
+    rng = np.random.default_rng(2)
+    for _ in range(500):
+        w = rng.normal(size=4)
+        w[:2] = np.abs(w[:2])
+        w /= block.scale(w)  # on the polar set's boundary
+        assert not _declared_row(list(w), 1.0, block)  # the boundary itself: just outside
+        assert _declared_row(list((1.0 - 1.01 * ROW_ROUNDING) * w), 1.0, block)
+        assert not _declared_row(list(1.001 * w), 1.0, block)
+    with pytest.raises(ValueError, match="no smooth row for its inf-norm term"):
+        _declared_row([0.0, 0.0, 0.0], 1.0, OneNormPolar(0, 0, 3))

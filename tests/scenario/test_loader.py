@@ -170,11 +170,11 @@ def test_readme_example_scenario_is_valid():
     block = text.split("```yaml\n", 1)[1].split("```", 1)[0]
     # the example's footprint file is the shipped one, so read it as if it sat in scenarios/
     sc = parse_scenario(block, "README.md", base_dir=ROOT / "scenarios")
-    # its nine PVs and the 1,236 convex pieces of buea-campus.geojson's 961 buildings
-    assert len(sc.pvs) == 9 + 1236
+    # its ten PVs and the 1,236 convex pieces of buea-campus.geojson's 961 buildings
+    assert len(sc.pvs) == 10 + 1236
     assert {"Old Library/1", "Old Library/2", "buea-campus-754278641"} <= {pv.name for pv in sc.pvs}
     assert {pv.kind for pv in sc.pvs} >= {"hemisphere", "box", "cylinder", "finite_cylinder",
-                                           "ball", "ellipsoid", "polytope", "prism"}
+                                           "ball", "ellipsoid", "polytope", "prism", "capsule"}
 
 
 def test_portable_scenario_validates_with_no_file_and_is_the_same(tmp_path, monkeypatch):

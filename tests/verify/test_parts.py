@@ -1,0 +1,75 @@
+"""The verifier's parts: each kind's own bounds against brute force, and records it refuses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from avoidopt.shapes.capsule import Capsule
+from avoidopt.verify.distance import distances
+from avoidopt.verify.parts import CapsulePart, from_atom
+from avoidopt.verify.regions import Region, from_record
+
+RNG = np.random.default_rng(21)
+U = np.array([0.6, 0.0, 0.8])
+PART = CapsulePart(U, 250.0, 30.0)
+REGION = Region("wire", np.zeros(3), (PART,), radius_m=280.0)
+
+
+def _brute_distance(p: np.ndarray, n: int = 20001) -> np.ndarray:
+    """Distance from points (k, 3) to the capsule, over a fine sampling of its axis."""
+    axis = np.linspace(-250.0, 250.0, n)[:, None] * U
+    return np.linalg.norm(p[:, None, :] - axis[None], axis=2).min(axis=1) - 30.0
+
+
+def test_a_capsule_part_is_its_distance():
+    d = RNG.normal(scale=200.0, size=(400, 3))
+    exact = _brute_distance(d)
+    assert np.allclose(PART.excess(d), exact, atol=1e-3)  # the sampling's own error
+    assert np.all(PART.excess(d) <= exact + 1e-9)
+    inside = exact < 0
+    assert np.allclose(REGION.depth_bound(d[inside]), -exact[inside], atol=1e-3)
+
+
+def test_a_segments_bound_is_the_segments_distance():
+    a = RNG.normal(scale=300.0, size=(200, 3))
+    b = a + RNG.normal(scale=150.0, size=(200, 3))
+    b[:20] = a[:20]  # points
+    b[20:40] = a[20:40] + 90.0 * U  # parallel to the axis
+    s = np.linspace(0.0, 1.0, 2001)
+    brute = np.array([_brute_distance(a[k] + s[:, None] * (b[k] - a[k]), 2001).min()
+                      for k in range(len(a))])
+    bound = REGION.segment_bound(a, b)
+    assert np.all(bound <= brute + 1e-9)
+    assert np.allclose(bound, brute, atol=0.3)  # the brute force's grids, 0.25 m apart
+
+
+def test_the_conic_program_agrees_with_the_closed_form():
+    a = RNG.normal(scale=400.0, size=(12, 3))
+    e = RNG.normal(scale=100.0, size=(12, 3))
+    got = distances(REGION, a, e)
+    assert got.solved
+    exact = REGION.segment_bound(a, a + e)
+    out = exact > 1e-3
+    assert np.allclose(got.distance_m[out], exact[out], atol=1e-5)
+
+
+def test_the_verifier_reads_the_optimisers_record_as_the_same_capsule():
+    pv = Capsule(np.array([0.0, 0.0, 100.0]), np.array([400.0, 300.0, 400.0]), 25.0).canonical("c")
+    region = from_record(pv.to_record())
+    p = pv.center + RNG.normal(scale=300.0, size=(2000, 3))
+    assert np.array_equal(region.excess(p - region.ref) < 0, pv.contains(p))
+    assert np.allclose(region.parts[0].gauge(p - region.ref), pv.gauge(p), rtol=1e-12)
+    assert region.radius_m == pytest.approx(pv.radius_m, rel=1e-8)
+
+
+def test_records_the_verifier_cannot_read_are_refused():
+    H = np.eye(3) / 30.0
+    with pytest.raises(ValueError, match="unknown atom norm 'tube'"):
+        from_atom({"norm": "tube", "H": H.tolist()})
+    with pytest.raises(ValueError, match="proportion"):
+        from_atom({"norm": "capsule", "H": H.tolist()})
+    doctored = H.copy()
+    doctored[2] *= 3.0  # a thinner tube on one side than the radius the axis row gives
+    with pytest.raises(ValueError, match="orthogonal rows of one length"):
+        from_atom({"norm": "capsule", "H": doctored.tolist(), "params": {"proportion": 2.0}})
