@@ -201,3 +201,31 @@ def test_set_pv_with_another_norm_order_solves_the_new_ball(tmp_path):
     assert abs(three.objective - fresh.objective) > 1e-3 * abs(fresh.objective)
     assert edited.iterations == fresh.iterations
     assert abs(edited.objective - fresh.objective) <= 1e-9 * abs(fresh.objective)
+
+
+def test_set_pv_with_another_capsule_proportion_solves_the_new_capsule(tmp_path):
+    """The capsule's proportion (half-length over radius) is baked into its polar row: a
+    longer wire set from Python is a new structure, rebuilt, and solves as a fresh load."""
+    from avoidopt.shapes import Capsule
+
+    head = ("initial_state: {xc_m: 0, zc_m: 150, V_mps: 130}\nhorizon: {N: 30, tf_s: 20}\n"
+            "prohibited_volumes:\n  - {name: wire, kind: capsule, start_m: [1500, %s, 400], "
+            "end_m: [1500, %s, 0], radius_m: 30}\n")
+    short, long = tmp_path / "short.yaml", tmp_path / "long.yaml"
+    short.write_text(head % (400, -400))
+    long.write_text(head % (800, -800))
+    from avoidopt.ocp.data import pv_structure
+
+    problem = avoidopt.compile(short)
+    before = problem.solve()
+    old = problem.scene.pvs[0]
+    new = Capsule(np.array([1500.0, 800.0, 400.0]), np.array([1500.0, -800.0, 0.0]),
+                  30.0).canonical("wire")
+    assert pv_structure(new) != pv_structure(old)  # the proportion is in it
+    problem.set_pv(new)
+    edited = problem.solve()
+    fresh = avoidopt.compile(long).solve()
+    assert before.status == edited.status == fresh.status == "optimal"
+    assert edited.iterations == fresh.iterations
+    assert abs(edited.objective - fresh.objective) <= 1e-9 * abs(fresh.objective)
+    assert abs(before.objective - fresh.objective) > 1e-3 * abs(fresh.objective)
