@@ -79,7 +79,9 @@ def polar_max(pv: CanonicalPV, d: np.ndarray,
     polyhedral (q = 1 or inf) this is a linear program (solved exactly: a 1-norm term on
     nonnegative coordinates is their sum, an inf-norm of the coordinates is a box, any
     other term has its own bound variables); otherwise SLSQP with exact constraint
-    gradients.
+    gradients, from three starts. SLSQP's points are repaired onto the polar set, so its
+    value never exceeds the true maximum, but it may stop short of it on extreme shapes:
+    a capsule 0.1 m across and 10 km long gave 0 where the gauge is 2.
 
     Args:
         pv: The canonical PV.

@@ -349,8 +349,16 @@ class CapsulePart(Part):
         return self.r - self._axis_gap(np.atleast_2d(np.asarray(d, float)), self.a)
 
     def separation(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """The exact distance from each segment to the capsule (segment to axis, less r)."""
-        return _segment_gap(a, b, -self.a * self.u, self.a * self.u) - self.r
+        """The distance from each segment to the capsule (segment to axis, less r).
+
+        Less :data:`GAP_ROUNDING` of the lengths involved: a segment nearly parallel to the
+        axis meets it at an ill-conditioned point (1.1e-6 m off on a 10 km segment at
+        9e-7 rad), and a lower bound must not be above the distance by its rounding.
+        """
+        a, b = np.atleast_2d(np.asarray(a, float)), np.atleast_2d(np.asarray(b, float))
+        scale = np.maximum(np.abs(a).max(axis=1), np.abs(b).max(axis=1)) + self.a + self.r
+        return (_segment_gap(a, b, -self.a * self.u, self.a * self.u) - self.r
+                - GAP_ROUNDING * scale)
 
     def radius(self) -> float:
         """``a + r``."""
@@ -377,27 +385,47 @@ class CapsulePart(Part):
         return [cp.norm(d - s * self.u) <= self.r, cp.abs(s) <= self.a]
 
 
+GAP_ROUNDING = 1e-7
+"""A segment-to-segment distance's allowance for rounding, as a share of the coordinates'
+size (m per m). Near parallel, the meeting point is ill-conditioned: the error is at
+most about ``L min(eps / theta, theta)``, ``L sqrt(eps)`` at worst (1.3e-8 of the size
+in a sweep over angles 1e-12-1e-2 rad and lengths 10 m-1000 km); 1e-7 is 8 times that,
+1 mm on a 10 km segment."""
+
+
 def _segment_gap(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
                  ) -> np.ndarray:
     """Distance (m) from each segment ``[p0_k, p1_k]`` (n, 3) to the segment ``[q0, q1]``.
 
-    The least ``|p0 + s e - (q0 + t f)|`` over ``s, t`` in [0, 1] (a convex quadratic on a
-    square): the unconstrained ``s`` clamped, ``t`` from it, and ``s`` again where ``t``
-    was clamped (exact for segments, parallel or not, points included).
+    The least ``|p0 + s e - (q0 + t f)|`` over ``s, t`` in [0, 1]: a convex quadratic on a
+    square, least at its stationary point or on an edge. The smallest of the four edges'
+    minima (one variable fixed at 0 or 1, the other clamped) and of the clamped
+    stationary point (feasible, so never below the minimum) is the minimum, parallel
+    segments and points (either one) included, with no test on a determinant.
     """
     p0, p1 = np.atleast_2d(np.asarray(p0, float)), np.atleast_2d(np.asarray(p1, float))
-    e, f, w = p1 - p0, np.asarray(q1, float) - q0, p0 - q0
-    ee, ef, ff = np.einsum("ij,ij->i", e, e), e @ f, float(f @ f)  # ff > 0: an axis
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    e, f, w = p1 - p0, q1 - q0, p0 - q0
+    ee, ef, ff = np.einsum("ij,ij->i", e, e), e @ f, float(f @ f)
     ew, fw = np.einsum("ij,ij->i", e, w), w @ f
-    det = ee * ff - ef * ef  # 0 for a point or a parallel segment: s = 0 to begin with
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(det > 1e-12 * ee * ff, np.clip((ef * fw - ew * ff) / det, 0.0, 1.0), 0.0)
-        t = (ef * s + fw) / ff
-        s = np.where(t < 0.0, np.where(ee > 0, np.clip(-ew / ee, 0.0, 1.0), 0.0), s)
-        s = np.where(t > 1.0, np.where(ee > 0, np.clip((ef - ew) / ee, 0.0, 1.0), 0.0), s)
-    t = np.clip(t, 0.0, 1.0)
-    gap = w + s[:, None] * e - t[:, None] * f
-    return np.linalg.norm(gap, axis=1)
+
+    def gap(s: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(w + s[:, None] * e - t[:, None] * f, axis=1)
+
+    def clamp(num: np.ndarray, den: np.ndarray | float) -> np.ndarray:
+        den = np.broadcast_to(np.asarray(den, float), np.shape(num))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(den > 0.0, np.clip(num / np.where(den > 0, den, 1.0), 0.0, 1.0), 0.0)
+
+    zero, one = np.zeros(len(p0)), np.ones(len(p0))
+    det = ee * ff - ef * ef
+    s_in = clamp(ef * fw - ew * ff, det)
+    best = gap(s_in, clamp(ef * s_in + fw, ff))
+    for s_fix in (zero, one):  # s fixed: t = (f.(w + s e)) / ff, clamped
+        best = np.minimum(best, gap(s_fix, clamp(fw + s_fix * ef, ff)))
+    for t_fix in (zero, one):  # t fixed: s = (e.(t f - w)) / ee, clamped
+        best = np.minimum(best, gap(clamp(t_fix * ef - ew, ee), t_fix))
+    return best
 
 
 _CUBE = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
@@ -439,9 +467,13 @@ def _half_part(name: str, H: np.ndarray, params: dict[str, Any]) -> Part:
 
 def _capsule_part(name: str, H: np.ndarray, params: dict[str, Any]) -> Part:
     """A record's capsule: ``H`` rows the axis and two normals over the radius."""
-    n = np.linalg.norm(H, axis=1)
-    if H.shape != (3, 3) or not np.allclose(H @ H.T, n[0] ** 2 * np.eye(3), rtol=0.0,
-                                            atol=1e-9 * n[0] ** 2):
+    n = np.linalg.norm(H, axis=1) if H.ndim == 2 else np.zeros(1)
+    if (H.shape != (3, 3) or not np.all(np.isfinite(H)) or not np.all(n > 0.0)
+            or not np.isfinite(1.0 / n[0])):
+        raise ValueError("a capsule atom's H must be 3 x 3, finite, with nonzero rows")
+    U = H / n[:, None]  # unit rows: the test does not underflow with H's scale
+    if not (np.allclose(U @ U.T, np.eye(3), rtol=0.0, atol=1e-9)
+            and np.allclose(n, n[0], rtol=1e-9, atol=0.0)):
         raise ValueError("a capsule atom's H must be 3 x 3 with orthogonal rows of one length")
     k = float(params.get("proportion", np.nan))
     if not (np.isfinite(k) and k >= 0.0):

@@ -73,3 +73,39 @@ def test_records_the_verifier_cannot_read_are_refused():
     doctored[2] *= 3.0  # a thinner tube on one side than the radius the axis row gives
     with pytest.raises(ValueError, match="orthogonal rows of one length"):
         from_atom({"norm": "capsule", "H": doctored.tolist(), "params": {"proportion": 2.0}})
+
+
+def test_nearly_parallel_segments_keep_the_bound_below_the_distance():
+    """Review: a 10 km segment crossing a 1 cm wire at 9e-7 rad gave -0.0055 m, not -0.01."""
+    u = np.array([1.0, 0.0, 0.0])
+    wire = CapsulePart(u, 5000.0, 0.01)
+    rng = np.random.default_rng(3)
+    for theta in np.geomspace(1e-12, 1e-2, 60):
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        axis, across = R[:, 0], R[:, 1]
+        part = CapsulePart(axis, 5000.0, 0.01)
+        d = np.cos(theta) * axis + np.sin(theta) * across
+        for length in (100.0, 1e4, 1e5):
+            mid = rng.uniform(-0.9, 0.9) * 5000.0 * axis  # crosses the axis there
+            bound = part.separation((mid - length / 2 * d)[None], (mid + length / 2 * d)[None])
+            assert bound[0] <= -0.01, (theta, length)
+    point = wire.separation(np.array([[0.0, 0.0, 5.0]]), np.array([[0.0, 0.0, 5.0]]))[0]
+    assert 5.0 - 0.01 - 1e-3 <= point <= 5.0 - 0.01  # less its rounding allowance
+
+
+def test_a_capsule_of_no_length_is_a_ball_to_the_verifier():
+    """Review: proportion 0 (a ball, which the optimiser's atom accepts) gave NaN bounds."""
+    ball = from_atom({"norm": "capsule", "H": (np.eye(3) / 20.0).tolist(),
+                      "params": {"proportion": 0.0}})
+    a = np.array([[100.0, 0, 0], [0, 0, 0]])
+    b = np.array([[100.0, 50.0, 0], [0, 0, 0]])
+    assert np.allclose(ball.separation(a, b), [80.0, -20.0], atol=1e-4)
+    assert ball.radius() == 20.0
+
+
+@pytest.mark.parametrize("H", [np.zeros((3, 3)), np.full((3, 3), np.nan),
+                               np.array([[1.0, 0, 0], [1.0, 1.0, 0], [0, 0, 1.0]]) * 1e-170])
+def test_a_capsule_record_of_no_size_is_refused(H):
+    """Review: H whose Gram matrix underflows passed the orthogonality test (u = NaN)."""
+    with pytest.raises(ValueError, match="capsule atom's H"):
+        from_atom({"norm": "capsule", "H": H.tolist(), "params": {"proportion": 1.0}})
