@@ -22,7 +22,8 @@ from typing import ClassVar
 import numpy as np
 
 from avoidopt.errors import ShapeError
-from avoidopt.shapes.atoms import Atom, NormTerm, PolarBlock
+from avoidopt.shapes.atoms import Atom
+from avoidopt.shapes.blocks import NormTerm, PolarBlock
 from avoidopt.shapes.canonical import CanonicalPV
 
 _SUM = np.array([[1.0, 1.0, 0.0, 0.0]])

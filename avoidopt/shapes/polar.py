@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avoidopt.shapes.atoms import NormTerm, PolarBlock
+from avoidopt.shapes.blocks import NormTerm, PolarBlock
 from avoidopt.shapes.canonical import CanonicalPV
 
 _BIG_M = 1e7  # box (m) that keeps the lifted support problems bounded

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from avoidopt.verify.parts import from_atom, norm_q
+from avoidopt.verify.geometry import norm_q
+from avoidopt.verify.parts import from_atom
 
 __all__ = ["GAUGE_TOL", "atom_gauge", "norm_q", "pv_gauge", "ray_min_gauge"]
 

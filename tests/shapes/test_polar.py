@@ -20,7 +20,7 @@ from avoidopt.shapes import (
     polar_max,
     ray_min_gauge,
 )
-from avoidopt.shapes.atoms import NormTerm
+from avoidopt.shapes.blocks import NormTerm
 from tests.shapes.test_atoms import ATOMS, H
 
 RNG = np.random.default_rng(5)
