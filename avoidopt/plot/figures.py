@@ -1,6 +1,7 @@
 """Paper-style figures (Figs. 7-12) of result and episode records, with matplotlib.
 
-A 3-D view at equal scale on every axis, fitted to the paths and the PVs near them, with
+A 3-D view fitted to the paths and the PVs near them (short axes stretched by a stated
+whole factor, :func:`stretch_3d`), with
 the PVs (polytopes with flat faces and edges), the reference, the avoidance trajectory and
 its dashed terminal ray; under it the plan view (x-y) and the vertical profile (altitude
 against distance flown); beside them the state and input panels over time with their
@@ -15,7 +16,14 @@ from typing import Any
 import numpy as np
 
 from avoidopt.plot.ground import draw_ground, grid_of, heights_under, is_terrain
-from avoidopt.plot.surfaces import polytope_faces, prism_outline, pv_surface
+from avoidopt.plot.scene import (
+    clear_axis_labels,
+    column_half_width,
+    draw_pvs,
+    legend,
+    set_box,
+    spread_labels,
+)
 from avoidopt.plot.views import (
     along,
     closest_times,
@@ -24,6 +32,7 @@ from avoidopt.plot.views import (
     draw_views,
     label_exaggeration,
     mark_closest,
+    near_names,
 )
 
 RAY_SECONDS = 15.0
@@ -75,7 +84,7 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]], radii: dict[str, float]
     near_lo, near_hi = lo - 0.1 * span, hi + 0.1 * span
     for pv in pvs:
         c, r = np.asarray(pv["center"], float), radii[pv["name"]]
-        half = np.full(3, r) if np.isfinite(r) else _column_half_width(pv)
+        half = np.full(3, r) if np.isfinite(r) else column_half_width(pv)
         if half is not None and np.all(c + half >= near_lo) and np.all(c - half <= near_hi):
             k = np.isfinite(half)  # a column widens x and y, not the altitude
             lo[k], hi[k] = np.minimum(lo, c - half)[k], np.maximum(hi, c + half)[k]
@@ -89,30 +98,6 @@ def _box(points: np.ndarray, pvs: list[dict[str, Any]], radii: dict[str, float]
     return lo, hi
 
 
-def _atom_radius(H: np.ndarray, norm: str) -> float:
-    """Radius (m) of ``||H d||_q <= 1``: ``rows^max(0, 1/2 - 1/q) / sigma_min(H)``, or inf."""
-    smallest = float(np.linalg.svd(H, compute_uv=False).min())
-    if smallest <= 0:
-        return float("inf")
-    return H.shape[0] ** max(0.0, 0.5 - 1.0 / float(norm)) / smallest
-
-
-def _column_half_width(pv: dict[str, Any]) -> np.ndarray | None:
-    """Half-widths (m) of an unbounded vertical column (an infinite cylinder) about its centre.
-
-    One norm atom with no z in it, ``||H_xy d_xy||_q <= 1``: its x-y extent as in
-    :func:`_atom_radius`, infinite upwards and downwards. None for any other unbounded PV.
-    """
-    atoms = pv.get("atoms", [])
-    if len(atoms) != 1 or atoms[0].get("norm") == "halfspace":
-        return None
-    H = np.asarray(atoms[0]["H"], float)
-    if H.shape[1] != 3 or np.any(H[:, 2] != 0.0) or H.shape[0] < 2:
-        return None
-    r = _atom_radius(H[:, :2], atoms[0]["norm"])
-    return None if not np.isfinite(r) else np.array([r, r, np.inf])
-
-
 def _radii(pvs: list[dict[str, Any]]) -> dict[str, float]:
     """Each PV's bounding radius (m), as its record gives it (``radius_m``).
 
@@ -120,119 +105,6 @@ def _radii(pvs: list[dict[str, Any]]) -> dict[str, float]:
     """
     return {pv["name"]: float("inf") if pv.get("radius_m") is None else float(pv["radius_m"])
             for pv in pvs}
-
-
-def _draw_pvs(ax, pvs: list[dict[str, Any]], radii: dict[str, float], lo: np.ndarray,
-              hi: np.ndarray,
-              t_s: float = 0.0, t_end_s: float | None = None,
-              t_closest: dict[str, float] | None = None) -> None:
-    """PV surfaces at ``t_s``; a moving PV also at its closest approach, with its track."""
-    named: set[str] = set()
-    for pv in pvs:
-        c = np.asarray(pv["center"], float)
-        v = np.asarray(pv.get("velocity", [0, 0, 0]), float)
-        r = radii[pv["name"]]
-        column = None if np.isfinite(r) else _column_half_width(pv)
-        reach = r if np.isfinite(r) else 2 * (hi - lo)  # an unbounded one: the old margin
-        if column is not None:  # an infinite cylinder: its x-y extent, any altitude
-            reach = np.where(np.isfinite(column), column, reach)
-        moving = bool(np.any(v)) and t_end_s is not None
-        seen = [c + t_s * v] + ([c + (t_closest or {})[pv["name"]] * v]
-                                if moving and pv["name"] in (t_closest or {}) else [])
-        if all(np.any(p + reach < lo) or np.any(p - reach > hi) for p in seen):
-            continue  # outside the view, now and when closest
-        outline = prism_outline(pv, t_s)
-        faces = None if outline is not None else polytope_faces(pv, t_s)
-        if outline is not None:  # a building: its footprint extruded, as it is
-            _draw_prism(ax, *outline, alpha=0.12 if moving else 0.25)
-        elif faces is not None:  # a polytope: its flat faces and edges
-            _draw_faces(ax, *faces, alpha=0.12 if moving else 0.25)
-        else:
-            X, Y, Z = pv_surface(pv, lo, hi, t_s)
-            ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.12 if moving else 0.25,
-                            linewidth=0, shade=True)
-        at = np.clip(c + t_s * v, lo, hi)  # an infinite column's centre lies on the ground
-        label = building_name(pv["name"])  # one label a building, not one a split piece
-        if len(pvs) <= 30 and np.allclose(at[:2], (c + t_s * v)[:2]) and label not in named:
-            ax.text(*at, label, fontsize=7, color="darkred")  # a city's would hide it
-            named.add(label)
-        if moving:
-            track = c + np.outer(np.linspace(t_s, t_end_s, 20), v)
-            ax.plot(*track.T, color="darkred", lw=1, ls=":")
-            tc = (t_closest or {}).get(pv["name"])
-            if tc is not None:
-                X, Y, Z = pv_surface(pv, lo, hi, tc)
-                ax.plot_surface(X, Y, Z, color="tab:red", alpha=0.35, linewidth=0, shade=True)
-                ax.text(*(c + tc * v), f"{pv['name']} at {tc:.1f} s", fontsize=7,
-                        color="darkred")
-
-
-def building_name(name: str) -> str:
-    """A PV's name without its split piece's suffix (``l-block/2`` is ``l-block``)."""
-    head, _, tail = name.rpartition("/")
-    return building_name(head) if head and tail.isdigit() else name
-
-
-def _draw_prism(ax, xy: np.ndarray, base: float, roof: float, alpha: float) -> None:
-    """Walls and roof of a prism (footprint corners ``xy``, m)."""
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    nxt = np.roll(xy, -1, axis=0)
-    walls = [[(*a, base), (*b, base), (*b, roof), (*a, roof)] for a, b in zip(xy, nxt,
-                                                                             strict=True)]
-    top = [[(*p, roof) for p in xy]]
-    ax.add_collection3d(Poly3DCollection(walls + top, facecolor="tab:red", alpha=alpha,
-                                         edgecolor="darkred", linewidth=0.2))
-
-
-def _draw_faces(ax, triangles: np.ndarray, edges: np.ndarray, alpha: float) -> None:
-    """A polytope's faces (triangles, m) and its edges (segments, m)."""
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
-
-    ax.add_collection3d(Poly3DCollection(list(triangles), facecolor="tab:red", alpha=alpha,
-                                         linewidth=0))
-    ax.add_collection3d(Line3DCollection(list(edges), colors="darkred", linewidths=0.6))
-
-
-def _set_box(ax, lo: np.ndarray, hi: np.ndarray) -> None:
-    """Limits, and one metre as long on every axis (a dome is round, a flight flat)."""
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_zlim(lo[2], hi[2])
-    span = np.maximum(hi - lo, 1e-9)
-    ax.set_box_aspect(tuple(span))
-    from matplotlib.ticker import MaxNLocator
-
-    # ticks in proportion to each axis's drawn length: a flat box keeps its z labels apart
-    for axis, n in zip((ax.xaxis, ax.yaxis, ax.zaxis), 8.0 * span / span.max(), strict=True):
-        axis.set_major_locator(MaxNLocator(nbins=max(1, round(float(n))), min_n_ticks=2))
-    ax.set_xlabel("$x_c$ (m)", labelpad=12)
-    ax.set_ylabel("$y_c$ (m)", labelpad=10)
-    ax.set_zlabel("altitude (m)")
-
-
-def _clear_axis_labels(fig, ax, passes: int = 5, step_pt: float = 6.0) -> None:
-    """Push the 3-D view's x and y labels off their tick labels.
-
-    mplot3d puts an axis label at the middle of its edge, a ``labelpad`` out, and the tick
-    labels where the view puts them: a tick near the middle can sit under the label. The
-    view alone is drawn to place them (0.06-0.17 s; laying out the whole figure took
-    0.63 s), and a label that overlaps a tick label moves out by ``step_pt`` points, up to
-    ``passes`` times.
-    """
-    renderer = fig.canvas.get_renderer()
-    for _ in range(passes):
-        ax.draw(renderer)
-        moved = False
-        for axis in (ax.xaxis, ax.yaxis):
-            label = axis.label.get_window_extent(renderer)
-            if any(label.overlaps(tick.label1.get_window_extent(renderer))
-                   for tick in axis.get_major_ticks()
-                   if tick.label1.get_visible() and tick.label1.get_text()):
-                axis.labelpad += step_pt
-                moved = True
-        if not moved:
-            return
 
 
 def _ray(x_N: np.ndarray, lo: np.ndarray | None = None,
@@ -325,13 +197,14 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     ray = _ray(x[-1], lo, hi)
     dense = dense_points(x[:, :3])
     closest = closest_times(pvs, dense, dense_times(t))  # as the plan view
-    _draw_pvs(ax3, pvs, radii, lo, hi, 0.0, float(t[-1]), closest)
+    near = near_names(pvs, radii, np.vstack([dense, xr[:, :3]]))
+    draw_pvs(ax3, pvs, radii, lo, hi, 0.0, float(t[-1]), closest, near)
     ax3.plot(*xr[:, :3].T, color="0.55", lw=1.5, label="reference (input held)")
     ax3.plot(*x[:, :3].T, color="tab:blue", lw=2, marker=".", ms=3, label="avoidance plan")
     ax3.plot(*ray.T, color="tab:blue", ls="--", lw=1.2, label="terminal ray")
-    _set_box(ax3, lo, hi)
-    ax3.legend(loc="upper left", fontsize=8)
-    draw_views(plan, profile, pvs, radii, lo, hi, dense, dense_times(t), closest)
+    set_box(ax3, lo, hi)
+    legend(ax3, pvs, near)
+    draw_views(plan, profile, pvs, radii, lo, hi, dense, dense_times(t), closest, near)
     if grid is not None:
         draw_ground(ax3, plan, profile, grid, lo, hi, dense, along(dense))
         profile.set_ylim(lo[2], hi[2])
@@ -359,7 +232,8 @@ def plot_result(record: dict[str, Any], path: str | Path | None = None):
     fig.suptitle(f"{record['scenario']['name']}: {record['status']}, {record['iterations']} "
                  f"iterations, {record['timings']['solve_s']:.3f} s"
                  + _clearance_title(record))
-    _clear_axis_labels(fig, ax3)
+    clear_axis_labels(fig, ax3)
+    spread_labels(fig, ax3)
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig
@@ -399,7 +273,8 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     lo, hi = _box(np.vstack([x[:, :3], *plans]) if plans else x[:, :3], pvs, radii)
     trig = record.get("trigger_time_s")
     closest = closest_times(pvs, x[:, :3], t)
-    _draw_pvs(ax3, pvs, radii, lo, hi, trig or 0.0, float(t[-1]), closest)
+    near = near_names(pvs, radii, np.vstack([x[:, :3], *plans]))
+    draw_pvs(ax3, pvs, radii, lo, hi, trig or 0.0, float(t[-1]), closest, near)
     for n, p in enumerate(plans):
         ax3.plot(*p.T, color="tab:orange", lw=1, ls="--", label="plans" if n == 0 else None)
     pilot = np.where(override, np.nan, 1.0)[:, None] * x[:, :3]
@@ -409,9 +284,9 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     k = None if trig is None else min(int(np.searchsorted(t, trig)), len(t) - 1)
     if k is not None:
         ax3.scatter(*x[k, :3], color="k", s=30, label=f"trigger {trig:.1f} s")
-    _set_box(ax3, lo, hi)
-    ax3.legend(loc="upper left", fontsize=8)
-    draw_views(plan, profile, pvs, radii, lo, hi, x[:, :3], t, closest)
+    set_box(ax3, lo, hi)
+    legend(ax3, pvs, near)
+    draw_views(plan, profile, pvs, radii, lo, hi, x[:, :3], t, closest, near)
     _by_mode(plan, x[:, 0], x[:, 1], override)
     _by_mode(profile, along(x), x[:, 2], override)
     for p in plans:
@@ -443,7 +318,8 @@ def plot_episode(record: dict[str, Any], path: str | Path | None = None):
     fig.suptitle(f"{record['scenario']['name']} episode: trigger "
                  f"{'none' if trig is None else f'{trig:.1f} s'}, {record['solves']['count']} "
                  f"solves, {'safe' if record.get('safe') else 'NOT SAFE'}; {closest}")
-    _clear_axis_labels(fig, ax3)
+    clear_axis_labels(fig, ax3)
+    spread_labels(fig, ax3)
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig

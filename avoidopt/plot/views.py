@@ -37,6 +37,76 @@ def _hull_2d(points: np.ndarray) -> np.ndarray:
     return points[np.r_[hull.vertices, hull.vertices[:1]]]
 
 
+NEAR_M = 100.0
+"""A PV whose bounding ball comes this close (m) to the plan is drawn in red; the rest of
+the scene in grey (a district in one red is a mass in which nothing can be read). In the
+profile, a building this close beside the track is drawn as a grey silhouette."""
+
+
+def near_names(pvs: list[dict[str, Any]], radii: dict[str, float], track: np.ndarray,
+               reach_m: float = NEAR_M) -> set[str]:
+    """PVs that come within ``reach_m`` (m) of the track points.
+
+    A building by its distance (its footprint's from above, with the gap above its roof
+    or below its base); any other PV by its bounding ball. Moving and unbounded PVs are
+    always near.
+    """
+    from shapely import Polygon, distance, points
+
+    where = points(track[:, :2])
+
+    def close(pv: dict[str, Any]) -> bool:
+        c, r = np.asarray(pv["center"], float), radii[pv["name"]]
+        if _moving(pv):
+            return True
+        outline = prism_outline(pv)
+        if outline is None:
+            return not np.isfinite(r) or (
+                float(np.min(np.linalg.norm(track - c, axis=1))) - r <= reach_m)
+        corners, base, roof = outline
+        mid = corners.mean(axis=0)
+        if (float(np.min(np.linalg.norm(track[:, :2] - mid, axis=1)))
+                > float(np.linalg.norm(corners - mid, axis=1).max()) + reach_m):
+            return False
+        gap_z = np.maximum(0.0, np.maximum(base - track[:, 2], track[:, 2] - roof))
+        gap = np.hypot(distance(where, Polygon(corners)), gap_z)
+        return float(gap.min()) <= reach_m
+
+    return {pv["name"] for pv in pvs if close(pv)}
+
+
+def _beside(profile, pvs: list[dict[str, Any]], track: np.ndarray, u: np.ndarray) -> None:
+    """Grey silhouettes of the buildings within :data:`NEAR_M` beside the track.
+
+    Where a prism's footprint is that close to a track point (seen from above), its base
+    to roof at that point's distance flown: the street the flight runs along, not only
+    the sections under it.
+    """
+    from shapely import Polygon, distance, points
+
+    where = points(track[:, :2])
+    drawn = False
+    for pv in pvs:
+        outline = prism_outline(pv)
+        if outline is None or _moving(pv):
+            continue
+        corners = outline[0]
+        mid = corners.mean(axis=0)
+        reach = float(np.linalg.norm(corners - mid, axis=1).max()) + NEAR_M
+        if float(np.min(np.linalg.norm(track[:, :2] - mid, axis=1))) > reach:
+            continue
+        close = distance(where, Polygon(outline[0])) <= NEAR_M
+        if close.any():
+            profile.fill_between(u, np.where(close, outline[1], np.nan),
+                                 np.where(close, outline[2], np.nan), color="0.5", alpha=0.12,
+                                 lw=0)
+            drawn = True
+    if drawn:
+        profile.text(0.99, 0.01, f"grey: buildings within {NEAR_M:.0f} m beside the track",
+                     fontsize=7, color="0.35", ha="right", va="bottom",
+                     transform=profile.transAxes)
+
+
 def _moving(pv: dict[str, Any]) -> bool:
     return bool(np.any(np.asarray(pv.get("velocity", [0, 0, 0]), float)))
 
@@ -55,7 +125,7 @@ def closest_times(pvs: list[dict[str, Any]], track: np.ndarray,
 
 
 def _plan_pv(plan, pv: dict[str, Any], lo: np.ndarray, hi: np.ndarray, t_s: float,
-             alpha: float, **kw: Any) -> None:
+             alpha: float, tone: str = "tab:red", **kw: Any) -> None:
     """One PV's footprint (a prism's) or shadow in the plan view, where it is at ``t_s``."""
     outline = prism_outline(pv, t_s)
     if outline is not None:
@@ -63,14 +133,14 @@ def _plan_pv(plan, pv: dict[str, Any], lo: np.ndarray, hi: np.ndarray, t_s: floa
     else:
         X, Y, _ = pv_surface(pv, lo, hi, t_s)
         xy = _hull_2d(np.column_stack([X.ravel(), Y.ravel()]))
-    plan.fill(xy[:, 0], xy[:, 1], color="tab:red", alpha=alpha, lw=0.5, edgecolor="darkred",
-              **kw)
+    plan.fill(xy[:, 0], xy[:, 1], color=tone, alpha=alpha, lw=0.5,
+              edgecolor="darkred" if tone == "tab:red" else "0.45", **kw)
 
 
 def draw_views(plan, profile, pvs: list[dict[str, Any]], radii: dict[str, float],
            lo: np.ndarray, hi: np.ndarray, track: np.ndarray | None = None,
            track_t: np.ndarray | None = None,
-           closest: dict[str, float] | None = None) -> None:
+           closest: dict[str, float] | None = None, near: set[str] | None = None) -> None:
     """The plan view's PVs and the profile's sections of them.
 
     A prism's footprint, any other PV's shadow; under ``track`` (points (n, 3), m), the
@@ -78,7 +148,8 @@ def draw_views(plan, profile, pvs: list[dict[str, Any]], radii: dict[str, float]
     moving PV is drawn where it is when it comes closest (labelled with that time), faintly
     where it is at the track's start and end, with its centre's path; the profile shows
     its section under each track point at the time the aircraft is there. ``closest``:
-    :func:`closest_times` of the track, when the caller has them already.
+    :func:`closest_times` of the track, when the caller has them already. ``near``
+    (:func:`near_names`): the PVs drawn in red; the others grey.
     """
     if closest is None:
         closest = ({} if track is None or track_t is None
@@ -86,7 +157,9 @@ def draw_views(plan, profile, pvs: list[dict[str, Any]], radii: dict[str, float]
     for pv in pvs:
         name = pv["name"]
         if name not in closest:
-            _plan_pv(plan, pv, lo, hi, 0.0, 0.25 if prism_outline(pv) is not None else 0.2)
+            tone = "tab:red" if near is None or name in near else "0.6"
+            _plan_pv(plan, pv, lo, hi, 0.0, 0.25 if prism_outline(pv) is not None else 0.2,
+                     tone)
             continue
         assert track_t is not None
         tc = closest[name]
@@ -105,6 +178,7 @@ def draw_views(plan, profile, pvs: list[dict[str, Any]], radii: dict[str, float]
         from avoidopt.verify.gauge import pv_gauge
 
         u = along(track)
+        _beside(profile, pvs, track, u)
         z = np.linspace(lo[2], hi[2], 120)
         tt = np.zeros(len(track)) if track_t is None else np.asarray(track_t, float)
         for pv in pvs:
@@ -131,12 +205,18 @@ def draw_views(plan, profile, pvs: list[dict[str, Any]], radii: dict[str, float]
 
 def mark_closest(plan, profile, track: np.ndarray, track_t: np.ndarray, t_s: float,
                  text: str) -> None:
-    """A cross at the track's point at ``t_s`` (s) in the plan and the profile, labelled."""
+    """A cross at the track's point at ``t_s`` (s) in the plan and the profile, labelled.
+
+    The label is the panel's caption (top left, on a pale box), not beside the cross: a
+    name beside it ran off the panel or over the track.
+    """
     p = np.array([np.interp(t_s, track_t, track[:, k]) for k in range(3)])
     u = float(np.interp(t_s, track_t, along(track)))
     for ax, xy in ((plan, p[:2]), (profile, (u, p[2]))):
         ax.plot(*xy, marker="x", color="k", ms=7, mew=1.5)
-        ax.annotate(text, xy, fontsize=7, xytext=(5, -10), textcoords="offset points")
+        ax.text(0.01, 0.99, text, fontsize=7, ha="left", va="top",
+                transform=ax.transAxes,
+                bbox=dict(facecolor="white", alpha=0.7, edgecolor="none", pad=1.0))
 
 
 def label_exaggeration(fig, plan, profile) -> None:

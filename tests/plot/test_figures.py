@@ -26,11 +26,14 @@ def test_pv_surface_lies_on_the_boundary(solved):
         assert np.all(g <= 1.0 + 1e-6)
 
 
-def test_the_3d_view_is_to_scale_and_fitted_to_the_flight(solved):
-    """One metre as long on every axis; the view holds the path and the dome, from the
-    ground to a little above the highest node (not 900 m for a path below 300 m); the plan
-    view is to scale, the profile shows the dome's section; Greek symbols in the panels;
-    the clearance in metres in the title."""
+def test_the_3d_view_states_its_stretch_and_is_fitted_to_the_flight(solved):
+    """Each 3-D axis drawn at the whole stretch its label states (a flight's box is a thin
+    strip at one scale: issue 47, item 2), none drawn under a quarter of the longest; the
+    view holds the path and the dome, from the ground to a little above the highest node
+    (not 900 m for a path below 300 m); the plan and profile say their stretch; Greek
+    symbols in the panels; the clearance in metres in the title."""
+    import re
+
     from avoidopt.plot import plot_result
 
     _, sol, rec = solved("hemisphere")
@@ -38,8 +41,14 @@ def test_the_3d_view_is_to_scale_and_fitted_to_the_flight(solved):
     ax3, plan, profile = fig.axes[:3]
     spans = np.array([np.diff(ax3.get_xlim())[0], np.diff(ax3.get_ylim())[0],
                       np.diff(ax3.get_zlim())[0]])
+    said = []
+    for label in (ax3.get_xlabel(), ax3.get_ylabel(), ax3.get_zlabel()):
+        found = re.search(r" x(\d+)$", label)
+        said.append(float(found.group(1)) if found else 1.0)
     aspect = np.asarray(ax3.get_box_aspect(), float)
-    assert np.allclose(aspect / aspect[0], spans / spans[0], rtol=1e-6)
+    assert np.allclose(aspect / aspect.max(), spans * said / (spans * said).max(), rtol=1e-6)
+    assert said[0] == 1.0 and max(said) > 1.0  # the hemisphere's box is long and low
+    assert (aspect / aspect.max()).min() >= 0.25 - 1e-9
     top = float(sol.x[:, 2].max())
     assert ax3.get_zlim()[0] == 0.0 and top < ax3.get_zlim()[1] < 1.5 * top
     assert ax3.get_xlim()[0] <= 1250.0 and ax3.get_xlim()[1] >= 1750.0  # the dome's extent
@@ -62,13 +71,13 @@ def _touching_tick_labels(fig, ax) -> list[str]:
     """The 3-D view's axes whose label overlaps one of its tick labels, as laid out."""
     fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
-    return [name for name, axis in (("x", ax.xaxis), ("y", ax.yaxis))
+    return [name for name, axis in (("x", ax.xaxis), ("y", ax.yaxis), ("z", ax.zaxis))
             if any(axis.label.get_window_extent(renderer).overlaps(
                 tick.label1.get_window_extent(renderer)) for tick in axis.get_major_ticks()
                 if tick.label1.get_visible() and tick.label1.get_text())]
 
 
-@pytest.mark.parametrize("name", ["hemisphere", "urban"])
+@pytest.mark.parametrize("name", ["hemisphere", "urban", "city-block"])
 def test_the_3d_axis_labels_clear_their_tick_labels(solved, tmp_path, name):
     """The x label sat on the middle tick label of both views (it is placed at the edge's
     middle); the figure as written has every 3-D axis label clear of its ticks."""
@@ -77,6 +86,45 @@ def test_the_3d_axis_labels_clear_their_tick_labels(solved, tmp_path, name):
     _, _, rec = solved(name)
     fig = plot_result(rec, tmp_path / "figure.png")
     assert _touching_tick_labels(fig, fig.axes[0]) == []
+
+
+def _label_boxes(fig, ax) -> list:
+    """Display boxes of the 3-D view's text labels, each at its projected 3-D point."""
+    from matplotlib.transforms import Affine2D
+    from mpl_toolkits.mplot3d import proj3d
+
+    fig.canvas.draw()  # as written: every transform in place
+    renderer = fig.canvas.get_renderer()
+    boxes = []
+    for t in ax.texts:
+        px, py, _ = proj3d.proj_transform(t._x, t._y, t._z, ax.get_proj())
+        at = t.get_transform().transform((px, py))  # as Text3D draws it, any lift included
+        ext = t.get_window_extent(renderer)
+        moved = Affine2D().translate(*(at - np.array([ext.x0, ext.y0])))
+        boxes.append((t.get_text(), ext.transformed(moved)))
+    return boxes
+
+
+@pytest.mark.parametrize("name", ["urban", "city-block"])
+def test_no_two_labels_overlap_and_each_stays_in_its_panel(solved, name):
+    """Issue 47, items 3 and 4: "tower-a" and "tower-b" were one blot in city-block's 3-D
+    view; a closest point's label ran off the plan view. Measured as drawn."""
+    from avoidopt.plot import plot_result
+
+    _, _, rec = solved(name)
+    fig = plot_result(rec)
+    boxes = _label_boxes(fig, fig.axes[0])
+    assert len(boxes) >= 5
+    for i, (a, box_a) in enumerate(boxes):
+        for b, box_b in boxes[i + 1:]:
+            assert not box_a.overlaps(box_b), (a, b)
+    renderer = fig.canvas.get_renderer()
+    for view in fig.axes[1:3]:  # the plan and the profile: captions inside, apart
+        frame = view.get_window_extent(renderer)
+        texts = [t.get_window_extent(renderer) for t in view.texts]
+        assert texts and all(frame.x0 - 1 <= t.x0 and t.x1 <= frame.x1 + 1 for t in texts)
+        for i, a in enumerate(texts):
+            assert not any(a.overlaps(b) for b in texts[i + 1:])
 
 
 def test_plot_command_writes_a_figure(solved, tmp_path):
@@ -153,7 +201,7 @@ def test_a_moving_pv_is_drawn_when_it_comes_closest(solved):
 def test_a_split_building_is_labelled_once(solved):
     """Issue 47, item 3: "l-block/1" and "l-block/2" were two labels on one building."""
     from avoidopt.plot import plot_result
-    from avoidopt.plot.figures import building_name
+    from avoidopt.plot.scene import building_name
 
     _, _, rec = solved("city-block")
     labels = [t.get_text() for t in plot_result(rec).axes[0].texts]
