@@ -7,6 +7,7 @@ import pytest
 
 from avoidopt.shapes.capsule import Capsule
 from avoidopt.verify.distance import distances
+from avoidopt.verify.geometry import GAP_ROUNDING
 from avoidopt.verify.parts import CapsulePart, from_atom
 from avoidopt.verify.regions import Region, from_record
 
@@ -31,17 +32,29 @@ def test_a_capsule_part_is_its_distance():
     assert np.allclose(REGION.depth_bound(d[inside]), -exact[inside], atol=1e-3)
 
 
+def _point_to_axis(p: np.ndarray) -> np.ndarray:
+    """Distance from points (k, 3) to the axis segment, by clipping (not the part's code)."""
+    along = np.clip(p @ U, -250.0, 250.0)
+    return np.linalg.norm(p - along[:, None] * U, axis=1)
+
+
 def test_a_segments_bound_is_the_segments_distance():
+    """Against the least point-to-axis distance over 20,001 points of each segment."""
     a = RNG.normal(scale=300.0, size=(200, 3))
     b = a + RNG.normal(scale=150.0, size=(200, 3))
     b[:20] = a[:20]  # points
     b[20:40] = a[20:40] + 90.0 * U  # parallel to the axis
-    s = np.linspace(0.0, 1.0, 2001)
-    brute = np.array([_brute_distance(a[k] + s[:, None] * (b[k] - a[k]), 2001).min()
-                      for k in range(len(a))])
+    s = np.linspace(0.0, 1.0, 20001)
+    brute = np.array([_point_to_axis(a[k] + s[:, None] * (b[k] - a[k])).min()
+                      for k in range(len(a))]) - 30.0
     bound = REGION.segment_bound(a, b)
     assert np.all(bound <= brute + 1e-9)
-    assert np.allclose(bound, brute, atol=0.3)  # the brute force's grids, 0.25 m apart
+    # the points are 1/20,000 of a segment apart, the distance 1-Lipschitz along it; less
+    # the bound's rounding allowance (GAP_ROUNDING of the coordinates' size)
+    step = np.linalg.norm(b - a, axis=1) / 20000.0
+    allowance = GAP_ROUNDING * (np.maximum(np.abs(a).max(axis=1), np.abs(b).max(axis=1))
+                                + 250.0 + 30.0)
+    assert np.all(bound >= brute - step - allowance - 1e-9)
 
 
 def test_the_conic_program_agrees_with_the_closed_form():
