@@ -62,7 +62,8 @@ def verify(
 @app.command()
 def plot(
     record_file: Annotated[Path, typer.Argument(help="A result.json or episode.json, or a "
-                                                     "campaign's results.parquet.")],
+                                                     "campaign's results.parquet, or the "
+                                                     "folder holding one.")],
     output: Annotated[Path | None, typer.Option("-o", "--output",
                                                 help="Image file (default: figure.png beside "
                                                      "the record).")] = None,
@@ -73,8 +74,16 @@ def plot(
     """Draw the paper-style figure of a record, or an encounter campaign's figure."""
 
     def body() -> int:
+        nonlocal record_file
         if output is not None:  # before anything is read or drawn
             check_figure_path(output, "-o")
+        if record_file.is_dir():  # a solve's, an episode's or a campaign's folder
+            held = [record_file / n for n in ("results.parquet", "episode.json", "result.json")
+                    if (record_file / n).is_file()]
+            if not held:
+                raise InputError([InputProblem(str(record_file), "", "a folder with no "
+                                               "results.parquet, episode.json or result.json")])
+            record_file = held[0]
         if record_file.suffix == ".parquet":
             if not record_file.is_file():  # answered before matplotlib loads
                 raise InputError([InputProblem(str(record_file), "", "cannot read: no such "

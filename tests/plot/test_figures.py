@@ -77,7 +77,7 @@ def _touching_tick_labels(fig, ax) -> list[str]:
                 if tick.label1.get_visible() and tick.label1.get_text())]
 
 
-@pytest.mark.parametrize("name", ["hemisphere", "urban", "city-block"])
+@pytest.mark.parametrize("name", ["hemisphere", "urban"])
 def test_the_3d_axis_labels_clear_their_tick_labels(solved, tmp_path, name):
     """The x label sat on the middle tick label of both views (it is placed at the edge's
     middle); the figure as written has every 3-D axis label clear of its ticks."""
@@ -113,6 +113,7 @@ def test_no_two_labels_overlap_and_each_stays_in_its_panel(solved, name):
 
     _, _, rec = solved(name)
     fig = plot_result(rec)
+    assert _touching_tick_labels(fig, fig.axes[0]) == []  # axis labels off their ticks too
     boxes = _label_boxes(fig, fig.axes[0])
     assert len(boxes) >= 5
     for i, (a, box_a) in enumerate(boxes):
@@ -134,6 +135,15 @@ def test_plot_command_writes_a_figure(solved, tmp_path):
     assert res.exit_code == 0, res.output
     png = (tmp_path / "figure.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
+    # the folder holding the record will do, as a user types it after `solve -o`
+    (tmp_path / "figure.png").unlink()
+    res = runner.invoke(app, ["plot", str(tmp_path)])
+    assert res.exit_code == 0 and (tmp_path / "figure.png").is_file(), res.output
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    res = runner.invoke(app, ["plot", str(empty)])
+    assert res.exit_code == 2 and "no results.parquet, episode.json or result.json" in res.output
+    assert "Traceback" not in res.output
 
 
 def test_plot_an_episode(tmp_path):
