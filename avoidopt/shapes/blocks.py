@@ -125,18 +125,12 @@ class TwoNormPolar(PolarBlock):
 
 
 @dataclass(frozen=True)
-class PNormPolar(PolarBlock):
-    """Polar block of a p-norm atom: ``w+, w- >= 0`` (2 x rows), ``||w||_q <= t``, 1/p + 1/q = 1."""
-
-    dual: float = 2.0
+class _SplitPolar(PolarBlock):
+    """A block on split coordinates ``w+, w- >= 0`` (2 x rows): columns ``[H^T, -H^T]``."""
 
     def lower(self) -> np.ndarray:
         """Nonnegative split coordinates."""
         return np.zeros(self.size)
-
-    def terms(self) -> tuple[NormTerm, ...]:
-        """``||w||_q``."""
-        return (NormTerm(1.0, self.dual),)
 
     def columns(self, H: np.ndarray) -> np.ndarray:
         """The block's columns of ``G``: ``[H^T, -H^T]``."""
@@ -144,20 +138,23 @@ class PNormPolar(PolarBlock):
 
 
 @dataclass(frozen=True)
-class InfNormPolar(PolarBlock):
-    """Polar block of an inf-norm atom (dual 1-norm): ``w+, w- >= 0`` (2 x rows), ``sum w <= t``."""
+class PNormPolar(_SplitPolar):
+    """Polar block of a p-norm atom: ``w+, w- >= 0`` (2 x rows), ``||w||_q <= t``, 1/p + 1/q = 1."""
 
-    def lower(self) -> np.ndarray:
-        """Nonnegative split coordinates."""
-        return np.zeros(self.size)
+    dual: float = 2.0
+
+    def terms(self) -> tuple[NormTerm, ...]:
+        """``||w||_q``."""
+        return (NormTerm(1.0, self.dual),)
+
+
+@dataclass(frozen=True)
+class InfNormPolar(_SplitPolar):
+    """Polar block of an inf-norm atom (dual 1-norm): ``w+, w- >= 0`` (2 x rows), ``sum w <= t``."""
 
     def terms(self) -> tuple[NormTerm, ...]:
         """``||w||_1`` (their sum)."""
         return (NormTerm(1.0, 1.0),)
-
-    def columns(self, H: np.ndarray) -> np.ndarray:
-        """The block's columns of ``G``: ``[H^T, -H^T]``."""
-        return np.hstack([H.T, -H.T])
 
 
 @dataclass(frozen=True)
