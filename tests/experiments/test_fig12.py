@@ -24,7 +24,11 @@ def test_fig12_scenario_shows_the_papers_phenomenon(tmp_path):
     last = rows[-1]  # the run stops at the first state where only the shift chain solved
     assert last["shift_solved"] and not last["reference_solved"] and not last["zero_solved"]
     assert last["reference_status"] in ("infeasible", "iteration_limit")
-    assert last["shift_from_s"] == rows[-2]["t0_s"]  # the chain's previous link
+    # the chain: each link shifts from the previous one, which lies further from the trap
+    assert rows[0]["shift_from_s"] is None
+    assert [r["shift_from_s"] for r in rows[1:]] == [r["t0_s"] for r in rows[:-1]]
+    clearance = [r["clearance_m"] for r in rows]
+    assert clearance == sorted(clearance, reverse=True) and len(set(clearance)) == len(rows)
     assert all(r["reference_solved"] and r["shift_solved"] for r in rows[:-1])
     assert "shift solves where reference fails at 1" in out["title"]
     assert {s["setting"] for s in out["settings"]} == set(PAPER_SETTINGS)

@@ -22,16 +22,6 @@ def test_table1_rows():
                                    for r in paper)
 
 
-def test_fig12_chain_shifts_from_the_previous_link():
-    res = runner.invoke(app, ["reproduce", "fig12", "--cycle", "1.2", "--until", "1.2",
-                              "--json"])
-    assert res.exit_code == 0, res.output
-    rows = json.loads(res.output)["rows"]
-    assert [r["t0_s"] for r in rows] == [0.0, 1.2]
-    assert rows[0]["shift_from_s"] is None and rows[1]["shift_from_s"] == 0.0
-    assert rows[1]["clearance_m"] < rows[0]["clearance_m"]
-
-
 def test_reproduce_rejects_an_unknown_target():
     res = runner.invoke(app, ["reproduce", "table2"])
     assert res.exit_code == 2 and "table1, fig12 or fig12-map" in res.output
