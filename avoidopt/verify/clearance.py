@@ -35,12 +35,17 @@ import numpy as np
 from shapely import STRtree, box
 
 from avoidopt.verify.closed_form import Pairs, classify
+from avoidopt.verify.parts import HalfPart
 from avoidopt.verify.regions import Region
 
 GOLDEN_ITERATIONS = 30
 """Golden-section steps on a segment that may be near: the bracket shrinks to 6e-7 of it."""
 RAY_PIECE_M = 100.0
 """A half-line is checked as pieces of at most this length (m) up to where nothing is near."""
+STACKED_ROWS = 16
+"""A halfspace region of at most this many rows has its excess stacked with the others'."""
+QUERY_RUN = 16
+"""Consecutive segments the spatial index is asked about at once (:meth:`Clearance.candidates`)."""
 RAY_FAR_M = 1e6
 """Where a half-line that never leaves the scene's box is cut (m): an unbounded region's
 axis it runs along (a vertical ray inside an infinite cylinder) is rare and far inside."""
@@ -152,6 +157,7 @@ class Clearance:
             E = np.roll(V, -1, axis=1) - V
             ee = np.einsum("nmi,nmi->nm", E, E)
             self._buckets.append((V, E, np.where(ee > 0, ee, 1.0), Nr, Bo))
+        self._half_buckets(n)
         self._cap_r = np.ones(n)
         self._cap_n = np.tile([0.0, 0.0, 1.0], (n, 1))
         self._cap_h = np.full(n, 2.0)
@@ -168,6 +174,39 @@ class Clearance:
                               self.z_lo[fin].min(initial=np.inf) if fin.any() else 0.0]
         self.scene_hi = np.r_[hi_xy[fin].max(axis=0) if fin.any() else np.zeros(2),
                               self.z_hi[fin].max(initial=-np.inf) if fin.any() else 0.0]
+
+    def _half_buckets(self, n: int) -> None:
+        """The rows of each ``bound`` region made of halfspace parts only, stacked.
+
+        Its excess is the largest row excess over all its parts' rows. Up to
+        :data:`STACKED_ROWS` rows (a terrain cell has 6 or 7); a region of more rows (a
+        terrain tile's hull) is met by few regions and many points each, which its own
+        product serves better. Regions in buckets
+        of row counts up to a power of two, each padded with its first row (a repeated row
+        leaves the largest unchanged), so a terrain cell's excess is one array expression.
+        """
+        self._hbucket = np.full(n, -1)
+        self._hslot = np.zeros(n, int)
+        self._hbuckets: list[tuple[np.ndarray, np.ndarray]] = []
+        rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for k, r in enumerate(self.regions):
+            if (self.kind[k] == "bound" and r.parts
+                    and all(isinstance(q, HalfPart) for q in r.parts)
+                    and sum(len(q.b) for q in r.parts) <= STACKED_ROWS):
+                rows[k] = (np.vstack([q.A for q in r.parts]),
+                           np.concatenate([q.b for q in r.parts]))
+        sizes = {k: 1 << int(np.ceil(np.log2(max(len(b), 1)))) for k, (_, b) in rows.items()}
+        for size in sorted(set(sizes.values())):
+            ks = [k for k, c in sizes.items() if c == size]
+            A = np.zeros((len(ks), size, 3))
+            b = np.zeros((len(ks), size))
+            for j, k in enumerate(ks):
+                a_k, b_k = rows[k]
+                pad = size - len(b_k)
+                A[j] = np.vstack([a_k, np.repeat(a_k[:1], pad, axis=0)])
+                b[j] = np.concatenate([b_k, np.repeat(b_k[:1], pad)])
+                self._hbucket[k], self._hslot[k] = len(self._hbuckets), j
+            self._hbuckets.append((A, b))
 
     def __len__(self) -> int:
         return len(self.regions)
@@ -190,9 +229,21 @@ class Clearance:
         hi = np.maximum(seg.a, seg.b) + reach_m
         si, rj = np.empty(0, int), np.empty(0, int)
         if self._boxed.size and len(seg):
-            q = self._tree.query(box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
-            si, rj = q[0], self._boxed[q[1]]
-            keep = (self.z_lo[rj] <= hi[si, 2]) & (self.z_hi[rj] >= lo[si, 2])
+            # the index is asked about runs of QUERY_RUN consecutive segments (a box per
+            # run: making the boxes cost more than the query), then each segment's own box
+            # is tested: the same pairs as a box per segment
+            n, g = len(seg), QUERY_RUN
+            runs = -(-n // g)
+            pad = np.r_[np.arange(n), np.full(runs * g - n, n - 1)]
+            rlo, rhi = lo[pad].reshape(runs, g, 3).min(1), hi[pad].reshape(runs, g, 3).max(1)
+            q = self._tree.query(box(rlo[:, 0], rlo[:, 1], rhi[:, 0], rhi[:, 1]))
+            si = (q[0][:, None] * g + np.arange(g)).ravel()
+            rj = np.repeat(self._boxed[q[1]], g)
+            keep = si < n
+            si, rj = si[keep], rj[keep]
+            keep = (np.all(self.lo_xy[rj] <= hi[si, :2], axis=1)
+                    & np.all(self.hi_xy[rj] >= lo[si, :2], axis=1)
+                    & (self.z_lo[rj] <= hi[si, 2]) & (self.z_hi[rj] >= lo[si, 2]))
             si, rj = si[keep], rj[keep]
         if self._always.size and len(seg):
             s2, r2 = np.meshgrid(np.arange(len(seg)), self._always, indexing="ij")

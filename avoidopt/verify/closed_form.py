@@ -49,7 +49,13 @@ class Pairs:
         if idx.size:
             kk = k[idx]
             self.groups.append(("cap", idx, (c._cap_r[kk], c._cap_n[kk], c._cap_h[kk])))
-        idx = np.flatnonzero(kinds == "bound")
+        bound = np.flatnonzero(kinds == "bound")
+        hb = c._hbucket[k[bound]]
+        for bk in np.unique(hb[hb >= 0]).tolist():  # halfspace rows only: stacked
+            idx = bound[hb == bk]
+            j = c._hslot[k[idx]]
+            self.groups.append(("half", idx, tuple(a[j] for a in c._hbuckets[bk])))
+        idx = bound[hb < 0]
         if idx.size:
             self.groups.append(("bound", idx, (k[idx], c.regions)))
 
@@ -75,6 +81,9 @@ class Pairs:
                 out[idx] = _product(np.hypot(dd[:, 0], dd[:, 1]) - r, dd[:, 2], z_lo, z_hi)
             elif kind == "cap":
                 out[idx] = _cap_signed(*data, dd)
+            elif kind == "half":  # the region's excess: its largest row excess
+                A, b = data
+                out[idx] = (np.einsum("nmi,ni->nm", A, dd) - b).max(axis=1)
             else:
                 regions_k, regions = data
                 for r in np.unique(regions_k).tolist():

@@ -262,16 +262,37 @@ class HalfPart(Part):
         return both.max(axis=1)
 
     def radius(self) -> float:
-        """The farthest vertex of the polytope (inf if unbounded or degenerate)."""
+        """The farthest vertex of the polytope (inf if unbounded).
+
+        Where Qhull cannot intersect the halfspaces (a thin polytope: a terrain tile of
+        150 m x 1.5 km at the raster's edge), the corner of its bounding box, from six
+        linear programs: farther than any vertex, so still a bounding radius.
+        """
         from scipy.spatial import HalfspaceIntersection
 
         try:
             hs = HalfspaceIntersection(np.hstack([self.A, -self.b[:, None]]), np.zeros(3))
-        except Exception:  # noqa: BLE001 -- unbounded or degenerate: no bound from it
-            return float("inf")
+        except Exception:  # noqa: BLE001 -- degenerate for Qhull: the box's corner
+            return self._box_corner()
         if not np.all(np.isfinite(hs.intersections)):
             return float("inf")
         return float(np.linalg.norm(hs.intersections, axis=1).max())
+
+    def _box_corner(self) -> float:
+        """The norm of the farthest corner of the polytope's bounding box (inf if unbounded)."""
+        from scipy.optimize import linprog
+
+        reach = np.zeros(3)
+        for axis in range(3):
+            for sign in (1.0, -1.0):
+                c = np.zeros(3)
+                c[axis] = -sign
+                res = linprog(c, A_ub=self.A, b_ub=self.b, bounds=[(None, None)] * 3,
+                              method="highs")
+                if res.status != 0:  # unbounded (or no point: nothing to bound)
+                    return float("inf")
+                reach[axis] = max(reach[axis], abs(float(res.fun)))
+        return float(np.linalg.norm(reach))
 
     def halfspaces(self) -> tuple[np.ndarray, np.ndarray]:
         """``(A, b)``."""

@@ -1,12 +1,16 @@
 """The fast signed distances: against the conic programs, the index against brute force."""
 
+import json
+from itertools import combinations
+
 import numpy as np
 import pytest
+from scipy.spatial import ConvexHull
 
 from avoidopt.verify.clearance import Clearance, Segments
 from avoidopt.verify.distance import distances
 from avoidopt.verify.parts import HalfPart, NormPart
-from avoidopt.verify.regions import Region, from_scenario, prism
+from avoidopt.verify.regions import Region, from_record, from_scenario, prism
 from tests.conftest import ROOT
 
 
@@ -113,3 +117,54 @@ def test_a_moving_region_is_met_where_it_is_at_the_segment_time():
     assert -50.0 - 0.01 <= near.distance_m[0] <= -50.0
     seg = Segments(p[:1], p[1:], np.array([0.0]), np.array([5.0]))
     assert C.nearest(seg, 1000.0).distance_m[0] == pytest.approx(450.0, abs=1e-3)
+
+
+def _vertices(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Every feasible intersection of three of the planes ``A d = b`` (brute force)."""
+    out = []
+    for i, j, k in combinations(range(len(b)), 3):
+        M = A[[i, j, k]]
+        if abs(np.linalg.det(M)) < 1e-12:
+            continue
+        v = np.linalg.solve(M, b[[i, j, k]])
+        if np.all(A @ v <= b + 1e-6):
+            out.append(v)
+    return np.array(out)
+
+
+def test_a_thin_terrain_tile_keeps_a_bounding_radius():
+    """The shipped ridge's tile at the raster's east edge (150 m x 1.5 km, 49 rows) defeats
+    Qhull's halfspace intersection; its radius was inf, so every escape's terminal ray was
+    followed for 1,000 km (10,000 pieces) and the backstop took 1.1 s a cycle. Now the
+    corner of its bounding box: finite and beyond every vertex."""
+    rec = json.loads((ROOT / "tests" / "data" / "thin_tile.json").read_text())["record"]
+    r = from_record(rec)
+    A, b = r.parts[0].A, r.parts[0].b
+    far = np.linalg.norm(_vertices(A, b), axis=1).max()
+    assert far <= r.radius_m < 1.05 * far
+    C = Clearance([r])
+    assert C._always.size == 0  # indexed by its box, not met by every segment
+    seg = C.ray_segments(r.ref + [0.0, 0.0, 2000.0], np.array([130.0, 0.0, 0.0]), 0.0, 50.0)
+    assert len(seg) < 100
+
+
+def test_stacked_halfspace_regions_are_their_own_excess():
+    """Tilted polytopes of 4 to 40 rows (those of up to 16 rows are evaluated stacked):
+    the signed value of every pair is the region's own excess."""
+    rng = np.random.default_rng(11)
+    regions = []
+    for i in range(60):
+        pts = rng.normal(0, rng.uniform(5, 80), (int(rng.integers(4, 30)), 3))
+        hull = ConvexHull(pts)
+        A, off = hull.equations[:, :3], -hull.equations[:, 3]
+        ref = pts.mean(axis=0)
+        regions.append(Region(f"p{i}", ref + [i * 50.0, 0.0, 0.0],
+                              (HalfPart(A, off - A @ ref),)))
+    C = Clearance(regions)
+    assert (C._hbucket >= 0).sum() > 10 and (C._hbucket < 0).sum() > 5
+    k = rng.integers(0, len(regions), 4000)
+    p = C.ref[k] + rng.normal(0, 60, (4000, 3))
+    got = C.signed(k, p, np.zeros(4000))
+    want = np.array([regions[j].excess((q - regions[j].ref)[None])[0]
+                     for j, q in zip(k, p, strict=True)])
+    assert got == pytest.approx(want, abs=1e-9)
