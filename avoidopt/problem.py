@@ -25,21 +25,14 @@ from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
 from avoidopt.guess import Escape, FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
 from avoidopt.nlp import IpoptResult, Termination, solve_nlp
-from avoidopt.ocp import readout
+from avoidopt.ocp import near, readout
 from avoidopt.ocp.culling import near_misses
 from avoidopt.ocp.initial import apply_separating_duals, turn_trajectory
 from avoidopt.records.guess import as_guess
 from avoidopt.scenario import Scenario, load_scenario
 from avoidopt.soft import solve_soft
 from avoidopt.solution import Solution, SolveContext, assess
-from avoidopt.warmstart import (
-    SHIFTED_WARM_START_OPTIONS,
-    WARM_START_OPTIONS,
-    multipliers,
-    same_nlp,
-    shifted_multipliers,
-    without_slots,
-)
+from avoidopt.warmstart import same_nlp, warm_start
 
 
 class AvoidanceProblem(CompiledProblem):
@@ -206,31 +199,23 @@ class AvoidanceProblem(CompiledProblem):
         if isinstance(guess, Escape):  # the active set about the escape too: it starts there
             from avoidopt.control.backstop import cover_escape
             rounds = cover_escape(self, rounds)
-        while True:  # ends: every round moves at least one culled PV into the model
+        pairs = near.Rounds(self)  # rows only near the path (culling.rows_near_m)
+        while True:  # ends: every round moves at least one culled PV or pair into the model
             label = self.initialise(guess)
-            applied = label != Reference.label  # else it fell back to the reference
-            warm, warm_options = None, WARM_START_OPTIONS
-            if applied and isinstance(guess, Warm):
-                warm = multipliers(self.nlp, guess.solution)
-            elif applied and isinstance(guess, Shift) and guess.duals:
-                warm = shifted_multipliers(self.model, self.nlp, guess.solution,
-                                           guess.steps(self.data.dt_s))
-                warm_options = SHIFTED_WARM_START_OPTIONS
-            if warm is not None and applied:
-                warm = without_slots(self.nlp, warm, {pv.name for pv in
-                                                      self._moved_slots(guess.solution)})
             # with ``warm``: a primal-dual start from a solution of the same compiled NLP
+            warm, warm_options = warm_start(self, guess, label != Reference.label)
             mult_g, zl, zu = warm or (None, None, None)
             res = solve_nlp(self.nlp, options=opts if warm is None else {**warm_options, **opts},
                             mult_g=mult_g, mult_x_L=zl, mult_x_U=zu,
                             option_source=self.scenario.source, frontend=self.frontend,
-                            stop=self.stop)
+                            stop=self.stop, **pairs.start())
             self._load(res)
             sol = self._solution(res, label)
             if sol.termination == Termination.TIME_LIMIT:  # the time is gone: no round
                 break
-            if not (self._reach_held(sol.x) and self._park_held(sol.x, sol.t_s)):
-                continue  # built again with every row, or parked again: solve again
+            if (not (self._reach_held(sol.x) and self._park_held(sol.x, sol.t_s))
+                    or pairs.missed(sol.x)):  # a pair without rows came near: rows for it
+                continue  # built again with every row, parked again or rows added: again
             hits = near_misses(self.culling.dropped, sol.x, sol.t_s,
                                self.tightening.clearance_m)
             if sol.is_feasible and not hits:
@@ -245,7 +230,7 @@ class AvoidanceProblem(CompiledProblem):
             rounds = (*rounds, tuple(pv.name for pv in culling.kept if pv.name not in before))
             self.culling = replace(culling, added=tuple(added), rounds=rounds)
             self._place(self.culling.kept, f"the plan coming near culled {', '.join(hits)}")
-        sol.culling = self._culling_now()
+        sol.culling = pairs.recorded(self._culling_now())
         return sol
 
     def adopt(self, res: IpoptResult, label: str, key: str, x0: np.ndarray, u0: np.ndarray,
@@ -268,7 +253,8 @@ class AvoidanceProblem(CompiledProblem):
         self._load(res)
         sol = self._solution(res, label)
         if (not (self._reach_held(sol.x) and self._park_held(sol.x, sol.t_s))
-                or near_misses(self.culling.dropped, sol.x, sol.t_s, self.tightening.clearance_m)):
+                or near_misses(self.culling.dropped, sol.x, sol.t_s, self.tightening.clearance_m)
+                or near.missed_there(self, res.x, sol.x)):  # rows near its path only there
             return None
         sol.culling = self._culling_now()
         sol.inside = self._inside()

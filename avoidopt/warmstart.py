@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from avoidopt.guess import Shift, Warm
 from avoidopt.nlp import CompiledNLP
 from avoidopt.ocp.initial import shift_values
 from avoidopt.solution import Solution
@@ -110,3 +113,25 @@ def without_slots(nlp: CompiledNLP, warm: Multipliers, slots: set[str]) -> Multi
         zl[cols] = 0.0
         zu[cols] = 0.0
     return mult_g, zl, zu
+
+
+def warm_start(problem: Any, guess: Any, applied: bool
+               ) -> tuple[Multipliers | None, dict[str, str | float]]:
+    """The multipliers a hard solve from ``guess`` starts from, and their Ipopt options.
+
+    A :class:`~avoidopt.guess.Warm` guess's as they are, a :class:`~avoidopt.guess.Shift`
+    guess's with ``duals`` shifted (:data:`SHIFTED_WARM_START_OPTIONS`), the slots that
+    hold another PV now left out; None where the guess was not ``applied`` (it fell back
+    to the reference) or has none.
+    """
+    warm, options = None, WARM_START_OPTIONS
+    if applied and isinstance(guess, Warm):
+        warm = multipliers(problem.nlp, guess.solution)
+    elif applied and isinstance(guess, Shift) and guess.duals:
+        warm = shifted_multipliers(problem.model, problem.nlp, guess.solution,
+                                   guess.steps(problem.data.dt_s))
+        options = SHIFTED_WARM_START_OPTIONS
+    if warm is not None:
+        warm = without_slots(problem.nlp, warm, {pv.name for pv in
+                                                 problem._moved_slots(guess.solution)})
+    return warm, options

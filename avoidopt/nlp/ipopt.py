@@ -14,6 +14,7 @@ from avoidopt.limits import check_memory, ipopt_running
 from avoidopt.nlp import native
 from avoidopt.nlp.compile import CompiledNLP
 from avoidopt.nlp.library import load_cyipopt, set_option
+from avoidopt.nlp.reduced import expand, reduce_problem
 from avoidopt.nlp.status import ERROR, Termination, from_ipopt
 
 cyipopt = load_cyipopt()  # bound to the Ipopt build $AVOIDOPT_IPOPT chooses
@@ -199,6 +200,8 @@ def solve_nlp(
     defaults: dict[str, str | int | float] | None = None,
     frontend: str | None = None,
     stop: np.ndarray | None = None,
+    fixed: np.ndarray | None = None,
+    free: np.ndarray | None = None,
 ) -> IpoptResult:
     """Solve the compiled NLP with the current Pyomo parameter values.
 
@@ -215,6 +218,8 @@ def solve_nlp(
             cannot run); None: ``$AVOIDOPT_FRONTEND``, else ``cyipopt``.
         stop: A C ``int`` array (shared with another thread or process): once its first
             entry is nonzero, Ipopt stops at its next iteration (status ``stopped``).
+        fixed: Variables (positions) held at 0 for this solve (bounds and start).
+        free: Rows (positions) left without bounds for this solve.
 
     Raises:
         InputError: For an Ipopt option it rejects.
@@ -224,6 +229,12 @@ def solve_nlp(
     lbg, ubg = nlp.constraint_bounds(p)
     if x0 is None:
         x0 = np.nan_to_num(nlp.primal_values(), nan=0.0)
+    if fixed is not None and len(fixed):
+        lbx, ubx, x0 = lbx.copy(), ubx.copy(), np.array(x0, dtype=float)
+        lbx[fixed] = ubx[fixed] = x0[fixed] = 0.0
+    if free is not None and len(free):
+        lbg, ubg = lbg.copy(), ubg.copy()
+        lbg[free], ubg[free] = -np.inf, np.inf
     bounds = tuple(np.clip(b, -_INF, _INF) for b in (lbx, ubx, lbg, ubg))
     merged = {**(DEFAULT_OPTIONS if defaults is None else defaults), **(options or {})}
     scaling = nlp.x_scaling is not None and "nlp_scaling_method" not in (options or {})
@@ -238,11 +249,16 @@ def solve_nlp(
         return _solve_native(nlp, p, np.asarray(x0, dtype=float), bounds, merged, scaling,
                              warm, option_source, stop)
     cb = _Callbacks(nlp, p, stop)
-    problem = cyipopt.Problem(n=nlp.n, m=nlp.m, problem_obj=cb, lb=bounds[0], ub=bounds[1],
-                              cl=bounds[2], cu=bounds[3])
+    x0 = np.asarray(x0, dtype=float)
+    # the fixed variables and free rows out of what cyipopt sees (nlp.reduced)
+    obj, keep_x, keep_g, warm = reduce_problem(cb, nlp, x0, fixed, free, warm)
+    problem = cyipopt.Problem(n=len(keep_x), m=len(keep_g), problem_obj=obj,
+                              lb=bounds[0][keep_x], ub=bounds[1][keep_x],
+                              cl=bounds[2][keep_g], cu=bounds[3][keep_g])
     if scaling:
-        problem.set_problem_scaling(obj_scaling=nlp.obj_scaling, x_scaling=nlp.x_scaling,
-                                    g_scaling=nlp.g_scaling)
+        problem.set_problem_scaling(obj_scaling=nlp.obj_scaling,
+                                    x_scaling=np.asarray(nlp.x_scaling)[keep_x],
+                                    g_scaling=np.asarray(nlp.g_scaling)[keep_g])
     bad = []
     for name, value in merged.items():
         add = partial(_add_option, problem, name)  # cyipopt picks the kind by type
@@ -256,19 +272,23 @@ def solve_nlp(
     try:
         names = {"mult_g": "lagrange", "mult_x_L": "zl", "mult_x_U": "zu"}
         with ipopt_running():
-            x, info = problem.solve(np.asarray(x0, dtype=float),
-                                    **{names[k]: v for k, v in warm.items()})
+            x, info = problem.solve(x0[keep_x], **{names[k]: v for k, v in warm.items()})
     except Exception as exc:  # an exception inside a callback or cyipopt itself
         elapsed = time.perf_counter() - t
         return IpoptResult(ERROR, -101, f"{type(exc).__name__}: {exc}", cb.iterations, np.nan,
-                           np.asarray(x0, float), np.zeros(nlp.m), np.zeros(nlp.n),
+                           x0, np.zeros(nlp.m), np.zeros(nlp.n),
                            np.zeros(nlp.n), elapsed, cb.callback_s, cb.calls)
+    x = expand(keep_x, x, x0)
+    zeros_g, zeros_x = np.zeros(nlp.m), np.zeros(nlp.n)
+    info = {**info, "mult_g": expand(keep_g, info["mult_g"], zeros_g),
+            "mult_x_L": expand(keep_x, info["mult_x_L"], zeros_x),
+            "mult_x_U": expand(keep_x, info["mult_x_U"], zeros_x)}
     elapsed = time.perf_counter() - t
     message = info["status_msg"]
     if isinstance(message, bytes):
         message = message.decode()
     if int(info["status"]) == INVALID_NUMBER:
-        message = f"{message} {invalid_at(nlp, np.asarray(x0, float), p)}"
+        message = f"{message} {invalid_at(nlp, x0, p)}"
     return IpoptResult(
         status=from_ipopt(info["status"]),
         ipopt_status=int(info["status"]),

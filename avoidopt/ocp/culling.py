@@ -75,6 +75,9 @@ class Culling:
         outside_corridor: Names of the dropped PVs in reach, left out of the active set.
         slots: The model's slots (:mod:`avoidopt.ocp.slots`), None for a model of PVs by
             name; ``parked`` of them held no PV.
+        pairs: With ``culling.rows_near_m`` (:mod:`avoidopt.ocp.near`): ``held``, the
+            (node, PV) pairs the last solve gave rows, of ``pairs``; ``rounds``, the
+            solves again for a pair the plan came near. None without.
     """
 
     reach_m: float
@@ -86,6 +89,7 @@ class Culling:
     outside_corridor: frozenset[str] = frozenset()
     slots: int | None = None
     parked: int = 0
+    pairs: dict | None = None
 
     def reason(self, name: str) -> str:
         """Why the dropped PV ``name`` is safe to leave out."""
@@ -103,6 +107,7 @@ class Culling:
             "rounds": [list(r) for r in self.rounds],
             "corridor_m": self.corridor_m,
             "slots": None if self.slots is None else {"count": self.slots, "parked": self.parked},
+            "pairs": self.pairs,
         }
 
 

@@ -208,6 +208,12 @@ class CullingOptions(Frozen):
     terminal ray's always). Smaller models, but in an episode a PV closing in past its
     slot's rows rebuilds the model when no slot with earlier rows is free (a 1,000-building
     city at 100 m: 3 rebuilds in 7 cycles, against none): off unless a scenario asks."""
+    rows_near_m: float | None = Field(None, ge=0.0, le=MAX_LENGTH_M)
+    """Give a PV node and chord rows only at the nodes where the path a solve starts from,
+    or the reference, comes within the clearance plus this (m) of it, and two nodes either
+    side (:mod:`avoidopt.ocp.near`); every other pair is checked against the plan after
+    the solve, and one it may come near gets rows for another round. The same compiled
+    NLP serves every pattern. None (the default): every pair has rows."""
 
 
 class Safety(Frozen):
