@@ -243,8 +243,10 @@ def scenario_with(scenario: Scenario, changes: dict[str, Any]) -> Scenario:
     Raises:
         ScenarioError: A path that names nothing, or a result that does not validate.
     """
-    data = with_changes(scenario.model_dump(mode="json", exclude_none=True), changes,
-                        scenario.source)
+    # only what the file set: a default written out reads as set (terrain's reach counts
+    # the episode's duration only where the scenario has a simulation section)
+    data = with_changes(scenario.model_dump(mode="json", exclude_none=True, exclude_unset=True),
+                        changes, scenario.source)
     base = Path(scenario.source).parent if scenario.source != "<input>" else None
     return validate_scenario(data, scenario.source, base, scenario.label)
 

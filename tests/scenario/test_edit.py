@@ -66,3 +66,24 @@ def test_a_name_that_reads_as_another_index_is_ambiguous_and_odd_digits_are_name
                        sc.model_dump(mode="json", exclude_none=True))
     assert list(spec.grid) == [f"prohibited_volumes.{mast}.radius_m"]
     assert next(p for p in data["prohibited_volumes"] if p["name"] == mast)["radius_m"] == 9.0
+
+
+def test_an_edit_keeps_what_the_file_left_unset(tmp_path):
+    """A terrain's reach counts the episode's duration only where the scenario has a
+    simulation section: an edit wrote every default out, the section read as set, and the
+    edited scene of a 2 km reach had the cells of 7 km (the ridge: 7,712 PVs -> 47,873)."""
+    import numpy as np
+
+    from tests.scenario.test_terrain import write_raster
+
+    write_raster(tmp_path / "flat.tif", np.zeros((200, 200)), cell_m=90.0, west=-9000.0,
+                 north=9000.0)
+    (tmp_path / "flat.yaml").write_text(
+        "initial_state: {zc_m: 60.0, V_mps: 130.0}\nterrain: {file: flat.tif}\n")
+    sc = load_scenario(tmp_path / "flat.yaml")
+    edited = scenario_with(sc, {"culling.rows_near_m": 40.0})
+    assert edited.culling.rows_near_m == 40.0
+    assert [pv.name for pv in edited.pvs] == [pv.name for pv in sc.pvs]
+    assert "simulation" not in edited.model_fields_set
+    longer = scenario_with(sc, {"simulation.duration_s": 30.0})
+    assert len(longer.pvs) > len(sc.pvs)  # a section the edit sets is set
