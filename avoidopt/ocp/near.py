@@ -191,8 +191,8 @@ def held_for(problem: Any, forced: dict[str, np.ndarray]) -> dict[str, np.ndarra
     """
     near_m = problem.scenario.culling.rows_near_m
     pvs = tuple(pv for pv in problem.model_data.pvs if pv.name in problem.model.J_dual)
-    if near_m is None or not pvs:
-        return None
+    if near_m is None or not pvs or problem.soft:  # the least penetration: every row (its
+        return None  # plan goes into PVs, and every pair it passes would ask for a round)
     start, _, _ = readout.trajectory(problem.model)
     held = near_pairs(pvs, [start[:, :3], problem.x_ref[:, :3]], problem.scene.t_s,
                       problem.tightening.clearance_m + near_m)
@@ -208,7 +208,7 @@ def solved_in(problem: Any, x: np.ndarray) -> dict[str, np.ndarray] | None:
     A pair without rows has every polar coordinate at exactly 0; one with rows cannot (its
     rows ask for a separating dual). None without ``rows_near_m``.
     """
-    if problem.scenario.culling.rows_near_m is None:
+    if problem.scenario.culling.rows_near_m is None or problem.soft:
         return None
     held: dict[str, np.ndarray] = {}
     for (i, j), idx in layout(problem.nlp).variables.items():

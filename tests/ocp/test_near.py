@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import avoidopt
-from avoidopt.ocp.near import PairLayout, pair_bounds, unheld_pairs, widen
+from avoidopt.ocp.near import PairLayout, held_for, pair_bounds, unheld_pairs, widen
 from avoidopt.records import build_record
 from avoidopt.scenario.loader import load_scenario, scenario_with
 from avoidopt.shapes import Box, NormBall
@@ -103,4 +103,6 @@ def test_rows_near_the_path_keep_the_minimum_and_the_certificate(name):
     pairs = sol.culling.pairs
     assert pairs["held"] < 0.2 * pairs["pairs"]
     assert (pairs["rounds"] >= 1) == (name == "urban")
+    if name == "urban":  # the least penetration keeps every row (its plan goes into PVs)
+        assert held_for(near.soft_twin, {}) is None and held_for(near, {}) is not None
     assert certify(build_record(sol))["passed"]
