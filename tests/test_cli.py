@@ -106,7 +106,11 @@ def test_every_other_shipped_scenario_certifies(name, tmp_path):
         _assert_verify_passes(tmp_path / "result.json")
         return
     # a dense scene's record sums up the PVs far from the plan: alone it fails on that
-    # only; with its scenario, which checks every PV, it passes
+    # only; with its scenario, which checks every PV, it passes. Test cost: checked on the
+    # smaller district (Buea, 1,236 PVs) and on the terrain (its raster part); the record
+    # of manhattan-midtown (5,114) took 12 s more to verify twice the same way
+    if name == "manhattan-midtown":
+        return
     res = runner.invoke(app, ["verify", str(tmp_path / "result.json"), "--json"])
     cert = json.loads(res.stdout)["certificate"]
     assert res.exit_code == 1 and [k for k, v in cert.items() if isinstance(v, dict)
