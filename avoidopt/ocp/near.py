@@ -190,9 +190,11 @@ def held_for(problem: Any, forced: dict[str, np.ndarray]) -> dict[str, np.ndarra
     (:func:`near_pairs`), and ``forced``. None: every pair has rows.
     """
     near_m = problem.scenario.culling.rows_near_m
+    if near_m is None or problem.soft:  # the least penetration: every row (its plan goes
+        return None  # into PVs, and every pair it passes would ask for a round)
     pvs = tuple(pv for pv in problem.model_data.pvs if pv.name in problem.model.J_dual)
-    if near_m is None or not pvs or problem.soft:  # the least penetration: every row (its
-        return None  # plan goes into PVs, and every pair it passes would ask for a round)
+    if not pvs:
+        return None
     start, _, _ = readout.trajectory(problem.model)
     held = near_pairs(pvs, [start[:, :3], problem.x_ref[:, :3]], problem.scene.t_s,
                       problem.tightening.clearance_m + near_m)
