@@ -15,13 +15,13 @@ from avoidopt.experiments.fig12 import PAPER_SETTINGS
 runner = CliRunner()
 
 
-def test_fig12_scenario_shows_the_papers_phenomenon(tmp_path):
-    fig = tmp_path / "fig12.png"
-    res = runner.invoke(app, ["reproduce", "fig12", "--json", "--plot", str(fig)])
-    assert res.exit_code == 0, res.output
-    out = json.loads(res.output)
+def check_phenomenon(out: dict) -> None:
+    """What ``reproduce fig12`` must show (its ``to_json``): the chain solves a state that
+    neither the reference nor zero does. Notebook 04 runs that reproduction (the user's
+    own, with its figure), and ``tests/test_notebooks.py`` holds it to this."""
     rows = out["rows"]
     last = rows[-1]  # the run stops at the first state where only the shift chain solved
+    assert out["shows_fig12"]
     assert last["shift_solved"] and not last["reference_solved"] and not last["zero_solved"]
     assert last["reference_status"] in ("infeasible", "iteration_limit")
     # the chain: each link shifts from the previous one, which lies further from the trap
@@ -32,11 +32,11 @@ def test_fig12_scenario_shows_the_papers_phenomenon(tmp_path):
     assert all(r["reference_solved"] and r["shift_solved"] for r in rows[:-1])
     assert "shift solves where reference fails at 1" in out["title"]
     assert {s["setting"] for s in out["settings"]} == set(PAPER_SETTINGS)
-    assert fig.stat().st_size > 20_000
 
 
-def test_fig12_with_the_papers_constraint_is_not_converged_after_500_iterations():
-    res = runner.invoke(app, ["reproduce", "fig12", "--paper", "--json"])
+def test_fig12_with_the_papers_constraint_is_not_converged_after_500_iterations(tmp_path):
+    fig = tmp_path / "fig12.png"
+    res = runner.invoke(app, ["reproduce", "fig12", "--paper", "--json", "--plot", str(fig)])
     assert res.exit_code == 0, res.output
     out = json.loads(res.output)
     last = out["rows"][-1]
@@ -44,6 +44,7 @@ def test_fig12_with_the_papers_constraint_is_not_converged_after_500_iterations(
     assert last["shift_solved"] and out["shows_fig12"]
     here = {s["setting"]: s["here"] for s in out["settings"]}
     assert here["margin_m"] == 0.0 and here["between_nodes"] is False
+    assert fig.stat().st_size > 20_000 and f"Figure: {fig}" in out["finding"]
 
 
 def test_fig12_map_marks_each_guess_per_setting():

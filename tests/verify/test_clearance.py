@@ -66,21 +66,28 @@ def test_the_index_misses_no_region_of_a_dense_field():
     """Nearest by the index equals the least over every region, on 3,000 boxes of a field
     (rotated, 5-150 m tall) and paths low through it."""
     rng = np.random.default_rng(3)
-    regions = []
+    regions, boxes = [], []
     for i in range(3000):
         c = rng.uniform(-3000, 3000, 2)
         w, d = rng.uniform(8, 60, 2)
         ang = rng.uniform(0, np.pi)
         R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
         xy = c + np.array([[-w, -d], [w, -d], [w, d], [-w, d]]) / 2 @ R.T
-        regions.append(prism(f"b{i}", xy, 0.0, float(rng.uniform(5, 150))))
+        top = float(rng.uniform(5, 150))
+        regions.append(prism(f"b{i}", xy, 0.0, top))
+        boxes.append([*xy.min(axis=0), 0.0, *xy.max(axis=0), top])
     C = Clearance(regions)
     p = np.cumsum(rng.normal(0, 40, (120, 3)), axis=0) + [-2000.0, 0.0, 80.0]
     seg = Segments.path(p, np.arange(len(p)) * 0.4)
     near = C.nearest(seg, 50.0)
     n = len(seg)
+    # a box whose corners lie 50 m or more from the path's box on some axis is 50 m or
+    # more from every segment: the brute force skips only those (all but 66 here)
+    boxes = np.array(boxes)
+    gap = np.maximum(boxes[:, :3] - p.max(axis=0), p.min(axis=0) - boxes[:, 3:]).max(axis=1)
+    assert 0 < np.count_nonzero(gap < 50.0) < len(regions)
     every = np.full(n, np.inf)
-    for k in range(len(regions)):
+    for k in np.flatnonzero(gap < 50.0):
         v = C.segment_min(np.full(n, k), seg.a, seg.b, seg.t_a, seg.t_b)
         every = np.minimum(every, v)
     within = every < 50.0
