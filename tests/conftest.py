@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 from pathlib import Path
 
@@ -29,6 +30,19 @@ SLOW = ("test_notebooks.py", "campaign/", "control/", "experiments/", "test_cli.
 """Test files (under ``tests/``) of end-to-end runs: notebooks, episodes, campaigns, the
 command line in subprocesses, every OpenAP type. ``pytest -m "not slow"`` leaves them
 out (the quick subset of the README)."""
+
+
+def pytest_collection_finish(session):
+    """Full passes of the cyclic garbage collector less often than by default.
+
+    The session's heap holds every imported module (Pyomo, CasADi, SciPy, cvxpy, pandas:
+    over 200,000 objects) and what tests keep, and a full pass walks all of it: over
+    tests/ocp and tests/control, 77 full passes took 25 s of 166. With the third
+    threshold at 100 (Python's default is 10) 37 took 14 s; the younger generations are
+    collected as usual. Freezing the imports instead would leave the episode loop's own
+    freeze (``avoidopt.control.loop.settled_heap``) out of the tests.
+    """
+    gc.set_threshold(700, 10, 100)
 
 
 def pytest_collection_modifyitems(config, items):
