@@ -6,6 +6,8 @@
 * :class:`Turn`: the reference with the bank rolled to one side at the rate limit;
 * :class:`Escape`: the backstop's best escape manoeuvre, flown from x(t0), with the duals
   that separate its nodes (a first guess that already goes round what is ahead);
+* :class:`Detour`: the cheapest offset of the reference path that clears every PV
+  (:mod:`avoidopt.detour`), with the duals that separate its nodes;
 * :class:`FromRecord`: the trajectory of a ``result.json`` record;
 * :class:`Warm`: a previous :class:`~avoidopt.solution.Solution` of the same NLP, with its
   multipliers (a primal-dual warm start);
@@ -79,6 +81,20 @@ class Escape:
 
 
 @dataclass(frozen=True)
+class Detour:
+    """The cheapest clear offset of the reference path (:mod:`avoidopt.detour`).
+
+    A few hundred sideways and vertical offsets of the reference's nodes are checked
+    against every PV near them; of those that clear, the one of least cost (Eq. 11) is the
+    guess, its duals the polar points that separate its nodes and chords; with none, the
+    reference. A solve's ``init`` names it: ``detour:step:+60:+27`` (shape, metres left,
+    metres up at the horizon's end).
+    """
+
+    label = "detour"
+
+
+@dataclass(frozen=True)
 class FromRecord:
     """A trajectory read from a result record (:func:`avoidopt.records.read_guess`).
 
@@ -135,5 +151,5 @@ class Shift:
         return "shift-duals" if self.duals else "shift"
 
 
-Guess = Reference | Separating | Zero | Turn | Escape | FromRecord | Warm | Shift
+Guess = Reference | Separating | Zero | Turn | Escape | Detour | FromRecord | Warm | Shift
 """Any initial guess."""

@@ -23,7 +23,17 @@ from avoidopt import ocp
 from avoidopt.compiled import CompiledProblem
 from avoidopt.errors import Problem as InputProblem
 from avoidopt.errors import ScenarioError
-from avoidopt.guess import Escape, FromRecord, Reference, Separating, Shift, Turn, Warm, Zero
+from avoidopt.guess import (
+    Detour,
+    Escape,
+    FromRecord,
+    Reference,
+    Separating,
+    Shift,
+    Turn,
+    Warm,
+    Zero,
+)
 from avoidopt.nlp import IpoptResult, Termination, solve_nlp
 from avoidopt.ocp import near, readout
 from avoidopt.ocp.culling import near_misses
@@ -99,6 +109,9 @@ class AvoidanceProblem(CompiledProblem):
             case Escape():
                 from avoidopt.control.backstop import apply_escape
                 return apply_escape(self)
+            case Detour():
+                from avoidopt.detour import apply_detour
+                return apply_detour(self)
             case FromRecord():
                 if guess.x.shape != (d.N + 1, 6):
                     raise ScenarioError([InputProblem(
@@ -196,9 +209,9 @@ class AvoidanceProblem(CompiledProblem):
         opts = self._options(options)
         added: list[str] = list(self.culling.added)
         rounds = self.culling.rounds
-        if isinstance(guess, Escape):  # the active set about the escape too: it starts there
-            from avoidopt.control.backstop import cover_escape
-            rounds = cover_escape(self, rounds)
+        if isinstance(guess, Escape | Detour):  # the active set about the guess: it starts there
+            from avoidopt.detour import cover_guess
+            rounds = cover_guess(self, guess, rounds)
         pairs = near.Rounds(self)  # rows only near the path (culling.rows_near_m)
         while True:  # ends: every round moves at least one culled PV or pair into the model
             label = self.initialise(guess)

@@ -20,6 +20,9 @@ bounds:
   z_min_m: 60.0
   z_max_m: 130.0
   terminal_z_min_m: 60.0
+# the cheapest offset of the reference that clears every tower (avoidopt/detour.py),
+# measured here 2026-12-25: 120 -> 78 Ipopt iterations, the same minimum
+init: detour
 culling:
   # rows only where they can bind (avoidopt/ocp/reach.py), measured here 2026-12-24:
   # first solve 22.4 -> 16.2 s; the low-pass episode 25 -> 18 of 25 cycles late

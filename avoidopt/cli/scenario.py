@@ -35,8 +35,8 @@ def solve(
                                                 help="Folder for result.json (default "
                                                      "results/<scenario>).")] = None,
     init: Annotated[str | None,
-                    typer.Option(help="reference, separating, zero, turn:1, turn:-1, escape, or a "
-                                      "result.json path.")] = None,
+                    typer.Option(help="reference, separating, zero, turn:1, turn:-1, escape, "
+                                      "detour, or a result.json path.")] = None,
     force: Annotated[bool, typer.Option(
         "--force", help="Replace the default folder's record even when it came from another "
                         "scenario file.")] = False,

@@ -25,7 +25,7 @@ its bounds and its rate limit. The nodes are integrated with RK4 at
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -444,20 +444,30 @@ def best_escape(problem: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
     once, again after the scene changes; the loop's own when it has one), once per state:
     the guess asks for it again in every round of a solve.
     """
+    backstop = held_backstop(problem)
+    at = (problem.x0.tobytes(), problem.u0.tobytes(), problem.t0_s)
+    cached = getattr(problem, "_escape_at", None)
+    if cached is not None and cached[0] == at and cached[1] is backstop:
+        return cached[2]
+    best = backstop.assess([(problem.x0, problem.u0, problem.t0_s)])[0].best
+    d = problem.scene
+    u_f = EscapeSolution(best, problem.t0_s, d.dt_s, d.aircraft, np.asarray(d.u_rate)).u_f
+    out = (best.nodes, best.inputs, u_f, best.escape.name)
+    problem._escape_at = (at, backstop, out)
+    return out
+
+
+def held_backstop(problem: Any) -> Backstop:
+    """The :class:`Backstop` of a problem's scene.
+
+    Its regions are indexed once, again after the scene changes (the loop's own when it
+    has one).
+    """
     held = problem._backstop
     if held is None or held[0] is not problem.scene.pvs:
         held = problem._backstop = (problem.scene.pvs,
                                     Backstop(problem.scene, scene_clearance(problem)))
-    at = (problem.x0.tobytes(), problem.u0.tobytes(), problem.t0_s)
-    cached = getattr(problem, "_escape_at", None)
-    if cached is not None and cached[0] == at and cached[1] is held[1]:
-        return cached[2]
-    best = held[1].assess([(problem.x0, problem.u0, problem.t0_s)])[0].best
-    d = problem.scene
-    u_f = EscapeSolution(best, problem.t0_s, d.dt_s, d.aircraft, np.asarray(d.u_rate)).u_f
-    out = (best.nodes, best.inputs, u_f, best.escape.name)
-    problem._escape_at = (at, held[1], out)
-    return out
+    return held[1]
 
 
 def apply_escape(problem: Any) -> str:
@@ -469,20 +479,3 @@ def apply_escape(problem: Any) -> str:
     apply_trajectory(problem.model, x, u, u_f)
     apply_separating_duals(problem.model, problem.model_data)
     return f"escape:{name}"
-
-
-def cover_escape(problem: Any, rounds: tuple) -> tuple:
-    """Widen a problem's active set about its best escape too; returns the culling's rounds.
-
-    The PVs that join (if any) are one more round of ``rounds``.
-    """
-    if problem.culling.corridor_m is None:
-        return rounds
-    before = problem.model_pv_names
-    culling = problem._cull(before, (best_escape(problem)[0],))
-    joined = tuple(pv.name for pv in culling.kept if pv.name not in before)
-    if joined:
-        rounds = (*rounds, joined)
-        problem.culling = replace(culling, added=problem.culling.added, rounds=rounds)
-        problem._place(problem.culling.kept, "the escape guess passing near culled PVs")
-    return rounds

@@ -11,6 +11,7 @@ import numpy as np
 from avoidopt.aircraft.dynamics import INPUT_NAMES, STATE_NAMES
 from avoidopt.errors import Problem, ScenarioError
 from avoidopt.guess import (
+    Detour,
     Escape,
     FromRecord,
     Guess,
@@ -25,7 +26,7 @@ from avoidopt.solution import Solution
 
 NAMED: dict[str, Guess] = {"reference": Reference(), "separating": Separating(),
                            "zero": Zero(), "turn:1": Turn(1), "turn:-1": Turn(-1),
-                           "escape": Escape()}
+                           "escape": Escape(), "detour": Detour()}
 """The guesses a scenario's ``init`` names by a word (the schema's ``INIT_NAMES``)."""
 
 
@@ -63,10 +64,12 @@ def as_guess(init: Any, source: str | Path | None = None) -> Guess:
     """The guess ``init`` names.
 
     That is a guess, a :class:`~avoidopt.solution.Solution` (a warm start),
-    ``reference``, ``separating``, ``zero``, ``turn:1``, ``turn:-1``, ``escape``, a result record
+    ``reference``, ``separating``, ``zero``, ``turn:1``, ``turn:-1``, ``escape``, ``detour``,
+    a result record
     (dict) or the path of one (relative to the folder of ``source``, the scenario file).
     """
-    if isinstance(init, Reference | Separating | Zero | Turn | Escape | FromRecord | Warm | Shift):
+    if isinstance(init, Reference | Separating | Zero | Turn | Escape | Detour | FromRecord | Warm
+                  | Shift):
         return init
     if isinstance(init, Solution):
         return Warm(init)

@@ -21,7 +21,7 @@ PositiveVec3 = Annotated[list[Annotated[float, Field(gt=0.0, le=MAX_LENGTH_M)]],
 Length = Annotated[float, Field(gt=0.0, le=MAX_LENGTH_M)]
 
 
-INIT_NAMES = ("reference", "separating", "zero", "turn:1", "turn:-1", "escape")
+INIT_NAMES = ("reference", "separating", "zero", "turn:1", "turn:-1", "escape", "detour")
 """The initial guesses a scenario's ``init`` names by a word (:mod:`avoidopt.guess`)."""
 
 
