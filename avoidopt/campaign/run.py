@@ -74,9 +74,10 @@ def episode_row(scenario: Any, episodes_at_once: int = 1) -> dict[str, Any]:
     from avoidopt.control import simulate
     from avoidopt.problem import AvoidanceProblem
     from avoidopt.records.episode import build_episode_record, cycle_cpus, cycle_walls
+    from avoidopt.scenario import for_episode
     from avoidopt.verify import check_episode, flown_clearance_m
 
-    rec = build_episode_record(simulate(AvoidanceProblem(scenario),
+    rec = build_episode_record(simulate(AvoidanceProblem(for_episode(scenario)),
                                         episodes_at_once=episodes_at_once))
     cycles = rec["cycles"]
     wall = cycle_walls(cycles)

@@ -130,13 +130,15 @@ def simulate(
     def body() -> int:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-        from avoidopt.scenario import load_scenario
+        from avoidopt.scenario import for_episode, load_scenario
 
         if init is not None and init not in SIM_INITS:
             raise InputError([InputProblem("<command line>", "--init",
                                            f"must be one of {', '.join(SIM_INITS)}, "
                                            f"got {init!r}")])
-        sc = load_scenario(scenario)  # bad input is answered before the solver stack loads
+        # bad input is answered before the solver stack loads; a terrain loaded for the
+        # episode's flight, not one horizon's
+        sc = for_episode(load_scenario(scenario))
         from avoidopt.records.io import default_folder, writable_folder
 
         # before the episode; the default folder is not another scenario file's

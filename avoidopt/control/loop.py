@@ -51,6 +51,8 @@ from avoidopt.control.plan import EPS_S, Flown, Plan, is_feasible, make_plan
 from avoidopt.control.second import racing
 from avoidopt.control.second import shared as shared_second_guess
 from avoidopt.control.solves import CycleSolver
+from avoidopt.errors import Problem as InputProblem
+from avoidopt.errors import ScenarioError
 from avoidopt.problem import AvoidanceProblem
 from avoidopt.scenario.simulation import Simulation
 from avoidopt.solution import Solution
@@ -109,6 +111,13 @@ class Simulator(CycleSolver):
                  init: str | None = None, progress: Callable[[float], None] | None = None,
                  episodes_at_once: int = 1):
         super().__init__(problem, settings or problem.scenario.simulation, init)
+        covered_s, need_s = problem.scenario.terrain_flight_s, self.tf_s + self.settings.duration_s
+        if covered_s < need_s - 1e-9:  # past its cells nothing here would see the ground
+            raise ScenarioError([InputProblem(
+                problem.scenario.source, "simulation.duration_s",
+                f"the terrain was loaded for {covered_s:g} s of flight, the episode and its "
+                f"last horizon need {need_s:g} s: load the scenario with "
+                "avoidopt.scenario.for_episode, or give the file a simulation section")])
         self.progress = progress
         self.data = problem.scene
         self.ac = self.data.aircraft

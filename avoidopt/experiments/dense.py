@@ -107,10 +107,10 @@ def scenario_episode(name: str) -> dict[str, Any]:
     """A shipped scenario's episode with its own settings: late cycles and cycle wall times."""
     from avoidopt.control import simulate
     from avoidopt.problem import AvoidanceProblem
-    from avoidopt.scenario import load_scenario
+    from avoidopt.scenario import for_episode, load_scenario
 
     t = time.perf_counter()
-    ep = simulate(AvoidanceProblem(load_scenario(name)))
+    ep = simulate(AvoidanceProblem(for_episode(load_scenario(name))))
     wall = [c.wall_s for c in ep.cycles]
     return {"episode_cycles": len(ep.cycles), "episode_late": sum(c.late for c in ep.cycles),
             "cycle_s_p50": float(np.percentile(wall, 50)),

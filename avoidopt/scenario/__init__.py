@@ -4,6 +4,7 @@ from pathlib import Path
 
 from avoidopt._resources import data_dir
 from avoidopt.scenario.loader import (
+    for_episode,
     load_scenario,
     parse_scenario,
     portable,
@@ -22,6 +23,7 @@ def scenarios_dir() -> Path:
 
 __all__ = [
     "Scenario",
+    "for_episode",
     "load_scenario",
     "parse_scenario",
     "portable",

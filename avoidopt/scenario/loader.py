@@ -305,6 +305,7 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
             warnings += warn
         if scenario.terrain is not None and aircraft is not None:
             new, bad = _terrain(scenario, aircraft, file, base_dir)
+            scenario._terrain_s = terrain_flight_s(scenario)
             pvs += new
             imported |= {pv.name for pv in new}
             problems += bad
@@ -332,9 +333,34 @@ def _terrain(scenario: Scenario, aircraft: AircraftData, file: str, base_dir: Pa
     """The terrain's cells near the flight (:mod:`avoidopt.scenario.terrain`)."""
     margin = scenario.safety.margin_m
     clearance = 0.5 * aircraft.wing_span_m if margin is None else float(margin)
-    sim = scenario.simulation.duration_s if "simulation" in scenario.model_fields_set else 0.0
     return import_terrain(scenario.terrain, file, base_dir, scenario.initial_state.as_array(),
-                          scenario.horizon.tf_s + sim, clearance, float(scenario.bounds.z_min_m))
+                          terrain_flight_s(scenario), clearance, float(scenario.bounds.z_min_m))
+
+
+def terrain_flight_s(scenario: Scenario) -> float:
+    """Flight time (s) a scenario's terrain is loaded for.
+
+    The horizon, plus the episode's duration where the file has a simulation section (a
+    single solve needs no more).
+    """
+    sim = scenario.simulation.duration_s if "simulation" in scenario.model_fields_set else 0.0
+    return float(scenario.horizon.tf_s + sim)
+
+
+def for_episode(scenario: Scenario, duration_s: float | None = None) -> Scenario:
+    """The scenario with its terrain loaded for an episode and the horizon beyond it.
+
+    The episode lasts ``duration_s`` (default: the scenario's ``simulation.duration_s``);
+    where the terrain already covers it, the same scenario.
+
+    Without a simulation section a scenario's terrain covers one horizon's flight only,
+    and an episode flown on it would fly past its cells (the NLP, the backstop and the
+    flown path's check would not see the ground there).
+    """
+    duration = scenario.simulation.duration_s if duration_s is None else float(duration_s)
+    if scenario.terrain_flight_s >= scenario.horizon.tf_s + duration - 1e-9:
+        return scenario
+    return scenario_with(scenario, {"simulation.duration_s": duration})
 
 
 def _clashes(pvs: list, file: str) -> list[Problem]:

@@ -84,6 +84,16 @@ class Scenario(Frozen):
     _aircraft: AircraftData | None = PrivateAttr(default=None)
     _name: str = PrivateAttr(default="scenario")
     _warnings: tuple = PrivateAttr(default=())
+    _terrain_s: float = PrivateAttr(default=float("inf"))
+
+    @property
+    def terrain_flight_s(self) -> float:
+        """Flight time (s) from x(t0) the terrain's cells were loaded for (inf: no terrain).
+
+        The horizon, plus the episode's duration where the file has a simulation section
+        (:func:`avoidopt.scenario.loader.for_episode` loads more for an episode).
+        """
+        return self._terrain_s
 
     @property
     def warnings(self) -> tuple:

@@ -87,3 +87,32 @@ def test_an_edit_keeps_what_the_file_left_unset(tmp_path):
     assert "simulation" not in edited.model_fields_set
     longer = scenario_with(sc, {"simulation.duration_s": 30.0})
     assert len(longer.pvs) > len(sc.pvs)  # a section the edit sets is set
+
+
+def test_an_episode_gets_the_terrain_of_its_whole_flight(tmp_path):
+    """Without a simulation section a terrain is loaded for one horizon's flight; an
+    episode (40 s by default) would fly past its cells, where neither the NLP nor the
+    backstop nor the flown path's check sees the ground. The loop refuses such a
+    scenario with one line naming the key; ``for_episode`` loads the cells it needs."""
+    import numpy as np
+
+    import avoidopt
+    from avoidopt.control.loop import Simulator
+    from avoidopt.scenario import for_episode
+    from tests.scenario.test_terrain import write_raster
+
+    write_raster(tmp_path / "flat.tif", np.zeros((60, 60)), cell_m=300.0, west=-9000.0,
+                 north=9000.0)
+    (tmp_path / "flat.yaml").write_text(
+        "initial_state: {zc_m: 60.0, V_mps: 130.0}\n"
+        "terrain: {file: flat.tif, outside: {height_m: 0.0}}\n")
+    sc = load_scenario(tmp_path / "flat.yaml")
+    assert sc.terrain_flight_s == sc.horizon.tf_s
+    with pytest.raises(ScenarioError, match=r"simulation\.duration_s: the terrain was loaded "
+                                            r"for 20 s of flight, the episode and its last "
+                                            r"horizon need 60 s"):
+        Simulator(avoidopt.compile(sc))
+    episode = for_episode(sc)
+    assert episode.terrain_flight_s == 60.0 and len(episode.pvs) > len(sc.pvs)
+    assert for_episode(episode) is episode
+    assert load_scenario("hemisphere").terrain_flight_s == float("inf")
