@@ -6,11 +6,11 @@ horizontal normal of its heading) by up to :data:`DY_M` and up or down by up to
 :data:`DZ_M` (within the altitude bounds), growing from nothing at x(t0) by one of
 :data:`SHAPES`. Its chords and its terminal ray (the straight line on from its last two
 nodes) are checked against every PV near it with the closed-form distances of
-:mod:`avoidopt.verify.clearance`; those that keep the clearance asked plus :data:`PAD_M`
-are ranked by the NLP's own cost (Eq. 11) of the states and inputs read off the path
-(checked cheapest first, :data:`BATCH` at a time), and the cheapest is the guess, with
-the duals that separate its nodes. Where the
-reference itself clears, or no candidate does, the guess is the reference.
+:mod:`avoidopt.verify.clearance` (:func:`scene_index`). Those that keep the clearance
+asked plus :data:`PAD_M` are ranked by the NLP's own cost (Eq. 11) of the states and
+inputs read off the path (checked cheapest first, :data:`BATCH` at a time), and the
+cheapest is the guess, with the duals that separate its nodes. Where the reference itself
+clears, or no candidate does, the guess is the reference.
 
 The states are the path's: flight-path angle and heading from its differences, the
 reference's airspeed; the inputs the reference's, with the bank of the path's turn rate
@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from avoidopt.aircraft import atmosphere as isa
-from avoidopt.verify.clearance import Segments
+from avoidopt.verify.clearance import Clearance, Segments
+from avoidopt.verify.regions import from_record
 
 DY_M = np.arange(-150.0, 151.0, 15.0)
 """Sideways offsets (m, left of the reference's heading positive) at the horizon's end."""
@@ -122,20 +123,35 @@ def clearances(clearance: Any, p: np.ndarray, t_s: np.ndarray, speed_mps: float,
     return out
 
 
+def scene_index(problem: Any) -> Any:
+    """The problem's scene indexed for distances: the backstop's where the loop holds one.
+
+    Else the scene's PVs read from their records (their canonical atoms), once per scene:
+    a guess needs no independent reading of the scenario's files (the backstop's takes
+    2.3 s on the 5,114 buildings of manhattan-midtown, this 0.8 s with the index).
+    """
+    held = problem._backstop
+    if held is not None and held[0] is problem.scene.pvs:
+        return held[1].clearance
+    cached = getattr(problem, "_detour_index", None)
+    if cached is None or cached[0] is not problem.scene.pvs:
+        regions = [from_record(pv.to_record()) for pv in problem.scene.pvs]
+        cached = problem._detour_index = (problem.scene.pvs, Clearance(regions))
+    return cached[1]
+
+
 def best_detour(problem: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] | None:
     """A problem's detour from its x(t0): nodes, inputs, terminal input, name.
 
     None when the reference clears (it costs nothing), or when no candidate does.
 
-    Checked against the regions of the problem's scene as the backstop reads them, once
-    per state (the guess asks for it again in every round of a solve).
+    Checked against the regions of the problem's scene (:func:`scene_index`), once per
+    state (the guess asks for it again in every round of a solve).
     """
-    from avoidopt.control.backstop import held_backstop
-
-    backstop = held_backstop(problem)
+    index = scene_index(problem)
     at = (problem.x0.tobytes(), problem.u0.tobytes(), problem.t0_s)
     cached = getattr(problem, "_detour_at", None)
-    if cached is not None and cached[0] == at and cached[1] is backstop:
+    if cached is not None and cached[0] == at and cached[1] is index:
         return cached[2]
     d = problem.scene
     t = np.arange(d.N + 1) * d.dt_s
@@ -143,7 +159,7 @@ def best_detour(problem: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] 
     margin = float(d.margin_m)
 
     def clear(q: np.ndarray) -> np.ndarray:
-        return clearances(backstop.clearance, q, problem.t0_s + t, float(problem.x_ref[-1, 5]),
+        return clearances(index, q, problem.t0_s + t, float(problem.x_ref[-1, 5]),
                           margin + REACH_M) >= margin + PAD_M
 
     out = None
@@ -161,7 +177,7 @@ def best_detour(problem: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] 
                 x, u = flown[ok[0]]
                 out = (x, u, u[-1].copy(), names[ok[0]])
                 break
-    problem._detour_at = (at, backstop, out)
+    problem._detour_at = (at, index, out)
     return out
 
 

@@ -6,7 +6,6 @@ import yaml
 
 import avoidopt
 from avoidopt import detour
-from avoidopt.control.backstop import held_backstop
 from avoidopt.guess import Detour
 from avoidopt.records import build_record
 from avoidopt.records.guess import as_guess
@@ -61,7 +60,7 @@ def test_the_detour_is_the_cheapest_candidate_that_clears(wall):
     t = np.arange(d.N + 1) * d.dt_s
     names, p = detour.paths(problem.x_ref, t, 60.0, 200.0)
     margin = float(d.margin_m)
-    clear = detour.clearances(held_backstop(problem).clearance, p, problem.t0_s + t,
+    clear = detour.clearances(detour.scene_index(problem), p, problem.t0_s + t,
                               float(problem.x_ref[-1, 5]), margin + detour.REACH_M) \
         >= margin + detour.PAD_M
     assert clear.any() and not clear.all()
