@@ -112,7 +112,7 @@ class Simulator(CycleSolver):
                  episodes_at_once: int = 1):
         super().__init__(problem, settings or problem.scenario.simulation, init)
         covered_s, need_s = problem.scenario.terrain_flight_s, self.tf_s + self.settings.duration_s
-        if covered_s < need_s - 1e-9:  # past its cells nothing here would see the ground
+        if covered_s < need_s - 1e-9:  # past its cells: the coarse tiles, past the edge none
             raise ScenarioError([InputProblem(
                 problem.scenario.source, "simulation.duration_s",
                 f"the terrain was loaded for {covered_s:g} s of flight, the episode and its "

@@ -353,9 +353,11 @@ def for_episode(scenario: Scenario, duration_s: float | None = None) -> Scenario
     The episode lasts ``duration_s`` (default: the scenario's ``simulation.duration_s``);
     where the terrain already covers it, the same scenario.
 
-    Without a simulation section a scenario's terrain covers one horizon's flight only,
-    and an episode flown on it would fly past its cells (the NLP, the backstop and the
-    flown path's check would not see the ground there).
+    Without a simulation section a scenario's terrain has cells for one horizon's flight
+    only. An episode flown on it goes on past them, where the ground stands only as the
+    coarse tiles (conservative: a valley is filled to its tile's hull), and the raster's
+    edge was checked for that reach only: past the edge, with no ``outside``, nothing
+    stands at all. Here a reach beyond the edge is the usual input error.
     """
     duration = scenario.simulation.duration_s if duration_s is None else float(duration_s)
     if scenario.terrain_flight_s >= scenario.horizon.tf_s + duration - 1e-9:

@@ -91,9 +91,10 @@ def test_an_edit_keeps_what_the_file_left_unset(tmp_path):
 
 def test_an_episode_gets_the_terrain_of_its_whole_flight(tmp_path):
     """Without a simulation section a terrain is loaded for one horizon's flight; an
-    episode (40 s by default) would fly past its cells, where neither the NLP nor the
-    backstop nor the flown path's check sees the ground. The loop refuses such a
-    scenario with one line naming the key; ``for_episode`` loads the cells it needs."""
+    episode (40 s by default) would fly on past them, over the coarse tiles only, and past
+    the raster's edge (checked for the horizon's reach) over nothing. The loop refuses
+    such a scenario with one line naming the key; ``for_episode`` loads the cells it
+    needs."""
     import numpy as np
 
     import avoidopt
