@@ -259,7 +259,8 @@ def test_the_soft_probe_answers_no_before_the_deadline(tmp_path):
     fired = {}
     for kind in ("soft", "hard"):
         (tmp_path / kind).mkdir()
-        scenario = _scenario_file(tmp_path / kind, "four-cylinders-trap", duration_s=6.0,
+        # the trigger comes in the first cycles (iteration deadlines): later ones ask nothing
+        scenario = _scenario_file(tmp_path / kind, "four-cylinders-trap", duration_s=4.0,
                                   deadline_iterations=500, trigger={"probe": kind},
                                   fallback=kind)
         _, ep = _simulate(tmp_path / kind, scenario)
@@ -300,8 +301,9 @@ def test_with_no_plan_the_first_cycle_flies_the_least_penetration(tmp_path, fall
     the budget without an answer, and the backstop's escape is flown (without the
     backstop, the pilot flies on into the trap)."""
     backstop = fallback != "hard-no-backstop"
+    # the first cycle is what is asked about: two cycles, not five
     _, ep = _simulate(tmp_path, _trap_130(tmp_path, fallback=fallback.split("-")[0],
-                                          backstop=backstop))
+                                          backstop=backstop, duration_s=2.5))
     first = ep["cycles"][0]
     if not backstop:
         assert first["late"] and first["action"] == "trigger due, plan late: the pilot flies on"
@@ -330,8 +332,8 @@ def test_a_late_trigger_cycle_flies_the_plan_its_probe_found(tmp_path, monkeypat
     from avoidopt.records.episode import build_episode_record
     from avoidopt.scenario import load_scenario
 
-    problem = avoidopt.compile(load_scenario(_scenario_file(
-        tmp_path, "four-cylinders-trap", duration_s=6.0, deadline_iterations=500)))
+    problem = avoidopt.compile(load_scenario(_scenario_file(  # it triggers within 4 s
+        tmp_path, "four-cylinders-trap", duration_s=4.0, deadline_iterations=500)))
     fired = Simulator(problem).run()
     s = fired.trigger_time_s
     assert s is not None and fired.triggers[0]["plan_from"] == "solve"

@@ -76,7 +76,7 @@ def test_an_edit_keeps_what_the_file_left_unset(tmp_path):
 
     from tests.scenario.test_terrain import write_raster
 
-    write_raster(tmp_path / "flat.tif", np.zeros((200, 200)), cell_m=90.0, west=-9000.0,
+    write_raster(tmp_path / "flat.tif", np.zeros((60, 60)), cell_m=300.0, west=-9000.0,
                  north=9000.0)
     (tmp_path / "flat.yaml").write_text(
         "initial_state: {zc_m: 60.0, V_mps: 130.0}\nterrain: {file: flat.tif}\n")
