@@ -326,7 +326,7 @@ def test_a_misspelt_init_lists_the_guesses(tmp_path):
     assert res.exit_code == 2
     assert res.output.strip() == ("error: <command line>: --init: unknown guess 'turn:2': "
                                   "one of reference, separating, zero, turn:1, turn:-1, "
-                                  "escape, or the path of a result.json")
+                                  "escape, detour, or the path of a result.json")
 
 
 def test_plotting_a_solve_campaign_says_what_plot_draws(tmp_path):
