@@ -19,6 +19,7 @@ the paper's phenomenon."""
 
 def test_there_are_at_least_four_notebooks():
     assert len(NOTEBOOKS) >= 4
+    assert set(CHECKS) <= {p.stem for p in NOTEBOOKS}  # a renamed notebook keeps its check
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -37,7 +38,7 @@ def test_notebook_runs(path):
     assert not errors
     if checks:
         checks[1](json.loads("".join(o["text"] for o in nb.cells[-1].outputs
-                                     if o.output_type == "stream")))
+                                     if o.output_type == "stream" and o["name"] == "stdout")))
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

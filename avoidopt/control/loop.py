@@ -111,13 +111,7 @@ class Simulator(CycleSolver):
                  init: str | None = None, progress: Callable[[float], None] | None = None,
                  episodes_at_once: int = 1):
         super().__init__(problem, settings or problem.scenario.simulation, init)
-        covered_s, need_s = problem.scenario.terrain_flight_s, self.tf_s + self.settings.duration_s
-        if covered_s < need_s - 1e-9:  # past its cells: the coarse tiles, past the edge none
-            raise ScenarioError([InputProblem(
-                problem.scenario.source, "simulation.duration_s",
-                f"the terrain was loaded for {covered_s:g} s of flight, the episode and its "
-                f"last horizon need {need_s:g} s: load the scenario with "
-                "avoidopt.scenario.for_episode, or give the file a simulation section")])
+        self._check_terrain(problem.scenario)
         self.progress = progress
         self.data = problem.scene
         self.ac = self.data.aircraft
@@ -153,6 +147,26 @@ class Simulator(CycleSolver):
         self.second_guess = "process" if self.second is not None else "none"
         """How the episode starts: ``process`` (a helper races a second guess) or ``none``;
         ``second_guess_why`` says why."""
+
+    def _check_terrain(self, sc: Any) -> None:
+        """Refuse an episode that flies past its terrain's cells (one line naming the key).
+
+        Past them the ground stands only as the coarse tiles, and past the raster's edge
+        (checked for the cells' reach) as nothing.
+        """
+        covered_s, need_s = sc.terrain_flight_s, self.tf_s + self.settings.duration_s
+        if covered_s >= need_s - 1e-9:
+            return
+        if sc.terrain.reach_m is not None:
+            key, fix = "terrain.reach_m", "raise it"
+        else:
+            key = "simulation.duration_s"
+            fix = (f"load the scenario with avoidopt.scenario.for_episode(scenario, "
+                   f"duration_s={self.settings.duration_s:g}), or give the file a "
+                   "simulation section")
+        raise ScenarioError([InputProblem(
+            sc.source, key, f"the terrain's cells cover {covered_s:g} s of flight, the "
+            f"episode and its last horizon need {need_s:g} s: {fix}")])
 
     def run(self) -> Episode:
         """Simulate ``settings.duration_s`` seconds."""

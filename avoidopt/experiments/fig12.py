@@ -32,7 +32,7 @@ import numpy as np
 from avoidopt.aircraft.simulate import fly
 from avoidopt.guess import Escape, Shift, Turn
 from avoidopt.problem import AvoidanceProblem
-from avoidopt.scenario import Scenario, load_scenario, scenario_with
+from avoidopt.scenario import Scenario, for_episode, load_scenario, scenario_with
 from avoidopt.solution import Solution
 
 PAPER_SETTINGS = {"N": 50, "tf_s": 20.0, "integrator": "rk2", "max_iter": 500,
@@ -176,7 +176,8 @@ def trap_map(scenario: Scenario | str = "four-cylinders-trap",
     rows = []
     for chords in between_nodes:
         for m in margins_m:
-            problem = AvoidanceProblem(setting(scenario, m, chords))
+            # a terrain's cells for the approach's states and their horizons
+            problem = AvoidanceProblem(for_episode(setting(scenario, m, chords), t_max_s))
             tick = None if progress is None else (
                 lambda text, m=m, chords=chords: progress(
                     f"{m:g} m, chords {'yes' if chords else 'no'}, {text}"))
@@ -330,6 +331,6 @@ def reproduce(sc: Scenario | str = FIG12_SCENARIO, cycle_s: float = 1.2,
 
     sc = setting(sc, PAPER_SETTINGS["margin_m"], PAPER_SETTINGS["between_nodes"]) if paper \
         else setting(sc)
-    problem = AvoidanceProblem(sc)
+    problem = AvoidanceProblem(for_episode(sc, t_max_s))  # the approach's terrain too
     rows, st = first_shift_only(problem, cycle_s, t_max_s, progress)
     return Fig12(sc, rows, st, problem.scene, clearance_margin_m(sc))

@@ -24,7 +24,7 @@ from avoidopt.scenario.edit import with_changes
 from avoidopt.scenario.footprints import geojson_path, import_footprints
 from avoidopt.scenario.schema import Scenario
 from avoidopt.scenario.simulation import PilotSpec
-from avoidopt.scenario.terrain import import_terrain
+from avoidopt.scenario.terrain import REACH_SPEED_FACTOR, import_terrain
 from avoidopt.scenario.volumes import PVSpec
 
 
@@ -247,7 +247,9 @@ def scenario_with(scenario: Scenario, changes: dict[str, Any]) -> Scenario:
     # the episode's duration only where the scenario has a simulation section)
     data = with_changes(scenario.model_dump(mode="json", exclude_none=True, exclude_unset=True),
                         changes, scenario.source)
-    base = Path(scenario.source).parent if scenario.source != "<input>" else None
+    base = scenario._base_dir  # where its relative files were read from
+    if base is None and scenario.source != "<input>":
+        base = Path(scenario.source).parent
     return validate_scenario(data, scenario.source, base, scenario.label)
 
 
@@ -305,7 +307,6 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
             warnings += warn
         if scenario.terrain is not None and aircraft is not None:
             new, bad = _terrain(scenario, aircraft, file, base_dir)
-            scenario._terrain_s = terrain_flight_s(scenario)
             pvs += new
             imported |= {pv.name for pv in new}
             problems += bad
@@ -323,6 +324,7 @@ def validate_scenario(data: Any, file: str = "<input>", base_dir: Path | None = 
     scenario._pvs = tuple(pvs)
     scenario._warnings = tuple(warnings)
     scenario._source = file
+    scenario._base_dir = base_dir
     scenario._aircraft = aircraft
     scenario._name = scenario.name or default_name or "scenario"
     return scenario
@@ -333,25 +335,33 @@ def _terrain(scenario: Scenario, aircraft: AircraftData, file: str, base_dir: Pa
     """The terrain's cells near the flight (:mod:`avoidopt.scenario.terrain`)."""
     margin = scenario.safety.margin_m
     clearance = 0.5 * aircraft.wing_span_m if margin is None else float(margin)
-    return import_terrain(scenario.terrain, file, base_dir, scenario.initial_state.as_array(),
-                          terrain_flight_s(scenario), clearance, float(scenario.bounds.z_min_m))
-
-
-def terrain_flight_s(scenario: Scenario) -> float:
-    """Flight time (s) a scenario's terrain is loaded for.
-
-    The horizon, plus the episode's duration where the file has a simulation section (a
-    single solve needs no more).
-    """
     sim = scenario.simulation.duration_s if "simulation" in scenario.model_fields_set else 0.0
-    return float(scenario.horizon.tf_s + sim)
+    scenario._terrain_s = _covered_s(scenario, clearance, scenario.horizon.tf_s + sim)
+    return import_terrain(scenario.terrain, file, base_dir, scenario.initial_state.as_array(),
+                          scenario.horizon.tf_s + sim, clearance, float(scenario.bounds.z_min_m))
+
+
+def _covered_s(scenario: Scenario, clearance_m: float, flight_s: float) -> float:
+    """Flight time (s) from x(t0) a scenario's terrain cells cover.
+
+    By default the cells are loaded for ``flight_s``: the horizon, plus the episode's
+    duration where the file has a simulation section (a single solve needs no more). An
+    explicit ``terrain.reach_m`` covers what the default reach would at that length.
+    """
+    spec = scenario.terrain
+    if spec.reach_m is None:
+        return float(flight_s)
+    clearance = clearance_m if spec.clearance_m is None else float(spec.clearance_m)
+    return max(spec.reach_m - clearance, 0.0) / (
+        REACH_SPEED_FACTOR * float(scenario.initial_state.V_mps))
 
 
 def for_episode(scenario: Scenario, duration_s: float | None = None) -> Scenario:
     """The scenario with its terrain loaded for an episode and the horizon beyond it.
 
     The episode lasts ``duration_s`` (default: the scenario's ``simulation.duration_s``);
-    where the terrain already covers it, the same scenario.
+    where the terrain already covers it, or its ``terrain.reach_m`` is the user's (the
+    loop then refuses the episode, naming it), the same scenario.
 
     Without a simulation section a scenario's terrain has cells for one horizon's flight
     only. An episode flown on it goes on past them, where the ground stands only as the
@@ -360,7 +370,8 @@ def for_episode(scenario: Scenario, duration_s: float | None = None) -> Scenario
     stands at all. Here a reach beyond the edge is the usual input error.
     """
     duration = scenario.simulation.duration_s if duration_s is None else float(duration_s)
-    if scenario.terrain_flight_s >= scenario.horizon.tf_s + duration - 1e-9:
+    if (scenario.terrain_flight_s >= scenario.horizon.tf_s + duration - 1e-9
+            or scenario.terrain.reach_m is not None):
         return scenario
     return scenario_with(scenario, {"simulation.duration_s": duration})
 

@@ -8,6 +8,7 @@ The scenario is here; its sections live in rooms of their own: the common ground
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from pydantic import Field, PrivateAttr, field_validator
@@ -85,13 +86,15 @@ class Scenario(Frozen):
     _name: str = PrivateAttr(default="scenario")
     _warnings: tuple = PrivateAttr(default=())
     _terrain_s: float = PrivateAttr(default=float("inf"))
+    _base_dir: Path | None = PrivateAttr(default=None)
 
     @property
     def terrain_flight_s(self) -> float:
         """Flight time (s) from x(t0) the terrain's cells were loaded for (inf: no terrain).
 
         The horizon, plus the episode's duration where the file has a simulation section
-        (:func:`avoidopt.scenario.loader.for_episode` loads more for an episode).
+        (:func:`avoidopt.scenario.loader.for_episode` loads more for an episode); with
+        ``terrain.reach_m``, what the default reach would cover at that length.
         """
         return self._terrain_s
 

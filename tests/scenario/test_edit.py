@@ -4,7 +4,7 @@ import pytest
 
 from avoidopt.campaign.spec import changes_for
 from avoidopt.errors import ScenarioError
-from avoidopt.scenario import load_scenario, scenario_with
+from avoidopt.scenario import load_scenario, parse_scenario, scenario_with
 
 
 def test_dotted_paths_by_index_and_by_name():
@@ -109,11 +109,22 @@ def test_an_episode_gets_the_terrain_of_its_whole_flight(tmp_path):
         "terrain: {file: flat.tif, outside: {height_m: 0.0}}\n")
     sc = load_scenario(tmp_path / "flat.yaml")
     assert sc.terrain_flight_s == sc.horizon.tf_s
-    with pytest.raises(ScenarioError, match=r"simulation\.duration_s: the terrain was loaded "
-                                            r"for 20 s of flight, the episode and its last "
+    with pytest.raises(ScenarioError, match=r"simulation\.duration_s: the terrain's cells "
+                                            r"cover 20 s of flight, the episode and its last "
                                             r"horizon need 60 s"):
         Simulator(avoidopt.compile(sc))
     episode = for_episode(sc)
     assert episode.terrain_flight_s == 60.0 and len(episode.pvs) > len(sc.pvs)
     assert for_episode(episode) is episode
     assert load_scenario("hemisphere").terrain_flight_s == float("inf")
+    # a reach of the user's is not reloaded: the episode is refused, naming it; read in
+    # another folder than the raster's, an edit still finds the raster
+    text = (tmp_path / "flat.yaml").read_text().replace("outside:", "reach_m: 3000.0, outside:")
+    fixed = parse_scenario(text, "<text>", base_dir=tmp_path)
+    assert fixed.terrain_flight_s == pytest.approx((3000.0 - 23.785) / (1.2 * 130.0))
+    assert for_episode(fixed) is fixed
+    with pytest.raises(ScenarioError, match=r"terrain\.reach_m: the terrain's cells cover "
+                                            r"19\.07\d* s of flight.*: raise it"):
+        Simulator(avoidopt.compile(fixed))
+    wider = scenario_with(fixed, {"terrain.reach_m": 9500.0})
+    assert wider.terrain_flight_s > 60.0 and len(wider.pvs) > len(fixed.pvs)
