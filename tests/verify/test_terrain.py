@@ -206,7 +206,10 @@ def test_an_episode_is_checked_against_the_raster_with_its_scenario(valley):
     from avoidopt.verify.certificate import check_episode
 
     folder, _, y0 = valley
+    # the episode's 2.4 s and its last horizon need cells for 22.4 s of flight: a reach
+    # of 3,600 m covers (3,600 - 23.8) / (1.2 x 130) = 22.9 s (3,200 m: 20.4 s, refused)
     text = (folder / "valley.yaml").read_text().replace("name: valley", "name: valley-ep")
+    text = text.replace("reach_m: 3200.0", "reach_m: 3600.0")
     path = folder / "episode.yaml"
     path.write_text(text + "simulation: {duration_s: 2.4, second_guess: none}\n")
     from typer.testing import CliRunner
