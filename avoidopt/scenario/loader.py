@@ -360,8 +360,9 @@ def for_episode(scenario: Scenario, duration_s: float | None = None) -> Scenario
     """The scenario with its terrain loaded for an episode and the horizon beyond it.
 
     The episode lasts ``duration_s`` (default: the scenario's ``simulation.duration_s``);
-    where the terrain already covers it, or its ``terrain.reach_m`` is the user's (the
-    loop then refuses the episode, naming it), the same scenario.
+    the copy's ``simulation.duration_s`` is set to it. Where the terrain already covers
+    it, or its ``terrain.reach_m`` is the user's (the loop then refuses the episode,
+    naming it), the same scenario.
 
     Without a simulation section a scenario's terrain has cells for one horizon's flight
     only. An episode flown on it goes on past them, where the ground stands only as the
