@@ -42,7 +42,7 @@ from avoidopt.records.guess import as_guess
 from avoidopt.scenario import Scenario, load_scenario
 from avoidopt.soft import solve_soft
 from avoidopt.solution import Solution, SolveContext, assess
-from avoidopt.warmstart import same_nlp, warm_start
+from avoidopt.warmstart import same_nlp, shift_primal, warm_start
 
 
 class AvoidanceProblem(CompiledProblem):
@@ -87,8 +87,7 @@ class AvoidanceProblem(CompiledProblem):
         match guess:
             case Shift() if (same_nlp(self.nlp, guess.solution)
                              and 0 < (k := guess.steps(d.dt_s)) <= d.N):
-                by_var = dict(zip(map(id, self.nlp.variables), guess.solution.ipopt.x, strict=True))
-                ocp.apply_shift(m, d, lambda v: float(by_var.get(id(v), 0.0)), k)
+                shift_primal(m, d, self.nlp, guess.solution.ipopt.x, k)
                 return f"{guess.label}:{k}"
             case Shift(by_name=dict() as by_name) if 0 < (k := guess.steps(d.dt_s)) <= d.N:
                 ocp.apply_shift(m, d, lambda v: float(by_name.get(v.name, 0.0)), k)

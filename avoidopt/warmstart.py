@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
 from avoidopt.guess import Shift, Warm
 from avoidopt.nlp import CompiledNLP
-from avoidopt.ocp.initial import shift_values
+from avoidopt.ocp.initial import apply_shift_of, shift_plan, shift_sources, shift_values
 from avoidopt.solution import Solution
 
 WARM_START_OPTIONS: dict[str, str | float] = {
@@ -58,25 +59,51 @@ def multipliers(nlp: CompiledNLP, sol: Solution) -> Multipliers | None:
 
 
 def shifted_multipliers(model, nlp: CompiledNLP, sol: Solution, steps: int) -> Multipliers | None:
-    """Multipliers of ``sol`` moved forward by ``steps`` nodes (zero past the end)."""
+    """Multipliers of ``sol`` moved forward by ``steps`` nodes (the last entry past the end).
+
+    Where each entry comes from is found once per NLP and shift: over the 24,756
+    variables and 11,637 rows of the district's model (issue 45) that took 0.55 s of
+    every shifted cycle's solve.
+    """
     warm = multipliers(nlp, sol)
     if warm is None:
         return None
     mult_g, zl, zu = warm
-    return (shift_values(model, nlp.constraints, mult_g, steps),
-            shift_values(model, nlp.variables, zl, steps),
-            shift_values(model, nlp.variables, zu, steps))
+    rows, cols = _memo(nlp, ("shift", steps), lambda: (
+        shift_sources(model, nlp.constraints, steps), shift_sources(model, nlp.variables, steps)))
+    return (shift_values(model, nlp.constraints, mult_g, steps, rows),
+            shift_values(model, nlp.variables, zl, steps, cols),
+            shift_values(model, nlp.variables, zu, steps, cols))
 
 
-_SLOT_ENTRIES: dict[int, tuple[CompiledNLP, dict[str, tuple[np.ndarray, np.ndarray]]]] = {}
-"""Per NLP (by identity): each slot's rows and variables, found once."""
+def shift_primal(model, data: Any, nlp: CompiledNLP, x: np.ndarray, steps: int) -> None:
+    """The shift start (:func:`~avoidopt.ocp.initial.apply_shift`) from a point ``x`` of ``nlp``.
+
+    Where it reads and writes is found once per NLP and shift.
+    """
+    plan = _memo(nlp, ("primal shift", steps), lambda: shift_plan(model, nlp.variables, steps))
+    apply_shift_of(model, data, nlp.variables, x, steps, plan)
+
+
+_T = TypeVar("_T")
+_PER_NLP: dict[int, tuple[CompiledNLP, dict[Any, Any]]] = {}
+"""Per NLP (by identity): structures found once (each slot's entries, a shift's sources)."""
+
+
+def _memo(nlp: CompiledNLP, key: Any, build: Callable[[], _T]) -> _T:
+    """``build()`` for ``nlp`` and ``key``, found once while ``nlp`` is among the newest four."""
+    hit = _PER_NLP.get(id(nlp))
+    if hit is None or hit[0] is not nlp:
+        if len(_PER_NLP) >= 4:  # the hard and soft NLPs in use, and a few before them
+            _PER_NLP.pop(next(iter(_PER_NLP)))
+        hit = _PER_NLP[id(nlp)] = (nlp, {})
+    if key not in hit[1]:
+        hit[1][key] = build()
+    return hit[1][key]
 
 
 def _slot_entries(nlp: CompiledNLP) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Positions of the rows and the variables indexed by each slot (``slot<k>``) of ``nlp``."""
-    hit = _SLOT_ENTRIES.get(id(nlp))
-    if hit is not None and hit[0] is nlp:
-        return hit[1]
 
     def by_slot(items: list) -> dict[str, list[int]]:
         out: dict[str, list[int]] = {}
@@ -87,13 +114,12 @@ def _slot_entries(nlp: CompiledNLP) -> dict[str, tuple[np.ndarray, np.ndarray]]:
                     out.setdefault(k, []).append(n)
         return out
 
-    rows, cols = by_slot(nlp.constraints), by_slot(nlp.variables)
-    entries = {k: (np.array(rows.get(k, []), dtype=int), np.array(cols.get(k, []), dtype=int))
-               for k in set(rows) | set(cols)}
-    if len(_SLOT_ENTRIES) >= 4:  # the hard and soft NLPs in use, and a few before them
-        _SLOT_ENTRIES.pop(next(iter(_SLOT_ENTRIES)))
-    _SLOT_ENTRIES[id(nlp)] = (nlp, entries)
-    return entries
+    def build() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        rows, cols = by_slot(nlp.constraints), by_slot(nlp.variables)
+        return {k: (np.array(rows.get(k, []), dtype=int), np.array(cols.get(k, []), dtype=int))
+                for k in set(rows) | set(cols)}
+
+    return _memo(nlp, "slots", build)
 
 
 def without_slots(nlp: CompiledNLP, warm: Multipliers, slots: set[str]) -> Multipliers:

@@ -106,11 +106,7 @@ def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], floa
     u_f = np.array([value(m.u_f[c]) for c in INPUT_NAMES])
     x_prev = np.array([[value(m.x[i, s]) for s in STATE_NAMES] for i in m.I])
     u_prev = np.array([[value(m.u[i, c]) for c in INPUT_NAMES] for i in m.K])
-    tail = simulate_held(data.aircraft, x_prev[-1], np.tile(u_f, (k, 1)), data.dt_s,
-                         data.integrator)[1:]
-    x_new = np.vstack([x_prev[k:], tail])
-    u_new = np.vstack([u_prev[k:], np.tile(u_f, (k, 1))])
-    u_f = _retrim(m, data, x_new[-1], u_f)
+    x_new, u_new, u_f = _shifted_path(m, data, x_prev, u_prev, u_f, k)
     y_w = {idx: value(v) for idx, v in m.y_w.items()}
     y_t = {idx: value(v) for idx, v in m.y_t.items()}
     eta_w = {idx: value(v) for idx, v in m.eta_w.items()}
@@ -127,6 +123,85 @@ def apply_shift(m: pyo.ConcreteModel, data: OCPData, value: Callable[[Any], floa
         _guess(v, eta_w[idx])
     for idx, v in m.eta_t.items():
         _guess(v, eta_t[idx])
+
+
+def _shifted_path(m: pyo.ConcreteModel, data: OCPData, x_prev: np.ndarray, u_prev: np.ndarray,
+                  u_f: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States, inputs and u_f of a plan moved forward by ``k`` nodes (:func:`apply_shift`)."""
+    tail = simulate_held(data.aircraft, x_prev[-1], np.tile(u_f, (k, 1)), data.dt_s,
+                         data.integrator)[1:]
+    x_new = np.vstack([x_prev[k:], tail])
+    u_new = np.vstack([u_prev[k:], np.tile(u_f, (k, 1))])
+    return x_new, u_new, _retrim(m, data, x_new[-1], u_f)
+
+
+ABSENT, ZERO = -1, -2
+"""Positions of :func:`shift_plan`: a variable that is not the NLP's (fixed), a source read as 0."""
+
+
+def shift_plan(m: pyo.ConcreteModel, variables: list, steps: int) -> dict[str, np.ndarray]:
+    """Where :func:`apply_shift` reads and writes, as positions in a compiled NLP's ``variables``.
+
+    ``x`` (N+1, 6), ``u`` (N, 3) and ``u_f`` (3): the states' and inputs' positions
+    (:data:`ABSENT` for a variable the user fixed); ``dual``: the node and terminal duals'
+    positions and ``source``, each one's source (the dual at node ``i + steps``, the
+    terminal ray's eta from the end on, :data:`ZERO` for a fixed one). Found once per NLP
+    and shift (:func:`avoidopt.warmstart.shift_primal`).
+    """
+    pos = {id(v): n for n, v in enumerate(variables)}
+    N, k = m.I.last(), int(steps)
+
+    def at(v: Any, missing: int = ABSENT) -> int:
+        return pos.get(id(v), missing)
+
+    dual, source = [], []
+    for y, eta in ((m.y_w, m.eta_w), (m.y_t, m.eta_t)):
+        for (i, j, a), v in y.items():
+            dual.append(at(v))
+            source.append(at(y[i + k, j, a] if i + k < N else eta[j, a], ZERO))
+        for v in eta.values():
+            dual.append(at(v))
+            source.append(at(v, ZERO))
+    keep = np.array(dual, dtype=np.int64) >= 0
+    return {"x": np.array([[at(m.x[i, s]) for s in STATE_NAMES] for i in m.I], dtype=np.int64),
+            "u": np.array([[at(m.u[i, c]) for c in INPUT_NAMES] for i in m.K], dtype=np.int64),
+            "u_f": np.array([at(m.u_f[c]) for c in INPUT_NAMES], dtype=np.int64),
+            "dual": np.array(dual, dtype=np.int64)[keep],
+            "source": np.array(source, dtype=np.int64)[keep]}
+
+
+def apply_shift_of(m: pyo.ConcreteModel, data: OCPData, variables: list, x: np.ndarray,
+                   steps: int, plan: dict[str, np.ndarray]) -> None:
+    """:func:`apply_shift` from a point ``x`` of the compiled NLP whose ``variables`` these are.
+
+    The same start, read and written by position (``plan``: :func:`shift_plan`) instead
+    of one Pyomo lookup per variable: 0.15 s -> a few ms of every shifted cycle of the
+    district's model (issue 45). A variable the user fixed keeps its value.
+    """
+    N, k = m.I.last(), int(steps)
+    if not 0 < k <= N:
+        raise ValueError(f"shift must be between 1 and N={N} nodes, got {k}")
+    x = np.asarray(x, dtype=float)
+
+    def read(where: np.ndarray, var: Callable[..., Any]) -> np.ndarray:
+        out = np.where(where >= 0, x[np.maximum(where, 0)], 0.0)
+        for n in zip(*np.nonzero(where < 0), strict=True):  # fixed: their own value
+            out[n] = float(pyo.value(var(*n)))
+        return out
+
+    states, inputs = list(m.I), list(m.K)
+    x_new, u_new, u_f = _shifted_path(
+        m, data, read(plan["x"], lambda i, s: m.x[states[i], STATE_NAMES[s]]),
+        read(plan["u"], lambda i, c: m.u[inputs[i], INPUT_NAMES[c]]),
+        read(plan["u_f"], lambda c: m.u_f[INPUT_NAMES[c]]), k)
+    src = plan["source"]
+    written = {"dual": np.where(src >= 0, x[np.maximum(src, 0)], 0.0),
+               "x": x_new, "u": u_new, "u_f": u_f}
+    for name, values in written.items():
+        where = plan[name].ravel()
+        for n, val in zip(where.tolist(), np.ravel(values).tolist(), strict=True):
+            if n >= 0:
+                variables[n].set_value(val, skip_validation=True)
 
 
 def turn_trajectory(data: OCPData, x0: np.ndarray, u0: np.ndarray,
@@ -160,7 +235,35 @@ def _node_indexed(m: pyo.ConcreteModel, comp: Any) -> bool:
     return any(first is s for s in (m.I, m.K, m.I_u))
 
 
-def shift_values(m: pyo.ConcreteModel, items: list, values: np.ndarray, steps: int) -> np.ndarray:
+def shift_sources(m: pyo.ConcreteModel, items: list, steps: int) -> np.ndarray:
+    """Where each of ``items`` takes its value from when moved forward by ``steps`` nodes.
+
+    Positions in ``items`` (variables or constraints), for :func:`shift_values`: a
+    structure, found once per NLP and shift (:func:`avoidopt.warmstart.shifted_multipliers`).
+    """
+    where = {}
+    for n, item in enumerate(items):
+        where[(item.parent_component().local_name, item.index())] = n
+    src = np.arange(len(items))
+    moves: dict[int, bool] = {}  # per component: indexed by node or interval
+    for n, item in enumerate(items):
+        comp = item.parent_component()
+        if (hit := moves.get(id(comp))) is None:
+            hit = moves[id(comp)] = _node_indexed(m, comp)
+        if not hit:
+            continue
+        idx = item.index()
+        for step in range(steps, 0, -1):  # the entry i + steps, else the last there is
+            moved = (idx[0] + step, *idx[1:]) if isinstance(idx, tuple) else idx + step
+            found = where.get((comp.local_name, moved))
+            if found is not None:
+                src[n] = found
+                break
+    return src
+
+
+def shift_values(m: pyo.ConcreteModel, items: list, values: np.ndarray, steps: int,
+                 sources: np.ndarray | None = None) -> np.ndarray:
     """Values of the variables or constraints ``items`` moved forward by ``steps`` nodes.
 
     For a component indexed by node or interval, entry ``i`` takes entry ``i + steps``;
@@ -168,25 +271,11 @@ def shift_values(m: pyo.ConcreteModel, items: list, values: np.ndarray, steps: i
     its end (the primal tail flies u_f). Other entries keep their values. Used for
     multipliers: on 30 episodes of the trap campaign, with zeros past the end the shifted
     start of ``shift-duals`` failed in 115 of 570 cycles, holding the last in 44 (7 with
-    :data:`~avoidopt.warmstart.SHIFTED_WARM_START_OPTIONS`).
+    :data:`~avoidopt.warmstart.SHIFTED_WARM_START_OPTIONS`). ``sources``: the
+    :func:`shift_sources` of ``items``, where the caller has them.
     """
-    where = {}
-    for n, item in enumerate(items):
-        where[(item.parent_component().local_name, item.index())] = n
-    out = np.zeros_like(values)
-    for n, item in enumerate(items):
-        comp = item.parent_component()
-        if not _node_indexed(m, comp):
-            out[n] = values[n]
-            continue
-        idx = item.index()
-        for step in range(steps, -1, -1):  # the entry i + steps, else the last there is
-            moved = (idx[0] + step, *idx[1:]) if isinstance(idx, tuple) else idx + step
-            src = where.get((comp.local_name, moved))
-            if src is not None:
-                out[n] = values[src]
-                break
-    return out
+    src = shift_sources(m, items, steps) if sources is None else sources
+    return np.asarray(values)[src]
 
 
 SEPARATING_SCALE = 0.5
