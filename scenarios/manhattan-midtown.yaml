@@ -27,6 +27,9 @@ culling:
   # rows only where they can bind (avoidopt/ocp/reach.py), measured here 2026-12-24:
   # first solve 22.4 -> 16.2 s; the low-pass episode 25 -> 18 of 25 cycles late
   rows_by_reach: true
+  # rows only near the path (avoidopt/ocp/near.py), from the detour, measured 2026-12-25:
+  # every row 80 iterations; 20 m 65, 40 m 56, 60 m 45, 100 m 29; the same minimum
+  rows_near_m: 100
 solver:
   # a model of this district's C library built for 20-40 min at up to 7 GB of gcc each
   # (measured 2026-12-24: six at once held 21 GB of this machine's 24, beyond the commands
@@ -39,6 +42,13 @@ footprints:
     default_height_m: 15.0
 simulation:
   duration_s: 30.0
+  # a cold solve of this district takes 120 iterations in the helper beside the loop
+  # (14.5 s): it runs beside the first cycles, which shift its plan once it is back
+  # (measured 2026-12-25: 25 -> 14 of 25 cycles late; the 10 cycles after the first
+  # shifted plan all on time, 15-48 iterations, 0.13-0.44 s)
+  startup: helper
+  # a shifted solve needs more than the default 0.3 s (a quarter of the 1.2 s)
+  first_guess_share: 0.9
   pilot:
     kind: constant
   trigger:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -83,6 +83,9 @@ class Episode:
     clearance: dict[str, Any] | None = None
     """The flown path's clearance (m) from every PV, on its chords
     (:func:`flown_clearance`)."""
+    startups: list[dict[str, Any]] = field(default_factory=list)
+    """The start-up solves (``simulation.startup: helper``), as
+    :attr:`~avoidopt.control.solves.CycleSolver.startups`."""
     pvs: tuple = ()
     """Every PV of the scene the episode was flown against (an edit from Python after it
     is not this episode's scene); empty: the problem's."""

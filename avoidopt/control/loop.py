@@ -195,7 +195,8 @@ class Simulator(CycleSolver):
                        self.triggers, self.plans, time.perf_counter() - wall,
                        self.second_guess, self.second_guess_why,
                        flown_clearance(self.clearance, self.flight.flown,
-                                       self.data.margin_m), self.problem.scene.pvs)
+                                       self.data.margin_m), self.startups,
+                       self.problem.scene.pvs)
 
     def _drain_helper(self) -> None:
         """Let a helper stopped last cycle finish.
@@ -203,7 +204,7 @@ class Simulator(CycleSolver):
         It would in what is left of that cycle in real time; simulated, the next cycle
         follows at once.
         """
-        if self.second is not None:
+        if self.second is not None and not self.second.background:  # start-up runs on
             try:
                 self.second.drain()
             except (OSError, RuntimeError):

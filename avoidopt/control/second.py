@@ -27,6 +27,7 @@ import atexit
 import contextlib
 import os
 import pickle
+import select
 import subprocess
 import sys
 import tempfile
@@ -68,6 +69,8 @@ class Answer:
     cpu_s: float
     error: str = ""
     held: tuple[str | None, ...] | None = None
+    solution: Any = None
+    """A start-up solve's whole :class:`~avoidopt.solution.Solution` (:meth:`SecondGuess.begin`)."""
 
 
 class SecondGuess:
@@ -85,6 +88,7 @@ class SecondGuess:
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, env={**os.environ, "PYTHONPATH": path})
         self.loaded: str | None = None  # hash of the scenario the helper has compiled
         self.pending = False  # a solve whose answer has not been read
+        self.background = False  # that solve is a start-up solve (:meth:`begin`)
 
     def load(self, scenario: Any, key: str, edits: tuple = ()) -> None:
         """Have the helper compile ``scenario`` with the PVs ``edits`` set, unless it has it.
@@ -108,13 +112,29 @@ class SecondGuess:
         self._send(("solve", x0, u0, t0_s, guess, soft, options))
         self.pending = True
 
+    def begin(self, x0: np.ndarray, u0: np.ndarray, t0_s: float, guess: Any) -> None:
+        """Start a start-up solve: the hard problem from ``guess`` without a deadline.
+
+        The loop goes on with its cycles meanwhile and collects the answer (with its whole
+        solution) when :meth:`arrived`; the answer does not stop the loop's solves.
+        """
+        self.drain()
+        self.flags[:] = 0
+        self._send(("startup", x0, u0, t0_s, guess, False, {}))
+        self.pending = self.background = True
+
+    def arrived(self) -> bool:
+        """Whether the answer of the solve started last can be read without waiting."""
+        assert self.proc.stdout is not None
+        return self.pending and bool(select.select([self.proc.stdout], [], [], 0.0)[0])
+
     def stop(self) -> None:
         """Stop the helper's solve at its next iteration (its answer is read later)."""
         self.flags[STOP_HELPER] = 1
 
     def answer(self) -> Answer:
         """Wait for the helper's answer to the solve started last."""
-        self.pending = False
+        self.pending = self.background = False
         reply = self._receive()
         if not isinstance(reply, Answer):
             raise RuntimeError(f"the second-guess process sent {reply!r}")
@@ -136,8 +156,12 @@ class SecondGuess:
     def drain(self) -> None:
         """Wait for the answer of a solve that was stopped or left, and drop it."""
         if self.pending:
-            self.stop()
-            self.answer()
+            self.drained()
+
+    def drained(self) -> Answer:
+        """Stop the solve started last and wait for its answer."""
+        self.stop()
+        return self.answer()
 
     def _send(self, message: tuple[Any, ...]) -> None:
         assert self.proc.stdin is not None
@@ -233,7 +257,7 @@ def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
             except Exception as exc:  # noqa: BLE001 - reported to the loop, which stops
                 reply = f"{type(exc).__name__}: {exc}"
         else:
-            _, x0, u0, t0_s, guess, soft, options = message
+            kind, x0, u0, t0_s, guess, soft, options = message
             start, cpu = time.perf_counter(), time.process_time()
             try:
                 assert problem is not None, "no scenario loaded"
@@ -242,12 +266,13 @@ def serve(flags_path: str, inp: IO[bytes], out: IO[bytes]) -> None:
                 else:
                     sol = problem.solve(x0=x0, u0=u0, t0_s=t0_s, init=guess, options=options,
                                         soft_fallback=False)
-                if sol.is_feasible:
+                if sol.is_feasible and kind == "solve":  # a start-up plan stops nothing
                     flags[STOP_LOOP] = 1
                 solved = problem.soft_twin if soft else problem
                 reply = Answer(sol.ipopt, sol.init, solved.solve_key,
                                time.perf_counter() - start, time.process_time() - cpu,
-                               held=None if solved.slots is None else solved.slots.held)
+                               held=None if solved.slots is None else solved.slots.held,
+                               solution=sol if kind == "startup" else None)
             except Exception as exc:  # noqa: BLE001 - a failed attempt, not a crash
                 reply = Answer(None, "", "", time.perf_counter() - start,
                                time.process_time() - cpu, f"{type(exc).__name__}: {exc}")

@@ -74,6 +74,10 @@ class CycleSolver:
         self.ready: Solution | None = None
         self.second: SecondGuess | None = None
         self.reserve = Reserve(settings.deadline_time_s)
+        self.startups: list[dict[str, Any]] = []
+        """Each start-up solve (``simulation.startup``): its ``t0_s`` and guess, and when it
+        came back (``back_s``, the cycle's plan time) with its status and wall time."""
+        self._startup_plan: Solution | None = None
 
     def budget(self) -> Budget:
         """A fresh budget for one cycle's solves (``simulation.deadline*``)."""
@@ -122,6 +126,7 @@ class CycleSolver:
         of the next shift unless ``keep`` is false.
         """
         budget = budget or Budget("none", np.inf, 0)
+        self._start_up(x, u, t0_s)
         first = self._first_guess(t0_s)
         configured = [("", self._hard(x, u, t0_s, first))]
         soft = self.settings.fallback == "soft"
@@ -139,7 +144,8 @@ class CycleSolver:
         attempts: list[tuple[float, str, Callable[[dict[str, Any]], Solution]]] = [
             (share, prefix, attempt) for share, (prefix, attempt)
             in zip(shares, configured + fallbacks, strict=True)]
-        if self.second is not None and configured and fallbacks and budget.mode == "wall":
+        if (self.second is not None and not self.second.background and configured
+                and fallbacks and budget.mode == "wall"):  # not beside a start-up solve
             shift = self._shifted(t0_s)
             if (self.settings.second_guess_init == "shift" and shift is not None
                     and self.init != "shift"):
@@ -155,6 +161,49 @@ class CycleSolver:
         if keep and is_feasible(sol):
             self.latest = sol
         return sol
+
+    def _start_up(self, x: np.ndarray, u: np.ndarray, t0_s: float) -> None:
+        """``simulation.startup: helper``: collect the start-up solve's plan, or begin one.
+
+        Begun at each cycle where the loop's shifts have not yet found a plan of their own
+        (none to shift, or only the start-up's), from that cycle's state: from the
+        start-up plan shifted once there is one, else from the scenario's ``init``. A
+        feasible plan that comes back becomes :attr:`latest` unless a cycle has found one
+        since; once one has, a start-up still running is stopped, so that the helper
+        races second guesses again. Every start-up is logged in :attr:`startups`.
+        """
+        helper = self.second
+        if (helper is None or self.settings.startup != "helper"
+                or self.init not in ("shift", "shift-duals")):
+            return
+        own = self.latest is not None and self.latest is not self._startup_plan
+        if helper.background:
+            if not helper.arrived() and not own:
+                return
+            back = helper.arrived()
+            try:  # back, or stopped: the cycles have a plan of their own and may race again
+                answer = helper.answer() if back else helper.drained()
+            except (OSError, RuntimeError) as exc:
+                self.second = None
+                self.startups[-1]["outcome"] = f"no answer: {exc}"
+                return
+            sol, log = answer.solution, self.startups[-1]
+            log.update(back_s=t0_s, wall_s=answer.wall_s, outcome=answer.error or (
+                "answered" if back else "stopped: the cycles have a plan of their own"))
+            if sol is not None:
+                log.update(status=sol.status, iterations=sol.iterations)
+                if is_feasible(sol) and self.latest in (None, self._startup_plan):
+                    self.latest = self._startup_plan = sol
+        if self.latest is not None and self.latest is not self._startup_plan:
+            return  # the cycles' own shifts have a plan
+        guess = self._shifted(t0_s) or as_guess(self.problem.scenario.init)
+        try:
+            helper.begin(x, u, t0_s, guess)
+        except (OSError, RuntimeError) as exc:
+            self.second = None
+            self.startups.append({"t0_s": t0_s, "outcome": f"not begun: {exc}"})
+            return
+        self.startups.append({"t0_s": t0_s, "init": guess.label})
 
     def probe(self, x: np.ndarray, u: np.ndarray, t0_s: float, budget: Budget) -> Solution:
         """Whether a plan exists from ``x``, ``u`` at ``t0_s``: the last-chance probe.

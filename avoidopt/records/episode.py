@@ -119,6 +119,7 @@ def build_episode_record(episode: Episode) -> dict[str, Any]:
         "deadline_s": st.deadline_time_s,
         "second_guess": {"setting": st.second_guess, "used": episode.second_guess,
                          "why": episode.second_guess_why},
+        "startup": {"setting": st.startup, "solves": episode.startups},
         "deadline_misses": sum(1 for c in episode.cycles if c.late),
         "deadline_misses_starved": sum(1 for c in cycles if starved(c)),
         "probe_misses": sum(1 for c in episode.cycles if c.probe and c.probe.get("late")),

@@ -164,6 +164,13 @@ class Simulation(Frozen):
     plan, with the configured guess's share of the deadline; the first fallback
     otherwise. ``fallback``: always the first fallback. On the same 320 trap episodes
     (2026-12-18, a faster day) ``shift`` gave a solve p95 of 0.114 s against 0.130 s."""
+    startup: Literal["helper", "none"] = "none"
+    """``helper``: while there is no plan to shift (``init: shift``), the helper process
+    of ``second_guess`` solves the hard problem from the first such cycle's state and the
+    scenario's ``init``, without a deadline; the cycles go on meanwhile (the backstop
+    stands in), and once that plan is back it is the plan the next cycles shift. Where a
+    cold solve takes many cycles (a dense district: 56 iterations, 11 s) the loop would
+    otherwise never have a plan to shift. ``none``: every cycle starts from its own guess."""
     pilot: PilotSpec = Field(default_factory=ConstantPilotSpec)
     """Who flies before the override and after it ends."""
     trigger: Trigger = Field(default_factory=Trigger)

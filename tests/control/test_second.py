@@ -199,3 +199,44 @@ def test_an_extended_model_gets_no_second_guess(problem):
     assert sim.second_guess == "none" and "extensions" in sim.second_guess_why
     q = avoidopt.compile(_short(simulation={"second_guess": "process", "init": "zero"}))
     assert Simulator(q).second is not None
+
+
+def test_a_start_up_solve_runs_beside_the_cycles_and_its_plan_is_shifted(problem, helper):
+    """``simulation.startup: helper``. With no plan to shift, a cycle begins the hard
+    problem's solve in the helper, without a deadline, and goes on without racing it; the
+    plan that comes back is what the next cycle shifts. Until the cycles have a plan of
+    their own a start-up is begun again from the plan in hand; then no more."""
+    import time
+
+    from avoidopt.aircraft.simulate import fly
+    from avoidopt.control.budget import Budget
+    from avoidopt.control.solves import CycleSolver
+
+    settings = problem.scenario.simulation.model_copy(update={"startup": "helper",
+                                                              "init": "shift"})
+    solver = CycleSolver(problem, settings)
+    solver.second = helper
+    x, u = problem.x0.copy(), problem.u0.copy()
+    first = solver.solve(x, u, 1.2, budget=Budget("iterations", np.inf, 2))  # late
+    assert solver.startups == [{"t0_s": 1.2, "init": "reference"}]
+    assert helper.background and " beside " not in first.init and not first.is_feasible
+    assert solver.latest is None
+    waited = time.monotonic()
+    while not helper.arrived():
+        assert time.monotonic() - waited < 120.0, "the start-up solve never came back"
+        time.sleep(0.01)
+    x2 = fly(problem.scene.aircraft, x, u, 1.2)[1][-1]
+    second = solver.solve(x2, u, 2.4)
+    back, again = solver.startups
+    assert back["t0_s"] == 1.2 and back["back_s"] == 2.4 and back["status"] == "optimal"
+    assert back["outcome"] == "answered" and back["iterations"] > 0
+    assert again == {"t0_s": 2.4, "init": "shift"}  # the cycles had no plan of their own
+    assert second.init.startswith("shift:") and second.is_feasible
+    assert solver.latest is second
+    x3 = fly(problem.scene.aircraft, x2, u, 1.2)[1][-1]
+    solver.solve(x3, u, 3.6)
+    assert len(solver.startups) == 2  # the cycles' own plan: no start-up begun
+    assert not helper.background  # the one running was stopped (or had come back)
+    assert solver.startups[1]["outcome"] in ("answered",  # it came back first, or:
+                                             "stopped: the cycles have a plan of their own")
+    assert solver.latest.t0_s == 3.6  # the cycle's own plan, not the start-up's
