@@ -342,11 +342,11 @@ def episode_table(record: dict[str, Any], path: Path) -> Table:
         t.add_row("second guess", f"{sg['used']} ({sg['why']})")
     ups = (record.get("startup") or {}).get("solves") or []
     if ups:
-        first = next((u for u in ups if u.get("status") == "optimal"), None)
+        first = next((u for u in ups if u.get("used")), None)
         t.add_row("start-up solves", f"{len(ups)}; " + (
             f"the first plan from t0 {first['t0_s']:.1f} s back at {first['back_s']:.1f} s "
             f"({first['iterations']} iterations, {first['wall_s']:.1f} s)" if first
-            else "none came back with a plan"))
+            else "no plan of theirs was shifted"))
     bs = record.get("backstop") or {}
     if bs.get("enabled"):
         c = bs["cycle_s"]

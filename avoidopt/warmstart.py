@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -87,19 +88,22 @@ def shift_primal(model, data: Any, nlp: CompiledNLP, x: np.ndarray, steps: int) 
 
 _T = TypeVar("_T")
 _PER_NLP: dict[int, tuple[CompiledNLP, dict[Any, Any]]] = {}
+_MEMO_LOCK = threading.Lock()
 """Per NLP (by identity): structures found once (each slot's entries, a shift's sources)."""
 
 
 def _memo(nlp: CompiledNLP, key: Any, build: Callable[[], _T]) -> _T:
     """``build()`` for ``nlp`` and ``key``, found once while ``nlp`` is among the newest four."""
-    hit = _PER_NLP.get(id(nlp))
-    if hit is None or hit[0] is not nlp:
-        if len(_PER_NLP) >= 4:  # the hard and soft NLPs in use, and a few before them
-            _PER_NLP.pop(next(iter(_PER_NLP)))
-        hit = _PER_NLP[id(nlp)] = (nlp, {})
-    if key not in hit[1]:
-        hit[1][key] = build()
-    return hit[1][key]
+    with _MEMO_LOCK:  # a Dask worker flies episodes in threads
+        hit = _PER_NLP.get(id(nlp))
+        if hit is None or hit[0] is not nlp:
+            if len(_PER_NLP) >= 4:  # the hard and soft NLPs in use, and a few before them
+                _PER_NLP.pop(next(iter(_PER_NLP)))
+            hit = _PER_NLP[id(nlp)] = (nlp, {})
+    found = hit[1].get(key)
+    if found is None:
+        found = hit[1][key] = build()
+    return found
 
 
 def _slot_entries(nlp: CompiledNLP) -> dict[str, tuple[np.ndarray, np.ndarray]]:

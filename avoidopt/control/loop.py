@@ -171,8 +171,12 @@ class Simulator(CycleSolver):
     def run(self) -> Episode:
         """Simulate ``settings.duration_s`` seconds."""
         # no user code runs until the episode ends: the model is checked once, not per solve
+        self.end_start_up()  # another episode's, if the helper still runs one
         with settled_heap(), self.problem.exclusive():
-            return self._run()
+            try:
+                return self._run()
+            finally:
+                self.end_start_up()
 
     def _run(self) -> Episode:
         st = self.settings

@@ -95,9 +95,9 @@ class SecondGuess:
 
         ``key``: what it is (the scenario's hash and the scene's key, with the edits).
         """
+        self.drain()  # an answer still pending is an earlier episode's
         if self.loaded == key:
             return
-        self.drain()
         self._send(("load", scenario, tuple(edits)))
         reply = self._receive()
         if reply != "ready":

@@ -19,6 +19,7 @@ from avoidopt.control.budget import Budget, Reserve
 from avoidopt.control.plan import depth, is_answer, is_feasible
 from avoidopt.control.race import Race
 from avoidopt.control.second import SecondGuess
+from avoidopt.errors import InputError
 from avoidopt.guess import Reference, Shift, Turn
 from avoidopt.problem import AvoidanceProblem
 from avoidopt.records.guess import as_guess
@@ -78,6 +79,7 @@ class CycleSolver:
         """Each start-up solve (``simulation.startup``): its ``t0_s`` and guess, and when it
         came back (``back_s``, the cycle's plan time) with its status and wall time."""
         self._startup_plan: Solution | None = None
+        self._stopping = False  # the start-up running was told to stop
 
     def budget(self) -> Budget:
         """A fresh budget for one cycle's solves (``simulation.deadline*``)."""
@@ -178,32 +180,58 @@ class CycleSolver:
             return
         own = self.latest is not None and self.latest is not self._startup_plan
         if helper.background:
-            if not helper.arrived() and not own:
+            if helper.arrived():
+                self._collect(helper, t0_s)
+            elif own and not self._stopping:  # stopped now, read when back: the cycles
+                helper.stop()  # have a plan of their own and may race again
+                self._stopping = True
+            if helper.background or self.second is None or own:
                 return
-            back = helper.arrived()
-            try:  # back, or stopped: the cycles have a plan of their own and may race again
-                answer = helper.answer() if back else helper.drained()
-            except (OSError, RuntimeError) as exc:
-                self.second = None
-                self.startups[-1]["outcome"] = f"no answer: {exc}"
-                return
-            sol, log = answer.solution, self.startups[-1]
-            log.update(back_s=t0_s, wall_s=answer.wall_s, outcome=answer.error or (
-                "answered" if back else "stopped: the cycles have a plan of their own"))
-            if sol is not None:
-                log.update(status=sol.status, iterations=sol.iterations)
-                if is_feasible(sol) and self.latest in (None, self._startup_plan):
-                    self.latest = self._startup_plan = sol
         if self.latest is not None and self.latest is not self._startup_plan:
             return  # the cycles' own shifts have a plan
-        guess = self._shifted(t0_s) or as_guess(self.problem.scenario.init)
+        source = self.problem.scenario.source
         try:
+            guess = self._shifted(t0_s) or as_guess(self.problem.scenario.init, source)
             helper.begin(x, u, t0_s, guess)
-        except (OSError, RuntimeError) as exc:
+        except (OSError, RuntimeError, InputError) as exc:
             self.second = None
             self.startups.append({"t0_s": t0_s, "outcome": f"not begun: {exc}"})
             return
         self.startups.append({"t0_s": t0_s, "init": guess.label})
+
+    def _collect(self, helper: SecondGuess, t0_s: float) -> None:
+        """Read the start-up's answer, which is there.
+
+        Its plan becomes :attr:`latest` if no cycle has found one of its own since.
+        """
+        log = self.startups[-1] if self.startups else {}
+        try:
+            answer = helper.answer()
+        except (OSError, RuntimeError) as exc:
+            self.second = None
+            log["outcome"] = f"no answer: {exc}"
+            return
+        log.update(back_s=t0_s, wall_s=answer.wall_s, outcome=answer.error or (
+            "stopped: the cycles have a plan of their own" if self._stopping else "answered"))
+        self._stopping = False
+        sol = answer.solution
+        if sol is None:
+            return
+        log.update(status=sol.status, iterations=sol.iterations)
+        if is_feasible(sol) and (self.latest is None or self.latest is self._startup_plan):
+            self.latest = self._startup_plan = sol
+            log["used"] = True
+
+    def end_start_up(self) -> None:
+        """Stop a start-up still running and drop its answer (an episode's end)."""
+        if self.second is not None and self.second.background:
+            try:
+                self.second.drain()
+            except (OSError, RuntimeError):
+                self.second = None
+            if self.startups and "outcome" not in self.startups[-1]:
+                self.startups[-1]["outcome"] = "stopped at the episode's end"
+        self._stopping = False
 
     def probe(self, x: np.ndarray, u: np.ndarray, t0_s: float, budget: Budget) -> Solution:
         """Whether a plan exists from ``x``, ``u`` at ``t0_s``: the last-chance probe.

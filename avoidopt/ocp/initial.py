@@ -176,7 +176,9 @@ def apply_shift_of(m: pyo.ConcreteModel, data: OCPData, variables: list, x: np.n
 
     The same start, read and written by position (``plan``: :func:`shift_plan`) instead
     of one Pyomo lookup per variable: 0.15 s -> a few ms of every shifted cycle of the
-    district's model (issue 45). A variable the user fixed keeps its value.
+    district's model (issue 45). A variable the user fixed keeps its value; a state or
+    input the user fixed is read as that value (:func:`apply_shift`, given values of
+    the NLP's variables only, reads it as 0).
     """
     N, k = m.I.last(), int(steps)
     if not 0 < k <= N:

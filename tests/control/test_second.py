@@ -236,7 +236,17 @@ def test_a_start_up_solve_runs_beside_the_cycles_and_its_plan_is_shifted(problem
     x3 = fly(problem.scene.aircraft, x2, u, 1.2)[1][-1]
     solver.solve(x3, u, 3.6)
     assert len(solver.startups) == 2  # the cycles' own plan: no start-up begun
-    assert not helper.background  # the one running was stopped (or had come back)
+    assert solver.latest.t0_s == 3.6  # the cycle's own plan, not the start-up's
+    # the start-up still running was told to stop (not waited for: no cycle waits on
+    # the helper); its answer is read at the next cycle, which races a guess in it again
+    waited = time.monotonic()
+    while helper.background and not helper.arrived():
+        assert time.monotonic() - waited < 120.0, "the start-up never stopped"
+        time.sleep(0.01)
+    x4 = fly(problem.scene.aircraft, x3, u, 1.2)[1][-1]
+    fourth = solver.solve(x4, u, 4.8, budget=Budget("wall", 30.0, 0))
+    assert not helper.background and " beside " in fourth.init
     assert solver.startups[1]["outcome"] in ("answered",  # it came back first, or:
                                              "stopped: the cycles have a plan of their own")
-    assert solver.latest.t0_s == 3.6  # the cycle's own plan, not the start-up's
+    assert back["used"] and "used" not in solver.startups[1]
+    assert len(solver.startups) == 2
