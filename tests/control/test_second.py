@@ -250,3 +250,24 @@ def test_a_start_up_solve_runs_beside_the_cycles_and_its_plan_is_shifted(problem
                                              "stopped: the cycles have a plan of their own")
     assert back["used"] and "used" not in solver.startups[1]
     assert len(solver.startups) == 2
+
+
+def test_a_start_up_still_running_ends_with_its_episode(problem, helper):
+    """A start-up left running would keep the helper busy into the next episode (no race
+    there, or a log that is not its own): the episode's end stops it and says so."""
+    from avoidopt.control.budget import Budget
+    from avoidopt.control.solves import CycleSolver
+
+    settings = problem.scenario.simulation.model_copy(update={"startup": "helper",
+                                                              "init": "shift"})
+    solver = CycleSolver(problem, settings)
+    solver.second = helper
+    solver.solve(problem.x0.copy(), problem.u0.copy(), 1.2,
+                 budget=Budget("iterations", np.inf, 2))
+    assert helper.background and solver.startups[0] == {"t0_s": 1.2, "init": "reference"}
+    solver.end_start_up()
+    assert not helper.background and not helper.pending
+    assert solver.startups[0]["outcome"] in ("stopped at the episode's end",)
+    helper.start(problem.x0.copy(), problem.u0.copy(), 0.0, Reference(), False, {})
+    answer = helper.answer().result  # free for the next solve: this one's answer, run
+    assert answer.status != "stopped" and answer.iterations > 0
