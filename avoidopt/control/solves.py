@@ -185,9 +185,9 @@ class CycleSolver:
             elif own and not self._stopping:  # stopped now, read when back: the cycles
                 helper.stop()  # have a plan of their own and may race again
                 self._stopping = True
-            if helper.background or self.second is None or own:
+            if helper.background or self.second is None:
                 return
-        if self.latest is not None and self.latest is not self._startup_plan:
+        if own:
             return  # the cycles' own shifts have a plan
         source = self.problem.scenario.source
         try:
